@@ -1,0 +1,1 @@
+"""Benchmarks: accuracy studies against the paper's tables, and speed."""

@@ -1,0 +1,232 @@
+"""The ``oracle`` command: parses arguments and calls the library; nothing else."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from oracle_radar import __version__
+from oracle_radar.io.errors import FormatError
+from oracle_radar.sim.people import TRAJECTORY_KINDS
+
+
+class CliError(Exception):
+    """A one-line reason for a non-zero exit."""
+
+
+def _radars(value: str | None) -> list[str] | None:
+    if value is None:
+        return None
+    names = [v.strip() for v in value.split(",") if v.strip()]
+    if not names:
+        raise CliError("--radars needs at least one radar name")
+    return names
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def cmd_simulate(a: argparse.Namespace) -> int:
+    from oracle_radar.sim.scenario import grid_hall
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    kw = {}
+    if a.hall:
+        room, sites = grid_hall(a.hall, a.hall_spacing)
+        kw = {"room": room, "sites": tuple(sites)}
+    sc = Scenario(
+        setup=a.setup,
+        trajectory=a.trajectory,
+        n_people=a.people,
+        duration_s=a.duration,
+        seed=a.seed,
+        **kw,
+    )
+    sim = simulate(sc, run_tracker=not a.points_only)
+    paths = sim.write(a.output)
+    print(
+        f"wrote {len(sim.messages)} messages of {len(sim.sites)} radars, "
+        f"{sim.motion.n_people} people, {a.duration:g} s: "
+        + ", ".join(str(p) for p in paths.values())
+    )
+    return 0
+
+
+def cmd_track(a: argparse.Namespace) -> int:
+    from oracle_radar.io.recording import iter_recording, write_recording
+    from oracle_radar.sensor.tracker import track_messages
+
+    msgs = iter_recording(a.recording, radars=_radars(a.radars))
+    n = write_recording(a.output, track_messages(msgs, keep_points=a.keep_points), point_decimals=4)
+    print(f"wrote {n} messages with tracks to {a.output}")
+    return 0
+
+
+def cmd_evaluate(a: argparse.Namespace) -> int:
+    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.tables import read_fused, read_truth
+    from oracle_radar.metrics.evaluate import evaluate_fused
+
+    truth = read_truth(a.truth)
+    poses = read_poses(a.truth_poses)
+    fused = read_fused(a.tracks)
+    try:
+        r = evaluate_fused(
+            truth, poses, fused, reference=a.reference, max_distance_m=a.max_distance
+        )
+    except KeyError as exc:
+        raise CliError(str(exc.args[0])) from None
+    if a.json:
+        print(json.dumps(r.as_dict(), indent=2))
+    else:
+        print(
+            f"MOTA {100 * r.mota:.2f} %  MOTP {r.motp_m:.4f} m  IDF1 {100 * r.idf1:.2f} %  "
+            f"switches {r.num_switches}  misses {r.num_misses}  "
+            f"false positives {r.num_false_positives}  objects {r.num_objects}  "
+            f"(gate {a.max_distance:g} m)"
+        )
+    return 0
+
+
+def cmd_demo(a: argparse.Namespace) -> int:
+    from oracle_radar.demo import run_demo
+
+    res = run_demo(a.output, seed=a.seed, duration_s=a.duration)
+    print(res.table)
+    print(f"\nwrote {res.out_dir / 'scene.png'} and {res.out_dir / 'summary.json'}")
+    return 0
+
+
+def cmd_bench_realism(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.realism import (
+        format_by_kind,
+        format_table,
+        realism_scenarios,
+        run_realism,
+        summarize,
+    )
+
+    scen = realism_scenarios(seeds=range(a.seeds), duration_s=a.duration)
+    scores = run_realism(scen, workers=a.workers)
+    summary = summarize(scores)
+    print(format_table(summary))
+    print()
+    print(format_by_kind(scores))
+    if a.json:
+        Path(a.json).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="oracle",
+        description="People tracking with self-calibrating networks of mmWave radars.",
+    )
+    p.add_argument("--version", action="version", version=f"oracle-radar {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("simulate", help="simulate radars and people; write recording, truth, poses")
+    s.add_argument("-o", "--output", required=True, help="output folder")
+    s.add_argument("--setup", type=int, choices=(1, 2), default=1, help="the paper's setup")
+    s.add_argument("--trajectory", choices=TRAJECTORY_KINDS, default="free")
+    s.add_argument("--people", type=int, default=3, help="number of people (default 3)")
+    s.add_argument("--duration", type=float, default=40.0, help="seconds (default 40)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument(
+        "--hall",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of the lab: a hall with N radars on a grid",
+    )
+    s.add_argument("--hall-spacing", type=float, default=5.0, help="grid spacing of --hall (m)")
+    s.add_argument(
+        "--points-only", action="store_true", help="write points only (no per-radar tracks)"
+    )
+    s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("track", help="run the per-radar tracker over a recording of points")
+    s.add_argument("recording")
+    s.add_argument("-o", "--output", required=True, help="output recording (.jsonl[.gz])")
+    s.add_argument("--radars", help="comma-separated radar names to keep")
+    s.add_argument("--keep-points", action="store_true", help="keep points beside tracks")
+    s.set_defaults(func=cmd_track)
+
+    s = sub.add_parser("evaluate", help="CLEAR-MOT of fused tracks against ground truth")
+    s.add_argument("--truth", required=True, help="truth CSV (t,person,x,y), world frame")
+    s.add_argument("--truth-poses", required=True, help="true radar poses (world frame)")
+    s.add_argument("--tracks", required=True, help="fused tracks CSV (t,track_id,x,y,vx,vy)")
+    s.add_argument(
+        "--reference",
+        help="radar whose frame the tracks are in (default: the first radar of the truth poses)",
+    )
+    s.add_argument("--max-distance", type=float, default=0.5, help="gate in m (default 0.5)")
+    s.add_argument("--json", action="store_true", help="print all metrics as JSON")
+    s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("demo", help="simulate the lab and run the pipeline (a few seconds)")
+    s.add_argument("-o", "--output", default="oracle-demo", help="output folder (oracle-demo)")
+    s.add_argument("--seed", type=int, default=7)
+    s.add_argument("--duration", type=float, default=40.0)
+    s.set_defaults(func=cmd_demo)
+
+    b = sub.add_parser("bench", help="benchmarks").add_subparsers(
+        dest="bench", required=True, metavar="BENCH"
+    )
+    s = b.add_parser("realism", help="per-radar tracker on the simulator vs the paper's 1R column")
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the summary as JSON to this file")
+    s.set_defaults(func=cmd_bench_realism)
+    return p
+
+
+def reference_markdown(width: int = 100) -> str:
+    """The CLI reference of the README: every command's ``--help``, at a fixed width."""
+    import os
+
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = str(width)
+    try:
+        parser = build_parser()
+        parts = [("oracle", parser)]
+        stack = [("oracle", parser)]
+        while stack:
+            prefix, p = stack.pop(0)
+            for action in p._actions:
+                if isinstance(action, argparse._SubParsersAction):
+                    for name, sp in action.choices.items():
+                        parts.append((f"{prefix} {name}", sp))
+                        stack.append((f"{prefix} {name}", sp))
+        out = []
+        for name, p in parts:
+            out.append(f"### `{name}`\n\n```\n{p.format_help().rstrip()}\n```\n")
+        return "\n".join(out)
+    finally:
+        if old is None:
+            os.environ.pop("COLUMNS", None)
+        else:
+            os.environ["COLUMNS"] = old
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    a = parser.parse_args(argv)
+    try:
+        return int(a.func(a) or 0)
+    except (FormatError, CliError) as exc:
+        print(f"oracle: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""Poses files: ``{"reference": NAME, "radars": {NAME: {"x", "y", "theta_deg", ...}}}``."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from oracle_radar.io.errors import FormatError
+from oracle_radar.models.pose import Pose2D
+
+
+@dataclass(frozen=True)
+class PoseSet:
+    """Radar poses in one frame.
+
+    Attributes
+    ----------
+    poses : radar name -> pose in the frame (insertion order is kept: the first radar is the
+        default reference of ``oracle evaluate``).
+    reference : the frame's name (a radar's name for a calibrated set), or None.
+    info : per-radar optional fields (quality, residuals, ...), kept for round trips.
+    meta : optional top-level fields.
+    """
+
+    poses: dict[str, Pose2D]
+    reference: str | None = None
+    info: dict[str, dict[str, Any]] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.poses)
+
+    def relative_to(self, name: str) -> PoseSet:
+        """The same poses expressed in the frame of radar ``name``."""
+        if name not in self.poses:
+            raise KeyError(f"radar {name!r} is not in the pose set ({', '.join(self.poses)})")
+        inv = self.poses[name].inverse()
+        return PoseSet(
+            {k: inv.compose(p) for k, p in self.poses.items()},
+            reference=name,
+            info=self.info,
+            meta=self.meta,
+        )
+
+
+def read_poses(path: str | Path) -> PoseSet:
+    """Read and validate a poses file."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise FormatError(f"cannot open: {exc.strerror or exc}", source=src) from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise FormatError(f"invalid JSON ({exc.msg})", source=src, line=exc.lineno) from None
+    return poses_from_dict(obj, source=src)
+
+
+def poses_from_dict(obj: Any, *, source: str = "<poses>") -> PoseSet:
+    if not isinstance(obj, dict):
+        raise FormatError("a poses file must be a JSON object", source=source)
+    radars = obj.get("radars")
+    if not isinstance(radars, dict) or not radars:
+        raise FormatError(
+            "required, a non-empty object of radar poses", source=source, field="radars"
+        )
+    ref = obj.get("reference")
+    if ref is not None and not isinstance(ref, str):
+        raise FormatError("expected a string", source=source, field="reference")
+    poses: dict[str, Pose2D] = {}
+    info: dict[str, dict[str, Any]] = {}
+    for name, p in radars.items():
+        if not isinstance(p, dict):
+            raise FormatError("expected an object", source=source, field=f"radars.{name}")
+        vals = []
+        for k in ("x", "y", "theta_deg"):
+            v = p.get(k)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise FormatError(
+                    "required, a finite number", source=source, field=f"radars.{name}.{k}"
+                )
+            vals.append(float(v))
+        poses[name] = Pose2D.from_deg(*vals)
+        extra = {k: v for k, v in p.items() if k not in ("x", "y", "theta_deg")}
+        if extra:
+            info[name] = extra
+    meta = {k: v for k, v in obj.items() if k not in ("reference", "radars")}
+    return PoseSet(poses, reference=ref, info=info, meta=meta)
+
+
+def poses_to_dict(ps: PoseSet, decimals: int = 6) -> dict[str, Any]:
+    radars: dict[str, Any] = {}
+    for name, p in ps.poses.items():
+        d: dict[str, Any] = {
+            "x": round(p.x_m, decimals),
+            "y": round(p.y_m, decimals),
+            "theta_deg": round(p.theta_deg, decimals),
+        }
+        d.update(ps.info.get(name, {}))
+        radars[name] = d
+    out: dict[str, Any] = {}
+    if ps.reference is not None:
+        out["reference"] = ps.reference
+    out["radars"] = radars
+    out.update(ps.meta)
+    return out
+
+
+def write_poses(path: str | Path, ps: PoseSet) -> None:
+    Path(path).write_text(json.dumps(poses_to_dict(ps), indent=2) + "\n", encoding="utf-8")

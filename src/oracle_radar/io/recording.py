@@ -1,0 +1,364 @@
+"""Radar messages (one radar frame) and recordings (JSON Lines of messages).
+
+A message carries the radar's own tracks (``tracks``: id, state ``[x, y, vx, vy]``, 4x4
+covariance) and/or its detected points (``points``: rows ``[x, y, z, doppler, snr]``), all
+in the radar's own frame, stamped with the radar's clock ``t`` and optionally the fusion
+center's arrival time ``rx``.
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import json
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from oracle_radar.filters.covariance import is_psd
+from oracle_radar.io.errors import FormatError
+
+_EMPTY_IDS = np.zeros(0, dtype=np.int64)
+_EMPTY_STATES = np.zeros((0, 4))
+_EMPTY_COVS = np.zeros((0, 4, 4))
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class RadarMessage:
+    """One radar frame.
+
+    Attributes
+    ----------
+    radar : the radar's name.
+    t : the radar's timestamp of the frame (s, its own clock).
+    frame : frame counter, or None.
+    track_ids : (n,) int64 ids of the radar's tracks, or None when the message has no
+        ``tracks`` field (points only).
+    states : (n, 4) track states ``[x, y, vx, vy]`` in the radar frame.
+    covs : (n, 4, 4) track covariances.
+    points : (k, 5) points ``[x, y, z, doppler, snr]``, or None when absent.
+    rx : arrival time at the fusion center, or None.
+    extra : optional fields kept for round trips (e.g. ``"source"``).
+    """
+
+    radar: str
+    t: float
+    frame: int | None = None
+    track_ids: np.ndarray | None = None
+    states: np.ndarray | None = None
+    covs: np.ndarray | None = None
+    points: np.ndarray | None = None
+    rx: float | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def has_tracks(self) -> bool:
+        return self.track_ids is not None
+
+    @property
+    def n_tracks(self) -> int:
+        return 0 if self.track_ids is None else len(self.track_ids)
+
+    @classmethod
+    def with_tracks(
+        cls,
+        radar: str,
+        t: float,
+        track_ids: Iterable[int] | np.ndarray,
+        states: np.ndarray,
+        covs: np.ndarray,
+        **kw: Any,
+    ) -> RadarMessage:
+        ids = np.asarray(
+            list(track_ids) if not isinstance(track_ids, np.ndarray) else track_ids, dtype=np.int64
+        )
+        st = np.asarray(states, dtype=float).reshape(len(ids), 4)
+        cv = np.asarray(covs, dtype=float).reshape(len(ids), 4, 4)
+        return cls(
+            radar=radar,
+            t=float(t),
+            track_ids=_readonly(ids.copy()),
+            states=_readonly(st.copy()),
+            covs=_readonly(cv.copy()),
+            **kw,
+        )
+
+    def replace(self, **changes: Any) -> RadarMessage:
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _number(value: Any, fld: str, where: dict[str, Any]) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise FormatError(f"expected a number, got {type(value).__name__}", field=fld, **where)
+    v = float(value)
+    if not math.isfinite(v):
+        raise FormatError(f"not a finite number: {value!r}", field=fld, **where)
+    return v
+
+
+def _matrix(value: Any, shape: tuple[int, ...], fld: str, where: dict[str, Any]) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"not a numeric array ({exc})", field=fld, **where) from None
+    if a.shape != shape:
+        raise FormatError(f"expected shape {list(shape)}, got {list(a.shape)}", field=fld, **where)
+    if not np.isfinite(a).all():
+        raise FormatError("contains NaN or infinite values", field=fld, **where)
+    return a
+
+
+def parse_message(
+    obj: Any,
+    *,
+    source: str = "<message>",
+    line: int | None = None,
+    drop_bad_tracks: bool = False,
+) -> RadarMessage:
+    """Validate a decoded JSON object and build a :class:`RadarMessage`.
+
+    Parameters
+    ----------
+    obj : the decoded JSON value.
+    source, line : where it came from, for error messages.
+    drop_bad_tracks : if True, a track whose state or covariance is malformed, non-finite or
+        not symmetric PSD is dropped (the count goes to ``extra["dropped_tracks"]``) instead of
+        failing the whole message. Structural errors always raise.
+
+    Raises
+    ------
+    FormatError
+        naming source, line and field.
+    """
+    where: dict[str, Any] = {"source": source, "line": line}
+    if not isinstance(obj, dict):
+        raise FormatError(f"a message must be a JSON object, got {type(obj).__name__}", **where)
+    radar = obj.get("radar")
+    if not isinstance(radar, str) or not radar:
+        raise FormatError("required, a non-empty string", field="radar", **where)
+    if "t" not in obj:
+        raise FormatError("required", field="t", **where)
+    t = _number(obj["t"], "t", where)
+    frame = obj.get("frame")
+    if frame is not None and (isinstance(frame, bool) or not isinstance(frame, int)):
+        raise FormatError("expected an integer", field="frame", **where)
+    rx = obj.get("rx")
+    if rx is not None:
+        rx = _number(rx, "rx", where)
+    if "tracks" not in obj and "points" not in obj:
+        raise FormatError("at least one of 'tracks' and 'points' is required", **where)
+
+    track_ids = states = covs = None
+    dropped = 0
+    if "tracks" in obj:
+        tracks = obj["tracks"]
+        if not isinstance(tracks, list):
+            raise FormatError("expected a list", field="tracks", **where)
+        ids: list[int] = []
+        st: list[np.ndarray] = []
+        cv: list[np.ndarray] = []
+        for i, tr in enumerate(tracks):
+            f = f"tracks[{i}]"
+            if not isinstance(tr, dict):
+                raise FormatError("expected an object", field=f, **where)
+            tid = tr.get("id")
+            if isinstance(tid, bool) or not isinstance(tid, int):
+                raise FormatError("required, an integer", field=f"{f}.id", **where)
+            try:
+                s = _matrix(tr.get("state"), (4,), f"{f}.state", where)
+                c = _matrix(tr.get("cov"), (4, 4), f"{f}.cov", where)
+                if not bool(is_psd(c)):
+                    raise FormatError(
+                        "not symmetric positive semi-definite", field=f"{f}.cov", **where
+                    )
+            except FormatError:
+                if drop_bad_tracks:
+                    dropped += 1
+                    continue
+                raise
+            if tid in ids:
+                raise FormatError(
+                    f"duplicate track id {tid} in one message", field=f"{f}.id", **where
+                )
+            ids.append(tid)
+            st.append(s)
+            cv.append(c)
+        track_ids = np.array(ids, dtype=np.int64) if ids else _EMPTY_IDS.copy()
+        states = np.array(st) if st else _EMPTY_STATES.copy()
+        covs = np.array(cv) if cv else _EMPTY_COVS.copy()
+        for a in (track_ids, states, covs):
+            _readonly(a)
+
+    points = None
+    if "points" in obj:
+        pts = obj["points"]
+        if not isinstance(pts, list):
+            raise FormatError("expected a list of rows", field="points", **where)
+        if pts:
+            try:
+                points = np.asarray(pts, dtype=float)
+            except (TypeError, ValueError):
+                raise FormatError(
+                    "rows must be numeric and of equal length", field="points", **where
+                ) from None
+            if points.ndim != 2 or points.shape[1] < 2:
+                raise FormatError(
+                    f"expected rows [x, y, z, doppler, snr], got shape {list(points.shape)}",
+                    field="points",
+                    **where,
+                )
+            if points.shape[1] < 5:  # tolerate shorter rows: pad z, doppler, snr with 0
+                points = np.hstack([points, np.zeros((len(points), 5 - points.shape[1]))])
+            points = points[:, :5]
+            if not np.isfinite(points).all():
+                bad = int(np.argwhere(~np.isfinite(points))[0, 0])
+                raise FormatError(
+                    "contains NaN or infinite values", field=f"points[{bad}]", **where
+                )
+        else:
+            points = np.zeros((0, 5))
+        _readonly(points)
+
+    known = {"radar", "t", "frame", "tracks", "points", "rx"}
+    extra = {k: v for k, v in obj.items() if k not in known}
+    if dropped:
+        extra["dropped_tracks"] = dropped
+    return RadarMessage(
+        radar=radar,
+        t=t,
+        frame=frame,
+        track_ids=track_ids,
+        states=states,
+        covs=covs,
+        points=points,
+        rx=rx,
+        extra=extra,
+    )
+
+
+def message_to_dict(msg: RadarMessage, *, point_decimals: int | None = None) -> dict[str, Any]:
+    """The JSON object of a message (inverse of :func:`parse_message`)."""
+    out: dict[str, Any] = {"radar": msg.radar, "t": msg.t}
+    if msg.frame is not None:
+        out["frame"] = int(msg.frame)
+    if msg.track_ids is not None:
+        out["tracks"] = [
+            {"id": int(i), "state": s.tolist(), "cov": c.tolist()}
+            for i, s, c in zip(msg.track_ids, msg.states, msg.covs, strict=True)
+        ]
+    if msg.points is not None:
+        pts = msg.points if point_decimals is None else np.round(msg.points, point_decimals)
+        out["points"] = pts.tolist()
+    if msg.rx is not None:
+        out["rx"] = msg.rx
+    for k, v in msg.extra.items():
+        if k != "dropped_tracks":
+            out.setdefault(k, v)
+    return out
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _open_text(path: Path, mode: str) -> IO[str]:
+    if path.suffix == ".gz":
+        return io.TextIOWrapper(gzip.open(path, mode + "b"), encoding="utf-8")
+    return open(path, mode, encoding="utf-8")
+
+
+def iter_recording(
+    path: str | Path,
+    *,
+    radars: Iterable[str] | None = None,
+    on_error: str = "raise",
+    errors: list[FormatError] | None = None,
+) -> Iterator[RadarMessage]:
+    """Stream the messages of a recording (``.jsonl`` or ``.jsonl.gz``), one line at a time.
+
+    Parameters
+    ----------
+    path : the recording.
+    radars : if given, only messages of these radars are yielded.
+    on_error : ``"raise"`` (default) stops at the first malformed line with a
+        :class:`FormatError`; ``"skip"`` drops it and appends the error to ``errors``.
+    """
+    path = Path(path)
+    keep = set(radars) if radars is not None else None
+    if on_error not in ("raise", "skip"):
+        raise ValueError("on_error must be 'raise' or 'skip'")
+    try:
+        fh = _open_text(path, "r")
+    except OSError as exc:
+        raise FormatError(f"cannot open: {exc.strerror or exc}", source=str(path)) from None
+    with fh:
+        lineno = 0
+        while True:
+            try:
+                raw = fh.readline()
+            except (OSError, EOFError, UnicodeDecodeError) as exc:
+                err = FormatError(f"unreadable ({exc})", source=str(path), line=lineno + 1)
+                if on_error == "raise":
+                    raise err from None
+                if errors is not None:
+                    errors.append(err)
+                return
+            if not raw:
+                return
+            lineno += 1
+            if not raw.strip():
+                continue
+            try:
+                try:
+                    obj = json.loads(raw)
+                except json.JSONDecodeError as exc:
+                    raise FormatError(
+                        f"invalid JSON ({exc.msg} at column {exc.colno})",
+                        source=str(path),
+                        line=lineno,
+                    ) from None
+                msg = parse_message(obj, source=str(path), line=lineno)
+            except FormatError as err:
+                if on_error == "raise":
+                    raise
+                if errors is not None:
+                    errors.append(err)
+                continue
+            if keep is None or msg.radar in keep:
+                yield msg
+
+
+def read_recording(path: str | Path, **kw: Any) -> list[RadarMessage]:
+    """All messages of a recording, as a list (see :func:`iter_recording`)."""
+    return list(iter_recording(path, **kw))
+
+
+def write_recording(
+    path: str | Path, messages: Iterable[RadarMessage], *, point_decimals: int | None = None
+) -> int:
+    """Write messages as JSON Lines (gzip if the name ends in ``.gz``); returns the count."""
+    path = Path(path)
+    n = 0
+    with _open_text(path, "w") as fh:
+        for msg in messages:
+            fh.write(
+                json.dumps(
+                    message_to_dict(msg, point_decimals=point_decimals), separators=(",", ":")
+                )
+            )
+            fh.write("\n")
+            n += 1
+    return n

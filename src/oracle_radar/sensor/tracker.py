@@ -1,0 +1,317 @@
+"""Per-radar people tracker (the paper's Sec. III-B, after Pegoraro et al., 2021).
+
+Each frame:
+
+1. cluster the ground-plane point cloud with DBSCAN (optionally with scaled doppler as a
+   third feature) and keep clusters with at least ``min_cluster_points`` points;
+2. take each cluster's centroid as a position measurement with a range/azimuth-dependent
+   covariance (:func:`measurement_cov`);
+3. predict every track with the CV model over the frame interval;
+4. gate measurement-track pairs by the Mahalanobis distance of the innovation and assign
+   them with the Hungarian algorithm;
+5. update assigned tracks (Joseph form); unassigned tracks coast on their prediction;
+6. start a tentative track from each unassigned cluster that is not inside an existing
+   track; confirm a track once it has been hit in ``confirm_m`` of its last ``confirm_n``
+   frames; delete a confirmed track once it has fewer than ``keep_m`` hits in its last
+   ``keep_n`` frames, and a tentative one once it can no longer be confirmed in time;
+7. report the confirmed tracks (state, covariance, the frame's timestamp).
+
+The tracker is a plain push object: ``tracker.step(t_s, points) -> RadarMessage``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from oracle_radar.association.assignment import assign
+from oracle_radar.filters.kalman import kf_predict, kf_update
+from oracle_radar.io.recording import RadarMessage
+from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
+from oracle_radar.models.radar import polar_measurement_cov
+from oracle_radar.sensor.clustering import dbscan
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of the per-radar tracker. Every value has a documented default.
+
+    Clustering
+        eps_m (0.4): DBSCAN neighbourhood radius on the ground plane, m.
+        min_samples (3): DBSCAN core-point threshold.
+        doppler_weight_s (0.0): doppler is added as a third feature scaled by this many
+            seconds (m per m/s); 0 clusters on (x, y) only.
+        min_cluster_points (4): clusters with fewer points are not measurements.
+        min_snr (None): points below this SNR are dropped first (None keeps all).
+        max_height_m (None): points higher than this are dropped when z is meaningful.
+    Measurement model
+        sigma_r_m (0.06), sigma_az_deg (2.0): noise of a cluster centroid in range and
+            azimuth; the azimuth term grows as 1/cos(azimuth).
+        sigma_body_m (0.10): isotropic term for where on the body the centroid falls.
+    Motion model
+        q_accel (1.5): white-noise acceleration PSD, m^2/s^3.
+        init_speed_std_mps (1.0): velocity standard deviation of a new track.
+    Association
+        gate_chi2 (13.8): Mahalanobis gate on the 2-D innovation (99.9 % of chi-square 2).
+        init_exclusion_m (0.6): a cluster closer than this to a track does not start a new
+            one (a person split into two clusters is still one person).
+    Track management (m/n)
+        confirm_m, confirm_n (4, 6): hits needed among the last frames to confirm.
+        keep_m, keep_n (1, 10): a confirmed track survives while it has at least keep_m hits
+            in its last keep_n frames (10 frames = 0.67 s of coasting at 15 Hz).
+        merge_distance_m (0.3): of two confirmed tracks closer than this, the younger one
+            is deleted (duplicate tracks of one person).
+        max_position_std_m (1.0): a track whose position std exceeds this is deleted.
+    """
+
+    eps_m: float = 0.4
+    min_samples: int = 3
+    doppler_weight_s: float = 0.0
+    min_cluster_points: int = 4
+    min_snr: float | None = None
+    max_height_m: float | None = None
+    sigma_r_m: float = 0.06
+    sigma_az_deg: float = 2.0
+    sigma_body_m: float = 0.10
+    q_accel: float = 1.5
+    init_speed_std_mps: float = 1.0
+    gate_chi2: float = 13.8
+    init_exclusion_m: float = 0.6
+    confirm_m: int = 4
+    confirm_n: int = 6
+    keep_m: int = 1
+    keep_n: int = 10
+    merge_distance_m: float = 0.3
+    max_position_std_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.confirm_m <= self.confirm_n <= 62:
+            raise ValueError("need 1 <= confirm_m <= confirm_n <= 62")
+        if not 1 <= self.keep_m <= self.keep_n <= 62:
+            raise ValueError("need 1 <= keep_m <= keep_n <= 62")
+        if self.eps_m <= 0 or self.min_samples < 1:
+            raise ValueError("eps_m must be > 0 and min_samples >= 1")
+
+
+def measurement_cov(xy_m: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
+    """Covariance ``(n, 2, 2)`` of cluster centroids at ``xy_m`` ``(n, 2)`` (radar frame).
+
+    ``R = J diag(sigma_r^2, sigma_az^2 / cos^2(az)) J^T + sigma_body^2 I`` (see
+    :mod:`oracle_radar.models.radar` for ``J``).
+    """
+    xy = np.atleast_2d(xy_m)
+    az = np.arctan2(xy[:, 0], xy[:, 1])
+    cos_az = np.maximum(np.cos(az), 0.3)
+    sigma_az = np.deg2rad(cfg.sigma_az_deg) / cos_az
+    return polar_measurement_cov(xy, cfg.sigma_r_m, sigma_az) + cfg.sigma_body_m**2 * np.eye(2)
+
+
+def _popcount(a: np.ndarray) -> np.ndarray:
+    return np.bitwise_count(a.astype(np.uint64)).astype(np.int64)
+
+
+@dataclass
+class TrackerStats:
+    frames: int = 0
+    dropped_frames: int = 0
+    clusters: int = 0
+    tracks_started: int = 0
+    tracks_confirmed: int = 0
+    tracks_deleted: int = 0
+
+
+@dataclass
+class RadarTracker:
+    """Per-radar multi-person tracker (push API).
+
+    Parameters
+    ----------
+    radar : the radar's name, copied into the output messages.
+    config : a :class:`TrackerConfig`.
+    """
+
+    radar: str = "r1"
+    config: TrackerConfig = field(default_factory=TrackerConfig)
+
+    def __post_init__(self) -> None:
+        self.x_ = np.zeros((0, 4))
+        self.P_ = np.zeros((0, 4, 4))
+        self.ids_ = np.zeros(0, dtype=np.int64)
+        self.hits_ = np.zeros(0, dtype=np.uint64)  # bit 0 = this frame
+        self.age_ = np.zeros(0, dtype=np.int64)
+        self.confirmed_ = np.zeros(0, dtype=bool)
+        self.t_ = None
+        self.next_id_ = 1
+        self.stats_ = TrackerStats()
+
+    # ------------------------------------------------------------------ helpers
+    def _clusters(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cfg = self.config
+        pts = np.asarray(points, dtype=float)
+        if pts.size == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        keep = np.ones(len(pts), dtype=bool)
+        if cfg.min_snr is not None and pts.shape[1] > 4:
+            keep &= pts[:, 4] >= cfg.min_snr
+        if cfg.max_height_m is not None and pts.shape[1] > 2:
+            keep &= pts[:, 2] <= cfg.max_height_m
+        pts = pts[keep]
+        if len(pts) == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        feats = pts[:, :2]
+        if cfg.doppler_weight_s > 0 and pts.shape[1] > 3:
+            feats = np.column_stack([feats, cfg.doppler_weight_s * pts[:, 3]])
+        labels = dbscan(feats, cfg.eps_m, cfg.min_samples)
+        ok = labels >= 0
+        if not ok.any():
+            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        lab = labels[ok]
+        counts = np.bincount(lab)
+        sums = np.zeros((len(counts), 2))
+        np.add.at(sums, lab, pts[ok, :2])
+        big = counts >= cfg.min_cluster_points
+        return sums[big] / counts[big, None], counts[big]
+
+    # ------------------------------------------------------------------ step
+    def step(
+        self, t_s: float, points: np.ndarray | None, *, frame: int | None = None, **extra
+    ) -> RadarMessage:
+        """Process one frame and return the message of confirmed tracks at ``t_s``.
+
+        A frame whose timestamp is not after the previous one is dropped (counted in
+        ``stats_.dropped_frames``) and the current tracks are returned unchanged.
+        """
+        cfg = self.config
+        if self.t_ is not None and not t_s > self.t_:
+            self.stats_.dropped_frames += 1
+            return self._message(self.t_, frame, extra)
+        dt = 0.0 if self.t_ is None else t_s - self.t_
+        self.t_ = float(t_s)
+        self.stats_.frames += 1
+
+        # 3. predict
+        if len(self.x_) and dt > 0:
+            self.x_, self.P_ = kf_predict(
+                self.x_, self.P_, cv_transition(dt), cv_process_noise(dt, cfg.q_accel)
+            )
+        # 2. measurements
+        z, _counts = self._clusters(points if points is not None else np.zeros((0, 5)))
+        self.stats_.clusters += len(z)
+        R = measurement_cov(z, cfg) if len(z) else np.zeros((0, 2, 2))
+
+        # 4. gate + assign: d_ij = y^T (H P_i H^T + R_j)^-1 y
+        n_trk = len(self.x_)
+        hit = np.zeros(n_trk, dtype=bool)
+        used = np.zeros(len(z), dtype=bool)
+        if n_trk and len(z):
+            y = z[None, :, :] - self.x_[:, None, :2]
+            S = self.P_[:, None, :2, :2] + R[None, :, :, :]
+            d = np.einsum("mni,mni->mn", y, np.linalg.solve(S, y[..., None])[..., 0])
+            rows, cols = assign(d, cfg.gate_chi2)
+            if len(rows):
+                res = kf_update(self.x_[rows], self.P_[rows], z[cols], R[cols], H_POSITION)
+                self.x_[rows] = res.x
+                self.P_[rows] = res.P
+                hit[rows] = True
+                used[cols] = True
+
+        # history, age
+        self.hits_ = ((self.hits_ << np.uint64(1)) | hit.astype(np.uint64)) & np.uint64(
+            (1 << 62) - 1
+        )
+        self.age_ = self.age_ + 1
+
+        # 6. new tentative tracks from unused clusters not inside a track
+        new = np.flatnonzero(~used)
+        if len(new) and n_trk:
+            dist = np.linalg.norm(z[new, None, :] - self.x_[None, :, :2], axis=-1)
+            new = new[dist.min(axis=1) >= cfg.init_exclusion_m]
+        if len(new):
+            # among themselves: keep clusters not within the exclusion of an earlier one
+            keep: list[int] = []
+            for j in new:
+                if all(np.linalg.norm(z[j] - z[k]) >= cfg.init_exclusion_m for k in keep):
+                    keep.append(int(j))
+            new = np.array(keep, dtype=np.int64)
+            m = len(new)
+            x0 = np.zeros((m, 4))
+            x0[:, :2] = z[new]
+            P0 = np.zeros((m, 4, 4))
+            P0[:, :2, :2] = R[new]
+            P0[:, 2, 2] = P0[:, 3, 3] = cfg.init_speed_std_mps**2
+            self.x_ = np.concatenate([self.x_, x0])
+            self.P_ = np.concatenate([self.P_, P0])
+            self.ids_ = np.concatenate([self.ids_, np.arange(self.next_id_, self.next_id_ + m)])
+            self.next_id_ += m
+            self.hits_ = np.concatenate([self.hits_, np.ones(m, dtype=np.uint64)])
+            self.age_ = np.concatenate([self.age_, np.ones(m, dtype=np.int64)])
+            self.confirmed_ = np.concatenate([self.confirmed_, np.zeros(m, dtype=bool)])
+            self.stats_.tracks_started += m
+
+        # 7. m/n confirmation and deletion
+        mask_c = np.uint64((1 << cfg.confirm_n) - 1)
+        mask_k = np.uint64((1 << cfg.keep_n) - 1)
+        n_hits_c = _popcount(self.hits_ & mask_c)
+        newly = ~self.confirmed_ & (n_hits_c >= cfg.confirm_m)
+        self.stats_.tracks_confirmed += int(newly.sum())
+        self.confirmed_ = self.confirmed_ | newly
+        # a tentative track is lost once the misses in its window exceed confirm_n - confirm_m
+        misses_c = np.minimum(self.age_, cfg.confirm_n) - n_hits_c
+        dead = ~self.confirmed_ & (misses_c > cfg.confirm_n - cfg.confirm_m)
+        dead |= (
+            self.confirmed_
+            & (self.age_ >= cfg.keep_n)
+            & (_popcount(self.hits_ & mask_k) < cfg.keep_m)
+        )
+        pos_var = np.maximum(self.P_[:, 0, 0], self.P_[:, 1, 1])
+        dead |= pos_var > cfg.max_position_std_m**2
+        # duplicates: the younger of two confirmed tracks closer than merge_distance_m
+        conf = np.flatnonzero(self.confirmed_ & ~dead)
+        if len(conf) > 1:
+            p = self.x_[conf, :2]
+            dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
+            ii, jj = np.nonzero(np.triu(dd < cfg.merge_distance_m, k=1))
+            for a, b in zip(conf[ii], conf[jj], strict=True):
+                dead[b if self.age_[a] >= self.age_[b] else a] = True
+        if dead.any():
+            self.stats_.tracks_deleted += int(dead.sum())
+            keep_mask = ~dead
+            self.x_, self.P_ = self.x_[keep_mask], self.P_[keep_mask]
+            self.ids_, self.hits_ = self.ids_[keep_mask], self.hits_[keep_mask]
+            self.age_, self.confirmed_ = self.age_[keep_mask], self.confirmed_[keep_mask]
+        return self._message(self.t_, frame, extra)
+
+    def _message(self, t_s: float, frame: int | None, extra: dict) -> RadarMessage:
+        c = self.confirmed_
+        return RadarMessage.with_tracks(
+            self.radar, t_s, self.ids_[c], self.x_[c], self.P_[c], frame=frame, **extra
+        )
+
+
+def track_messages(
+    messages: Iterable[RadarMessage],
+    config: TrackerConfig | None = None,
+    *,
+    keep_points: bool = False,
+) -> Iterator[RadarMessage]:
+    """Run one :class:`RadarTracker` per radar over messages that carry points.
+
+    Messages that already carry ``tracks`` pass through unchanged. Messages are processed in
+    the order given (each radar's own frames must come in timestamp order; a frame out of
+    order is dropped by that radar's tracker). With ``keep_points`` the output keeps the
+    points beside the tracks.
+    """
+    trackers: dict[str, RadarTracker] = {}
+    for msg in messages:
+        if msg.has_tracks or msg.points is None:
+            yield msg
+            continue
+        trk = trackers.get(msg.radar)
+        if trk is None:
+            trk = trackers[msg.radar] = RadarTracker(msg.radar, config or TrackerConfig())
+        out = trk.step(msg.t, msg.points, frame=msg.frame)
+        yield out.replace(
+            rx=msg.rx, points=msg.points if keep_points else None, extra=dict(msg.extra)
+        )

@@ -1,0 +1,203 @@
+"""People's trajectories: the paper's six kinds of walk (Sec. V-B, Fig. 7).
+
+- ``in-line``: one after the other along the same straight line, back and forth;
+- ``parallel``: abreast on parallel lines, back and forth;
+- ``circular``: on concentric circles around the room's centre;
+- ``free``: each person between random waypoints, keeping a personal distance;
+- ``paral-diag``: on parallel diagonal lines, staggered along the direction of walking;
+- ``vs-in-line``: towards each other along one line, passing shoulder to shoulder.
+
+Each trajectory is a path walked at a person's own speed (0.8-1.2 m/s), smoothed so that
+turns take about a second, plus a small lateral sway at the step frequency. Positions are
+produced on a fine time grid and interpolated at any time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from oracle_radar.sim.scenario import Room
+
+TRAJECTORY_KINDS = ("in-line", "parallel", "circular", "free", "paral-diag", "vs-in-line")
+
+
+@dataclass(frozen=True)
+class PeopleMotion:
+    """Positions of ``n`` people on a common time grid.
+
+    Attributes
+    ----------
+    t_s : (k,) uniform time grid.  xy_m : (n, k, 2) positions.  v_mps : (n, k, 2) velocities.
+    """
+
+    t_s: np.ndarray
+    xy_m: np.ndarray
+    v_mps: np.ndarray
+
+    @property
+    def n_people(self) -> int:
+        return self.xy_m.shape[0]
+
+    def at(self, t_s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities of all people at time(s) ``t_s``: ``(n, 2)`` each (or
+        ``(n, m, 2)`` for an array of times), linearly interpolated."""
+        t = np.clip(np.asarray(t_s, dtype=float), self.t_s[0], self.t_s[-1])
+        dt = self.t_s[1] - self.t_s[0]
+        f = (t - self.t_s[0]) / dt
+        i0 = np.clip(np.floor(f).astype(int), 0, len(self.t_s) - 2)
+        w = (f - i0)[..., None]
+        xy = self.xy_m[:, i0] * (1 - w) + self.xy_m[:, i0 + 1] * w
+        v = self.v_mps[:, i0] * (1 - w) + self.v_mps[:, i0 + 1] * w
+        return xy, v
+
+
+def _walk_polyline(
+    points: np.ndarray, speed: float, t: np.ndarray, offset_m: float = 0.0, loop: bool = False
+) -> np.ndarray:
+    """Positions at times ``t`` walking along a polyline (back and forth, or around a loop)
+    at constant speed, starting ``offset_m`` along it."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    L = cum[-1]
+    s = offset_m + speed * t
+    if loop:
+        s = np.mod(s, L)
+    else:  # ping-pong
+        s = np.mod(s, 2 * L)
+        s = np.where(s > L, 2 * L - s, s)
+    x = np.interp(s, cum, points[:, 0])
+    y = np.interp(s, cum, points[:, 1])
+    return np.column_stack([x, y])
+
+
+def _free_paths(
+    n: int,
+    t: np.ndarray,
+    room: Room,
+    rng: np.random.Generator,
+    speeds: np.ndarray,
+    margin: float = 0.6,
+    personal_m: float = 0.7,
+) -> np.ndarray:
+    """Waypoint walks with a simple social force keeping people apart (0.7 m)."""
+    dt = t[1] - t[0]
+    lo = np.array([margin, margin])
+    hi = np.array([room.width_m - margin, room.depth_m - margin])
+    pos = np.empty((n, 2))
+    for i in range(n):  # start apart
+        for _ in range(200):
+            p = rng.uniform(lo, hi)
+            if i == 0 or np.min(np.linalg.norm(pos[:i] - p, axis=1)) > 1.2:
+                break
+        pos[i] = p
+    goal = rng.uniform(lo, hi, size=(n, 2))
+    vel = np.zeros((n, 2))
+    out = np.empty((n, len(t), 2))
+    pause = np.zeros(n)
+    for k in range(len(t)):
+        out[:, k] = pos
+        to_goal = goal - pos
+        dist = np.linalg.norm(to_goal, axis=1)
+        reached = dist < 0.3
+        if reached.any():
+            goal[reached] = rng.uniform(lo, hi, size=(int(reached.sum()), 2))
+            pause[reached] = rng.uniform(0.0, 1.0, size=int(reached.sum())) * (
+                rng.random(int(reached.sum())) < 0.3
+            )
+            to_goal = goal - pos
+            dist = np.linalg.norm(to_goal, axis=1)
+        desired = speeds[:, None] * to_goal / np.maximum(dist, 1e-9)[:, None]
+        desired[pause > 0] = 0.0
+        pause = np.maximum(pause - dt, 0.0)
+        # repulsion between people
+        d = pos[:, None, :] - pos[None, :, :]
+        r = np.linalg.norm(d, axis=-1) + np.eye(n) * 1e9
+        push = (np.exp(-(r - personal_m) / 0.2)[..., None] * d / r[..., None]).sum(axis=1)
+        desired = desired + 0.8 * push
+        vel = vel + (desired - vel) * min(1.0, dt / 0.5)  # relax to desired in ~0.5 s
+        sp = np.linalg.norm(vel, axis=1)
+        vel = vel * np.minimum(1.0, 1.5 / np.maximum(sp, 1e-9))[:, None]
+        pos = np.clip(pos + vel * dt, lo - 0.3, hi + 0.3)
+    return out
+
+
+def make_motion(
+    kind: str,
+    n_people: int,
+    duration_s: float = 40.0,
+    *,
+    room: Room | None = None,
+    rng: np.random.Generator,
+    dt_s: float = 0.01,
+) -> PeopleMotion:
+    """People's motion of one trajectory kind.
+
+    Parameters
+    ----------
+    kind : one of :data:`TRAJECTORY_KINDS`.
+    n_people : number of people (1 or more).
+    duration_s : length of the sequence.
+    rng : the random generator (speeds, start phases, free-walk waypoints).
+    dt_s : the internal time grid.
+    """
+    if kind not in TRAJECTORY_KINDS:
+        raise ValueError(f"unknown trajectory kind {kind!r}; one of {', '.join(TRAJECTORY_KINDS)}")
+    if n_people < 1:
+        raise ValueError("n_people must be >= 1")
+    room = room or Room()
+    W, D = room.width_m, room.depth_m
+    cx, cy = W / 2, D / 2
+    t = np.arange(0.0, duration_s + 1.0 + dt_s / 2, dt_s)  # 1 s of margin at the end
+    base_speed = rng.uniform(0.85, 1.15)
+    xy = np.empty((n_people, len(t), 2))
+    spacing = 0.7  # lateral distance between abreast walkers
+    lanes = (np.arange(n_people) - (n_people - 1) / 2) * spacing
+
+    if kind == "free":
+        speeds = rng.uniform(0.7, 1.2, n_people)
+        xy = _free_paths(n_people, t, room, rng, speeds)
+    else:
+        for i in range(n_people):
+            jitter = rng.uniform(0.95, 1.05)
+            if kind == "in-line":
+                line = np.array([[1.0, cy], [W - 1.0, cy]])
+                xy[i] = _walk_polyline(line, base_speed, t, offset_m=1.1 * i)
+            elif kind == "parallel":
+                line = np.array([[1.0, cy + lanes[i]], [W - 1.0, cy + lanes[i]]])
+                xy[i] = _walk_polyline(line, base_speed * jitter, t)
+            elif kind == "circular":
+                step = 0.5 if n_people < 3 else 1.0 / (n_people - 1)
+                radius = 0.6 + step * i  # the outer circle stays 0.4 m off the walls
+                ang = np.linspace(0, 2 * np.pi, 73)
+                circle = np.column_stack(
+                    [cx + 1.3 * radius * np.cos(ang), cy + radius * np.sin(ang)]
+                )
+                xy[i] = _walk_polyline(circle, base_speed * jitter, t, loop=True)
+            elif kind == "paral-diag":
+                d = np.array([W - 2.0, D - 1.6])
+                d /= np.linalg.norm(d)
+                nrm = np.array([-d[1], d[0]])
+                a = np.array([1.3, 1.2]) + nrm * lanes[i]
+                b = np.array([W - 1.3, D - 1.2]) + nrm * lanes[i]
+                xy[i] = _walk_polyline(np.array([a, b]), base_speed * jitter, t, offset_m=1.0 * i)
+            elif kind == "vs-in-line":
+                side = 0.2 if i % 2 == 0 else -0.2
+                line = np.array([[1.0, cy + side], [W - 1.0, cy + side]])
+                L = W - 2.0
+                off = 0.0 if i % 2 == 0 else L  # start at opposite ends
+                off += 1.2 * (i // 2)
+                xy[i] = _walk_polyline(line, base_speed * jitter, t, offset_m=off)
+    # round the corners of the walk (turns take ~1 s) and add a lateral sway
+    if kind != "free":
+        xy = gaussian_filter1d(xy, sigma=0.25 / dt_s, axis=1, mode="nearest")
+    v = np.gradient(xy, dt_s, axis=1)
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    lateral = np.stack([-v[..., 1], v[..., 0]], axis=-1) / np.maximum(speed, 1e-6)
+    phase = rng.uniform(0, 2 * np.pi, size=(n_people, 1, 1))
+    sway = 0.03 * np.sin(2 * np.pi * 1.0 * t[None, :, None] + phase) * np.minimum(speed, 1.0)
+    xy = xy + lateral * sway
+    v = np.gradient(xy, dt_s, axis=1)
+    return PeopleMotion(t, xy, v)

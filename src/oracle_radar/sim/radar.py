@@ -1,0 +1,274 @@
+"""A point-cloud model of a TI IWR1843-class radar looking at people in a room.
+
+Per frame and person (all quantities in the radar's frame):
+
+- **Field of view**: +-60 deg azimuth and +-15 deg elevation. The azimuth edge is soft (a
+  few degrees), the range edge too: detection falls off around ``max_range_m`` (7 m) with a
+  width of 0.4 m.
+- **Extended bodies**: a person is a vertical cylinder (radius ``body_radius_m``, height
+  0.1-1.75 m). Points come from the half facing the radar; their number is Poisson with a
+  mean that falls with range (``(ref_range / r)^1.5``) and with the part of the body inside
+  the elevation beam (little of it is seen at short range).
+- **Fading and static-clutter removal**: each person's return fades slowly (log-normal,
+  correlated over ``fading_time_s``), and a person who slows down loses points because the
+  radar's static-clutter removal cancels zero-doppler returns (``static_floor`` of the
+  points survive when standing still).
+- **Noise**: range std ``sigma_r_m``, azimuth std ``sigma_az_deg / cos(azimuth)`` (the MIMO
+  array resolution degrades off boresight) growing slowly with range; doppler is the radial
+  speed plus limb micro-doppler.
+- **Angular resolution**: people at nearly the same range (within ``merge_range_m``) and
+  closer in azimuth than the array's resolution (``az_resolution_deg``, ~15 deg for the
+  IWR1843's 8 virtual antennas) are not resolved: their points are pulled towards a common
+  azimuth, so their clusters blur into one.
+- **Occlusion**: a point behind a nearer person (inside that person's angular shadow, widened
+  by the shoulder width) is lost with probability ``occlusion_loss``.
+- **Multipath**: mirror images of people in the room's walls produce weak ghost clusters.
+- **Clutter**: a few random points per frame anywhere in the field of view, and static
+  reflectors (furniture) that leak a point now and then despite static-clutter removal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oracle_radar.sim.scenario import RadarSite, Room
+
+
+@dataclass(frozen=True)
+class RadarModel:
+    """Settings of the simulated radar (defaults: an IWR1843 people-tracking chirp)."""
+
+    frame_rate_hz: float = 15.0
+    fov_az_deg: float = 60.0
+    fov_el_deg: float = 15.0
+    az_edge_deg: float = 4.0
+    max_range_m: float = 7.0
+    range_edge_m: float = 0.4
+    min_range_m: float = 0.3
+    body_radius_m: float = 0.18
+    body_bottom_m: float = 0.1
+    body_top_m: float = 1.75
+    shoulder_halfwidth_m: float = 0.35
+    points_at_ref: float = 16.0
+    ref_range_m: float = 2.5
+    range_exponent: float = 1.5
+    sigma_r_m: float = 0.04
+    sigma_az_deg: float = 2.5
+    sigma_az_per_m_deg: float = 0.15
+    micro_doppler_mps: float = 0.3
+    occlusion_loss: float = 0.95
+    ghost_strength: float = 0.3
+    ghost_probability: float = 0.5
+    clutter_rate: float = 1.5
+    n_static_reflectors: int = 3
+    static_probability: float = 0.25
+    frame_miss_probability: float = 0.01
+    az_resolution_deg: float = 18.0
+    merge_range_m: float = 0.8
+    fading_db: float = 3.0
+    fading_time_s: float = 1.0
+    static_floor: float = 0.3
+    static_speed_mps: float = 0.4
+    limb_fraction: float = 0.25
+    limb_reach_m: float = 0.45
+
+
+def _mirror(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Mirror points ``p`` (n, 2) across the line through ``a`` and ``b``."""
+    d = (b - a) / np.linalg.norm(b - a)
+    q = p - a
+    proj = q @ d
+    return a + 2 * proj[:, None] * d - q
+
+
+@dataclass
+class RadarSimulator:
+    """Makes the point clouds of one radar site; random draws only through ``rng``."""
+
+    site: RadarSite
+    room: Room
+    model: RadarModel
+    rng: np.random.Generator
+
+    def __post_init__(self) -> None:
+        m = self.model
+        # static reflectors: fixed points in the field of view (furniture, radiators)
+        r = self.rng.uniform(1.0, m.max_range_m - 0.5, m.n_static_reflectors)
+        a = np.deg2rad(self.rng.uniform(-m.fov_az_deg, m.fov_az_deg, m.n_static_reflectors))
+        self.static_ = np.column_stack([r * np.sin(a), r * np.cos(a)])
+        inv = self.site.pose.inverse()
+        walls = [(inv.apply_points(a_), inv.apply_points(b_)) for a_, b_ in self.room.walls()]
+        self.walls_local_ = walls
+        self.fade_db_ = np.zeros(0)
+
+    def _fading(self, n: int) -> np.ndarray:
+        """Linear gains of ``n`` people's slow fading (AR(1) in dB), advanced by a frame."""
+        m = self.model
+        if len(self.fade_db_) != n:
+            self.fade_db_ = self.rng.normal(0, m.fading_db, n)
+        a = np.exp(-1.0 / (m.frame_rate_hz * m.fading_time_s))
+        self.fade_db_ = a * self.fade_db_ + np.sqrt(1 - a * a) * self.rng.normal(0, m.fading_db, n)
+        return 10 ** (self.fade_db_ / 10)
+
+    def _expected_points(self, r: np.ndarray) -> np.ndarray:
+        m = self.model
+        h = self.site.height_m
+        span = np.tan(np.deg2rad(m.fov_el_deg)) * r
+        lo = np.maximum(m.body_bottom_m, h - span)
+        hi = np.minimum(m.body_top_m, h + span)
+        frac = np.clip(hi - lo, 0, None) / (m.body_top_m - m.body_bottom_m)
+        fall = (m.ref_range_m / np.maximum(r, m.ref_range_m * 0.6)) ** m.range_exponent
+        edge = 1.0 / (1.0 + np.exp((r - m.max_range_m) / (m.range_edge_m / 4)))
+        return m.points_at_ref * frac * fall * edge
+
+    def _az_gain(self, az: np.ndarray) -> np.ndarray:
+        m = self.model
+        return 1.0 / (1.0 + np.exp((np.abs(np.rad2deg(az)) - m.fov_az_deg) / (m.az_edge_deg / 4)))
+
+    def _body_points(self, c: np.ndarray, v: np.ndarray, lam: float) -> np.ndarray:
+        """Points on the radar-facing half of a body at ``c`` moving with ``v``."""
+        m = self.model
+        rng = self.rng
+        n = rng.poisson(lam)
+        if n == 0:
+            return np.zeros((0, 5))
+        to_radar = -c / max(np.linalg.norm(c), 1e-6)
+        base = np.arctan2(to_radar[1], to_radar[0])
+        phi = base + rng.uniform(-np.pi / 2, np.pi / 2, n)
+        rad = m.body_radius_m * np.sqrt(rng.uniform(0.15, 1.0, n))
+        limb = rng.random(n) < m.limb_fraction  # arms and legs reach farther out
+        rad[limb] = rng.uniform(m.body_radius_m, m.limb_reach_m, int(limb.sum()))
+        phi[limb] = base + rng.uniform(-np.pi, np.pi, int(limb.sum()))
+        xy = c + rad[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
+        h = self.site.height_m
+        r = np.linalg.norm(xy, axis=1)
+        span = np.tan(np.deg2rad(m.fov_el_deg)) * r
+        z = rng.uniform(np.maximum(m.body_bottom_m, h - span), np.minimum(m.body_top_m, h + span))
+        radial = xy / np.maximum(r, 1e-6)[:, None]
+        dop = radial @ v + rng.normal(0, m.micro_doppler_mps, n)
+        snr = 10 + 20 * np.log10(m.ref_range_m / np.maximum(r, 0.3)) + rng.normal(8, 3, n)
+        return np.column_stack([xy, z, dop, snr])
+
+    def _noisy(self, pts: np.ndarray) -> np.ndarray:
+        """Add polar measurement noise to points (n, 5)."""
+        if len(pts) == 0:
+            return pts
+        m = self.model
+        rng = self.rng
+        r = np.linalg.norm(pts[:, :2], axis=1)
+        az = np.arctan2(pts[:, 0], pts[:, 1])
+        s_az = np.deg2rad(m.sigma_az_deg + m.sigma_az_per_m_deg * r) / np.maximum(np.cos(az), 0.3)
+        r2 = r + rng.normal(0, m.sigma_r_m, len(r))
+        az2 = az + rng.normal(0, 1, len(r)) * s_az
+        out = pts.copy()
+        out[:, 0] = r2 * np.sin(az2)
+        out[:, 1] = r2 * np.cos(az2)
+        return out
+
+    def _unresolved(
+        self, body: np.ndarray, own: np.ndarray, r: np.ndarray, az: np.ndarray, lam: np.ndarray
+    ) -> np.ndarray:
+        """Pull the azimuths of unresolved people's points towards their common peak."""
+        m = self.model
+        res = np.deg2rad(m.az_resolution_deg)
+        dr = np.abs(r[:, None] - r[None, :])
+        da = np.abs((az[:, None] - az[None, :] + np.pi) % (2 * np.pi) - np.pi)
+        # overlap weight: 1 when coincident, 0 at the resolution / range limit
+        w = np.clip(1 - da / res, 0, 1) * np.clip(1 - dr / m.merge_range_m, 0, 1)
+        np.fill_diagonal(w, 0.0)
+        if not w.any():
+            return body
+        out = body.copy()
+        pr = np.linalg.norm(body[:, :2], axis=1)
+        paz = np.arctan2(body[:, 0], body[:, 1])
+        for i in np.flatnonzero(w.any(axis=1)):
+            sel = own == i
+            j = int(np.argmax(w[i]))
+            # the merged peak lies between the two, weighted by their strengths
+            peak = (lam[i] * az[i] + lam[j] * az[j]) / max(lam[i] + lam[j], 1e-9)
+            paz[sel] = paz[sel] + w[i, j] * (peak - az[i])
+        out[:, 0] = pr * np.sin(paz)
+        out[:, 1] = pr * np.cos(paz)
+        return out
+
+    def frame(self, people_xy_world: np.ndarray, people_v_world: np.ndarray) -> np.ndarray:
+        """The point cloud ``(k, 5)`` ``[x, y, z, doppler, snr]`` of one frame, radar frame."""
+        m = self.model
+        rng = self.rng
+        if rng.random() < m.frame_miss_probability:
+            return np.zeros((0, 5))
+        inv = self.site.pose.inverse()
+        c = inv.apply_points(people_xy_world) if len(people_xy_world) else np.zeros((0, 2))
+        v = (people_v_world @ inv.R.T) if len(people_v_world) else np.zeros((0, 2))
+        r = np.linalg.norm(c, axis=1)
+        az = np.arctan2(c[:, 0], c[:, 1]) if len(c) else np.zeros(0)
+        lam = self._expected_points(r) * self._az_gain(az) * (r > m.min_range_m)
+        speed = np.linalg.norm(v, axis=1) if len(v) else np.zeros(0)
+        moving = m.static_floor + (1 - m.static_floor) * np.minimum(1.0, speed / m.static_speed_mps)
+        lam = lam * moving * self._fading(len(c))
+        chunks = []
+        owner = []
+        for i in range(len(c)):
+            if lam[i] > 0.05:
+                chunks.append(self._body_points(c[i], v[i], lam[i]))
+                owner.append(np.full(len(chunks[-1]), i))
+        body = np.vstack(chunks) if chunks else np.zeros((0, 5))
+        own = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
+        if len(body) and len(c) > 1:
+            body = self._unresolved(body, own, r, az, lam)
+        # occlusion: drop points in the shadow of a nearer person
+        if len(body) and len(c) > 1:
+            pr = np.linalg.norm(body[:, :2], axis=1)
+            paz = np.arctan2(body[:, 0], body[:, 1])
+            half = np.arctan2(m.shoulder_halfwidth_m, np.maximum(r, 0.1))
+            behind = pr[:, None] > r[None, :] + 0.25
+            dang = np.abs((paz[:, None] - az[None, :] + np.pi) % (2 * np.pi) - np.pi)
+            shadow = (behind & (dang < half[None, :])).any(axis=1)
+            lost = shadow & (rng.random(len(body)) < m.occlusion_loss)
+            body = body[~lost]
+        # multipath ghosts: mirror images of people in the walls
+        ghosts = []
+        for a, b in self.walls_local_:
+            if rng.random() >= m.ghost_probability or len(c) == 0:
+                continue
+            g = _mirror(c, a, b)
+            gr = np.linalg.norm(g, axis=1)
+            gaz = np.arctan2(g[:, 0], g[:, 1])
+            glam = (
+                m.ghost_strength
+                * self._expected_points(gr)
+                * self._az_gain(gaz)
+                * (gr > m.min_range_m)
+            )
+            d = (b - a) / np.linalg.norm(b - a)
+            gv = 2 * (v @ d)[:, None] * d - v  # velocity mirrored with the image
+            for i in range(len(g)):
+                if glam[i] > 0.05:
+                    p = self._body_points(g[i], gv[i], glam[i])
+                    p[:, 4] -= 6.0
+                    ghosts.append(p)
+        # clutter: random points in the field of view + leaking static reflectors
+        n_cl = rng.poisson(m.clutter_rate)
+        cr = rng.uniform(0.5, m.max_range_m, n_cl)
+        ca = np.deg2rad(rng.uniform(-m.fov_az_deg, m.fov_az_deg, n_cl))
+        clutter = np.column_stack(
+            [
+                cr * np.sin(ca),
+                cr * np.cos(ca),
+                rng.uniform(0, 2, n_cl),
+                rng.normal(0, 0.2, n_cl),
+                rng.normal(6, 2, n_cl),
+            ]
+        )
+        st = self.static_[rng.random(len(self.static_)) < m.static_probability]
+        static = np.column_stack(
+            [st, np.full(len(st), 0.8), rng.normal(0, 0.05, len(st)), rng.normal(10, 2, len(st))]
+        )
+        pts = np.vstack([body, *ghosts, clutter, static])
+        pts = self._noisy(pts)
+        keep = (np.abs(np.arctan2(pts[:, 0], pts[:, 1])) <= np.deg2rad(m.fov_az_deg + 5)) & (
+            np.linalg.norm(pts[:, :2], axis=1) <= m.max_range_m + 1.0
+        )
+        return pts[keep]

@@ -1,0 +1,155 @@
+"""The command line, run as a user runs it (a subprocess of the installed entry point)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from oracle_radar.io import TrackTable, read_poses, read_recording, read_truth, write_fused
+
+
+def oracle(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    p = subprocess.run(
+        [sys.executable, "-m", "oracle_radar.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if check and p.returncode != 0:
+        raise AssertionError(p.stderr)
+    return p
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sim")
+    oracle(
+        "simulate",
+        "--setup",
+        "2",
+        "--trajectory",
+        "parallel",
+        "--people",
+        "2",
+        "--duration",
+        "6",
+        "--seed",
+        "11",
+        "-o",
+        str(d),
+    )
+    return d
+
+
+def test_simulate_writes_the_three_files(simulated) -> None:
+    msgs = read_recording(simulated / "recording.jsonl")
+    assert {m.radar for m in msgs} == {"r1", "r2", "r3", "r4"}
+    assert all(m.has_tracks and m.points is not None and m.rx is not None for m in msgs)
+    truth = read_truth(simulated / "truth.csv")
+    assert set(truth.ids.tolist()) == {1, 2}
+    assert read_poses(simulated / "poses.json").names == ["r1", "r2", "r3", "r4"]
+
+
+def test_evaluate_truth_against_itself(simulated, tmp_path) -> None:
+    """Truth mapped into r2's frame and scored back: MOTA 1, MOTP 0 (the frame contract)."""
+    truth = read_truth(simulated / "truth.csv")
+    poses = read_poses(simulated / "poses.json")
+    inv = poses.poses["r2"].inverse()
+    keep = np.round(truth.t / 0.02).astype(int) % 5 == 0  # 10 Hz slots
+    fused = TrackTable(
+        truth.t[keep],
+        truth.ids[keep] + 40,
+        inv.apply_points(truth.xy[keep]),
+        np.zeros((keep.sum(), 2)),
+    )
+    write_fused(tmp_path / "f.csv", fused)
+    p = oracle(
+        "evaluate",
+        "--truth",
+        str(simulated / "truth.csv"),
+        "--truth-poses",
+        str(simulated / "poses.json"),
+        "--tracks",
+        str(tmp_path / "f.csv"),
+        "--reference",
+        "r2",
+        "--json",
+    )
+    r = json.loads(p.stdout)
+    assert r["mota"] == 1.0 and r["motp_m"] < 1e-3 and r["num_switches"] == 0
+    # the wrong reference frame is caught by the metric: everything misses
+    p = oracle(
+        "evaluate",
+        "--truth",
+        str(simulated / "truth.csv"),
+        "--truth-poses",
+        str(simulated / "poses.json"),
+        "--tracks",
+        str(tmp_path / "f.csv"),
+        "--json",
+    )
+    assert json.loads(p.stdout)["mota"] < 0.1
+
+
+def test_track_turns_points_into_tracks(simulated, tmp_path) -> None:
+    src = tmp_path / "points.jsonl"
+    oracle("simulate", "--people", "1", "--duration", "4", "--points-only", "-o", str(tmp_path))
+    assert not any(m.has_tracks for m in read_recording(tmp_path / "recording.jsonl"))
+    (tmp_path / "recording.jsonl").rename(src)
+    oracle("track", str(src), "-o", str(tmp_path / "tracks.jsonl.gz"), "--radars", "r1,r2")
+    out = read_recording(tmp_path / "tracks.jsonl.gz")
+    assert {m.radar for m in out} == {"r1", "r2"}
+    assert all(m.has_tracks and m.points is None for m in out)
+    assert max(m.n_tracks for m in out) >= 1
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (
+            ["evaluate", "--truth", "MISSING.csv", "--truth-poses", "x", "--tracks", "y"],
+            "MISSING.csv",
+        ),
+        (["track", "NOPE.jsonl", "-o", "out.jsonl"], "NOPE.jsonl"),
+    ],
+)
+def test_bad_input_exits_nonzero_with_one_line(tmp_path, args, needle) -> None:
+    p = subprocess.run(
+        [sys.executable, "-m", "oracle_radar.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert p.returncode != 0
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
+
+
+def test_malformed_recording_names_file_line_field(tmp_path) -> None:
+    rec = tmp_path / "bad.jsonl"
+    rec.write_text(
+        '{"radar": "a", "t": 0, "points": []}\n{"radar": "a", "t": null, "points": []}\n'
+    )
+    p = oracle("track", str(rec), "-o", str(tmp_path / "o.jsonl"), check=False)
+    assert p.returncode == 2
+    assert f"{rec}:2: field 't'" in p.stderr
+
+
+def test_demo_writes_picture_and_summary(tmp_path) -> None:
+    p = oracle("demo", "-o", str(tmp_path / "demo"), "--duration", "8")
+    summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
+    assert set(summary["per_radar"]) == {"r1", "r2", "r3", "r4"}
+    assert all(0.0 < v["mota"] <= 1.0 for v in summary["per_radar"].values())
+    png = (tmp_path / "demo" / "scene.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    assert "MOTA" in p.stdout and "r4" in p.stdout
+
+
+def test_help_lists_the_contract_commands() -> None:
+    out = oracle("--help").stdout
+    for cmd in ("simulate", "evaluate", "demo", "track", "bench"):
+        assert cmd in out

@@ -1,0 +1,155 @@
+"""Per-radar tracker: clustering parity, m/n logic, ids, real data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.cluster import DBSCAN
+
+from oracle_radar.io.recording import iter_recording
+from oracle_radar.sensor.clustering import DENSE_MAX_POINTS, dbscan
+from oracle_radar.sensor.tracker import RadarTracker, TrackerConfig, track_messages
+
+
+def _same_partition(X, eps, a: np.ndarray, b: np.ndarray, core: np.ndarray) -> bool:
+    """Same noise set, a bijection between the clusters of core points, and every border
+    point in a cluster of one of its core neighbours. (A border point that touches two
+    clusters belongs to either by definition: sklearn takes the first cluster that
+    expands to it, ``dbscan`` the nearest core point.)"""
+    if not np.array_equal(a == -1, b == -1):
+        return False
+    pairs = set(zip(a[core].tolist(), b[core].tolist(), strict=True))
+    if not len(pairs) == len(set(a[core].tolist())) == len(set(b[core].tolist())):
+        return False
+    to_ours = dict((bb, aa) for aa, bb in pairs)
+    for i in np.flatnonzero(~core & (a >= 0)):
+        near = core & (np.linalg.norm(X - X[i], axis=1) <= eps)
+        allowed = set(a[near].tolist())
+        if a[i] not in allowed or to_ours[b[i]] not in allowed:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("n", [1, 5, 40, 120, DENSE_MAX_POINTS + 50])
+def test_dbscan_matches_scikit_learn(n) -> None:
+    """Oracle: sklearn.cluster.DBSCAN on the same seeded clouds (both code paths)."""
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        X = rng.uniform(0, 3 + n / 40, (n, 2 + seed % 2))
+        for eps, ms in ((0.3, 3), (0.5, 5)):
+            ours = dbscan(X, eps, ms)
+            model = DBSCAN(eps=eps, min_samples=ms).fit(X)
+            core = np.zeros(n, dtype=bool)
+            core[model.core_sample_indices_] = True
+            assert _same_partition(X, eps, ours, model.labels_, core), (seed, eps, ms)
+
+
+def _person_points(rng, xy, n=12, spread=0.1):
+    pts = np.zeros((n, 5))
+    pts[:, :2] = xy + rng.normal(0, spread, (n, 2))
+    return pts
+
+
+def test_confirmation_needs_m_of_n_and_id_is_stable(rng) -> None:
+    cfg = TrackerConfig(confirm_m=3, confirm_n=5)
+    trk = RadarTracker("r", cfg)
+    outs = []
+    for k in range(8):
+        t = k / 15
+        outs.append(trk.step(t, _person_points(rng, np.array([0.5 * t, 3.0]))))
+    assert [m.n_tracks for m in outs[:2]] == [0, 0]  # tentative for the first m - 1 hits
+    assert all(m.n_tracks == 1 for m in outs[2:])
+    assert len({int(m.track_ids[0]) for m in outs[2:]}) == 1
+    np.testing.assert_allclose(outs[-1].states[0, :2], [0.5 * 7 / 15, 3.0], atol=0.15)
+    assert outs[-1].covs.shape == (1, 4, 4)
+
+
+def test_deletion_after_keep_window_and_fresh_ids(rng) -> None:
+    cfg = TrackerConfig(confirm_m=2, confirm_n=3, keep_m=1, keep_n=5)
+    trk = RadarTracker("r", cfg)
+    k = 0
+    for _ in range(6):
+        trk.step(k / 15, _person_points(rng, np.array([0.0, 3.0])))
+        k += 1
+    first_id = int(trk.step(k / 15, _person_points(rng, np.array([0.0, 3.0]))).track_ids[0])
+    k += 1
+    counts = []
+    for _ in range(6):  # person gone: coasts keep_n - 1 frames, then deleted
+        counts.append(trk.step(k / 15, np.zeros((0, 5))).n_tracks)
+        k += 1
+    assert counts[:4] == [1, 1, 1, 1] and counts[-1] == 0
+    for _ in range(3):  # the person comes back: a new track with a new id
+        out = trk.step(k / 15, _person_points(rng, np.array([0.0, 3.0])))
+        k += 1
+    assert out.n_tracks == 1 and int(out.track_ids[0]) > first_id
+
+
+def test_two_people_two_tracks_unique_ids(rng) -> None:
+    trk = RadarTracker("r")
+    seen: set[int] = set()
+    for k in range(30):
+        t = k / 15
+        pts = np.vstack(
+            [
+                _person_points(rng, np.array([-1.0 + 0.3 * t, 3.0])),
+                _person_points(rng, np.array([1.2, 4.0 - 0.3 * t])),
+            ]
+        )
+        out = trk.step(t, pts)
+        assert len(set(out.track_ids.tolist())) == out.n_tracks
+        seen |= set(out.track_ids.tolist())
+    assert out.n_tracks == 2 and len(seen) == 2
+    # velocities are estimated
+    v = out.states[np.argsort(out.states[:, 0]), 2:]
+    np.testing.assert_allclose(v, [[0.3, 0.0], [0.0, -0.3]], atol=0.15)
+
+
+def test_split_cluster_of_one_person_is_one_track(rng) -> None:
+    """Two clusters 0.5 m apart (a person whose cloud splits) never make two tracks."""
+    trk = RadarTracker("r", TrackerConfig(eps_m=0.2))
+    for k in range(20):
+        pts = np.vstack(
+            [
+                _person_points(rng, np.array([0.0, 3.0]), spread=0.03),
+                _person_points(rng, np.array([0.45, 3.0]), spread=0.03),
+            ]
+        )
+        out = trk.step(k / 15, pts)
+    assert out.n_tracks == 1
+
+
+def test_out_of_order_frame_is_dropped_and_counted(rng) -> None:
+    trk = RadarTracker("r")
+    for k in range(6):
+        trk.step(k / 15, _person_points(rng, np.array([0.0, 3.0])))
+    before = trk.x_.copy()
+    out = trk.step(2 / 15, _person_points(rng, np.array([3.0, 3.0])))
+    assert trk.stats_.dropped_frames == 1
+    np.testing.assert_array_equal(trk.x_, before)
+    assert out.t == pytest.approx(5 / 15)
+
+
+def test_clutter_alone_makes_no_confirmed_track(rng) -> None:
+    trk = RadarTracker("r")
+    for k in range(100):
+        pts = np.zeros((3, 5))
+        pts[:, :2] = rng.uniform([-3, 0.5], [3, 7], (3, 2))
+        assert trk.step(k / 15, pts).n_tracks == 0
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError):
+        TrackerConfig(confirm_m=5, confirm_n=3)
+
+
+def test_tracks_real_bristol_points(shared_data) -> None:
+    """Real point clouds (two people walking, three radars): the tracker finds people.
+    There is no ground truth; the check is that each radar confirms 1-4 concurrent tracks
+    for most of the frames where it has points, and never more than 6."""
+    path = shared_data / "bristol" / "two-people-Apr-13-18-40-14.jsonl.gz"
+    out = list(track_messages(iter_recording(path, radars=["ori", "side"])))
+    for radar in ("ori", "side"):
+        n = np.array([m.n_tracks for m in out if m.radar == radar])
+        assert len(n) > 300
+        assert n.max() <= 6
+        assert np.mean((n >= 1) & (n <= 4)) > 0.5, radar

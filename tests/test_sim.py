@@ -1,0 +1,163 @@
+"""Simulator: determinism, field of view, occlusion, timing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oracle_radar.models.pose import Pose2D
+from oracle_radar.sim.people import TRAJECTORY_KINDS, make_motion
+from oracle_radar.sim.radar import RadarModel, RadarSimulator
+from oracle_radar.sim.scenario import RadarSite, Room, grid_hall, paper_setup
+from oracle_radar.sim.simulate import Scenario, simulate
+
+QUIET = RadarModel(
+    clutter_rate=0.0,
+    n_static_reflectors=0,
+    ghost_probability=0.0,
+    frame_miss_probability=0.0,
+    fading_db=0.0,
+)
+
+
+def _radar(model=QUIET, seed=0, pose=Pose2D()):  # noqa: B008 (frozen, immutable)
+    return RadarSimulator(RadarSite("r", pose), Room(50, 50), model, np.random.default_rng(seed))
+
+
+def _count_near(pts, xy, r=0.6):
+    return int((np.linalg.norm(pts[:, :2] - xy, axis=1) < r).sum()) if len(pts) else 0
+
+
+def test_same_seed_same_output_other_seed_differs() -> None:
+    sc = Scenario(n_people=2, trajectory="parallel", duration_s=4.0, seed=3)
+    a, b = simulate(sc), simulate(sc)
+    assert len(a.messages) == len(b.messages)
+    for m, n in zip(a.messages, b.messages, strict=True):
+        assert (m.radar, m.t, m.rx) == (n.radar, n.t, n.rx)
+        np.testing.assert_array_equal(m.points, n.points)
+        np.testing.assert_array_equal(m.states, n.states)
+    np.testing.assert_array_equal(a.truth.xy, b.truth.xy)
+    c = simulate(Scenario(n_people=2, trajectory="parallel", duration_s=4.0, seed=4))
+    assert not np.array_equal(a.truth.xy, c.truth.xy)
+
+
+def test_field_of_view_azimuth_and_range() -> None:
+    """A person at boresight is seen; at 80 deg azimuth, behind the radar, or at 9 m, not."""
+    moving = np.array([[0.8, 0.0]])
+
+    def mean_points(xy):
+        sim = _radar()
+        return np.mean([_count_near(sim.frame(xy[None], moving), xy) for _ in range(200)])
+
+    assert mean_points(np.array([0.0, 3.0])) > 5
+    a = np.deg2rad(80)
+    assert mean_points(np.array([3 * np.sin(a), 3 * np.cos(a)])) < 0.05
+    assert mean_points(np.array([0.0, -3.0])) == 0
+    assert mean_points(np.array([0.0, 9.0])) < 0.05
+    # the count falls with range
+    assert mean_points(np.array([0.0, 6.0])) < 0.6 * mean_points(np.array([0.0, 3.0]))
+
+
+def test_elevation_beam_sees_less_of_a_close_person() -> None:
+    sim = _radar()
+    near = sim._expected_points(np.array([0.8]))[0]
+    mid = sim._expected_points(np.array([2.5]))[0]
+    assert near < mid
+
+
+def test_occlusion_shadow_behind_a_nearer_person() -> None:
+    far = np.array([0.0, 5.0])
+    near = np.array([0.0, 2.5])
+    v = np.array([[0.8, 0.0], [0.8, 0.0]])
+    alone = np.mean([_count_near(_radar(seed=s).frame(far[None], v[:1]), far) for s in range(150)])
+    hidden = np.mean(
+        [_count_near(_radar(seed=s).frame(np.stack([far, near]), v), far) for s in range(150)]
+    )
+    assert alone > 3
+    assert hidden < 0.2 * alone
+    # beside, not behind: no shadow
+    side = np.array([2.0, 2.5])
+    beside = np.mean(
+        [_count_near(_radar(seed=s).frame(np.stack([far, side]), v), far) for s in range(150)]
+    )
+    assert beside > 0.7 * alone
+
+
+def test_standing_still_loses_points_to_static_clutter_removal() -> None:
+    xy = np.array([[0.0, 3.0]])
+    walk = np.mean(
+        [_count_near(_radar(seed=s).frame(xy, np.array([[1.0, 0]])), xy[0]) for s in range(200)]
+    )
+    still = np.mean(
+        [_count_near(_radar(seed=s).frame(xy, np.zeros((1, 2))), xy[0]) for s in range(200)]
+    )
+    assert still < 0.5 * walk
+
+
+def test_multipath_ghost_is_the_mirror_image_in_a_wall() -> None:
+    """With only ghosts strong enough to count, points appear at the person's mirror image."""
+    model = RadarModel(
+        clutter_rate=0.0,
+        n_static_reflectors=0,
+        ghost_probability=1.0,
+        ghost_strength=1.0,
+        frame_miss_probability=0.0,
+        fading_db=0.0,
+    )
+    room = Room(4.0, 8.0)
+    site = RadarSite("r", Pose2D(2.0, 0.05, 0.0))  # bottom wall middle, looking +y
+    sim = RadarSimulator(site, room, model, np.random.default_rng(1))
+    person = np.array([[3.0, 3.0]])
+    mirror_world = np.array([5.0, 3.0])  # across the wall x = 4
+    mirror_local = site.pose.inverse().apply_points(mirror_world[None])[0]
+    n = sum(_count_near(sim.frame(person, np.array([[0.0, 1.0]])), mirror_local) for _ in range(50))
+    assert n > 20
+
+
+def test_timing_clock_offsets_latency_and_arrival_order() -> None:
+    sim = simulate(Scenario(n_people=1, duration_s=10.0, seed=5))
+    rx = np.array([m.rx for m in sim.messages])
+    assert np.all(np.diff(rx) >= 0)  # arrival order
+    for name, clock in sim.clocks.items():
+        msgs = [m for m in sim.messages if m.radar == name]
+        t = np.array([m.t for m in msgs])
+        assert np.all(np.diff(t) > 0)
+        period = np.median(np.diff(t))
+        assert period == pytest.approx(1 / 15, rel=0.01)
+        # arrival after sensing: rx - t_true > 0, t_true = (t - offset) / (1 + drift)
+        t_true = (t - clock.offset_s) / (1 + clock.drift)
+        d = np.array([m.rx for m in msgs]) - t_true
+        assert d.min() > 0 and np.median(d) < 0.05
+    assert len(sim.messages) < 4 * 150  # some frames are lost on the network (1 %)
+    assert len({round(c.offset_s, 6) for c in sim.clocks.values()}) == 4
+
+
+def test_truth_at_50_hz_for_every_person() -> None:
+    sim = simulate(Scenario(n_people=3, duration_s=2.0, seed=1, trajectory="circular"))
+    assert sorted(set(sim.truth.ids.tolist())) == [1, 2, 3]
+    t1 = sim.truth.t[sim.truth.ids == 1]
+    np.testing.assert_allclose(np.diff(t1), 0.02, atol=1e-9)
+    assert Room().contains(sim.truth.xy, margin_m=0.1).all()
+
+
+@pytest.mark.parametrize("kind", TRAJECTORY_KINDS)
+def test_trajectory_kinds_walk_at_walking_speed_inside_the_room(kind) -> None:
+    m = make_motion(kind, 3, 20.0, rng=np.random.default_rng(0))
+    speed = np.linalg.norm(m.v_mps, axis=-1)
+    assert 0.4 < np.median(speed) < 1.6
+    assert Room().contains(m.xy_m.reshape(-1, 2), margin_m=0.1).all()
+    # people keep a distance from each other most of the time
+    d = np.linalg.norm(m.xy_m[:, None] - m.xy_m[None, :], axis=-1)
+    iu = np.triu_indices(3, 1)
+    assert np.mean(d[iu[0], iu[1]] > 0.3) > 0.9
+
+
+def test_setups_point_into_the_room() -> None:
+    room = Room()
+    centre = np.array([[3.5, 2.0]])
+    for setup in (1, 2):
+        for site in paper_setup(setup, room):
+            local = site.pose.inverse().apply_points(centre)[0]
+            assert abs(np.degrees(np.arctan2(local[0], local[1]))) < 5
+    _, sites = grid_hall(64)
+    assert len(sites) == 64 and len({s.name for s in sites}) == 64
