@@ -1,11 +1,13 @@
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+#: The shared folder beside the repository (override with ORACLE_SHARED=/path/to/shared).
+SHARED = Path(os.environ.get("ORACLE_SHARED", Path(__file__).resolve().parents[2] / "shared"))
 
 
 @pytest.fixture
@@ -16,6 +18,6 @@ def rng() -> np.random.Generator:
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     d = SHARED / "data"
-    if not d.is_dir():
-        pytest.skip(f"shared data not found at {d}")
+    if not d.is_dir():  # the real recordings are part of the suite: fail, never skip
+        pytest.fail(f"shared data not found at {d}; set ORACLE_SHARED to the shared folder")
     return d

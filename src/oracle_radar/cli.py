@@ -91,6 +91,56 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(a: argparse.Namespace) -> int:
+    from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator
+    from oracle_radar.io.poses import write_poses
+
+    cfg = CalibrationConfig(
+        method=a.method, masking=not a.no_masking, estimate_clock=a.estimate_clock, slot_s=a.slot
+    )
+    try:
+        cal = Calibrator(reference=a.reference, radars=_radars(a.radars), config=cfg).fit(
+            a.recording
+        )
+    except CalibrationError as exc:
+        raise CliError(str(exc)) from None
+    placed = [r for r in cal.poses_.names if r != cal.poses_.reference]
+    if not placed:
+        reasons = "; ".join(f"{r}: {why}" for r, why in cal.unreachable_.items())
+        raise CliError(f"no radar could be calibrated against {cal.poses_.reference} ({reasons})")
+    write_poses(a.output, cal.poses_)
+    for r in placed:
+        i = cal.poses_.info[r]
+        p = cal.poses_.poses[r]
+        print(
+            f"{r}: x {p.x_m:+.3f} m  y {p.y_m:+.3f} m  theta {p.theta_deg:+.2f} deg  "
+            f"(std {i['std_x_m']:.3f}/{i['std_y_m']:.3f} m, {i['std_theta_deg']:.2f} deg; "
+            f"{i['trajectory_pairs']} pairs, {i['overlap_s']:.0f} s, RMS {i['rms_m']:.3f} m)"
+        )
+    for r, why in cal.unreachable_.items():
+        print(f"oracle: warning: {r} not calibrated: {why}", file=sys.stderr)
+    print(f"wrote {a.output} (frame of {cal.poses_.reference})")
+    return 0
+
+
+def cmd_bench_calibration(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.calibration import (
+        calibration_scenarios,
+        format_calibration,
+        run_calibration_bench,
+        summarize_calibration,
+    )
+
+    scores = run_calibration_bench(
+        calibration_scenarios(seeds=range(a.seeds), duration_s=a.duration), a.workers
+    )
+    summary = summarize_calibration(scores)
+    print(format_calibration(summary))
+    if a.json:
+        Path(a.json).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
 def cmd_demo(a: argparse.Namespace) -> int:
     from oracle_radar.demo import run_demo
 
@@ -170,6 +220,34 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print all metrics as JSON")
     s.set_defaults(func=cmd_evaluate)
 
+    s = sub.add_parser("calibrate", help="self-calibrate radar poses from people's trajectories")
+    s.add_argument("recording", help="recording with tracks or points (.jsonl[.gz])")
+    s.add_argument("-o", "--output", required=True, help="poses file to write")
+    s.add_argument("--reference", help="reference radar (default: the first in the recording)")
+    s.add_argument("--radars", help="comma-separated radars to calibrate (default: all)")
+    s.add_argument(
+        "--method",
+        choices=("consensus", "paper"),
+        default="consensus",
+        help="trajectory association: consensus (default) or the paper's",
+    )
+    s.add_argument(
+        "--no-masking",
+        action="store_true",
+        help="with --method paper: skip masking (the paper's 'old', mmSCALE)",
+    )
+    s.add_argument(
+        "--estimate-clock",
+        action="store_true",
+        help="estimate each radar's clock offset and apply it (reported always)",
+    )
+    s.add_argument(
+        "--slot",
+        type=float,
+        help="time-alignment tolerance T_c in s (default: the radars' median frame period)",
+    )
+    s.set_defaults(func=cmd_calibrate)
+
     s = sub.add_parser("demo", help="simulate the lab and run the pipeline (a few seconds)")
     s.add_argument("-o", "--output", default="oracle-demo", help="output folder (oracle-demo)")
     s.add_argument("--seed", type=int, default=7)
@@ -185,6 +263,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write the summary as JSON to this file")
     s.set_defaults(func=cmd_bench_realism)
+    s = b.add_parser("calibration", help="the paper's Tab. 1 on the simulator (old/new/ours)")
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the summary as JSON to this file")
+    s.set_defaults(func=cmd_bench_calibration)
     return p
 
 

@@ -7,5 +7,16 @@ from oracle_radar.sim.scenario import RadarSite, Room, grid_hall, paper_setup
 from oracle_radar.sim.simulate import Scenario, Simulation, simulate
 from oracle_radar.sim.timing import TimingModel
 
-__all__ = ["TRAJECTORY_KINDS", "RadarModel", "RadarSite", "Room", "Scenario", "Simulation",
-           "TimingModel", "grid_hall", "make_motion", "paper_setup", "simulate"]
+__all__ = [
+    "TRAJECTORY_KINDS",
+    "RadarModel",
+    "RadarSite",
+    "Room",
+    "Scenario",
+    "Simulation",
+    "TimingModel",
+    "grid_hall",
+    "make_motion",
+    "paper_setup",
+    "simulate",
+]

@@ -1,0 +1,185 @@
+"""``Calibrator``: self-calibration of a whole radar network, scikit-learn style.
+
+``Calibrator(reference="r1").fit(recording).poses_`` returns every radar's pose in the frame
+of the reference radar. Internally: per-radar tracking of point-only recordings, trajectory
+extraction, a pairwise calibration of every radar pair that shares people, and a joint
+least-squares solve over the graph of pairs, so that a radar that never sees the same
+people as the reference is still placed through the radars it does overlap with.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from oracle_radar.calibration.pairwise import CalibrationConfig, PairResult, calibrate_pair
+from oracle_radar.calibration.trajectories import Trajectory, extract_trajectories
+from oracle_radar.io.poses import PoseSet
+from oracle_radar.io.recording import RadarMessage, iter_recording
+from oracle_radar.sensor.tracker import TrackerConfig, track_messages
+
+
+def median_frame_period(messages: Iterable[RadarMessage]) -> float:
+    """The median interval between consecutive frames of each radar (s)."""
+    last: dict[str, float] = {}
+    gaps: list[float] = []
+    for m in messages:
+        if m.radar in last and m.t > last[m.radar]:
+            gaps.append(m.t - last[m.radar])
+        last[m.radar] = max(m.t, last.get(m.radar, -np.inf))
+    return float(np.median(gaps)) if gaps else 1.0 / 15.0
+
+
+class CalibrationError(ValueError):
+    """The data cannot support a calibration (says why)."""
+
+
+@dataclass
+class Calibrator:
+    """Self-calibrate a radar network from people's trajectories.
+
+    Parameters
+    ----------
+    reference : the radar whose frame the poses are given in (default: the first radar of
+        the data, in order of appearance).
+    radars : restrict to these radars (default: all).
+    config : :class:`CalibrationConfig` (method, masking, thresholds, clock estimation).
+    tracker : settings of the per-radar tracker, for recordings with points only.
+    all_pairs : calibrate every radar pair, not only pairs with the reference, and solve the
+        network jointly (True), or place each radar only against the reference (False, the
+        paper's procedure).
+
+    Learned attributes
+    ------------------
+    poses_ : PoseSet in the reference frame (reachable radars only).
+    covariances_ : radar -> 3x3 covariance of (x_m, y_m, theta_rad).
+    pairs_ : every pairwise result.
+    dropped_pairs_ : pairwise results the network solve found inconsistent and dropped.
+    unreachable_ : radar -> reason, for radars that could not be placed.
+    slot_s_ : the time-alignment tolerance used (T_c).
+    trajectories_ : radar -> its trajectory pieces.
+    """
+
+    reference: str | None = None
+    radars: list[str] | None = None
+    config: CalibrationConfig = field(default_factory=CalibrationConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    all_pairs: bool = True
+
+    def fit(
+        self, data: str | Path | Iterable[RadarMessage] | dict[str, list[Trajectory]]
+    ) -> Calibrator:
+        if isinstance(data, dict):
+            trajs = data
+            order = list(trajs)
+            slot = self.config.slot_s or 1.0 / 15.0
+        else:
+            msgs = (
+                iter_recording(data, radars=self.radars)
+                if isinstance(data, str | Path)
+                else (m for m in data if self.radars is None or m.radar in self.radars)
+            )
+            msgs = list(track_messages(msgs, self.tracker))
+            order = list(dict.fromkeys(m.radar for m in msgs))
+            trajs = extract_trajectories(msgs)
+            slot = self.config.slot_s or median_frame_period(msgs)
+        if self.radars is not None:
+            missing = [r for r in self.radars if r not in order]
+            if missing:
+                raise CalibrationError(f"radar(s) {', '.join(missing)} not in the data")
+            order = [r for r in self.radars if r in order]
+        if len(order) < 2:
+            raise CalibrationError("calibration needs at least two radars in the data")
+        ref = self.reference or order[0]
+        if ref not in order:
+            raise CalibrationError(
+                f"reference radar {ref!r} is not in the data ({', '.join(order)})"
+            )
+        self.slot_s_ = slot
+        self.trajectories_ = trajs
+        cfg = replace(self.config, slot_s=slot)
+        pairs: list[PairResult] = []
+        others = [r for r in order if r != ref]
+        todo = [(ref, o) for o in others]
+        if self.all_pairs:
+            todo += [(a, b) for k, a in enumerate(others) for b in others[k + 1 :]]
+        for a, b in todo:
+            pairs.append(calibrate_pair(a, b, trajs.get(a, []), trajs.get(b, []), cfg, slot))
+        from oracle_radar.calibration.network import solve_network
+
+        poses, covs, unreachable, dropped = solve_network(order, ref, pairs)
+        self.pairs_ = pairs
+        self.dropped_pairs_ = dropped
+        self.unreachable_ = unreachable
+        self.covariances_ = covs
+        self.clock_offsets_s_ = _clock_offsets(order, ref, pairs, poses)
+        info = {}
+        for r in poses:
+            info[r] = self._info(r, ref, pairs, covs[r])
+        self.poses_ = PoseSet(
+            dict(poses),
+            reference=ref,
+            info=info,
+            meta=({"unreachable": dict(unreachable)} if unreachable else {})
+            | {"method": cfg.method, "masking": cfg.masking, "slot_s": round(slot, 6)},
+        )
+        return self
+
+    def _info(self, r: str, ref: str, pairs: list[PairResult], cov: np.ndarray) -> dict:
+        if r == ref:
+            return {"status": "reference"}
+        mine = [
+            p
+            for p in pairs
+            if p.ok and r in (p.reference, p.other) and not any(p is d for d in self.dropped_pairs_)
+        ]
+        direct = next((p for p in mine if ref in (p.reference, p.other)), None)
+        std = np.sqrt(np.clip(np.diag(cov), 0, None))
+        out = {
+            "status": "ok",
+            "std_x_m": round(float(std[0]), 4),
+            "std_y_m": round(float(std[1]), 4),
+            "std_theta_deg": round(float(np.degrees(std[2])), 4),
+            "pairs_with": sorted({p.other if p.reference == r else p.reference for p in mine}),
+            "trajectory_pairs": int(sum(p.n_pairs for p in mine)),
+            "points": int(sum(p.n_points for p in mine)),
+            "overlap_s": round(float(sum(p.overlap_s for p in mine)), 2),
+            "rms_m": round(
+                float(np.average([p.rms_m for p in mine], weights=[p.n_points for p in mine])), 4
+            ),
+            "clock_offset_s": round(float(self.clock_offsets_s_.get(r, 0.0)), 4),
+        }
+        if direct is None:
+            out["via"] = "network (no direct overlap with the reference)"
+        if any(p.range_bias_m for p in mine):
+            out["range_bias_m"] = round(float(np.mean([p.range_bias_m for p in mine])), 4)
+        return out
+
+
+def _clock_offsets(order, ref, pairs, poses) -> dict[str, float]:
+    """Each radar's clock offset against the reference, by least squares over the pairwise
+    offsets (``c_b - c_a = offset_ab``), weighted by overlap."""
+    names = [r for r in order if r in poses and r != ref]
+    if not names:
+        return {ref: 0.0}
+    idx = {r: k for k, r in enumerate(names)}
+    A, y, w = [], [], []
+    for p in pairs:
+        if not p.ok or p.reference not in poses or p.other not in poses:
+            continue
+        row = np.zeros(len(names))
+        if p.other in idx:
+            row[idx[p.other]] += 1
+        if p.reference in idx:
+            row[idx[p.reference]] -= 1
+        A.append(row)
+        y.append(p.clock_offset_s)
+        w.append(np.sqrt(p.overlap_s))
+    if not A:
+        return {ref: 0.0}
+    A, y, w = np.array(A), np.array(y), np.array(w)
+    c, *_ = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)
+    return {ref: 0.0, **{r: float(c[k]) for r, k in idx.items()}}

@@ -1,0 +1,154 @@
+"""Joint solve of a radar network's poses from pairwise estimates (least squares on SE(2)).
+
+Each pairwise result says where radar ``b`` sits in radar ``a``'s frame, ``Z_ab``, with a
+3x3 covariance ``C_ab``. With unknown poses ``X_s`` in the reference frame (``X_ref`` the
+identity) the residual of an edge is the pose error ``e_ab = Z_ab^-1 ∘ (X_a^-1 ∘ X_b)`` as
+``(dx, dy, dtheta)``, whitened by ``C_ab^-1/2``; SciPy's ``least_squares`` minimises the sum
+of their squares, started from a spanning tree of the most certain edges. A radar with no
+path of edges to the reference is unreachable and reported, not guessed.
+
+The solve is robust to wrong edges (a pair calibrated on a wrong association, e.g. two
+radars facing each other along the line that two people walk towards each other on): while
+some edge's whitened residual exceeds the chi-square gate (3 dof), the edge whose removal
+lowers the total cost most is dropped, as long as every radar stays reachable; dropped edges
+are reported.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from oracle_radar.calibration.pairwise import PairResult
+from oracle_radar.models.pose import Pose2D, wrap_angle
+
+
+def _err(Z: Pose2D, Xa: Pose2D, Xb: Pose2D) -> np.ndarray:
+    E = Z.inverse().compose(Xa.inverse().compose(Xb))
+    return np.array([E.x_m, E.y_m, float(wrap_angle(E.theta_rad))])
+
+
+#: chi-square 3 dof, 99.9 %: an edge farther than this from the joint solution is an outlier
+EDGE_GATE = 16.27
+
+
+def solve_network(
+    radars: Sequence[str],
+    reference: str,
+    edges: Sequence[PairResult],
+    *,
+    robust: bool = True,
+    max_drops: int = 10,
+) -> tuple[dict[str, Pose2D], dict[str, np.ndarray], dict[str, str], list[PairResult]]:
+    """Poses (reference frame), their 3x3 covariances, unreachable radars with reasons, and
+    the edges dropped as inconsistent."""
+    ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
+    dropped: list[PairResult] = []
+    X, covs, unreachable, _cost = _solve(radars, reference, ok, edges)
+    while robust and len(dropped) < max_drops:
+        chi2 = _edge_chi2(ok, X)
+        if not chi2 or max(chi2) <= EDGE_GATE:
+            break
+        best = None
+        for k in np.argsort(chi2)[::-1][:6]:
+            e = ok[int(k)]
+            rest = [x for x in ok if x is not e]
+            Xr, cr, ur, cost_r = _solve(radars, reference, rest, edges)
+            if len(ur) > len(unreachable):
+                continue  # this edge is the only link of some radar: keep it
+            if best is None or cost_r < best[0]:
+                best = (cost_r, e, Xr, cr, ur)
+        if best is None:
+            break
+        _, e, X, covs, unreachable = best
+        ok = [x for x in ok if x is not e]
+        dropped.append(e)
+    return X, covs, unreachable, dropped
+
+
+def _edge_chi2(edges: Sequence[PairResult], X: dict[str, Pose2D]) -> list[float]:
+    """Whitened squared residual of each edge at the solution (0 for unsolved ends)."""
+    out = []
+    for e in edges:
+        if e.reference in X and e.other in X:
+            r = _err(e.pose, X[e.reference], X[e.other])
+            out.append(float(r @ np.linalg.solve(e.cov + 1e-12 * np.eye(3), r)))
+        else:
+            out.append(0.0)
+    return out
+
+
+def _solve(
+    radars: Sequence[str], reference: str, ok: Sequence[PairResult], all_edges: Sequence[PairResult]
+):
+    adj: dict[str, list[tuple[float, PairResult, bool]]] = {r: [] for r in radars}
+    for e in ok:
+        w = float(np.trace(e.cov[:2, :2]) + np.trace(e.cov[2:, 2:]))
+        adj.setdefault(e.reference, []).append((w, e, True))
+        adj.setdefault(e.other, []).append((w, e, False))
+    # spanning tree by the most certain path (Dijkstra on summed variance)
+    init: dict[str, Pose2D] = {reference: Pose2D()}
+    dist = {reference: 0.0}
+    heap = [(0.0, reference)]
+    while heap:
+        d, a = heapq.heappop(heap)
+        if d > dist.get(a, np.inf):
+            continue
+        for w, e, forward in adj.get(a, []):
+            b = e.other if forward else e.reference
+            rel = e.pose if forward else e.pose.inverse()
+            nd = d + w
+            if nd < dist.get(b, np.inf):
+                dist[b] = nd
+                init[b] = init[a].compose(rel)
+                heapq.heappush(heap, (nd, b))
+    unreachable = {r: _why(r, all_edges) for r in radars if r not in init}
+    free = [r for r in radars if r in init and r != reference]
+    if not free:
+        return {reference: Pose2D()}, {reference: np.zeros((3, 3))}, unreachable, 0.0
+    idx = {r: k for k, r in enumerate(free)}
+    used = [e for e in ok if e.reference in init and e.other in init]
+    whiten = [np.linalg.cholesky(np.linalg.inv(e.cov + 1e-12 * np.eye(3))).T for e in used]
+
+    def poses_of(v: np.ndarray) -> dict[str, Pose2D]:
+        out = {reference: Pose2D()}
+        for r, k in idx.items():
+            out[r] = Pose2D(v[3 * k], v[3 * k + 1], v[3 * k + 2])
+        return out
+
+    def fun(v: np.ndarray) -> np.ndarray:
+        X = poses_of(v)
+        return np.concatenate(
+            [
+                W @ _err(e.pose, X[e.reference], X[e.other])
+                for e, W in zip(used, whiten, strict=True)
+            ]
+        )
+
+    v0 = np.concatenate([[init[r].x_m, init[r].y_m, init[r].theta_rad] for r in free])
+    sol = least_squares(
+        fun, v0, method="lm" if len(used) * 3 >= len(v0) else "trf", xtol=1e-12, ftol=1e-12
+    )
+    X = poses_of(sol.x)
+    try:
+        cov_all = np.linalg.inv(sol.jac.T @ sol.jac)
+    except np.linalg.LinAlgError:
+        cov_all = np.linalg.pinv(sol.jac.T @ sol.jac)
+    covs = {reference: np.zeros((3, 3))}
+    for r, k in idx.items():
+        covs[r] = cov_all[3 * k : 3 * k + 3, 3 * k : 3 * k + 3]
+    X = {r: Pose2D(p.x_m, p.y_m, float(wrap_angle(p.theta_rad))) for r, p in X.items()}
+    return X, covs, unreachable, float(sol.cost)
+
+
+def _why(radar: str, edges: Sequence[PairResult]) -> str:
+    mine = [e for e in edges if radar in (e.reference, e.other)]
+    if not mine:
+        return "no pair with this radar was evaluated"
+    reasons = sorted({e.reason for e in mine if e.reason})
+    if any(e.ok for e in mine):
+        return "calibrated only against radars that are themselves not connected to the reference"
+    return "; ".join(reasons) or "no usable trajectory pair"

@@ -1,0 +1,486 @@
+"""Calibrate one radar against another from the trajectories both tracked.
+
+Two methods share the candidate stage (every trajectory pair of the two radars, time
+aligned and rigidly fitted):
+
+``method="paper"`` (the paper's Sec. IV-A): the association cost of Eq. (2),
+``A = -rho / (1 + xi)`` with ``rho = ln(K T_c) / (1 + tau)`` and ``xi`` the sum of the fit's
+residual norms, a Hungarian assignment on the ``N_1 x N_s`` cost matrix, an acceptance rule
+(below), then *masking*: the cost of every non-empty subset of the (at most 5, best first)
+accepted pairs, stacked; the subset of least cost gives the final fit. ``masking=False`` is
+the paper's "old" variant (mmSCALE): the final fit on all accepted pairs.
+
+``method="consensus"`` (default): RANSAC-like. Each acceptable candidate pair proposes a
+transform; under each proposal every aligned sample of every candidate is an inlier when its
+residual is within ``inlier_rms_m`` (each sample of either radar used once), the inliers are
+refitted and collected again, and the proposal whose inliers fit best wins (a soft count:
+Tukey's biweight of each inlier's residual). The final fit is a robust (Cauchy-weighted)
+rigid fit on those samples, weighted by the tracks' own variances, so coasting positions and
+momentary track errors pull little. A wrong pair (two different people walking similar
+paths, the paper's Fig. 9) fits well on its own but with a transform that explains fewer
+samples than the true one. The fit also estimates the radars' common range bias (people are
+seen by their near surface; see
+:func:`~oracle_radar.calibration.rigid.fit_rigid_with_range_bias`).
+
+Known limit: a scene that is symmetric as a whole (two people walking towards each other
+along one line, watched by a radar layout with the same 180-degree symmetry) has two
+equally good answers, and only small differences between the people's speeds tell them
+apart.
+
+Acceptance rule (the paper's "cost below A_self = 18" keeps every pair, since its costs are
+negative; see the reading notes): a pair is acceptable when its overlap ``K T_c`` is at least
+``min_overlap_s``, its RMS residual at most ``max_rms_m``, and its mean time shift at most
+``T_c``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from oracle_radar.calibration.align import align_times
+from oracle_radar.calibration.rigid import (
+    bias_residuals,
+    fit_rigid,
+    fit_rigid_with_range_bias,
+    residuals,
+    robust_fit,
+)
+from oracle_radar.calibration.trajectories import Trajectory
+from oracle_radar.models.pose import Pose2D
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Settings of self-calibration (defaults in brackets).
+
+    method ("consensus"): "consensus" or "paper".
+    masking (True): the paper's masking phase ("paper" method only); False = mmSCALE.
+    slot_s (None): T_c, the time-alignment tolerance; None = the radars' median frame period.
+    max_pairs (5): masking keeps at most this many pairs, best first (31 subsets).
+    min_overlap_s (3.0): a pair needs this much time-aligned overlap.
+    max_rms_m (0.35): a pair's own rigid fit must leave at most this RMS residual.
+    inlier_rms_m (0.25): consensus: RMS under a proposal for a pair to count as an inlier.
+    max_hypotheses (40): consensus: proposals tried (the best candidates by cost).
+    estimate_range_bias (True): consensus: estimate the common near-surface range bias.
+    estimate_clock (False): scan the other radar's clock offset and apply it.
+    clock_search_s (0.25): scan +- this many seconds.
+    min_total_overlap_s (5.0): below this much inlier overlap the result is "insufficient".
+    max_position_std_m (0.15), max_theta_std_deg (2.0): when the pose's standard deviation
+        (with the clock offset as a fourth unknown) exceeds these, the trajectories do not
+        constrain the pose (e.g. a single straight walk, where a clock offset and a shift
+        along the walk look the same) and the result is "insufficient".
+    residual_correlation_s (1.0): residuals are correlated over about this long; the pose
+        covariance counts one independent sample per this many seconds of overlap.
+    check_sufficiency (True): apply the two checks above (the paper's variants in the
+        benchmark turn them off to reproduce the paper, which always returns a pose).
+    """
+
+    method: str = "consensus"
+    masking: bool = True
+    slot_s: float | None = None
+    max_pairs: int = 5
+    min_overlap_s: float = 3.0
+    max_rms_m: float = 0.35
+    inlier_rms_m: float = 0.25
+    max_hypotheses: int = 40
+    estimate_range_bias: bool = True
+    estimate_clock: bool = False
+    clock_search_s: float = 0.25
+    min_total_overlap_s: float = 5.0
+    max_position_std_m: float = 0.15
+    max_theta_std_deg: float = 2.0
+    residual_correlation_s: float = 1.0
+    check_sufficiency: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in ("consensus", "paper"):
+            raise ValueError("method must be 'consensus' or 'paper'")
+        if not 1 <= self.max_pairs <= 12:
+            raise ValueError("max_pairs must be between 1 and 12")
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One time-aligned trajectory pair and its own rigid fit."""
+
+    i: int  # index into the reference radar's trajectories
+    j: int  # index into the other radar's trajectories
+    k_ref: np.ndarray
+    k_other: np.ndarray
+    tau_s: float
+    R: np.ndarray
+    t: np.ndarray
+    xi_m: float  # sum of residual norms (the paper's xi)
+    rms_m: float
+    overlap_s: float  # K * T_c
+
+    @property
+    def K(self) -> int:
+        return len(self.k_ref)
+
+
+@dataclass(frozen=True)
+class PairResult:
+    """Pose of radar ``other`` in the frame of radar ``reference``, and how good it is.
+
+    status is "ok", or "insufficient" / "no-overlap" with ``reason`` saying why; for those
+    ``pose`` is None.
+    """
+
+    reference: str
+    other: str
+    status: str
+    reason: str = ""
+    pose: Pose2D | None = None
+    cov: np.ndarray | None = None  # 3x3 covariance of (x_m, y_m, theta_rad)
+    n_pairs: int = 0
+    n_points: int = 0
+    overlap_s: float = 0.0
+    rms_m: float = float("nan")
+    range_bias_m: float = 0.0
+    clock_offset_s: float = 0.0
+    clock_gain_m: float = 0.0  # RMS improvement the clock offset brings
+    pairs: tuple[tuple[str, str, float, float], ...] = ()  # (ref label, other label, s, rms)
+    candidates: int = 0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def paper_cost(K: int, slot_s: float, tau_s: float, xi_m: float) -> float:
+    """The paper's Eq. (2): ``A = -ln(K T_c) / (1 + tau) / (1 + xi)``."""
+    return -np.log(max(K * slot_s, 1e-9)) / (1.0 + tau_s) / (1.0 + xi_m)
+
+
+def _stack(
+    cands: list[Candidate], ref: list[Trajectory], oth: list[Trajectory]
+) -> tuple[np.ndarray, np.ndarray]:
+    p = np.vstack([oth[c.j].xy_m[c.k_other] for c in cands])
+    q = np.vstack([ref[c.i].xy_m[c.k_ref] for c in cands])
+    return p, q
+
+
+def candidates(
+    ref: list[Trajectory],
+    oth: list[Trajectory],
+    slot_s: float,
+    min_overlap_s: float,
+    shift_s: float = 0.0,
+) -> list[Candidate]:
+    """Every trajectory pair with at least ``min_overlap_s`` of aligned overlap."""
+    out = []
+    for i, a in enumerate(ref):
+        for j, b in enumerate(oth):
+            if a.t_s[-1] < b.t_s[0] - shift_s or b.t_s[-1] - shift_s < a.t_s[0]:
+                continue
+            kr, ko, tau = align_times(a.t_s, b.t_s, slot_s, shift_s)
+            if len(kr) * slot_s < min_overlap_s or len(kr) < 5:
+                continue
+            p, q = b.xy_m[ko], a.xy_m[kr]
+            R, t = fit_rigid(p, q)
+            res = residuals(p, q, R, t)
+            out.append(
+                Candidate(
+                    i,
+                    j,
+                    kr,
+                    ko,
+                    tau,
+                    R,
+                    t,
+                    float(res.sum()),
+                    float(np.sqrt(np.mean(res**2))),
+                    len(kr) * slot_s,
+                )
+            )
+    return out
+
+
+def _biased(p: np.ndarray, b: float) -> np.ndarray:
+    if b == 0.0:
+        return p
+    return p + b * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
+
+
+def _select_paper(
+    cands: list[Candidate], ref, oth, cfg: CalibrationConfig, slot_s: float
+) -> list[Candidate]:
+    if not cands:
+        return []
+    n1, ns = len(ref), len(oth)
+    C = np.full((n1, ns), 1e6)
+    by = {}
+    for c in cands:
+        C[c.i, c.j] = paper_cost(c.K, slot_s, c.tau_s, c.xi_m)
+        by[(c.i, c.j)] = c
+    rows, cols = linear_sum_assignment(C)
+    chosen = [by[(r, k)] for r, k in zip(rows, cols, strict=True) if (r, k) in by]
+    accepted = [c for c in chosen if c.rms_m <= cfg.max_rms_m and c.tau_s <= slot_s]
+    accepted.sort(key=lambda c: paper_cost(c.K, slot_s, c.tau_s, c.xi_m))
+    accepted = accepted[: cfg.max_pairs]
+    if not cfg.masking or len(accepted) <= 1:
+        return accepted
+    best, best_cost = accepted, np.inf
+    for r in range(1, len(accepted) + 1):
+        for sub in itertools.combinations(accepted, r):
+            p, q = _stack(list(sub), ref, oth)
+            R, t = fit_rigid(p, q)
+            xi = float(residuals(p, q, R, t).sum())
+            tau = float(np.average([c.tau_s for c in sub], weights=[c.K for c in sub]))
+            cost = paper_cost(len(p), slot_s, tau, xi)
+            if cost < best_cost:
+                best, best_cost = list(sub), cost
+    return best
+
+
+@dataclass(frozen=True, eq=False)
+class Stacked:
+    """All candidates' aligned samples stacked: other-radar points ``p``, reference points
+    ``q``, other-radar velocities ``v``, prior weights ``w`` (from both tracks' variances),
+    candidate index ``c`` and sample keys ``kr``/``ko`` (each reference sample and each
+    other-radar sample may be used once)."""
+
+    p: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    c: np.ndarray
+    kr: np.ndarray
+    ko: np.ndarray
+
+
+def stack_candidates(
+    cands: list[Candidate], ref: list[Trajectory], oth: list[Trajectory]
+) -> Stacked:
+    P, Q, V, W, C, KR, KO = [], [], [], [], [], [], []
+    offs_r = np.cumsum([0] + [len(tr.t_s) for tr in ref])
+    offs_o = np.cumsum([0] + [len(tr.t_s) for tr in oth])
+    vel = {}
+    for n, c in enumerate(cands):
+        a, b = ref[c.i], oth[c.j]
+        if c.j not in vel:
+            vel[c.j] = b.velocity()
+        P.append(b.xy_m[c.k_other])
+        Q.append(a.xy_m[c.k_ref])
+        V.append(vel[c.j][c.k_other])
+        W.append(1.0 / (a.variance()[c.k_ref] + b.variance()[c.k_other] + 1e-4))
+        C.append(np.full(c.K, n))
+        KR.append(offs_r[c.i] + c.k_ref)
+        KO.append(offs_o[c.j] + c.k_other)
+    cat = np.concatenate
+    return Stacked(np.vstack(P), np.vstack(Q), np.vstack(V), cat(W), cat(C), cat(KR), cat(KO))
+
+
+def _unique_best(keys: np.ndarray, r: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Among masked samples, keep per key only the one of least residual."""
+    idx = np.flatnonzero(mask)
+    out = np.zeros_like(mask)
+    if len(idx) == 0:
+        return out
+    order = idx[np.lexsort((r[idx], keys[idx]))]
+    first = np.r_[True, np.diff(keys[order]) != 0]
+    out[order[first]] = True
+    return out
+
+
+def _inliers(S: Stacked, R: np.ndarray, t: np.ndarray, b: float, gate_m: float) -> np.ndarray:
+    r = bias_residuals(S.p, S.q, R, t, b)
+    m = _unique_best(S.kr, r, r <= gate_m)
+    return _unique_best(S.ko, r, m)
+
+
+def _select_consensus(cands: list[Candidate], S: Stacked, cfg: CalibrationConfig) -> np.ndarray:
+    """Mask of the stacked samples explained by the transform that explains the most."""
+    good = [n for n, c in enumerate(cands) if c.rms_m <= cfg.max_rms_m]
+    best = np.zeros(len(S.p), dtype=bool)
+    best_score = -1.0
+    good.sort(key=lambda n: -cands[n].overlap_s / (1.0 + cands[n].rms_m / 0.1))
+    for n in good[: cfg.max_hypotheses]:
+        m = S.c == n
+        for _ in range(3):  # propose, collect inliers, refit on them, collect again
+            if cfg.estimate_range_bias:
+                R, t, b = fit_rigid_with_range_bias(S.p[m], S.q[m], S.w[m])
+            else:
+                (R, t), b = fit_rigid(S.p[m], S.q[m], S.w[m]), 0.0
+            new = _inliers(S, R, t, b, cfg.inlier_rms_m)
+            if new.sum() < 5 or np.array_equal(new, m):
+                break
+            m = new
+        # soft score: inliers count by how well they fit (Tukey's biweight kernel), so of two
+        # transforms that explain as many samples (mirror-symmetric walkers, people walking
+        # in file) the one that fits them closer wins
+        r = bias_residuals(S.p[m], S.q[m], R, t, b)
+        score = float(np.sum((1.0 - (r / cfg.inlier_rms_m) ** 2).clip(0.0) ** 2))
+        if score > best_score:
+            best, best_score = m, score
+    return best
+
+
+def _pose_cov(
+    p: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    w: np.ndarray,
+    overlap_s: float,
+    corr_s: float,
+) -> np.ndarray:
+    """Gauss-Newton covariance of ``(x, y, theta, clock)`` of the fit ``q ≈ R p(t - c) + t``.
+
+    ``v`` (k, 2) are the other radar's velocities at the samples (the clock offset's column
+    is ``-R v``), ``w`` the fit's weights. The residual variance comes from the fit, and the
+    information is scaled to one independent sample per ``corr_s`` seconds of overlap, since
+    tracker residuals are correlated in time.
+    """
+    pr = p @ R.T
+    J = np.zeros((2 * len(p), 4))
+    J[0::2, 0] = 1.0
+    J[1::2, 1] = 1.0
+    J[0::2, 2] = -pr[:, 1]
+    J[1::2, 2] = pr[:, 0]
+    vr = v @ R.T
+    J[0::2, 3] = -vr[:, 0]
+    J[1::2, 3] = -vr[:, 1]
+    ww = np.repeat(w / w.mean(), 2)
+    r = (pr + t - q).ravel()
+    s2 = float((ww * r) @ r) / max(len(r) - 4, 1)
+    inflate = max(len(p) / max(overlap_s / corr_s, 1.0), 1.0)
+    A = J.T @ (ww[:, None] * J)
+    # a tiny ridge instead of a pseudo-inverse: an unconstrained direction (a shift along a
+    # single straight walk is the same as a clock offset) must show as a huge variance
+    A = A + 1e-12 * np.trace(A) * np.eye(4)
+    return np.linalg.inv(A) * s2 * inflate
+
+
+def calibrate_pair(
+    reference: str,
+    other: str,
+    ref: list[Trajectory],
+    oth: list[Trajectory],
+    cfg: CalibrationConfig,
+    slot_s: float,
+) -> PairResult:
+    """Pose of radar ``other`` in the frame of ``reference`` from their trajectories."""
+    base = {"reference": reference, "other": other}
+    if not ref or not oth:
+        who = reference if not ref else other
+        return PairResult(
+            **base, status="insufficient", reason=f"radar {who} has no usable trajectory"
+        )
+    cands = candidates(ref, oth, slot_s, cfg.min_overlap_s)
+    if not cands:
+        return PairResult(
+            **base,
+            status="no-overlap",
+            reason=f"no trajectory pair overlaps in time for {cfg.min_overlap_s:g} s",
+        )
+    S = stack_candidates(cands, ref, oth)
+    if cfg.method == "consensus":
+        mask = _select_consensus(cands, S, cfg)
+    else:
+        chosen = {id(c) for c in _select_paper(cands, ref, oth, cfg, slot_s)}
+        mask = np.isin(S.c, [n for n, c in enumerate(cands) if id(c) in chosen])
+    if mask.sum() < 5:
+        return PairResult(
+            **base,
+            status="insufficient",
+            candidates=len(cands),
+            reason=f"no trajectory pair fits within {cfg.max_rms_m:g} m RMS",
+        )
+
+    def fit(clock_s: float):
+        p = S.p[mask] - clock_s * S.v[mask]  # the other radar's samples, clock-corrected
+        if cfg.method == "consensus":
+            return robust_fit(p, S.q[mask], S.w[mask], with_bias=cfg.estimate_range_bias)
+        R, t = fit_rigid(p, S.q[mask])
+        return R, t, 0.0, np.ones(len(p))
+
+    R, t, b, w = fit(0.0)
+    clock, gain = _scan_clock(S, mask, w, b, cfg)
+    shift = clock if cfg.estimate_clock else 0.0
+    if shift:
+        R, t, b, w = fit(shift)
+    p = S.p[mask] - shift * S.v[mask]
+    q = S.q[mask]
+    r = bias_residuals(p, q, R, t, b)
+    rms_m = float(np.sqrt(np.average(r**2, weights=w)))
+    overlap = float(mask.sum() * slot_s)
+    cov4 = _pose_cov(
+        _biased(p, b), _biased(q, b), S.v[mask], R, t, w, overlap, cfg.residual_correlation_s
+    )
+    pos_std = float(np.sqrt(max(np.linalg.eigvalsh(cov4[:2, :2]).max(), 0.0)))
+    th_std = float(np.degrees(np.sqrt(max(cov4[2, 2], 0.0))))
+    used = np.bincount(S.c[mask], minlength=len(cands))
+    pairs = tuple(
+        (ref[c.i].label, oth[c.j].label, round(used[n] * slot_s, 3), round(c.rms_m, 4))
+        for n, c in enumerate(cands)
+        if used[n] >= 0.5 * c.K
+    )
+    common = dict(
+        **base,
+        n_pairs=len(pairs),
+        n_points=int(mask.sum()),
+        overlap_s=overlap,
+        rms_m=rms_m,
+        range_bias_m=b,
+        clock_offset_s=clock,
+        clock_gain_m=gain,
+        pairs=pairs,
+        candidates=len(cands),
+        info={
+            "position_std_m": pos_std,
+            "theta_std_deg": th_std,
+            "clock_std_s": float(np.sqrt(max(cov4[3, 3], 0.0))),
+            "clock_applied": bool(shift),
+        },
+    )
+    if cfg.check_sufficiency:
+        if overlap < cfg.min_total_overlap_s:
+            return PairResult(
+                **common,
+                status="insufficient",
+                reason=f"only {overlap:.1f} s of consistent overlap "
+                f"(need {cfg.min_total_overlap_s:g} s)",
+            )
+        if pos_std > cfg.max_position_std_m or th_std > cfg.max_theta_std_deg:
+            return PairResult(
+                **common,
+                status="insufficient",
+                reason=f"the shared trajectories do not constrain the pose "
+                f"(std {pos_std:.2f} m, {th_std:.1f} deg; e.g. a single "
+                "straight walk, where a clock offset and a shift along it "
+                "look the same)",
+            )
+    return PairResult(**common, status="ok", pose=Pose2D.from_matrix(R, t), cov=cov4[:3, :3])
+
+
+def _scan_clock(
+    S: Stacked, mask: np.ndarray, w: np.ndarray, b: float, cfg: CalibrationConfig
+) -> tuple[float, float]:
+    """The other radar's clock offset (s) that minimises the weighted RMS residual of the
+    chosen samples, each moved back along its velocity (``p(t - c) ≈ p(t) - c v``), with the
+    final fit's weights ``w`` and range bias ``b`` held fixed: a scan over
+    ``+- clock_search_s`` in 10 ms steps refined by a parabola; and the RMS gain (m)."""
+    shifts = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.01)
+    q = _biased(S.q[mask], b)
+    errs = np.empty(len(shifts))
+    for k, c in enumerate(shifts):
+        p = _biased(S.p[mask] - c * S.v[mask], b)
+        R, t = fit_rigid(p, q, w)
+        errs[k] = float(np.sqrt(np.average(((p @ R.T + t - q) ** 2).sum(1), weights=w)))
+    k = int(np.argmin(errs))
+    best = float(shifts[k])
+    if 0 < k < len(shifts) - 1:
+        a, b0, c = errs[k - 1], errs[k], errs[k + 1]
+        den = a - 2 * b0 + c
+        if den > 0:
+            best += 0.5 * (a - c) / den * 0.01
+    zero = errs[int(np.argmin(np.abs(shifts)))]
+    return best, float(max(zero - errs[k], 0.0))

@@ -1,0 +1,127 @@
+"""Closed-form 2-D rigid fit (Kabsch / Umeyama; Sorkine's note cited by the paper).
+
+Minimises ``sum_k w_k || R p_k + t - q_k ||^2`` over proper rotations ``R`` (det = +1) and
+translations ``t`` (the squared form: the paper's Eq. 1 writes plain norms, but the SVD
+solution it uses minimises squares). With centroids ``p0, q0`` and cross-covariance
+``H = sum w (p - p0)(q - q0)^T = U S V^T``: ``R = V diag(1, det(V U^T)) U^T``,
+``t = q0 - R p0``; the ``det`` factor rules out reflections.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def fit_rigid(
+    p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Best rotation ``R`` (2, 2) and translation ``t`` (2,) with ``R p + t ≈ q``.
+
+    Parameters
+    ----------
+    p, q : (k, 2) corresponding points (``p`` in the radar's frame, ``q`` in the reference's).
+    w : (k,) non-negative weights, or None for equal weights.
+    """
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    w = np.ones(len(p)) if w is None else np.asarray(w, dtype=float)
+    ws = w.sum()
+    p0 = (w[:, None] * p).sum(0) / ws
+    q0 = (w[:, None] * q).sum(0) / ws
+    H = ((p - p0) * w[:, None]).T @ (q - q0)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ np.diag([1.0, d]) @ U.T
+    return R, q0 - R @ p0
+
+
+def residuals(p: np.ndarray, q: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Per-point residual norms ``|| R p + t - q ||`` (m)."""
+    return np.linalg.norm(p @ R.T + t - q, axis=1)
+
+
+def fit_rigid_with_range_bias(
+    p: np.ndarray,
+    q: np.ndarray,
+    w: np.ndarray | None = None,
+    *,
+    max_bias_m: float = 0.3,
+    iterations: int = 10,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Rigid fit that also estimates a common range bias ``b`` of both radars.
+
+    A radar sees the near surface of a body, so its centroid lies ``b`` short of the body's
+    centre along the line of sight: ``p_true = p + b u_p`` with ``u_p = p / |p|`` (points in
+    each radar's own frame, radar at the origin). The model
+    ``q + b u_q = R(theta) (p + b u_p) + t`` is solved jointly for ``(theta, t, b)`` by
+    Gauss-Newton from the Kabsch solution at ``b = 0`` (an alternation between Kabsch and
+    ``b`` converges slowly because ``t`` absorbs part of ``b``); ``b`` is clipped to
+    ``[0, max_bias_m]``. ``b`` is observable only when the radars see people from different
+    sides; when it is not, the normal equations are near singular in ``b`` and a small ridge
+    keeps it near 0.
+    """
+    w = np.ones(len(p)) if w is None else np.asarray(w, dtype=float)
+    up = p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
+    uq = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-9)
+    R, t = fit_rigid(p, q, w)
+    th, b = float(np.arctan2(R[1, 0], R[0, 0])), 0.0
+    sw = np.sqrt(w)
+    for _ in range(iterations):
+        c, s_ = np.cos(th), np.sin(th)
+        R = np.array([[c, -s_], [s_, c]])
+        dR = np.array([[-s_, -c], [c, -s_]])
+        pb = p + b * up
+        r = pb @ R.T + t - (q + b * uq)  # (k, 2)
+        J = np.empty((len(p), 2, 4))
+        J[:, :, 0] = pb @ dR.T
+        J[:, :, 1] = [1.0, 0.0]
+        J[:, :, 2] = [0.0, 1.0]
+        J[:, :, 3] = up @ R.T - uq
+        Jw = (J * sw[:, None, None]).reshape(-1, 4)
+        rw = (r * sw[:, None]).ravel()
+        A = Jw.T @ Jw + np.diag([0.0, 0.0, 0.0, 1e-6 * max(float(w.sum()), 1.0)])
+        step = -np.linalg.solve(A, Jw.T @ rw)
+        th += step[0]
+        t = t + step[1:3]
+        b = float(np.clip(b + step[3], 0.0, max_bias_m))
+        if np.abs(step).max() < 1e-7:
+            break
+    return rotation_matrix(th), t, b
+
+
+def rotation_matrix(theta_rad: float) -> np.ndarray:
+    c, s_ = np.cos(theta_rad), np.sin(theta_rad)
+    return np.array([[c, -s_], [s_, c]])
+
+
+def robust_fit(
+    p: np.ndarray,
+    q: np.ndarray,
+    w0: np.ndarray,
+    *,
+    scale_m: float = 0.1,
+    with_bias: bool = True,
+    iterations: int = 8,
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Iteratively reweighted rigid fit (Cauchy weights ``1 / (1 + (r / scale)^2)`` times the
+    prior weights ``w0``): points of momentary track errors (a merged cluster, a track that
+    briefly follows someone else) lose their pull. Returns ``R, t, b, w``."""
+    w = w0.copy()
+    R, t, b = np.eye(2), np.zeros(2), 0.0
+    for _ in range(iterations):
+        if with_bias:
+            R, t, b = fit_rigid_with_range_bias(p, q, w)
+        else:
+            R, t = fit_rigid(p, q, w)
+        r = bias_residuals(p, q, R, t, b)
+        w = w0 / (1.0 + (r / scale_m) ** 2)
+    return R, t, b, w
+
+
+def bias_residuals(
+    p: np.ndarray, q: np.ndarray, R: np.ndarray, t: np.ndarray, b: float
+) -> np.ndarray:
+    """Residual norms of the model ``q + b u_q = R (p + b u_p) + t`` (m)."""
+    up = p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
+    uq = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-9)
+    return np.linalg.norm((p + b * up) @ R.T + t - (q + b * uq), axis=1)

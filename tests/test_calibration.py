@@ -1,0 +1,303 @@
+"""Self-calibration: exact recovery, invariance, masking, network, failure on thin data."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
+from oracle_radar.calibration.align import align_times
+from oracle_radar.calibration.pairwise import _select_paper, candidates
+from oracle_radar.calibration.rigid import fit_rigid_with_range_bias
+from oracle_radar.calibration.trajectories import Trajectory
+from oracle_radar.io.poses import PoseSet
+from oracle_radar.metrics.calibration import pose_errors
+from oracle_radar.models.pose import Pose2D, rotation
+
+RATE = 15.0
+
+
+def _walk(rng, t, center=(3.5, 2.0), kind="lissajous", phase=0.0):
+    """A smooth 2-D walk in the world frame."""
+    cx, cy = center
+    a = 2 * np.pi * t / 20 + phase
+    return np.column_stack([cx + 2.0 * np.sin(a), cy + 1.2 * np.sin(2 * a + 0.3)])
+
+
+def _trajs(
+    poses: dict[str, Pose2D],
+    walks: list[np.ndarray],
+    t: np.ndarray,
+    noise_m=0.0,
+    rng=None,
+    visible=None,
+) -> dict[str, list[Trajectory]]:
+    out = {}
+    for name, pose in poses.items():
+        inv = pose.inverse()
+        lst = []
+        for k, w in enumerate(walks):
+            sel = np.ones(len(t), bool) if visible is None else visible(name, k, t)
+            if sel.sum() < 20:
+                continue
+            xy = inv.apply_points(w[sel])
+            v = np.gradient(w, t, axis=0)[sel] @ inv.R.T  # smooth, as a tracker's velocity
+            if noise_m:
+                xy = xy + rng.normal(0, noise_m, xy.shape)
+            lst.append(Trajectory(name, k + 1, 0, t[sel], xy, v_mps=v))
+        out[name] = lst
+    return out
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.1, 3.1), st.floats(-3.1, 3.1))
+def test_exact_recovery_on_noiseless_trajectories(x, y, th, th1) -> None:
+    """Property: noiseless trajectories of two people give the exact relative pose, for any
+    rigid placement of the radars (oracle: the construction; tolerance 1e-6)."""
+    t = np.arange(0, 30, 1 / RATE)
+    walks = [_walk(None, t), _walk(None, t, phase=2.0)]
+    poses = {"a": Pose2D(1.0, -2.0, th1), "b": Pose2D(x, y, th)}
+    cal = Calibrator(reference="a", config=CalibrationConfig(slot_s=1 / RATE)).fit(
+        _trajs(poses, walks, t)
+    )
+    truth = poses["a"].inverse().compose(poses["b"])
+    est = cal.poses_.poses["b"]
+    assert est.x_m == pytest.approx(truth.x_m, abs=1e-6)
+    assert est.y_m == pytest.approx(truth.y_m, abs=1e-6)
+    assert np.cos(est.theta_rad - truth.theta_rad) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_invariant_to_a_global_rigid_motion() -> None:
+    """Property: moving the whole scene (radars and people) rigidly leaves the relative poses
+    unchanged (same noise realisation)."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 40, 1 / RATE)
+    walks = [_walk(rng, t), _walk(rng, t, phase=1.5), _walk(rng, t, phase=3.5)]
+    poses = {
+        "a": Pose2D(0.1, 2.0, -np.pi / 2),
+        "b": Pose2D(3.5, 0.1, 0.0),
+        "c": Pose2D(6.9, 2.0, np.pi / 2),
+    }
+    noise = rng.normal(0, 0.05, (3, 3, len(t), 2))
+
+    def run(g: Pose2D):
+        ps = {k: g.compose(p) for k, p in poses.items()}
+        ws = [g.apply_points(w) for w in walks]
+        tr = _trajs(ps, ws, t)
+        for i, name in enumerate(tr):
+            tr[name] = [
+                Trajectory(x.radar, x.track_id, 0, x.t_s, x.xy_m + noise[i, k])
+                for k, x in enumerate(tr[name])
+            ]
+        return Calibrator(reference="a", config=CalibrationConfig(slot_s=1 / RATE)).fit(tr)
+
+    r1, r2 = run(Pose2D()), run(Pose2D(12.0, -7.0, 2.2))
+    for name in ("b", "c"):
+        p, q = r1.poses_.poses[name], r2.poses_.poses[name]
+        assert (p.x_m, p.y_m) == pytest.approx((q.x_m, q.y_m), abs=1e-6)
+        assert p.theta_rad == pytest.approx(q.theta_rad, abs=1e-8)
+    err = pose_errors(r1.poses_, PoseSet(poses))
+    assert err["b"]["position_m"] < 0.05 and err["c"]["orientation_deg"] < 1.0
+
+
+def test_kabsch_against_scipy_orthogonal_procrustes(rng) -> None:
+    """Oracle: SciPy's orthogonal Procrustes on centred points gives the same rotation, and
+    a reflected point set still yields a proper rotation (det = +1)."""
+    from scipy.linalg import orthogonal_procrustes
+
+    p = rng.normal(size=(50, 2))
+    R0 = rotation(0.9)
+    q = p @ R0.T + [1.0, -2.0] + rng.normal(0, 0.01, (50, 2))
+    R, _t = fit_rigid(p, q)
+    Rs, _ = orthogonal_procrustes(p - p.mean(0), q - q.mean(0))
+    np.testing.assert_allclose(R, Rs.T, atol=1e-9)
+    R_ref, _ = fit_rigid(p, p * [-1, 1])  # a mirror image: best proper rotation only
+    assert np.linalg.det(R_ref) == pytest.approx(1.0)
+
+
+def test_range_bias_is_recovered(rng) -> None:
+    """Two radars facing each other see a person's near surface: both centroids are short by
+    b along their lines of sight; the joint fit recovers b and the pose."""
+    t = np.arange(0, 40, 1 / RATE)
+    w = _walk(rng, t)
+    A, B = Pose2D(0.0, 2.0, -np.pi / 2), Pose2D(7.0, 2.0, np.pi / 2)
+    b_true = 0.07
+    pa = A.inverse().apply_points(w)
+    pb = B.inverse().apply_points(w)
+    pa = pa - b_true * pa / np.linalg.norm(pa, axis=1, keepdims=True)
+    pb = pb - b_true * pb / np.linalg.norm(pb, axis=1, keepdims=True)
+    _R, tt, b = fit_rigid_with_range_bias(pb, pa)
+    rel = A.inverse().compose(B)
+    assert b == pytest.approx(b_true, abs=1e-6)
+    np.testing.assert_allclose(tt, rel.t, atol=1e-6)
+    _R0, t0 = fit_rigid(pb, pa)  # without the bias term the translation is off by ~2b
+    assert np.linalg.norm(t0 - rel.t) > 0.1
+
+
+def test_time_alignment_pairs_nearest_within_tolerance() -> None:
+    t_ref = np.arange(0, 2, 0.1)
+    t_oth = np.arange(0.03, 1.5, 0.1)
+    kr, ko, tau = align_times(t_ref, t_oth, 0.05)
+    assert len(kr) == len(t_oth)
+    assert np.all(np.abs(t_ref[kr] - t_oth[ko]) <= 0.05)
+    assert tau == pytest.approx(0.03)
+    kr, ko, tau = align_times(t_ref, t_oth, 0.05, shift_s=0.03)
+    assert tau == pytest.approx(0.0, abs=1e-12)
+
+
+def _planted_case(rng):
+    """Radars a and b share two walkers; each also sees a third walker the other does not,
+    of a similar shape (the paper's Fig. 9 situation: similar trajectories), so the Hungarian
+    step pairs those two: a wrong association that fits well on its own (RMS ~0.1 m) but
+    not with the same transform as the right pairs."""
+    t = np.arange(0, 30, 1 / RATE)
+    w1, w2 = _walk(rng, t), _walk(rng, t, phase=2.0)
+    w3 = _walk(rng, t, phase=4.0)
+    c = np.array([3.5, 2.0])
+    w4 = c + (w3 - c) * 0.9 @ rotation(0.15).T + [0.4, 0.3]  # like w3, not w3
+    poses = {"a": Pose2D(0.0, 0.0, -np.pi / 2), "b": Pose2D(7.0, 4.0, np.pi / 2)}
+
+    def visible(name, k, tt):
+        shown = {"a": {0, 1, 2}, "b": {0, 1, 3}}[name]
+        return np.full(len(tt), k in shown)
+
+    return _trajs(poses, [w1, w2, w3, w4], t, 0.03, rng, visible), poses
+
+
+def test_masking_repairs_a_planted_wrong_association(rng) -> None:
+    trajs, poses = _planted_case(rng)
+    truth = poses["a"].inverse().compose(poses["b"])
+    cfg_old = CalibrationConfig(method="paper", masking=False, slot_s=1 / RATE)
+    cfg_new = CalibrationConfig(method="paper", masking=True, slot_s=1 / RATE)
+    cands = candidates(trajs["a"], trajs["b"], 1 / RATE, 3.0)
+    old = _select_paper(cands, trajs["a"], trajs["b"], cfg_old, 1 / RATE)
+    new = _select_paper(cands, trajs["a"], trajs["b"], cfg_new, 1 / RATE)
+    wrong = [
+        (trajs["a"][c.i].track_id, trajs["b"][c.j].track_id)
+        for c in old
+        if trajs["a"][c.i].track_id != trajs["b"][c.j].track_id
+    ]
+    assert wrong == [(3, 4)]  # the planted pair is accepted by the old method
+    assert all(trajs["a"][c.i].track_id == trajs["b"][c.j].track_id for c in new)
+
+    def err(cfg):
+        cal = Calibrator(reference="a", config=cfg).fit(trajs)
+        p = cal.poses_.poses["b"]
+        return np.hypot(p.x_m - truth.x_m, p.y_m - truth.y_m)
+
+    assert err(cfg_old) > 0.1
+    assert err(cfg_new) < 0.02
+    assert err(CalibrationConfig(slot_s=1 / RATE)) < 0.05  # consensus as well
+
+
+def test_network_places_a_radar_that_never_sees_the_reference_people(rng) -> None:
+    """A chain r1 - r2 - r3: r1 and r3 share nobody; r3 is placed through r2, and the
+    joint solve is consistent."""
+    t = np.arange(0, 40, 1 / RATE)
+    left = _walk(rng, t, center=(3.0, 2.0))
+    right = _walk(rng, t, center=(9.0, 2.0), phase=1.0)
+    poses = {
+        "r1": Pose2D(0.0, 2.0, -np.pi / 2),
+        "r2": Pose2D(6.0, 0.0, 0.0),
+        "r3": Pose2D(12.0, 2.0, np.pi / 2),
+    }
+
+    def visible(name, k, tt):
+        sees = {"r1": {0}, "r2": {0, 1}, "r3": {1}}[name]
+        return np.full(len(tt), k in sees)
+
+    trajs = _trajs(poses, [left, right], t, 0.03, rng, visible)
+    cal = Calibrator(reference="r1", config=CalibrationConfig(slot_s=1 / RATE)).fit(trajs)
+    assert not cal.unreachable_
+    assert "via" in cal.poses_.info["r3"]
+    err = pose_errors(cal.poses_, PoseSet(poses))
+    assert err["r3"]["position_m"] < 0.1 and err["r3"]["orientation_deg"] < 1.0
+    # without the network (pairs with the reference only) r3 cannot be placed
+    cal2 = Calibrator(
+        reference="r1", config=CalibrationConfig(slot_s=1 / RATE), all_pairs=False
+    ).fit(trajs)
+    assert "r3" in cal2.unreachable_
+
+
+@pytest.mark.parametrize("case", ["short", "disjoint", "straight"])
+def test_insufficient_data_is_reported_not_guessed(rng, case) -> None:
+    poses = {"a": Pose2D(0.0, 0.0, -np.pi / 2), "b": Pose2D(7.0, 4.0, np.pi / 2)}
+    if case == "short":
+        t = np.arange(0, 3.5, 1 / RATE)
+        walks = [_walk(rng, t)]
+        trajs = _trajs(poses, walks, t, 0.03, rng)
+    elif case == "disjoint":
+        t = np.arange(0, 40, 1 / RATE)
+        trajs = _trajs(
+            poses,
+            [_walk(rng, t)],
+            t,
+            0.03,
+            rng,
+            visible=lambda n, k, tt: (tt < 18) if n == "a" else (tt > 22),
+        )
+    else:  # one straight walk, one direction, constant speed
+        t = np.arange(0, 6, 1 / RATE)
+        walks = [np.column_stack([1.0 + 0.9 * t, np.full_like(t, 2.0)])]
+        trajs = _trajs(poses, walks, t, 0.03, rng)
+    cal = Calibrator(reference="a", config=CalibrationConfig(slot_s=1 / RATE)).fit(trajs)
+    assert "b" not in cal.poses_.poses
+    reason = cal.unreachable_["b"]
+    expected = {"short": "overlap", "disjoint": "overlaps in time", "straight": "do not constrain"}[
+        case
+    ]
+    assert expected in reason
+
+
+def test_calibrator_errors_on_unknown_reference() -> None:
+    with pytest.raises(CalibrationError, match="reference radar 'zz'"):
+        Calibrator(reference="zz").fit({"a": [], "b": []})
+
+
+def test_simulated_lab_calibrates_and_reports_quality() -> None:
+    """End to end on the simulator (free walk, 3 people): every radar placed within 0.25 m
+    and 2 deg, with standard deviations and pair counts reported."""
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=3, seed=2))
+    cal = Calibrator().fit(sim.messages)
+    err = pose_errors(cal.poses_, sim.poses)
+    for name in ("r2", "r3", "r4"):
+        assert err[name]["position_m"] < 0.25 and err[name]["orientation_deg"] < 2.0
+        info = cal.poses_.info[name]
+        assert info["trajectory_pairs"] >= 1 and info["std_x_m"] > 0
+        assert "clock_offset_s" in info
+
+
+def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:
+    """Real radars (no ground truth): 'side' lands within 0.3 m and 8 deg of the authors'
+    hand-configured pose, which is itself only approximate."""
+    out = tmp_path / "poses.json"
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "oracle_radar.cli",
+            "calibrate",
+            str(shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"),
+            "-o",
+            str(out),
+            "--reference",
+            "ori",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 0, p.stderr
+    got = json.loads(out.read_text())
+    conf = json.loads((shared_data / "bristol" / "poses-configured.json").read_text())
+    s, c = got["radars"]["side"], conf["radars"]["side"]
+    assert np.hypot(s["x"] - c["x"], s["y"] - c["y"]) < 0.3
+    assert abs(s["theta_deg"] - c["theta_deg"]) < 8
+    assert got["reference"] == "ori" and got["radars"]["ori"]["x"] == 0.0
