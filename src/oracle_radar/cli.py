@@ -123,6 +123,53 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fuse(a: argparse.Namespace) -> int:
+    from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.recording import iter_recording
+    from oracle_radar.io.tables import write_fused
+    from oracle_radar.sensor.tracker import track_messages
+
+    poses = read_poses(a.poses)
+    if a.frame:
+        try:
+            poses = poses.relative_to(a.frame)
+        except KeyError as exc:
+            raise CliError(str(exc.args[0])) from None
+    radars = _radars(a.radars)
+    msgs = list(track_messages(iter_recording(a.recording, radars=radars)))
+    names = sorted({m.radar for m in msgs})
+    absent = [r for r in radars or [] if r not in names]
+    if absent:
+        raise CliError(f"{a.recording}: no message of radar(s) {', '.join(absent)}")
+    missing = [r for r in names if r not in poses.poses]
+    if missing:
+        raise CliError(
+            f"{a.poses}: no pose for radar(s) {', '.join(missing)} of the recording "
+            "(restrict with --radars)"
+        )
+    cfg = FusionConfig(slot_s=a.slot, rule=a.fusion, ridge=a.ridge)
+    slots, center = fuse_messages(msgs, {r: poses.poses[r] for r in names}, cfg)
+    table = slots_to_table(slots)
+    write_fused(a.output, table)
+    st = center.stats
+    rep = center.repairs
+    print(
+        f"fused {st.accepted} track sets of {len(names)} radars into {len(slots)} slots of "
+        f"{center.T:.4f} s: {len(set(table.ids.tolist()))} central tracks, {len(table)} rows "
+        f"-> {a.output}"
+    )
+    print(
+        f"dropped: late {st.late}, duplicate {st.duplicate}, malformed {st.malformed}, "
+        f"bad tracks {st.bad_tracks}, unknown radar {st.unknown_radar}; restarts {st.restarts}"
+    )
+    print(
+        f"covariance repairs: PD (Eq. 16) {rep.pd_repairs}, ridge (Eq. 17-18) "
+        f"{rep.ridge_repairs} of {rep.checked} checked"
+    )
+    return 0
+
+
 def cmd_bench_calibration(a: argparse.Namespace) -> int:
     from oracle_radar.bench.calibration import (
         calibration_scenarios,
@@ -247,6 +294,33 @@ def build_parser() -> argparse.ArgumentParser:
         help="time-alignment tolerance T_c in s (default: the radars' median frame period)",
     )
     s.set_defaults(func=cmd_calibrate)
+
+    s = sub.add_parser("fuse", help="fuse the radars' tracks into central tracks")
+    s.add_argument("recording", help="recording with tracks or points (.jsonl[.gz])")
+    s.add_argument("--poses", required=True, help="poses file (true or from oracle calibrate)")
+    s.add_argument("-o", "--output", required=True, help="fused tracks CSV to write")
+    s.add_argument("--radars", help="comma-separated radars to fuse (default: all)")
+    s.add_argument(
+        "--slot", type=float, help="slot length T_c in s (default: the radars' median frame period)"
+    )
+    s.add_argument(
+        "--fusion",
+        choices=("decorrelation", "ci"),
+        default="decorrelation",
+        help="fusion rule: information decorrelation (default) or covariance intersection",
+    )
+    s.add_argument(
+        "--ridge",
+        choices=("correlation", "raw"),
+        default="correlation",
+        help="condition-number regularisation on the correlation matrix (default) "
+        "or on the raw covariance (the paper's Eq. 17-18)",
+    )
+    s.add_argument(
+        "--frame",
+        help="express the output in this radar's frame (default: the frame of the poses file)",
+    )
+    s.set_defaults(func=cmd_fuse)
 
     s = sub.add_parser("demo", help="simulate the lab and run the pipeline (a few seconds)")
     s.add_argument("-o", "--output", default="oracle-demo", help="output folder (oracle-demo)")

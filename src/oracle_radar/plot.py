@@ -51,19 +51,7 @@ def draw_radars(
         ax.text(p.x_m, p.y_m - 0.25, name, ha="center", va="top", fontsize=8)
 
 
-def plot_scene(
-    path: str | Path,
-    *,
-    room_wh: tuple[float, float] | None,
-    poses: Mapping[str, Pose2D],
-    truth: TrackTable | None = None,
-    tracks: Mapping[str, TrackTable] | None = None,
-    title: str = "",
-    fused: TrackTable | None = None,
-) -> Path:
-    """Write a PNG: the room, radars and FoV wedges, truth paths, each radar's tracks (in the
-    world frame) and, if given, the fused tracks."""
-    fig, ax = plt.subplots(figsize=(9, 6), dpi=110)
+def _room_axes(ax, room_wh, poses, truth, title):
     if room_wh is not None:
         ax.add_patch(Rectangle((0, 0), room_wh[0], room_wh[1], fill=False, lw=2, color="k"))
     draw_radars(ax, poses)
@@ -75,9 +63,38 @@ def plot_scene(
                 truth.xy[m, 1],
                 color="k",
                 lw=2.5,
-                alpha=0.35,
+                alpha=0.3,
                 label="truth" if pid == truth.ids.min() else None,
             )
+    ax.set_aspect("equal")
+    if room_wh is not None:
+        ax.set_xlim(-1.0, room_wh[0] + 1.0)
+        ax.set_ylim(-1.0, room_wh[1] + 1.0)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+def plot_scene(
+    path: str | Path,
+    *,
+    room_wh: tuple[float, float] | None,
+    poses: Mapping[str, Pose2D],
+    truth: TrackTable | None = None,
+    tracks: Mapping[str, TrackTable] | None = None,
+    title: str = "",
+    fused: TrackTable | None = None,
+    fused_title: str = "",
+) -> Path:
+    """Write a PNG: the room, radars and FoV wedges, truth paths and each radar's tracks (in
+    the world frame); with ``fused``, a second panel with the fused tracks, one colour per
+    central track id."""
+    n = 2 if fused is not None else 1
+    fig, axes = plt.subplots(1, n, figsize=(7.5 * n, 5.2), dpi=110, squeeze=False)
+    ax = axes[0, 0]
+    _room_axes(ax, room_wh, poses, truth, title)
     for k, (name, tt) in enumerate((tracks or {}).items()):
         if len(tt):
             ax.scatter(
@@ -88,18 +105,16 @@ def plot_scene(
                 alpha=0.5,
                 label=f"{name} tracks",
             )
-    if fused is not None and len(fused):
-        ax.scatter(fused.xy[:, 0], fused.xy[:, 1], s=4, c="magenta", label="fused tracks")
-    ax.set_aspect("equal")
-    if room_wh is not None:
-        ax.set_xlim(-1.0, room_wh[0] + 1.0)
-        ax.set_ylim(-1.0, room_wh[1] + 1.0)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=7, markerscale=3)
-    if title:
-        ax.set_title(title, fontsize=10)
+    if fused is not None:
+        ax = axes[0, 1]
+        _room_axes(ax, room_wh, poses, truth, fused_title)
+        cmap = plt.get_cmap("tab20")
+        for k, tid in enumerate(np.unique(fused.ids)):
+            m = fused.ids == tid
+            ax.plot(fused.xy[m, 0], fused.xy[m, 1], ".", ms=2.5, color=cmap(k % 20))
+        ax.plot([], [], ".", color="tab:blue", label="fused tracks (colour = id)")
+        ax.legend(loc="upper right", fontsize=7, markerscale=3)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)

@@ -79,6 +79,8 @@ def regularize_condition(
     c_max: float = 50.0,
     counters: CovarianceRepairs | None = None,
     site: str = "",
+    *,
+    scale_free: bool = False,
 ) -> np.ndarray:
     """Eq. (17)-(18): ridge-regularise positive-definite matrices whose condition number
     exceeds ``c_max``.
@@ -87,12 +89,25 @@ def regularize_condition(
     ----------
     P : (..., d, d) symmetric positive-definite matrices.
     c_max : the bound ``c*`` (the paper uses 50).
+    scale_free : apply the ridge to the correlation matrix ``D^-1/2 P D^-1/2``
+        (``D = diag(P)``) and scale back: every variance is kept and only extreme
+        correlations shrink. The paper's form (False) acts on the raw matrix, whose
+        condition number depends on units: a healthy constant-velocity covariance in metres
+        and metres per second (position variance 0.005 m^2, velocity variance 0.3 m^2/s^2)
+        is already above 50, and ridging it distorts the information that decorrelation
+        subtracts (see docs/results.md).
 
     Returns
     -------
-    Matrices with ``cond <= c_max``; well-conditioned ones are returned unchanged.
+    Matrices with ``cond <= c_max`` (of the correlation matrix when ``scale_free``);
+    well-conditioned ones are returned unchanged.
     """
     P = symmetrize(np.asarray(P, dtype=float))
+    if scale_free:
+        sd = np.sqrt(np.clip(np.diagonal(P, axis1=-2, axis2=-1), 1e-300, None))
+        corr = P / (sd[..., :, None] * sd[..., None, :])
+        corr = regularize_condition(corr, c_max, counters, site)
+        return corr * (sd[..., :, None] * sd[..., None, :])
     w = np.linalg.eigvalsh(P)
     lam_min, lam_max = w[..., 0], w[..., -1]
     bad = lam_max > c_max * lam_min
@@ -121,3 +136,54 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     w = np.linalg.eigvalsh(symmetrize(Ps))
     ok = w[..., 0] >= -tol * np.maximum(1.0, np.abs(w[..., -1]))
     return finite & sym & ok
+
+
+def repair(
+    C: np.ndarray,
+    c_max: float | None = 50.0,
+    *,
+    scale_free: bool = True,
+    counters: CovarianceRepairs | None = None,
+    site: str = "",
+    eps: float = 1e-9,
+) -> np.ndarray:
+    """PD repair (Eq. 16) and, with ``c_max``, ridge regularisation (Eq. 17-18) in one pass:
+    one eigen-decomposition of the batch finds the matrices that need either, and only those
+    are repaired (the common case, nothing to do, costs one ``eigvalsh``)."""
+    C = symmetrize(np.asarray(C, dtype=float))
+    if C.ndim == 2:
+        return repair(C[None], c_max, scale_free=scale_free, counters=counters, site=site, eps=eps)[
+            0
+        ]
+    if len(C) == 0:
+        return C
+    if scale_free:
+        sd = np.sqrt(np.clip(np.diagonal(C, axis1=-2, axis2=-1), 1e-300, None))
+        M = C / (sd[..., :, None] * sd[..., None, :])
+    else:
+        M = C
+    w = np.linalg.eigvalsh(M)
+    scale = np.maximum(np.abs(w).max(axis=-1), 1.0)
+    bad_pd = w[:, 0] <= eps * scale
+    bad_cond = (
+        (~bad_pd & (w[:, -1] > c_max * w[:, 0]))
+        if c_max is not None
+        else np.zeros(len(C), dtype=bool)
+    )
+    if counters is not None:
+        counters.checked += len(C)
+    if not (bad_pd.any() or bad_cond.any()):
+        return C
+    out = C.copy()
+    idx = np.flatnonzero(bad_pd | bad_cond)
+    sub = C[idx]
+    sub = make_pd(sub, eps=eps, counters=None)
+    if counters is not None:
+        n = int(bad_pd.sum())
+        counters.pd_repairs += n
+        if n and site:
+            counters.by_site[f"pd:{site}"] = counters.by_site.get(f"pd:{site}", 0) + n
+    if c_max is not None:
+        sub = regularize_condition(sub, c_max, counters=counters, site=site, scale_free=scale_free)
+    out[idx] = sub
+    return out

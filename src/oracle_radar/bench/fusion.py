@@ -1,0 +1,213 @@
+"""The paper's Tab. 2 / Fig. 8 and Fig. 10 on the simulator: fused tracking accuracy.
+
+For every sequence, every combination of 1, 2, 3 (and 4) of the 4 radars is fused and scored
+with CLEAR-MOT against the truth (0.5 m gate), with the true poses ("GT") and with poses
+self-calibrated from the same sequence ("SF", our calibrator, all 4 radars, reference r1).
+A radar combination whose self-calibration left a radar unplaced is fused without it and
+counted as such. One radar alone is the per-radar tracker itself (the paper's 1R column).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from oracle_radar.calibration import Calibrator
+from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.io.tables import TrackTable
+from oracle_radar.metrics.clear import clear_mot, evaluate_tables, frames_from_messages
+from oracle_radar.sim.cache import cached_simulate
+from oracle_radar.sim.simulate import Scenario
+
+#: The paper's Tab. 2 (self-calibrated poses): (people, radars) -> (MOTA %, MOTP m)
+PAPER_TAB2 = {
+    (1, 1): (95, 0.10),
+    (1, 2): (97, 0.21),
+    (1, 3): (97, 0.20),
+    (2, 1): (74, 0.12),
+    (2, 2): (90, 0.25),
+    (2, 3): (94, 0.26),
+    (3, 1): (60, 0.18),
+    (3, 2): (77, 0.31),
+    (3, 3): (87, 0.23),
+}
+
+
+@dataclass(frozen=True)
+class FusionScore:
+    setup: int
+    trajectory: str
+    n_people: int
+    seed: int
+    radars: tuple[str, ...]
+    poses: str  # "GT" or "SF"
+    rule: str
+    slot_ratio: float
+    mota: float
+    motp_m: float
+    switches: int
+    misses: int
+    false_positives: int
+    placed: int  # radars of the combination that had a pose
+
+
+def score_fusion(
+    scenario: Scenario,
+    *,
+    max_radars: int = 4,
+    rules=("decorrelation",),
+    slot_ratios=(1.0,),
+    combos: Iterable[tuple[str, ...]] | None = None,
+    calibrate: bool = True,
+) -> list[FusionScore]:
+    sim = cached_simulate(scenario)
+    names = [s.name for s in sim.sites]
+    truth_rel = sim.poses.relative_to(names[0])
+    world_of_ref = sim.poses.poses[names[0]]
+    pose_sets = {"GT": truth_rel.poses}
+    if calibrate:
+        pose_sets["SF"] = Calibrator(reference=names[0]).fit(sim.messages).poses_.poses
+    T_s = 1.0 / scenario.radar.frame_rate_hz
+    if combos is None:
+        combos = [c for k in range(1, max_radars + 1) for c in itertools.combinations(names, k)]
+    by_radar = {r: [m for m in sim.messages if m.radar == r] for r in names}
+    out = []
+    for combo in combos:
+        for label, poses in pose_sets.items():
+            placed = tuple(r for r in combo if r in poses)
+            for rule in rules:
+                for ratio in slot_ratios:
+                    if len(combo) == 1:  # the radar's own tracker, mapped with its pose
+                        if label == "SF" or rule != rules[0] or ratio != slot_ratios[0]:
+                            continue
+                        r = clear_mot(
+                            frames_from_messages(
+                                sim.truth, by_radar[combo[0]], sim.poses.poses[combo[0]]
+                            )
+                        )
+                    else:
+                        msgs = [m for r_ in placed for m in by_radar[r_]]
+                        if not placed or names[0] not in poses:
+                            continue
+                        slots, _ = fuse_messages(
+                            msgs,
+                            {r_: poses[r_] for r_ in placed},
+                            FusionConfig(slot_s=ratio * T_s, rule=rule),
+                        )
+                        tab = slots_to_table(slots)
+                        world = TrackTable(
+                            tab.t,
+                            tab.ids,
+                            world_of_ref.apply_points(tab.xy) if len(tab) else tab.xy,
+                            tab.v,
+                        )
+                        r = evaluate_tables(sim.truth, world)
+                    out.append(
+                        FusionScore(
+                            scenario.setup,
+                            scenario.trajectory,
+                            scenario.n_people,
+                            scenario.seed,
+                            combo,
+                            label,
+                            rule,
+                            ratio,
+                            r.mota,
+                            r.motp_m,
+                            r.num_switches,
+                            r.num_misses,
+                            r.num_false_positives,
+                            len(placed),
+                        )
+                    )
+    return out
+
+
+def _run(args):
+    scenario, kw = args
+    return score_fusion(scenario, **kw)
+
+
+def run_fusion_bench(scenarios: list[Scenario], workers: int = 1, **kw) -> list[FusionScore]:
+    jobs = [(s, kw) for s in scenarios]
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as ex:
+            parts = list(ex.map(_run, jobs))
+    else:
+        parts = [_run(j) for j in jobs]
+    return [r for p in parts for r in p]
+
+
+def summarize_tab2(scores: list[FusionScore], rule: str = "decorrelation") -> dict:
+    """(people, radars, poses) -> mean/std MOTA (%) and MOTP (m) over sequences and combos."""
+    out: dict = {}
+    keys = sorted(
+        {
+            (s.n_people, len(s.radars), s.poses)
+            for s in scores
+            if s.rule == rule and s.slot_ratio == 1.0
+        }
+    )
+    for n, k, label in keys:
+        sel = [
+            s
+            for s in scores
+            if (s.n_people, len(s.radars), s.poses) == (n, k, label)
+            and s.rule == rule
+            and s.slot_ratio == 1.0
+        ]
+        mota = np.array([100 * s.mota for s in sel])
+        motp = np.array([s.motp_m for s in sel if np.isfinite(s.motp_m)])
+        out[(n, k, label)] = {
+            "mota": float(mota.mean()),
+            "mota_std": float(mota.std()),
+            "motp": float(motp.mean()) if len(motp) else float("nan"),
+            "motp_std": float(motp.std()) if len(motp) else float("nan"),
+            "runs": len(sel),
+        }
+    return out
+
+
+def format_tab2(summary: dict) -> str:
+    lines = [
+        "| people | radars | poses | MOTA % | MOTP m | runs | paper MOTA % | paper MOTP m |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (n, k, label), s in summary.items():
+        pm, pp = PAPER_TAB2.get((n, k), (float("nan"), float("nan")))
+        paper = f"{pm:.0f} | {pp:.2f}" if label == "SF" or k == 1 else "- | -"
+        lines.append(
+            f"| {n} | {k} | {label if k > 1 else 'own'} | {s['mota']:.1f} ± "
+            f"{s['mota_std']:.1f} | {s['motp']:.3f} ± {s['motp_std']:.3f} | "
+            f"{s['runs']} | {paper} |"
+        )
+    return "\n".join(lines)
+
+
+def best_single_check(
+    scores: list[FusionScore], n_people: int = 3, n_radars: int = 3, label: str = "SF"
+) -> tuple[int, int]:
+    """In how many (sequence, 3-radar combination) runs the fused MOTA beats the best of the
+    combination's single radars: (wins, runs)."""
+    single = {
+        (s.setup, s.trajectory, s.seed, s.radars[0]): s.mota
+        for s in scores
+        if len(s.radars) == 1 and s.n_people == n_people
+    }
+    wins = runs = 0
+    for s in scores:
+        if (
+            s.n_people == n_people
+            and len(s.radars) == n_radars
+            and s.poses == label
+            and s.rule == "decorrelation"
+            and s.slot_ratio == 1.0
+        ):
+            best = max(single[(s.setup, s.trajectory, s.seed, r)] for r in s.radars)
+            runs += 1
+            wins += s.mota > best
+    return wins, runs

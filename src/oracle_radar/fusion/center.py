@@ -1,0 +1,649 @@
+"""The fusion center: slotted track-to-track fusion of unsynchronised radars (Sec. IV-B).
+
+Push API for live use and an offline driver on top of it::
+
+    center = FusionCenter(poses, FusionConfig(slot_s=1 / 15))
+    center.push(message)             # any order; validated, late/duplicate/bad are counted
+    for slot in center.step(until_t):  # process every slot whose deadline has passed
+        slot.t, slot.ids, slot.states, slot.covs   # confirmed central tracks
+
+Slot ``m`` covers radar timestamps in ``(tau_{m-1}, tau_m]`` with ``tau_m = tau_0 + m T_c``;
+it is processed once the fusion center's clock passes ``tau_m + max_latency_s`` (messages
+arriving later for it are *late*: dropped and counted, exactly as a live center would do).
+Per slot:
+
+1. each radar's most recent track set in the slot is mapped into the central frame
+   (``blkdiag(R, R)``) and propagated to ``tau_m`` with the CV model (Eq. 6-7; we add the
+   process noise ``Q(tau_m - tau_k)`` that Eq. 7 leaves out, so propagated covariances stay
+   honest);
+2. central tracks are predicted by ``T_c`` (Eq. 8-9);
+3. radar by radar, sensor-to-center association: previous associations still within the
+   Mahalanobis gate ``A_th`` are kept; the rest is assigned by the Hungarian algorithm on the
+   Mahalanobis cost, where a pair fused within ``T_th`` is compared after removing the
+   sensor's previous contribution from the central track (decorrelation); accepted if
+   ``<= A_th``; then fused (Eq. 14-15 within ``T_th``, Eq. 12-13 otherwise, or covariance
+   intersection);
+4. sensor-to-sensor association of the leftovers, radar after radar, fusing matches
+   (Eq. 12-13) into new tentative central tracks;
+5. m/n management: a central track is confirmed after ``confirm_m`` associated slots of its
+   last ``confirm_n``, deleted when it has fewer than ``keep_m`` in its last ``keep_s``
+   seconds; of two confirmed central tracks closer than ``merge_distance_m`` the younger is
+   merged into the older (no duplicate tracks of one person).
+
+The paper's decorrelated association cost subtracts the last communicated state from both
+tracks' states; we use the equivalent-in-spirit and well-defined form: the central track
+with the sensor's previous information removed (in information form) against the sensor's
+new estimate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from oracle_radar.association.assignment import assign
+from oracle_radar.association.gating import mahalanobis_matrix
+from oracle_radar.filters.covariance import CovarianceRepairs, is_psd
+from oracle_radar.filters.kalman import kf_predict
+from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
+from oracle_radar.io.errors import FormatError
+from oracle_radar.io.poses import PoseSet
+from oracle_radar.io.recording import RadarMessage, parse_message
+from oracle_radar.models.motion import cv_process_noise, cv_transition
+from oracle_radar.models.pose import Pose2D
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Settings of the fusion center (defaults in brackets; the paper's where it gives one).
+
+    slot_s (None): T_c; None = the radars' median frame period (needs ``t0`` or data).
+    gate (18.0): A_th, the Mahalanobis acceptance threshold (paper: 18).
+    t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
+    q_accel (1.5): white-noise acceleration PSD of the central CV model, m^2/s^3.
+    rule ("decorrelation"): "decorrelation" (the paper) or "ci" (covariance intersection).
+    confirm_m, confirm_n (2, 3): m/n confirmation of central tracks, in slots.
+    keep_m (1), keep_s (0.7): a confirmed track is deleted with fewer than keep_m associated
+        slots in its last keep_s seconds.
+    merge_distance_m (0.35): confirmed central tracks closer than this are merged.
+    c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
+    ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
+        variances are kept and the bound does not depend on units) or "raw" (the paper's
+        Eq. 17-18 on the covariance itself).
+    max_latency_s (0.1): a slot is processed this long after its end (fusion-center clock).
+    memory_s (5.0): sensor-track memories unseen for this long are forgotten.
+    """
+
+    slot_s: float | None = None
+    gate: float = 18.0
+    t_th_slots: float = 1.3
+    q_accel: float = 1.5
+    rule: str = "decorrelation"
+    confirm_m: int = 2
+    confirm_n: int = 3
+    keep_m: int = 1
+    keep_s: float = 0.7
+    merge_distance_m: float = 0.35
+    c_max: float | None = 50.0
+    ridge: str = "correlation"
+    max_latency_s: float = 0.1
+    memory_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if self.rule not in ("decorrelation", "ci"):
+            raise ValueError("rule must be 'decorrelation' or 'ci'")
+        if not 1 <= self.confirm_m <= self.confirm_n <= 62:
+            raise ValueError("need 1 <= confirm_m <= confirm_n <= 62")
+        if self.ridge not in ("correlation", "raw"):
+            raise ValueError("ridge must be 'correlation' or 'raw'")
+        if self.slot_s is not None and not self.slot_s > 0:
+            raise ValueError("slot_s must be > 0")
+
+
+@dataclass(frozen=True, eq=False)
+class SlotOutput:
+    """The confirmed central tracks at the end of one slot (central frame)."""
+
+    t: float
+    ids: np.ndarray
+    states: np.ndarray
+    covs: np.ndarray
+
+
+@dataclass
+class FusionStats:
+    """Counters of what the fusion center received, dropped and did."""
+
+    messages: int = 0
+    accepted: int = 0
+    late: int = 0
+    duplicate: int = 0
+    malformed: int = 0
+    unknown_radar: int = 0
+    no_tracks: int = 0
+    bad_tracks: int = 0
+    restarts: int = 0
+    slots: int = 0
+    sc_kept: int = 0
+    sc_assigned: int = 0
+    ss_fused: int = 0
+    started: int = 0
+    confirmed: int = 0
+    deleted: int = 0
+    merged: int = 0
+    decorrelated_fusions: int = 0
+    independent_fusions: int = 0
+    ci_fusions: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+def _popcount(a: np.ndarray) -> np.ndarray:
+    return np.bitwise_count(a.astype(np.uint64)).astype(np.int64)
+
+
+class FusionCenter:
+    """Slotted fusion of radar track sets into central tracks (push API).
+
+    Parameters
+    ----------
+    poses : radar name -> pose in the central frame (a :class:`PoseSet` or a mapping).
+    config : :class:`FusionConfig`; ``slot_s`` must be set (see :func:`fuse_messages` for
+        the offline driver that infers it).
+    t0 : tau_0; default: the timestamp of the first accepted message, minus a slot.
+    """
+
+    def __init__(
+        self,
+        poses: PoseSet | Mapping[str, Pose2D],
+        config: FusionConfig | None = None,
+        *,
+        t0: float | None = None,
+    ) -> None:
+        self.config = config or FusionConfig(slot_s=1 / 15)
+        if self.config.slot_s is None:
+            raise ValueError("FusionCenter needs config.slot_s (T_c)")
+        self.poses = dict(poses.poses if isinstance(poses, PoseSet) else poses)
+        self.radar_index = {name: k for k, name in enumerate(self.poses)}
+        self.T = float(self.config.slot_s)
+        self.scale_free = self.config.ridge == "correlation"
+        # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
+        self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
+            -1, 4, 4
+        )
+        self._tb = np.array([[p.x_m, p.y_m, 0.0, 0.0] for p in self.poses.values()]).reshape(-1, 4)
+        self.t0 = t0
+        self.m = 0  # index of the next slot to process
+        self.buffer: dict[int, dict[str, RadarMessage]] = {}  # slot -> radar -> latest msg
+        self.last_frame: dict[str, int] = {}
+        self.seen: set[tuple[str, float]] = set()
+        self.stats = FusionStats()
+        self.repairs = CovarianceRepairs()
+        # central tracks
+        self.cx = np.zeros((0, 4))
+        self.cC = np.zeros((0, 4, 4))
+        self.cid = np.zeros(0, dtype=np.int64)
+        self.chits = np.zeros(0, dtype=np.uint64)
+        self.cage = np.zeros(0, dtype=np.int64)
+        self.cconf = np.zeros(0, dtype=bool)
+        self.next_id = 1
+        # sensor-track memory, sorted by key = radar_index << 32 | track id
+        self.mkey = np.zeros(0, dtype=np.int64)
+        self.mx = np.zeros((0, 4))  # last communicated state (central frame) at mt
+        self.mC = np.zeros((0, 4, 4))
+        self.mt = np.zeros(0)
+        self.mcentral = np.zeros(0, dtype=np.int64)  # central id it was fused into (-1: none)
+        self.mfused_t = np.zeros(0)
+
+    # ------------------------------------------------------------------ input
+    def slot_of(self, t: float) -> int:
+        """Index m of the slot ``(tau_{m-1}, tau_m]`` that contains radar time ``t``."""
+        return int(np.ceil((t - self.t0) / self.T - 1e-9))
+
+    def tau(self, m: int) -> float:
+        return self.t0 + m * self.T
+
+    def push(self, message: RadarMessage | Mapping[str, Any], *, source: str = "<push>") -> bool:
+        """Offer one radar message. Returns whether it was accepted; every rejection is
+        counted in :attr:`stats` (malformed, unknown radar, late, duplicate, no tracks)."""
+        self.stats.messages += 1
+        if not isinstance(message, RadarMessage):
+            try:
+                message = parse_message(message, source=source, drop_bad_tracks=True)
+            except FormatError:
+                self.stats.malformed += 1
+                return False
+        else:
+            message = self._validated(message)
+            if message is None:
+                return False
+        self.stats.bad_tracks += int(message.extra.get("dropped_tracks", 0))
+        if message.radar not in self.poses:
+            self.stats.unknown_radar += 1
+            return False
+        if not message.has_tracks:
+            self.stats.no_tracks += 1
+            return False
+        key = (message.radar, message.t)
+        if key in self.seen:
+            self.stats.duplicate += 1
+            return False
+        if self.t0 is None:
+            self.t0 = message.t - self.T
+        m = self.slot_of(message.t)
+        if m < self.m:
+            self.stats.late += 1
+            return False
+        self._check_restart(message)
+        self.seen.add(key)
+        slot = self.buffer.setdefault(m, {})
+        old = slot.get(message.radar)
+        if old is None or message.t > old.t:  # the most recent track set of the slot wins
+            slot[message.radar] = message
+        self.stats.accepted += 1
+        return True
+
+    def _validated(self, msg: RadarMessage) -> RadarMessage | None:
+        """Cheap checks at push time; covariances are checked for PSD per slot, batched."""
+        if not np.isfinite(msg.t):
+            self.stats.malformed += 1
+            return None
+        return msg
+
+    def _check_restart(self, msg: RadarMessage) -> None:
+        """A radar whose frame counter goes back has restarted: its track ids mean new
+        people now, so its sensor-track memories are forgotten."""
+        if msg.frame is None:
+            return
+        last = self.last_frame.get(msg.radar)
+        if last is not None and msg.frame < last - 1:
+            self.stats.restarts += 1
+            r = self.radar_index[msg.radar]
+            keep = (self.mkey >> 32) != r
+            self._mem_keep(keep)
+        self.last_frame[msg.radar] = (
+            max(msg.frame, last or msg.frame)
+            if (last is None or msg.frame >= last - 1)
+            else msg.frame
+        )
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, until_t: float) -> list[SlotOutput]:
+        """Process every slot whose deadline ``tau_m + max_latency_s`` is ``<= until_t``
+        (fusion-center clock) and return their outputs."""
+        out: list[SlotOutput] = []
+        if self.t0 is None:
+            return out
+        while self.tau(self.m) + self.config.max_latency_s <= until_t:
+            out.append(self._process_slot(self.m))
+            self.m += 1
+        return out
+
+    def flush(self) -> list[SlotOutput]:
+        """Process every slot up to the last buffered message."""
+        if not self.buffer:
+            return []
+        last = max(self.buffer)
+        return self.step(self.tau(last) + self.config.max_latency_s)
+
+    # ------------------------------------------------------------------ memory
+    def _mem_keep(self, keep: np.ndarray) -> None:
+        self.mkey, self.mx, self.mC = self.mkey[keep], self.mx[keep], self.mC[keep]
+        self.mt, self.mcentral, self.mfused_t = (
+            self.mt[keep],
+            self.mcentral[keep],
+            self.mfused_t[keep],
+        )
+
+    def _mem_lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        idx = np.searchsorted(self.mkey, keys)
+        found = idx < len(self.mkey)
+        found[found] = self.mkey[idx[found]] == keys[found]
+        return idx, found
+
+    def _mem_store(self, keys, x, C, t, central, fused_t) -> None:
+        idx, found = self._mem_lookup(keys)
+        fi = idx[found]
+        self.mx[fi], self.mC[fi], self.mt[fi] = x[found], C[found], t
+        self.mcentral[fi], self.mfused_t[fi] = central[found], fused_t[found]
+        new = ~found
+        if new.any():
+            self.mkey = np.concatenate([self.mkey, keys[new]])
+            self.mx = np.concatenate([self.mx, x[new]])
+            self.mC = np.concatenate([self.mC, C[new]])
+            self.mt = np.concatenate([self.mt, np.full(int(new.sum()), t)])
+            self.mcentral = np.concatenate([self.mcentral, central[new]])
+            self.mfused_t = np.concatenate([self.mfused_t, fused_t[new]])
+            o = np.argsort(self.mkey, kind="stable")
+            self.mkey, self.mx, self.mC = self.mkey[o], self.mx[o], self.mC[o]
+            self.mt, self.mcentral, self.mfused_t = self.mt[o], self.mcentral[o], self.mfused_t[o]
+
+    # ------------------------------------------------------------------ the slot
+    def _sensor_tracks(self, m: int, tau: float):
+        """All radars' track sets of slot ``m``, in the central frame, propagated to ``tau``
+        (Eq. 6-7 plus process noise): keys (n,), radar index (n,), x (n, 4), C (n, 4, 4)."""
+        cfg = self.config
+        msgs = [msg for msg in self.buffer.pop(m, {}).values() if msg.n_tracks]
+        if not msgs:
+            return (
+                np.zeros(0, dtype=np.int64),
+                np.zeros(0, dtype=np.int64),
+                np.zeros((0, 4)),
+                np.zeros((0, 4, 4)),
+            )
+        ridx = np.concatenate([np.full(msg.n_tracks, self.radar_index[msg.radar]) for msg in msgs])
+        x = np.concatenate([msg.states for msg in msgs])
+        C = np.concatenate([msg.covs for msg in msgs])
+        dt = np.concatenate([np.full(msg.n_tracks, tau - msg.t) for msg in msgs])
+        tids = np.concatenate([msg.track_ids for msg in msgs]).astype(np.int64)
+        # bad input (NaN, infinite, not symmetric PSD) is dropped and counted, never fused
+        ok = np.isfinite(x).all(axis=1) & is_psd(C)
+        if not ok.all():
+            self.stats.bad_tracks += int((~ok).sum())
+            ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
+        Rb = self._Rb[ridx]  # blkdiag(R, R) per track
+        x = np.einsum("nij,nj->ni", Rb, x) + self._tb[ridx]
+        C = Rb @ C @ np.swapaxes(Rb, 1, 2)
+        x, C = kf_predict(x, C, cv_transition(dt), cv_process_noise(dt, cfg.q_accel))
+        C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
+        keys = (ridx << 32) | tids
+        return keys, ridx, x, C
+
+    def _process_slot(self, m: int) -> SlotOutput:
+        cfg = self.config
+        tau = self.tau(m)
+        T = self.T
+        t_th = cfg.t_th_slots * T
+        self.stats.slots += 1
+        keys, ridx, xs, Cs = self._sensor_tracks(m, tau)
+        if len(self.seen) > 4096:
+            self.seen = {k for k in self.seen if k[1] > tau - 4 * T - cfg.max_latency_s}
+
+        # 2. predict central tracks (Eq. 8-9) and sensor memories to tau
+        if len(self.cx):
+            self.cx, self.cC = kf_predict(
+                self.cx, self.cC, cv_transition(T), cv_process_noise(T, cfg.q_accel)
+            )
+        if len(self.mkey):
+            dtm = tau - self.mt
+            self.mx, self.mC = kf_predict(
+                self.mx, self.mC, cv_transition(dtm), cv_process_noise(dtm, cfg.q_accel)
+            )
+            self.mt = np.full(len(self.mkey), tau)
+        M, N = len(self.cx), len(keys)
+        hit = np.zeros(M, dtype=bool)
+        used_s = np.zeros(N, dtype=bool)
+        pc = np.zeros(0, dtype=np.int64)
+        ps = np.zeros(0, dtype=np.int64)
+        midx, found = self._mem_lookup(keys)
+        if M and N:
+            # central index of each sensor track's previous association (-1: none)
+            prev = np.full(N, -1, dtype=np.int64)
+            prev[found] = self.mcentral[midx[found]]
+            ci = np.searchsorted(self.cid, prev)
+            ci[ci >= M] = 0
+            ci = np.where((prev >= 0) & (self.cid[ci] == prev), ci, -1)
+            recent = np.zeros(N, dtype=bool)
+            recent[found] = (tau - self.mfused_t[midx[found]]) <= t_th
+            # 3a. previous associations still inside the gate are kept
+            js = np.flatnonzero(ci >= 0)
+            kept_c = kept_s = np.zeros(0, dtype=np.int64)
+            if len(js):
+                d = self._pair_mahalanobis(self.cx[ci[js]], self.cC[ci[js]], xs[js], Cs[js])
+                js = js[d <= cfg.gate]
+                # one track of each radar per central track: keep the first
+                _, first = np.unique(ci[js] * 4096 + ridx[js], return_index=True)
+                kept_s, kept_c = js[first], ci[js[first]]
+                used_s[kept_s] = True
+                self.stats.sc_kept += len(kept_s)
+            # 3b. the rest: Mahalanobis costs (decorrelated for pairs fused within T_th),
+            # Hungarian per radar (a central track takes at most one track of each radar)
+            rs = np.flatnonzero(~used_s)
+            new_c = new_s = np.zeros(0, dtype=np.int64)
+            if len(rs):
+                D = mahalanobis_matrix(self.cx, self.cC, xs[rs], Cs[rs])
+                D = self._decorrelated_costs(D, rs, ci, recent, midx, xs, Cs)
+                taken = np.zeros((M, len(self.poses)), dtype=bool)
+                taken[kept_c, ridx[kept_s]] = True
+                lc, ls = [], []
+                for r in np.unique(ridx[rs]):
+                    cols = np.flatnonzero(ridx[rs] == r)
+                    rows = np.flatnonzero(~taken[:, r])
+                    if not len(rows):
+                        continue
+                    a, b = assign(D[np.ix_(rows, cols)], cfg.gate)
+                    lc.append(rows[a])
+                    ls.append(rs[cols[b]])
+                if lc:
+                    new_c, new_s = np.concatenate(lc), np.concatenate(ls)
+                    used_s[new_s] = True
+                    self.stats.sc_assigned += len(new_s)
+            pc = np.concatenate([kept_c, new_c])
+            ps = np.concatenate([kept_s, new_s])
+            if len(pc):
+                self._fuse_sc(pc, ps, keys, xs, Cs, midx, found, recent, tau)
+                hit[pc] = True
+
+        # 4. sensor-to-sensor association of the leftovers, radar after radar
+        rest = np.flatnonzero(~used_s)
+        if len(rest):
+            hit = self._start_tracks(rest, keys, ridx, xs, Cs, tau, hit)
+
+        # 5. m/n management, merging; forget stale memories
+        self._manage(hit, tau)
+        if len(self.mkey):
+            stale = tau - self.mfused_t > cfg.memory_s
+            if stale.any():
+                self._mem_keep(~stale)
+        c = self.cconf
+        return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
+
+    def _start_tracks(self, rest, keys, ridx, xs, Cs, tau, hit):
+        cfg = self.config
+        gx = np.zeros((0, 4))
+        gC = np.zeros((0, 4, 4))
+        owner_of = np.full(len(keys), -1, dtype=np.int64)  # group of each leftover track
+        for r in np.unique(ridx[rest]):
+            js = rest[ridx[rest] == r]
+            take = np.zeros(len(js), dtype=bool)
+            if len(gx):
+                a, b = assign(mahalanobis_matrix(gx, gC, xs[js], Cs[js]), cfg.gate)
+                if len(a):
+                    gx[a], gC[a] = fuse_independent(
+                        gx[a],
+                        gC[a],
+                        xs[js[b]],
+                        Cs[js[b]],
+                        counters=self.repairs,
+                        c_max=cfg.c_max,
+                        site="ss",
+                        scale_free=self.scale_free,
+                    )
+                    owner_of[js[b]] = a
+                    take[b] = True
+                    self.stats.ss_fused += len(a)
+            new = js[~take]
+            owner_of[new] = len(gx) + np.arange(len(new))
+            gx = np.concatenate([gx, xs[new]])
+            gC = np.concatenate([gC, Cs[new]])
+        n_new = len(gx)
+        ids = np.arange(self.next_id, self.next_id + n_new, dtype=np.int64)
+        self.next_id += n_new
+        self.cx = np.concatenate([self.cx, gx])
+        self.cC = np.concatenate([self.cC, gC])
+        self.cid = np.concatenate([self.cid, ids])
+        self.chits = np.concatenate([self.chits, np.zeros(n_new, dtype=np.uint64)])
+        self.cage = np.concatenate([self.cage, np.zeros(n_new, dtype=np.int64)])
+        self.cconf = np.concatenate([self.cconf, np.zeros(n_new, dtype=bool)])
+        self.stats.started += n_new
+        self._mem_store(
+            keys[rest], xs[rest], Cs[rest], tau, ids[owner_of[rest]], np.full(len(rest), tau)
+        )
+        return np.concatenate([hit, np.ones(n_new, dtype=bool)])
+
+    def _pair_mahalanobis(self, xa, Ca, xb, Cb) -> np.ndarray:
+        d = xa - xb
+        return np.einsum("ni,ni->n", d, np.linalg.solve(Ca + Cb, d[..., None])[..., 0])
+
+    def _decorrelated_costs(self, D, rs, ci, recent, midx, xs, Cs) -> np.ndarray:
+        """Replace the cost of pairs fused within T_th by the distance between the central
+        track without the sensor's previous information and the sensor's new estimate."""
+        k = np.flatnonzero(recent[rs] & (ci[rs] >= 0))
+        if not len(k):
+            return D
+        js = rs[k]
+        rows = ci[js]
+        mi = midx[js]
+        Pc, Pbar = precision(self.cC[rows]), precision(self.mC[mi])
+        Pdec = safe(
+            Pc - Pbar, self.repairs, "decorrelated-cost", self.config.c_max, self.scale_free
+        )
+        y = np.einsum("nij,nj->ni", Pc, self.cx[rows]) - np.einsum("nij,nj->ni", Pbar, self.mx[mi])
+        Cdec = precision(Pdec)
+        xdec = np.einsum("nij,nj->ni", Cdec, y)
+        D = D.copy()
+        D[rows, k] = self._pair_mahalanobis(xdec, Cdec, xs[js], Cs[js])
+        return D
+
+    def _fuse_sc(self, pc, ps, keys, xs, Cs, midx, found, recent, tau) -> None:
+        """Fuse every sensor-to-center pair of the slot. In information form the paper's
+        sequential fusion of one radar after another is a sum, so all pairs are fused at
+        once: ``P = P_c + sum_s (P_s - P_bar_s)``, ``y = P_c x_c + sum_s (P_s x_s - P_bar_s
+        x_bar_s)`` (``P_bar`` only for pairs fused into this central track within T_th)."""
+        cfg = self.config
+        xs_, Cs_ = xs[ps], Cs[ps]
+        if cfg.rule == "ci":
+            self._fuse_ci_rounds(pc, xs_, Cs_)
+        else:
+            same = np.zeros(len(pc), dtype=bool)
+            fm = found[ps] & recent[ps]
+            same[fm] = self.mcentral[midx[ps[fm]]] == self.cid[pc[fm]]
+            Ps = precision(Cs_)
+            dP = Ps.copy()
+            dy = np.einsum("nij,nj->ni", Ps, xs_)
+            if same.any():
+                mi = midx[ps[same]]
+                Pbar = precision(self.mC[mi])
+                dP[same] -= Pbar
+                dy[same] -= np.einsum("nij,nj->ni", Pbar, self.mx[mi])
+            self.stats.decorrelated_fusions += int(same.sum())
+            self.stats.independent_fusions += int((~same).sum())
+            u = np.unique(pc)
+            Pc = precision(self.cC[u])
+            P = Pc.copy()
+            y = np.einsum("nij,nj->ni", Pc, self.cx[u])
+            pos = np.searchsorted(u, pc)
+            np.add.at(P, pos, dP)
+            np.add.at(y, pos, dy)
+            P = safe(P, self.repairs, "sc:precision", cfg.c_max, self.scale_free)
+            C = safe(precision(P), self.repairs, "sc:covariance", cfg.c_max, self.scale_free)
+            self.cx[u] = np.einsum("nij,nj->ni", C, y)
+            self.cC[u] = C
+        self._mem_store(keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau))
+
+    def _fuse_ci_rounds(self, pc, xs_, Cs_) -> None:
+        """Covariance intersection is pairwise: fuse each central track with its matched
+        sensor tracks one round at a time (round k takes every central's k-th match)."""
+        order = np.argsort(pc, kind="stable")
+        pcs = pc[order]
+        rank = np.arange(len(pcs)) - np.searchsorted(pcs, pcs)
+        for k in range(int(rank.max()) + 1 if len(rank) else 0):
+            sel = order[rank == k]
+            c = pc[sel]
+            self.cx[c], self.cC[c] = fuse_ci(
+                self.cx[c],
+                self.cC[c],
+                xs_[sel],
+                Cs_[sel],
+                counters=self.repairs,
+                c_max=self.config.c_max,
+                scale_free=self.scale_free,
+            )
+            self.stats.ci_fusions += len(sel)
+
+    def _manage(self, hit: np.ndarray, tau: float) -> None:
+        cfg = self.config
+        keep_n = max(1, min(62, round(cfg.keep_s / self.T)))
+        self.chits = ((self.chits << np.uint64(1)) | hit.astype(np.uint64)) & np.uint64(
+            (1 << 62) - 1
+        )
+        self.cage = self.cage + 1
+        mask_c = np.uint64((1 << cfg.confirm_n) - 1)
+        mask_k = np.uint64((1 << keep_n) - 1)
+        n_c = _popcount(self.chits & mask_c)
+        newly = ~self.cconf & (n_c >= cfg.confirm_m)
+        self.stats.confirmed += int(newly.sum())
+        self.cconf |= newly
+        misses = np.minimum(self.cage, cfg.confirm_n) - n_c
+        dead = ~self.cconf & (misses > cfg.confirm_n - cfg.confirm_m)
+        dead |= self.cconf & (self.cage >= keep_n) & (_popcount(self.chits & mask_k) < cfg.keep_m)
+        # merge duplicates: the younger of two confirmed tracks closer than merge_distance_m
+        conf = np.flatnonzero(self.cconf & ~dead)
+        if len(conf) > 1:
+            p = self.cx[conf, :2]
+            dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
+            ii, jj = np.nonzero(np.triu(dd < cfg.merge_distance_m, k=1))
+            for a, b in zip(conf[ii], conf[jj], strict=True):
+                if dead[a] or dead[b]:
+                    continue
+                old, young = (a, b) if self.cage[a] >= self.cage[b] else (b, a)
+                dead[young] = True
+                self.chits[old] |= self.chits[young]
+                self.mcentral[self.mcentral == self.cid[young]] = self.cid[old]
+                self.stats.merged += 1
+        if dead.any():
+            self.stats.deleted += int(dead.sum())
+            k = ~dead
+            self.cx, self.cC, self.cid = self.cx[k], self.cC[k], self.cid[k]
+            self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
+
+
+def fuse_messages(
+    messages: Iterable[RadarMessage],
+    poses: PoseSet | Mapping[str, Pose2D],
+    config: FusionConfig | None = None,
+) -> tuple[list[SlotOutput], FusionCenter]:
+    """Offline fusion of a recording, exactly as the live center would see it.
+
+    With arrival times (``rx``) the messages are pushed in arrival order and the center's
+    clock is ``rx``: before each message every slot whose deadline has passed is processed,
+    so a message arriving after its slot closed is late, as it would be live. Without
+    ``rx`` the messages are taken in timestamp order with no latency.
+    """
+    msgs = [m for m in messages if m.has_tracks]
+    cfg = config or FusionConfig()
+    if cfg.slot_s is None:
+        from oracle_radar.calibration.calibrator import median_frame_period
+
+        cfg = FusionConfig(**{**cfg.__dict__, "slot_s": median_frame_period(msgs)})
+    live = bool(msgs) and all(m.rx is not None for m in msgs)
+    order = sorted(msgs, key=(lambda m: m.rx) if live else (lambda m: m.t))
+    # tau_0: one slot before the earliest timestamp, whatever order the messages come in
+    t0 = min(m.t for m in msgs) - cfg.slot_s if msgs else None
+    center = FusionCenter(poses, cfg, t0=t0)
+    out: list[SlotOutput] = []
+    for msg in order:
+        if live:
+            out += center.step(msg.rx)
+        center.push(msg)
+    out += center.flush()
+    return out, center
+
+
+def slots_to_table(slots: list[SlotOutput]):
+    """Fused-track table (``t,track_id,x,y,vx,vy``) of slot outputs."""
+    from oracle_radar.io.tables import TrackTable
+
+    rows = [s for s in slots if len(s.ids)]
+    if not rows:
+        return TrackTable.empty(with_velocity=True)
+    return TrackTable(
+        np.concatenate([np.full(len(s.ids), s.t) for s in rows]),
+        np.concatenate([s.ids for s in rows]),
+        np.vstack([s.states[:, :2] for s in rows]),
+        np.vstack([s.states[:, 2:4] for s in rows]),
+    )

@@ -1,0 +1,374 @@
+"""The fusion center: equations, no double counting, consistency, robustness, parity."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.stats import chi2
+
+from oracle_radar.filters.kalman import kf_predict, kf_update
+from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.fusion.rules import fuse_ci, fuse_decorrelated, fuse_independent
+from oracle_radar.io.recording import RadarMessage
+from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
+from oracle_radar.models.pose import Pose2D
+
+T = 1 / 15
+
+
+def _spd(rng, n, scale=0.1):
+    A = rng.normal(size=(n, 4, 4))
+    return scale * (A @ np.swapaxes(A, 1, 2) + 0.5 * np.eye(4))
+
+
+def test_fusion_rules_match_textbook(rng) -> None:
+    """Oracle: the paper's Eq. 12-15 with explicit inverses, pair by pair."""
+    n = 5
+    xa, xb, xbar = rng.normal(size=(3, n, 4))
+    Ca, Cb = _spd(rng, n), _spd(rng, n)
+    Cbar = Cb + _spd(rng, n, 0.5)  # older sensor estimate: less certain than the new one
+    x, C = fuse_independent(xa, Ca, xb, Cb)
+    xd, Cd = fuse_decorrelated(xa, Ca, xb, Cb, xbar, Cbar)
+    inv = np.linalg.inv
+    for i in range(n):
+        Ci = inv(inv(Ca[i]) + inv(Cb[i]))
+        np.testing.assert_allclose(C[i], Ci, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            x[i], Ci @ (inv(Ca[i]) @ xa[i] + inv(Cb[i]) @ xb[i]), rtol=1e-9, atol=1e-12
+        )
+        Cdi = inv(inv(Ca[i]) + inv(Cb[i]) - inv(Cbar[i]))
+        np.testing.assert_allclose(Cd[i], Cdi, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(
+            xd[i],
+            Cdi @ (inv(Ca[i]) @ xa[i] + inv(Cb[i]) @ xb[i] - inv(Cbar[i]) @ xbar[i]),
+            rtol=1e-8,
+            atol=1e-12,
+        )
+
+
+def test_covariance_intersection_minimises_the_trace(rng) -> None:
+    """Oracle: SciPy's bounded scalar minimisation of trace((w Pa + (1-w) Pb)^-1)."""
+    xa, xb = rng.normal(size=(2, 4, 4))
+    Ca, Cb = _spd(rng, 4), _spd(rng, 4)
+    _x, C = fuse_ci(xa, Ca, xb, Cb)
+    for i in range(4):
+        Pa, Pb = np.linalg.inv(Ca[i]), np.linalg.inv(Cb[i])
+        res = minimize_scalar(
+            lambda w: np.trace(np.linalg.inv(w * Pa + (1 - w) * Pb)),  # noqa: B023
+            bounds=(0, 1),
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
+        assert np.trace(C[i]) <= res.fun * (1 + 1e-4)
+        # consistent for any correlation: never more certain than the better input alone
+        assert np.trace(C[i]) <= min(np.trace(Ca[i]), np.trace(Cb[i])) + 1e-12
+
+
+def _track(name, t, tid, x, C, frame=None):
+    return RadarMessage.with_tracks(name, t, [tid], x[None], C[None], frame=frame)
+
+
+def test_no_double_counting_with_zero_process_noise(rng) -> None:
+    """With zero process noise, the decorrelated fusion of a sensor track into a central
+    track built only from that sensor returns the sensor's own estimate (to 1e-9)."""
+    cfg = FusionConfig(slot_s=T, q_accel=0.0, c_max=None, max_latency_s=0.0)
+    center = FusionCenter({"a": Pose2D(0.3, -1.0, 0.4)}, cfg, t0=0.0)
+    x = np.array([1.0, 3.0, 0.5, -0.2])
+    P = np.diag([0.2, 0.2, 1.0, 1.0])
+    F, Q = cv_transition(T), cv_process_noise(T, 0.0)
+    pose = center.poses["a"]
+    checked = 0
+    for k in range(1, 60):
+        x, P = kf_predict(x[None], P[None], F, Q)
+        res = kf_update(x, P, x[:, :2] + rng.normal(0, 0.1, (1, 2)), np.eye(2) * 0.01, H_POSITION)
+        x, P = res.x[0], res.P[0]
+        t = k * T - 0.01  # the radar's frame lies inside slot k
+        center.push(_track("a", t, 1, x, P))
+        out = center.step(k * T)[-1]
+        if len(out.ids) and k > 3:
+            # the sensor estimate propagated (without noise) to the slot time
+            Fd = cv_transition(0.01)
+            xs = pose.apply_states(Fd @ x)
+            Cs = pose.apply_covs(Fd @ P @ Fd.T)
+            np.testing.assert_allclose(out.states[0], xs, atol=1e-9)
+            np.testing.assert_allclose(out.covs[0], Cs, atol=1e-9)
+            checked += 1
+    assert checked > 50
+    assert center.stats.decorrelated_fusions >= checked
+
+
+def _kf_tracks(rng, x0, n_steps, radars, q, r_std):
+    """Each radar runs its own CV Kalman filter on independent position measurements of
+    one true CV target; returns the truth and every radar's (t, x, P) per step."""
+    F, Q = cv_transition(T), cv_process_noise(T, q)
+    L = np.linalg.cholesky(Q)
+    truth = [x0]
+    for _ in range(n_steps):
+        truth.append(F @ truth[-1] + L @ rng.normal(size=4))
+    truth = np.array(truth[1:])
+    out = {}
+    for name, pose in radars.items():
+        inv = pose.inverse()
+        x = np.r_[inv.apply_points(truth[0, :2][None])[0], 0, 0]
+        P = np.diag([0.1, 0.1, 1.0, 1.0])
+        rows = []
+        for k in range(n_steps):
+            z = inv.apply_points(truth[k, :2][None])[0] + rng.normal(0, r_std, 2)
+            if k:
+                x, P = (a[0] for a in kf_predict(x[None], P[None], F, Q))
+            res = kf_update(x[None], P[None], z[None], np.eye(2) * r_std**2, H_POSITION)
+            x, P = res.x[0], res.P[0]
+            rows.append((x.copy(), P.copy()))
+        out[name] = rows
+    return truth, out
+
+
+def test_nees_of_fused_tracks_inside_chi_square_interval() -> None:
+    """Statistical bound: two radars each tracking one CV target (independent measurement
+    noise, small common process noise); the fused position NEES averaged over 150 Monte
+    Carlo runs lies inside the two-sided 99 % chi-square interval (2 dof per run) for the
+    covariance-intersection rule (conservative by design: below the upper bound) and for
+    the decorrelation rule after its transient."""
+    radars = {"a": Pose2D(0.0, 0.0, 0.0), "b": Pose2D(6.0, 4.0, np.pi * 0.8)}
+    runs, steps = 150, 60
+    for rule in ("decorrelation", "ci"):
+        nees = np.zeros((runs, steps))
+        for run in range(runs):
+            rng = np.random.default_rng(1000 + run)
+            truth, tracks = _kf_tracks(
+                rng, np.array([2.0, 3.0, 0.4, 0.2]), steps, radars, q=0.05, r_std=0.1
+            )
+            center = FusionCenter(
+                radars, FusionConfig(slot_s=T, q_accel=0.05, rule=rule, max_latency_s=0.0), t0=-T
+            )
+            for k in range(steps):
+                for name in radars:
+                    x, P = tracks[name][k]
+                    center.push(_track(name, k * T, 1, x, P))
+                out = center.step(k * T + 1e-9)[-1]
+                if len(out.ids) == 1:
+                    e = out.states[0, :2] - truth[k, :2]
+                    nees[run, k] = e @ np.linalg.solve(out.covs[0, :2, :2], e)
+                else:
+                    nees[run, k] = np.nan
+        mean = np.nanmean(nees[:, 15:], axis=0)
+        lo, hi = chi2.ppf([0.005, 0.995], runs * 2) / runs
+        if rule == "ci":
+            assert np.mean(mean <= hi) >= 0.95, (rule, mean.max(), hi)
+        else:
+            assert np.mean((mean >= lo) & (mean <= hi)) >= 0.8, (rule, mean.min(), mean.max())
+
+
+def test_no_duplicate_central_tracks_for_one_person_seen_by_three_radars() -> None:
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=1, duration_s=20, seed=5))
+    poses = sim.poses.relative_to("r1")
+    msgs = [m for m in sim.messages if m.radar in ("r1", "r2", "r3")]
+    slots, _center = fuse_messages(msgs, {k: poses.poses[k] for k in ("r1", "r2", "r3")})
+    xy_truth, _ = sim.motion.at(np.array([s.t for s in slots]))
+    near_counts = []
+    for k, s in enumerate(slots):
+        if len(s.ids):
+            world = sim.poses.poses["r1"].apply_points(s.states[:, :2])
+            near_counts.append(int((np.linalg.norm(world - xy_truth[0, k], axis=1) < 1.0).sum()))
+    near = np.array(near_counts)
+    assert (near >= 1).mean() > 0.9
+    assert (near >= 2).sum() == 0
+    assert len(set(np.concatenate([s.ids for s in slots]).tolist())) <= 3
+
+
+def test_bad_input_is_dropped_and_counted_never_fused(rng) -> None:
+    center = FusionCenter({"a": Pose2D(), "b": Pose2D(5, 0, 1.0)}, FusionConfig(slot_s=T), t0=0.0)
+    good = np.diag([0.01, 0.01, 0.1, 0.1])
+    x = np.array([1.0, 2.0, 0.0, 0.0])
+    indefinite = np.diag([0.01, -0.01, 0.1, 0.1])
+    assert center.push(
+        {
+            "radar": "a",
+            "t": 0.01,
+            "tracks": [
+                {"id": 1, "state": x.tolist(), "cov": indefinite.tolist()},
+                {"id": 2, "state": x.tolist(), "cov": good.tolist()},
+            ],
+        }
+    )
+    assert not center.push({"radar": "a", "t": "soon", "tracks": []})  # malformed
+    assert not center.push({"radar": "zz", "t": 0.02, "tracks": []})  # unknown radar
+    assert not center.push(["not", "an", "object"])
+    nan_msg = RadarMessage.with_tracks("b", 0.02, [5], np.array([[np.nan, 0, 0, 0]]), good[None])
+    assert center.push(nan_msg)  # accepted as a message; its track is dropped at the slot
+    indef_msg = RadarMessage.with_tracks("b", 0.1, [6], x[None], indefinite[None])  # next slot
+    assert center.push(indef_msg)
+    out = center.step(1.0)
+    assert center.stats.malformed == 2 and center.stats.unknown_radar == 1
+    assert center.stats.bad_tracks == 3  # one dropped while parsing, two at the slot
+    assert all(np.isfinite(o.states).all() and np.isfinite(o.covs).all() for o in out)
+    assert center.stats.started == 1  # only the good track made a central track
+
+
+def test_ill_conditioned_input_is_regularised_and_counted(rng) -> None:
+    center = FusionCenter({"a": Pose2D(), "b": Pose2D(0.1, 0, 0.0)}, FusionConfig(slot_s=T), t0=0.0)
+    x = np.array([1.0, 2.0, 0.3, 0.0])
+    v = np.array([1.0, 1.0, 0, 0]) / np.sqrt(2)
+    C = np.diag([1e-8, 1e-8, 0.1, 0.1]) + 0.05 * np.outer(v, v)  # cond ~ 1e7, nearly singular
+    for k in range(1, 8):
+        for name in ("a", "b"):
+            center.push(RadarMessage.with_tracks(name, k * T - 0.01, [1], x[None], C[None]))
+    outs = center.step(1.0)
+    assert center.repairs.ridge_repairs > 0
+    for o in outs:
+        for Ci in o.covs:
+            sd = np.sqrt(np.diag(Ci))
+            w = np.linalg.eigvalsh(Ci / np.outer(sd, sd))
+            assert w.min() > 0 and w.max() / w.min() <= 50 * (1 + 1e-6)
+
+
+def _sim_messages(seed=3, n=2, duration=12.0):
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(
+        Scenario(setup=2, trajectory="parallel", n_people=n, duration_s=duration, seed=seed)
+    )
+    return sim, sim.poses.relative_to("r1")
+
+
+def _table_equal(a, b) -> bool:
+    return (
+        len(a) == len(b)
+        and np.array_equal(a.t, b.t)
+        and np.array_equal(a.ids, b.ids)
+        and np.allclose(a.xy, b.xy, atol=1e-12)
+    )
+
+
+def test_out_of_order_and_duplicate_messages_do_not_change_the_result(rng) -> None:
+    sim, poses = _sim_messages()
+    msgs = [m.replace(rx=None) for m in sim.messages]
+    base, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    # shuffle within small windows (never across the slot deadline) and duplicate some
+    cfg = FusionConfig(slot_s=T, max_latency_s=0.2)
+    ordered = sorted(msgs, key=lambda m: m.t)
+    center = FusionCenter(poses, cfg, t0=ordered[0].t - T)  # a live center knows its start
+    out = []
+    k = 0
+    while k < len(ordered):
+        chunk = ordered[k : k + 4]
+        k += 4
+        for j in rng.permutation(len(chunk)):
+            center.push(chunk[j])
+            if rng.random() < 0.2:
+                center.push(chunk[j])  # duplicate
+        out += center.step(chunk[-1].t)
+    out += center.flush()
+    assert center.stats.duplicate > 10 and center.stats.late == 0
+    ref, _ = fuse_messages(msgs, poses, cfg)
+    assert _table_equal(slots_to_table(out), slots_to_table(ref))
+    assert len(slots_to_table(base))
+
+
+def test_offline_run_honours_arrival_times_like_a_live_center() -> None:
+    """Replaying rx: a message that arrives after its slot's deadline is late, and the
+    offline result equals a live center stepped by its own clock."""
+    sim, poses = _sim_messages()
+    cfg = FusionConfig(slot_s=T, max_latency_s=0.012)  # tighter than the network's latency
+    slots, off = fuse_messages(sim.messages, poses, cfg)
+    assert off.stats.late > 0
+    live = FusionCenter(poses, cfg, t0=min(m.t for m in sim.messages) - T)
+    out = []
+    for m in sorted(sim.messages, key=lambda m: m.rx):
+        out += live.step(m.rx)  # the clock reaches the arrival time first
+        live.push(m)
+    out += live.flush()
+    assert live.stats.late == off.stats.late
+    assert _table_equal(slots_to_table(out), slots_to_table(slots))
+
+
+def test_radar_restart_with_reused_ids_forgets_its_memory(rng) -> None:
+    center = FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T), t0=0.0)
+    C = np.diag([0.01, 0.01, 0.1, 0.1])
+    for k in range(1, 20):
+        center.push(_track("a", k * T - 0.01, 1, np.array([1.0, 2.0, 0, 0]), C, frame=100 + k))
+    center.step(20 * T)
+    assert len(center.mkey) == 1
+    center.push(_track("a", 20 * T - 0.005 + T, 1, np.array([4.0, 0.5, 0, 0]), C, frame=1))
+    assert center.stats.restarts == 1 and len(center.mkey) == 0
+
+
+def test_fusion_beats_the_best_single_radar_on_a_crowded_scene() -> None:
+    from oracle_radar.io.tables import TrackTable
+    from oracle_radar.metrics.clear import clear_mot, evaluate_tables, frames_from_messages
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=3, duration_s=30, seed=9))
+    poses = sim.poses.relative_to("r1")
+    three = ("r1", "r2", "r3")
+    single = max(
+        clear_mot(
+            frames_from_messages(
+                sim.truth, [m for m in sim.messages if m.radar == r], sim.poses.poses[r]
+            )
+        ).mota
+        for r in three
+    )
+    slots, _ = fuse_messages(
+        [m for m in sim.messages if m.radar in three], {k: poses.poses[k] for k in three}
+    )
+    tab = slots_to_table(slots)
+    world = TrackTable(tab.t, tab.ids, sim.poses.poses["r1"].apply_points(tab.xy), tab.v)
+    fused = evaluate_tables(sim.truth, world).mota
+    assert fused > single + 0.05, (fused, single)
+
+
+def test_cli_fuse_then_evaluate(tmp_path) -> None:
+    def run(*a):
+        return subprocess.run(
+            [sys.executable, "-m", "oracle_radar.cli", *a],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    d = tmp_path
+    assert (
+        run("simulate", "--people", "2", "--duration", "10", "--seed", "2", "-o", str(d)).returncode
+        == 0
+    )
+    p = run(
+        "fuse",
+        str(d / "recording.jsonl"),
+        "--poses",
+        str(d / "poses.json"),
+        "--frame",
+        "r1",
+        "-o",
+        str(d / "fused.csv"),
+    )
+    assert p.returncode == 0, p.stderr
+    assert "covariance repairs" in p.stdout and "late" in p.stdout
+    p = run(
+        "evaluate",
+        "--truth",
+        str(d / "truth.csv"),
+        "--truth-poses",
+        str(d / "poses.json"),
+        "--tracks",
+        str(d / "fused.csv"),
+        "--json",
+    )
+    r = json.loads(p.stdout)
+    assert r["mota"] > 0.7 and r["motp_m"] < 0.2
+    p = run(
+        "fuse",
+        str(d / "recording.jsonl"),
+        "--poses",
+        str(d / "poses.json"),
+        "--radars",
+        "r1,r9",
+        "-o",
+        str(d / "x.csv"),
+    )
+    assert p.returncode != 0
