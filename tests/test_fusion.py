@@ -332,6 +332,7 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
             text=True,
             timeout=300,
         )
+
     d = tmp_path
     assert (
         run("simulate", "--people", "2", "--duration", "10", "--seed", "2", "-o", str(d)).returncode

@@ -188,6 +188,65 @@ def cmd_bench_calibration(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_fusion(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.calibration import calibration_scenarios
+    from oracle_radar.bench.fusion import (
+        best_single_check,
+        format_sweep,
+        format_tab2,
+        run_fusion_bench,
+        run_slot_sweep,
+        summarize_sweep,
+        summarize_tab2,
+    )
+
+    scen = calibration_scenarios(seeds=range(a.seeds), duration_s=a.duration)
+    report = {}
+    if not a.sweep_only:
+        scores = run_fusion_bench(scen, a.workers, rules=("decorrelation", "ci"))
+        for rule in ("decorrelation", "ci"):
+            summary = summarize_tab2(scores, rule)
+            print(f"fusion rule: {rule}")
+            print(format_tab2(summary))
+            report[rule] = {f"{n}p-{k}r-{lab}": v for (n, k, lab), v in summary.items()}
+        for lab in ("GT", "SF"):
+            wins, runs = best_single_check(scores, label=lab)
+            print(
+                f"3 people, 3 radars, {lab} poses: fused MOTA above the best single radar of "
+                f"the combination in {wins} of {runs} runs"
+            )
+            report[f"beats_best_single_{lab}"] = [wins, runs]
+    if not a.no_sweep:
+        sweep = summarize_sweep(run_slot_sweep(scen, a.workers))
+        print("slot length sweep (radars r1, r2, r3, true poses):")
+        print(format_sweep(sweep))
+        report["sweep"] = {str(k): v for k, v in sweep.items()}
+    if a.json:
+        Path(a.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def cmd_bench_speed(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.speed import (
+        calibration_speed,
+        format_fusion_speed,
+        fusion_speed,
+        hall_scenario,
+    )
+    from oracle_radar.sim.simulate import Scenario
+
+    lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=40.0, seed=2)
+    rows = [fusion_speed(lab, a.repeats)]
+    for n_radars, n_people in ((4, 10), (16, 25), (64, 100)) if not a.quick else ():
+        rows.append(fusion_speed(hall_scenario(n_radars, n_people, a.hall_duration), a.repeats))
+    print(format_fusion_speed(rows))
+    cal = calibration_speed(lab, a.repeats)
+    print(
+        f"calibration of 4 radars from 40 s of 3-person tracks: {cal:.3f} s (median of {a.repeats})"
+    )
+    return 0
+
+
 def cmd_demo(a: argparse.Namespace) -> int:
     from oracle_radar.demo import run_demo
 
@@ -343,6 +402,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write the summary as JSON to this file")
     s.set_defaults(func=cmd_bench_calibration)
+    s = b.add_parser("fusion", help="the paper's Tab. 2 / Fig. 8 and Fig. 10 on the simulator")
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--no-sweep", action="store_true", help="skip the T_c / T_s sweep")
+    s.add_argument("--sweep-only", action="store_true", help="only the T_c / T_s sweep")
+    s.add_argument("--json", help="also write the results as JSON to this file")
+    s.set_defaults(func=cmd_bench_fusion)
+    s = b.add_parser("speed", help="fusion and calibration speed, 4 to 64 radars")
+    s.add_argument("--repeats", type=int, default=5)
+    s.add_argument(
+        "--hall-duration",
+        type=float,
+        default=10.0,
+        help="seconds simulated for the large halls (default 10)",
+    )
+    s.add_argument("--quick", action="store_true", help="only the lab (4 radars, 3 people)")
+    s.set_defaults(func=cmd_bench_speed)
     return p
 
 

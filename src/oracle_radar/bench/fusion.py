@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oracle_radar.calibration import Calibrator
+from oracle_radar.calibration.calibrator import median_frame_period
 from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.io.tables import TrackTable
 from oracle_radar.metrics.clear import clear_mot, evaluate_tables, frames_from_messages
@@ -71,7 +72,6 @@ def score_fusion(
     pose_sets = {"GT": truth_rel.poses}
     if calibrate:
         pose_sets["SF"] = Calibrator(reference=names[0]).fit(sim.messages).poses_.poses
-    T_s = 1.0 / scenario.radar.frame_rate_hz
     if combos is None:
         combos = [c for k in range(1, max_radars + 1) for c in itertools.combinations(names, k)]
     by_radar = {r: [m for m in sim.messages if m.radar == r] for r in names}
@@ -93,6 +93,9 @@ def score_fusion(
                         msgs = [m for r_ in placed for m in by_radar[r_]]
                         if not placed or names[0] not in poses:
                             continue
+                        # T_s as `oracle fuse` measures it: the median frame period of the
+                        # fused radars' messages
+                        T_s = median_frame_period(msgs)
                         slots, _ = fuse_messages(
                             msgs,
                             {r_: poses[r_] for r_ in placed},
@@ -211,3 +214,46 @@ def best_single_check(
             runs += 1
             wins += s.mota > best
     return wins, runs
+
+
+#: The slot-length ratios T_c / T_s of the paper's Fig. 10.
+SWEEP_RATIOS = (0.2, 0.5, 0.8, 1.0, 2.0, 3.0, 5.0, 10.0, 25.0)
+
+
+def run_slot_sweep(
+    scenarios: list[Scenario], workers: int = 1, ratios=SWEEP_RATIOS
+) -> list[FusionScore]:
+    """Fig. 10: radars r1, r2, r3 fused with the true poses at each T_c / T_s."""
+    return run_fusion_bench(
+        scenarios, workers, slot_ratios=ratios, combos=[("r1", "r2", "r3")], calibrate=False
+    )
+
+
+def summarize_sweep(scores: list[FusionScore]) -> dict[float, dict[str, float]]:
+    out = {}
+    for ratio in sorted({s.slot_ratio for s in scores}):
+        sel = [s for s in scores if s.slot_ratio == ratio and len(s.radars) == 3]
+        mota = np.array([100 * s.mota for s in sel])
+        motp = np.array([s.motp_m for s in sel if np.isfinite(s.motp_m)])
+        out[ratio] = {
+            "mota": float(mota.mean()),
+            "mota_std": float(mota.std()),
+            "motp": float(motp.mean()),
+            "motp_std": float(motp.std()),
+            "runs": len(sel),
+        }
+    return out
+
+
+def format_sweep(summary: dict[float, dict[str, float]]) -> str:
+    best = max(s["mota"] for s in summary.values())
+    lines = [
+        "| T_c / T_s | MOTA % | MOTP m | below best MOTA (points) | runs |",
+        "|---|---|---|---|---|",
+    ]
+    for r, s in summary.items():
+        lines.append(
+            f"| {r:g} | {s['mota']:.1f} ± {s['mota_std']:.1f} | {s['motp']:.3f} ± "
+            f"{s['motp_std']:.3f} | {best - s['mota']:.1f} | {s['runs']} |"
+        )
+    return "\n".join(lines)

@@ -66,8 +66,9 @@ class FusionConfig:
     q_accel (1.5): white-noise acceleration PSD of the central CV model, m^2/s^3.
     rule ("decorrelation"): "decorrelation" (the paper) or "ci" (covariance intersection).
     confirm_m, confirm_n (2, 3): m/n confirmation of central tracks, in slots.
-    keep_m (1), keep_s (0.7): a confirmed track is deleted with fewer than keep_m associated
-        slots in its last keep_s seconds.
+    keep_m (1), keep_s (0.7), keep_min_slots (3): a confirmed track is deleted with fewer
+        than keep_m associated slots in its last keep_s seconds, and never on fewer than
+        keep_min_slots slots (long slots would otherwise delete a track after one miss).
     merge_distance_m (0.35): confirmed central tracks closer than this are merged.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
@@ -86,6 +87,7 @@ class FusionConfig:
     confirm_n: int = 3
     keep_m: int = 1
     keep_s: float = 0.7
+    keep_min_slots: int = 3
     merge_distance_m: float = 0.35
     c_max: float | None = 50.0
     ridge: str = "correlation"
@@ -567,7 +569,7 @@ class FusionCenter:
 
     def _manage(self, hit: np.ndarray, tau: float) -> None:
         cfg = self.config
-        keep_n = max(1, min(62, round(cfg.keep_s / self.T)))
+        keep_n = max(cfg.keep_min_slots, min(62, round(cfg.keep_s / self.T)))
         self.chits = ((self.chits << np.uint64(1)) | hit.astype(np.uint64)) & np.uint64(
             (1 << 62) - 1
         )
