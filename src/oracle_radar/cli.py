@@ -247,6 +247,22 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_realdata(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.realdata import fuse_real
+    from oracle_radar.io.poses import read_poses
+
+    res = fuse_real(
+        a.recording,
+        read_poses(a.poses),
+        a.picture,
+        title=f"{Path(a.recording).name}: each radar's own tracks",
+    )
+    print(json.dumps(res, indent=2))
+    if a.picture:
+        print(f"wrote {a.picture}", file=sys.stderr)
+    return 0
+
+
 def cmd_demo(a: argparse.Namespace) -> int:
     from oracle_radar.demo import run_demo
 
@@ -410,6 +426,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sweep-only", action="store_true", help="only the T_c / T_s sweep")
     s.add_argument("--json", help="also write the results as JSON to this file")
     s.set_defaults(func=cmd_bench_fusion)
+    s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")
+    s.add_argument("recording")
+    s.add_argument("--poses", required=True, help="poses of the recording's radars")
+    s.add_argument("--picture", help="write a PNG of per-radar and fused tracks")
+    s.set_defaults(func=cmd_bench_realdata)
     s = b.add_parser("speed", help="fusion and calibration speed, 4 to 64 radars")
     s.add_argument("--repeats", type=int, default=5)
     s.add_argument(

@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import expit
 
 from oracle_radar.sim.scenario import RadarSite, Room
 
@@ -120,12 +121,12 @@ class RadarSimulator:
         hi = np.minimum(m.body_top_m, h + span)
         frac = np.clip(hi - lo, 0, None) / (m.body_top_m - m.body_bottom_m)
         fall = (m.ref_range_m / np.maximum(r, m.ref_range_m * 0.6)) ** m.range_exponent
-        edge = 1.0 / (1.0 + np.exp((r - m.max_range_m) / (m.range_edge_m / 4)))
+        edge = expit(-(r - m.max_range_m) / (m.range_edge_m / 4))  # soft range edge
         return m.points_at_ref * frac * fall * edge
 
     def _az_gain(self, az: np.ndarray) -> np.ndarray:
         m = self.model
-        return 1.0 / (1.0 + np.exp((np.abs(np.rad2deg(az)) - m.fov_az_deg) / (m.az_edge_deg / 4)))
+        return expit(-(np.abs(np.rad2deg(az)) - m.fov_az_deg) / (m.az_edge_deg / 4))
 
     def _body_points(self, c: np.ndarray, v: np.ndarray, lam: float) -> np.ndarray:
         """Points on the radar-facing half of a body at ``c`` moving with ``v``."""
