@@ -10,8 +10,9 @@ path of edges to the reference is unreachable and reported, not guessed.
 The solve is robust to wrong edges (a pair calibrated on a wrong association, e.g. two
 radars facing each other along the line that two people walk towards each other on): while
 some edge's whitened residual exceeds the chi-square gate (3 dof), the edge whose removal
-lowers the total cost most is dropped, as long as every radar stays reachable; dropped edges
-are reported.
+lowers the total cost most is dropped (among removals that leave it about equally low, the
+edge with the least support, overlap per RMS residual), as long as every radar stays
+reachable; dropped edges are reported.
 """
 
 from __future__ import annotations
@@ -52,21 +53,30 @@ def solve_network(
         chi2 = _edge_chi2(ok, X)
         if not chi2 or max(chi2) <= EDGE_GATE:
             break
-        best = None
+        trials = []
         for k in np.argsort(chi2)[::-1][:6]:
             e = ok[int(k)]
             rest = [x for x in ok if x is not e]
             Xr, cr, ur, cost_r = _solve(radars, reference, rest, edges)
             if len(ur) > len(unreachable):
                 continue  # this edge is the only link of some radar: keep it
-            if best is None or cost_r < best[0]:
-                best = (cost_r, e, Xr, cr, ur)
-        if best is None:
+            trials.append((cost_r, _support(e), e, Xr, cr, ur))
+        if not trials:
             break
-        _, e, X, covs, unreachable = best
+        # Removals that leave the network about equally consistent (in a single cycle with
+        # one wrong edge, removing any edge does) are told apart by the evidence behind the
+        # edge: the one with the least support goes.
+        least = min(t[0] for t in trials)
+        tied = [t for t in trials if t[0] <= least + max(1.0, 0.05 * least)]
+        _, _, e, X, covs, unreachable = min(tied, key=lambda t: t[1])
         ok = [x for x in ok if x is not e]
         dropped.append(e)
     return X, covs, unreachable, dropped
+
+
+def _support(e: PairResult) -> float:
+    """Evidence behind a pairwise estimate: consistent overlap per unit of RMS residual."""
+    return e.overlap_s / max(e.rms_m, 0.05)
 
 
 def _edge_chi2(edges: Sequence[PairResult], X: dict[str, Pose2D]) -> list[float]:
