@@ -174,6 +174,7 @@ def cmd_bench_calibration(a: argparse.Namespace) -> int:
     from oracle_radar.bench.calibration import (
         calibration_scenarios,
         format_calibration,
+        format_clock,
         run_calibration_bench,
         summarize_calibration,
     )
@@ -183,6 +184,7 @@ def cmd_bench_calibration(a: argparse.Namespace) -> int:
     )
     summary = summarize_calibration(scores)
     print(format_calibration(summary))
+    print(format_clock(summary))
     if a.json:
         Path(a.json).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return 0

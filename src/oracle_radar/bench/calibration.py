@@ -6,7 +6,11 @@ calibrated against radar r1 and its position and orientation errors are recorded
 - ``old``: the paper's pipeline without masking (mmSCALE), paper cost, no sufficiency check;
 - ``new``: the paper's pipeline with masking (ORACLE), paper cost, no sufficiency check;
 - ``ours``: consensus association, robust fit with range bias, joint network solve, and
-  sufficiency checks (a radar reported as insufficient counts as a failure, not a pose).
+  sufficiency checks (a radar reported as insufficient counts as a failure, not a pose);
+- ``ours+clock``: the same, with each radar's time offset estimated and applied.
+
+For ``ours`` the estimated time offset of each radar is also compared with the simulator's
+true relative clock offset (``clock_error_s``).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ VARIANTS = {
     "old": (CalibrationConfig(method="paper", masking=False, check_sufficiency=False), False),
     "new": (CalibrationConfig(method="paper", masking=True, check_sufficiency=False), False),
     "ours": (CalibrationConfig(), True),
+    "ours+clock": (CalibrationConfig(estimate_clock=True), True),
 }
 
 
@@ -51,6 +56,7 @@ class CalScore:
     orientation_deg: float
     status: str
     seconds: float
+    clock_error_s: float = float("nan")  # estimated minus true relative clock offset
 
 
 def calibration_scenarios(
@@ -83,8 +89,17 @@ def score_calibration(
         cal = Calibrator(reference="r1", config=cfg, all_pairs=all_pairs).fit(sim.messages)
         dt = time.perf_counter() - t0
         errs = pose_errors(cal.poses_, sim.poses)
+        ref_clock = sim.clocks[sim.sites[0].name].offset_s
         for site in sim.sites[1:]:
             e = errs.get(site.name)
+            ce = (
+                (
+                    cal.clock_offsets_s_.get(site.name, float("nan"))
+                    - (sim.clocks[site.name].offset_s - ref_clock)
+                )
+                if e
+                else float("nan")
+            )
             out.append(
                 CalScore(
                     scenario.setup,
@@ -97,6 +112,7 @@ def score_calibration(
                     e["orientation_deg"] if e else float("nan"),
                     "ok" if e else "insufficient",
                     dt,
+                    ce,
                 )
             )
     return out
@@ -129,6 +145,9 @@ def summarize_calibration(scores: list[CalScore]) -> dict:
             if not sel:
                 continue
             pos = np.array([s.position_m for s in sel if s.status == "ok"])
+            clock_err = np.array(
+                [s.clock_error_s for s in sel if s.status == "ok" and s.position_m <= 0.5]
+            )
             ori = np.array([s.orientation_deg for s in sel if s.status == "ok"])
             pm, pi = _med_iqr(pos)
             om, oi = _med_iqr(ori)
@@ -141,8 +160,21 @@ def summarize_calibration(scores: list[CalScore]) -> dict:
                 "not_placed": int(sum(s.status != "ok" for s in sel)),
                 "radars": len(sel),
                 "median_seconds": float(np.median([s.seconds for s in sel])),
+                "clock_error_median_ms": float(
+                    1e3 * np.median(np.abs(clock_err)) if len(clock_err) else np.nan
+                ),
             }
     return out
+
+
+def format_clock(summary: dict) -> str:
+    """The accuracy of ``ours``' time-offset estimates (placed radars within 0.5 m)."""
+    return "\n".join(
+        f"{n} people: median |estimated - true relative clock offset| "
+        f"{byv['ours']['clock_error_median_ms']:.1f} ms"
+        for n, byv in summary.items()
+        if "ours" in byv
+    )
 
 
 def format_calibration(summary: dict) -> str:
