@@ -373,3 +373,20 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
         str(d / "x.csv"),
     )
     assert p.returncode != 0
+
+
+def test_a_radar_that_stops_does_not_disturb_the_others() -> None:
+    """One radar goes silent half-way: the person stays tracked by the other two with the
+    same central id, and nothing is counted as bad input."""
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=1, duration_s=20, seed=5))
+    poses = sim.poses.relative_to("r1")
+    keep = ("r1", "r2", "r3")
+    msgs = [m for m in sim.messages if m.radar in keep and not (m.radar == "r2" and m.t > 10)]
+    slots, center = fuse_messages(msgs, {k: poses.poses[k] for k in keep})
+    late = [s for s in slots if s.t > 12]
+    assert sum(len(s.ids) == 1 for s in late) > 0.9 * len(late)
+    ids_after = {int(i) for s in late for i in s.ids}
+    assert len(ids_after) == 1
+    assert center.stats.bad_tracks == 0 and center.stats.malformed == 0
