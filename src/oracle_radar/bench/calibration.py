@@ -18,11 +18,11 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from oracle_radar.bench.parallel import flat_map
 from oracle_radar.calibration import CalibrationConfig, Calibrator
 from oracle_radar.metrics.calibration import pose_errors
 from oracle_radar.sim.cache import cached_simulate
@@ -119,12 +119,7 @@ def score_calibration(
 
 
 def run_calibration_bench(scenarios: list[Scenario], workers: int = 1) -> list[CalScore]:
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as ex:
-            parts = list(ex.map(score_calibration, scenarios))
-    else:
-        parts = [score_calibration(s) for s in scenarios]
-    return [r for p in parts for r in p]
+    return flat_map(score_calibration, scenarios, workers)
 
 
 def _med_iqr(x: np.ndarray) -> tuple[float, float]:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from oracle_radar.bench.parallel import flat_map
 from oracle_radar.calibration import Calibrator
 from oracle_radar.calibration.calibrator import median_frame_period
 from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
@@ -137,12 +137,7 @@ def _run(args):
 
 def run_fusion_bench(scenarios: list[Scenario], workers: int = 1, **kw) -> list[FusionScore]:
     jobs = [(s, kw) for s in scenarios]
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as ex:
-            parts = list(ex.map(_run, jobs))
-    else:
-        parts = [_run(j) for j in jobs]
-    return [r for p in parts for r in p]
+    return flat_map(_run, jobs, workers)
 
 
 def summarize_tab2(scores: list[FusionScore], rule: str = "decorrelation") -> dict:

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from oracle_radar.bench.parallel import flat_map
 from oracle_radar.metrics.clear import clear_mot, frames_from_messages
 from oracle_radar.sim.people import TRAJECTORY_KINDS
 from oracle_radar.sim.simulate import Scenario, simulate
@@ -88,12 +88,7 @@ def realism_scenarios(
 
 
 def run_realism(scenarios: list[Scenario], workers: int = 1) -> list[RadarScore]:
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as ex:
-            parts = list(ex.map(score_sequence, scenarios))
-    else:
-        parts = [score_sequence(s) for s in scenarios]
-    return [r for p in parts for r in p]
+    return flat_map(score_sequence, scenarios, workers)
 
 
 def summarize(scores: list[RadarScore]) -> dict[int, dict[str, float]]:

@@ -54,6 +54,7 @@ from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.recording import RadarMessage, parse_message
 from oracle_radar.models.motion import cv_process_noise, cv_transition
 from oracle_radar.models.pose import Pose2D
+from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
 
 @dataclass(frozen=True)
@@ -142,10 +143,6 @@ class FusionStats:
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
-
-
-def _popcount(a: np.ndarray) -> np.ndarray:
-    return np.bitwise_count(a.astype(np.uint64)).astype(np.int64)
 
 
 class FusionCenter:
@@ -570,19 +567,19 @@ class FusionCenter:
     def _manage(self, hit: np.ndarray, tau: float) -> None:
         cfg = self.config
         keep_n = max(cfg.keep_min_slots, min(62, round(cfg.keep_s / self.T)))
-        self.chits = ((self.chits << np.uint64(1)) | hit.astype(np.uint64)) & np.uint64(
-            (1 << 62) - 1
-        )
+        self.chits = push_hits(self.chits, hit)
         self.cage = self.cage + 1
-        mask_c = np.uint64((1 << cfg.confirm_n) - 1)
-        mask_k = np.uint64((1 << keep_n) - 1)
-        n_c = _popcount(self.chits & mask_c)
-        newly = ~self.cconf & (n_c >= cfg.confirm_m)
+        newly, dead = mn_decide(
+            self.chits,
+            self.cage,
+            self.cconf,
+            confirm_m=cfg.confirm_m,
+            confirm_n=cfg.confirm_n,
+            keep_m=cfg.keep_m,
+            keep_n=keep_n,
+        )
         self.stats.confirmed += int(newly.sum())
         self.cconf |= newly
-        misses = np.minimum(self.cage, cfg.confirm_n) - n_c
-        dead = ~self.cconf & (misses > cfg.confirm_n - cfg.confirm_m)
-        dead |= self.cconf & (self.cage >= keep_n) & (_popcount(self.chits & mask_k) < cfg.keep_m)
         # merge duplicates: the younger of two confirmed tracks closer than merge_distance_m
         conf = np.flatnonzero(self.cconf & ~dead)
         if len(conf) > 1:

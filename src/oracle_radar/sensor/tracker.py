@@ -32,6 +32,7 @@ from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
 from oracle_radar.models.radar import polar_measurement_cov
 from oracle_radar.sensor.clustering import dbscan
+from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
 
 @dataclass(frozen=True)
@@ -106,10 +107,6 @@ def measurement_cov(xy_m: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
     cos_az = np.maximum(np.cos(az), 0.3)
     sigma_az = np.deg2rad(cfg.sigma_az_deg) / cos_az
     return polar_measurement_cov(xy, cfg.sigma_r_m, sigma_az) + cfg.sigma_body_m**2 * np.eye(2)
-
-
-def _popcount(a: np.ndarray) -> np.ndarray:
-    return np.bitwise_count(a.astype(np.uint64)).astype(np.int64)
 
 
 @dataclass
@@ -218,9 +215,7 @@ class RadarTracker:
                 used[cols] = True
 
         # history, age
-        self.hits_ = ((self.hits_ << np.uint64(1)) | hit.astype(np.uint64)) & np.uint64(
-            (1 << 62) - 1
-        )
+        self.hits_ = push_hits(self.hits_, hit)
         self.age_ = self.age_ + 1
 
         # 6. new tentative tracks from unused clusters not inside a track
@@ -251,20 +246,17 @@ class RadarTracker:
             self.stats_.tracks_started += m
 
         # 7. m/n confirmation and deletion
-        mask_c = np.uint64((1 << cfg.confirm_n) - 1)
-        mask_k = np.uint64((1 << cfg.keep_n) - 1)
-        n_hits_c = _popcount(self.hits_ & mask_c)
-        newly = ~self.confirmed_ & (n_hits_c >= cfg.confirm_m)
+        newly, dead = mn_decide(
+            self.hits_,
+            self.age_,
+            self.confirmed_,
+            confirm_m=cfg.confirm_m,
+            confirm_n=cfg.confirm_n,
+            keep_m=cfg.keep_m,
+            keep_n=cfg.keep_n,
+        )
         self.stats_.tracks_confirmed += int(newly.sum())
         self.confirmed_ = self.confirmed_ | newly
-        # a tentative track is lost once the misses in its window exceed confirm_n - confirm_m
-        misses_c = np.minimum(self.age_, cfg.confirm_n) - n_hits_c
-        dead = ~self.confirmed_ & (misses_c > cfg.confirm_n - cfg.confirm_m)
-        dead |= (
-            self.confirmed_
-            & (self.age_ >= cfg.keep_n)
-            & (_popcount(self.hits_ & mask_k) < cfg.keep_m)
-        )
         pos_var = np.maximum(self.P_[:, 0, 0], self.P_[:, 1, 1])
         dead |= pos_var > cfg.max_position_std_m**2
         # duplicates: the younger of two confirmed tracks closer than merge_distance_m

@@ -1,0 +1,44 @@
+"""m/n track management, shared by the per-radar tracker and the fusion center.
+
+Each track keeps its hit history as bits of a ``uint64`` (bit 0 = the latest frame or slot,
+62 frames at most). A tentative track is confirmed once it has at least ``confirm_m`` hits
+in its last ``confirm_n`` frames, and lost once the misses in that window exceed
+``confirm_n - confirm_m`` (it can no longer be confirmed in time). A confirmed track is
+deleted once it has fewer than ``keep_m`` hits in its last ``keep_n`` frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_MASK62 = np.uint64((1 << 62) - 1)
+
+
+def push_hits(hits: np.ndarray, hit: np.ndarray) -> np.ndarray:
+    """Shift this frame's hits (bool, (n,)) into the histories (uint64, (n,))."""
+    return ((hits << np.uint64(1)) | hit.astype(np.uint64)) & _MASK62
+
+
+def count_hits(hits: np.ndarray, window: int) -> np.ndarray:
+    """Hits among the last ``window`` frames of each history."""
+    return np.bitwise_count(hits & np.uint64((1 << window) - 1)).astype(np.int64)
+
+
+def mn_decide(
+    hits: np.ndarray,
+    age: np.ndarray,
+    confirmed: np.ndarray,
+    *,
+    confirm_m: int,
+    confirm_n: int,
+    keep_m: int,
+    keep_n: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(newly_confirmed, dead)`` masks of the m/n rules for tracks of the given ages."""
+    n_c = count_hits(hits, confirm_n)
+    newly = ~confirmed & (n_c >= confirm_m)
+    conf = confirmed | newly
+    misses = np.minimum(age, confirm_n) - n_c
+    dead = ~conf & (misses > confirm_n - confirm_m)
+    dead |= conf & (age >= keep_n) & (count_hits(hits, keep_n) < keep_m)
+    return newly, dead
