@@ -293,8 +293,13 @@ def test_radar_restart_with_reused_ids_forgets_its_memory(rng) -> None:
     C = np.diag([0.01, 0.01, 0.1, 0.1])
     for k in range(1, 20):
         center.push(_track("a", k * T - 0.01, 1, np.array([1.0, 2.0, 0, 0]), C, frame=100 + k))
+    # a message that is merely late (older frame and older time, its slot still open) is
+    # not a restart
+    center.push(_track("a", 17 * T - 0.02, 1, np.array([1.0, 2.0, 0, 0]), C, frame=116))
+    assert center.stats.restarts == 0 and center.stats.late == 0
     center.step(20 * T)
     assert len(center.mkey) == 1
+    # the frame counter starts again while the clock goes on: a restart
     center.push(_track("a", 20 * T - 0.005 + T, 1, np.array([4.0, 0.5, 0, 0]), C, frame=1))
     assert center.stats.restarts == 1 and len(center.mkey) == 0
 

@@ -178,7 +178,7 @@ class FusionCenter:
         self.t0 = t0
         self.m = 0  # index of the next slot to process
         self.buffer: dict[int, dict[str, RadarMessage]] = {}  # slot -> radar -> latest msg
-        self.last_frame: dict[str, int] = {}
+        self.last_frame: dict[str, tuple[int, float]] = {}  # radar -> (frame, t) newest
         self.seen: set[tuple[str, float]] = set()
         self.stats = FusionStats()
         self.repairs = CovarianceRepairs()
@@ -254,21 +254,18 @@ class FusionCenter:
         return msg
 
     def _check_restart(self, msg: RadarMessage) -> None:
-        """A radar whose frame counter goes back has restarted: its track ids mean new
-        people now, so its sensor-track memories are forgotten."""
+        """A radar has restarted when its frame counter goes back while its clock goes on
+        (a message that is merely late goes back in both): its track ids now mean other
+        people, so its sensor-track memories are forgotten."""
         if msg.frame is None:
             return
         last = self.last_frame.get(msg.radar)
-        if last is not None and msg.frame < last - 1:
+        if last is not None and msg.frame < last[0] and msg.t > last[1]:
             self.stats.restarts += 1
             r = self.radar_index[msg.radar]
-            keep = (self.mkey >> 32) != r
-            self._mem_keep(keep)
-        self.last_frame[msg.radar] = (
-            max(msg.frame, last or msg.frame)
-            if (last is None or msg.frame >= last - 1)
-            else msg.frame
-        )
+            self._mem_keep((self.mkey >> 32) != r)
+        if last is None or msg.t > last[1]:
+            self.last_frame[msg.radar] = (msg.frame, msg.t)
 
     # ------------------------------------------------------------------ stepping
     def step(self, until_t: float) -> list[SlotOutput]:
