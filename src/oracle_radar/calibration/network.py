@@ -140,7 +140,7 @@ def _solve(
 
     v0 = np.concatenate([[init[r].x_m, init[r].y_m, init[r].theta_rad] for r in free])
     sol = least_squares(
-        fun, v0, method="lm" if len(used) * 3 >= len(v0) else "trf", xtol=1e-12, ftol=1e-12
+        fun, v0, method="lm" if len(used) * 3 >= len(v0) else "trf", xtol=1e-9, ftol=1e-9
     )
     X = poses_of(sol.x)
     try:

@@ -67,7 +67,7 @@ class CalibrationConfig:
     max_hypotheses (40): consensus: proposals tried (the best candidates by cost).
     estimate_range_bias (True): consensus: estimate the common near-surface range bias.
     estimate_clock (False): scan the other radar's clock offset and apply it.
-    clock_search_s (0.25): scan +- this many seconds.
+    clock_search_s (0.25): scan +- this many seconds (25 ms, then 5 ms steps).
     min_total_overlap_s (5.0): below this much inlier overlap the result is "insufficient".
     max_position_std_m (0.15), max_theta_std_deg (2.0): when the pose's standard deviation
         (with the clock offset as a fourth unknown) exceeds these, the trajectories do not
@@ -466,21 +466,26 @@ def _scan_clock(
 ) -> tuple[float, float]:
     """The other radar's clock offset (s) that minimises the weighted RMS residual of the
     chosen samples, each moved back along its velocity (``p(t - c) ≈ p(t) - c v``), with the
-    final fit's weights ``w`` and range bias ``b`` held fixed: a scan over
-    ``+- clock_search_s`` in 10 ms steps refined by a parabola; and the RMS gain (m)."""
-    shifts = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.01)
+    final fit's weights ``w`` and range bias ``b`` held fixed: a coarse scan over
+    ``+- clock_search_s`` in 25 ms steps, a fine one in 5 ms steps around its best, and a
+    parabola through the best three; and the RMS gain over no offset (m)."""
     q = _biased(S.q[mask], b)
-    errs = np.empty(len(shifts))
-    for k, c in enumerate(shifts):
+
+    def rms(c: float) -> float:
         p = _biased(S.p[mask] - c * S.v[mask], b)
         R, t = fit_rigid(p, q, w)
-        errs[k] = float(np.sqrt(np.average(((p @ R.T + t - q) ** 2).sum(1), weights=w)))
+        return float(np.sqrt(np.average(((p @ R.T + t - q) ** 2).sum(1), weights=w)))
+
+    coarse = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.025)
+    c0 = float(coarse[int(np.argmin([rms(c) for c in coarse]))])
+    step = 0.005
+    fine = c0 + step * np.arange(-5, 6)
+    errs = np.array([rms(c) for c in fine])
     k = int(np.argmin(errs))
-    best = float(shifts[k])
-    if 0 < k < len(shifts) - 1:
+    best = float(fine[k])
+    if 0 < k < len(fine) - 1:
         a, b0, c = errs[k - 1], errs[k], errs[k + 1]
         den = a - 2 * b0 + c
         if den > 0:
-            best += 0.5 * (a - c) / den * 0.01
-    zero = errs[int(np.argmin(np.abs(shifts)))]
-    return best, float(max(zero - errs[k], 0.0))
+            best += 0.5 * (a - c) / den * step
+    return best, float(max(rms(0.0) - errs[k], 0.0))
