@@ -1,6 +1,8 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,3 +23,14 @@ def shared_data() -> Path:
     if not d.is_dir():  # the real recordings are part of the suite: fail, never skip
         pytest.fail(f"shared data not found at {d}; set ORACLE_SHARED to the shared folder")
     return d
+
+
+def run_oracle(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run the ``oracle`` command as a user does (a subprocess of this interpreter)."""
+    return subprocess.run(
+        [sys.executable, "-m", "oracle_radar.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )

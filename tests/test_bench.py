@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
+from conftest import run_oracle
 from oracle_radar.bench.calibration import score_calibration, summarize_calibration
 from oracle_radar.bench.fusion import format_tab2, score_fusion, summarize_tab2
 from oracle_radar.bench.realism import score_sequence
@@ -17,12 +16,7 @@ SC = Scenario(setup=1, trajectory="free", n_people=2, duration_s=12.0, seed=5)
 
 
 def _oracle(*args):
-    p = subprocess.run(
-        [sys.executable, "-m", "oracle_radar.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    p = run_oracle(*args)
     assert p.returncode == 0, p.stderr
     return p.stdout
 

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
 from oracle_radar.calibration.pairwise import _select_paper, candidates
@@ -279,20 +278,13 @@ def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:
     """Real radars (no ground truth): 'side' lands within 0.3 m and 8 deg of the authors'
     hand-configured pose, which is itself only approximate."""
     out = tmp_path / "poses.json"
-    p = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "oracle_radar.cli",
-            "calibrate",
-            str(shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"),
-            "-o",
-            str(out),
-            "--reference",
-            "ori",
-        ],
-        capture_output=True,
-        text=True,
+    p = run_oracle(
+        "calibrate",
+        str(shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"),
+        "-o",
+        str(out),
+        "--reference",
+        "ori",
     )
     assert p.returncode == 0, p.stderr
     got = json.loads(out.read_text())

@@ -4,21 +4,16 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from conftest import run_oracle
 from oracle_radar.io import TrackTable, read_poses, read_recording, read_truth, write_fused
 
 
 def oracle(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    p = subprocess.run(
-        [sys.executable, "-m", "oracle_radar.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    p = run_oracle(*args)
     if check and p.returncode != 0:
         raise AssertionError(p.stderr)
     return p
@@ -118,12 +113,7 @@ def test_track_turns_points_into_tracks(simulated, tmp_path) -> None:
     ],
 )
 def test_bad_input_exits_nonzero_with_one_line(tmp_path, args, needle) -> None:
-    p = subprocess.run(
-        [sys.executable, "-m", "oracle_radar.cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-    )
+    p = run_oracle(*args, cwd=tmp_path)
     assert p.returncode != 0
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0]

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.stats import chi2
 
+from conftest import run_oracle
 from oracle_radar.filters.kalman import kf_predict, kf_update
 from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.fusion.rules import fuse_ci, fuse_decorrelated, fuse_independent
@@ -330,13 +329,7 @@ def test_fusion_beats_the_best_single_radar_on_a_crowded_scene() -> None:
 
 
 def test_cli_fuse_then_evaluate(tmp_path) -> None:
-    def run(*a):
-        return subprocess.run(
-            [sys.executable, "-m", "oracle_radar.cli", *a],
-            capture_output=True,
-            text=True,
-            timeout=300,
-        )
+    run = run_oracle
 
     d = tmp_path
     assert (

@@ -26,6 +26,12 @@ def _radars(value: str | None) -> list[str] | None:
     return names
 
 
+def _write_json(path: str | None, obj: object) -> None:
+    """The benchmarks' ``--json FILE``: write ``obj`` there when asked."""
+    if path:
+        Path(path).write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+
+
 # --------------------------------------------------------------------------- commands
 
 
@@ -185,8 +191,7 @@ def cmd_bench_calibration(a: argparse.Namespace) -> int:
     summary = summarize_calibration(scores)
     print(format_calibration(summary))
     print(format_clock(summary))
-    if a.json:
-        Path(a.json).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    _write_json(a.json, summary)
     return 0
 
 
@@ -223,8 +228,7 @@ def cmd_bench_fusion(a: argparse.Namespace) -> int:
         print("slot length sweep (radars r1, r2, r3, true poses):")
         print(format_sweep(sweep))
         report["sweep"] = {str(k): v for k, v in sweep.items()}
-    if a.json:
-        Path(a.json).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+    _write_json(a.json, report)
     return 0
 
 
@@ -289,8 +293,7 @@ def cmd_bench_realism(a: argparse.Namespace) -> int:
     print(format_table(summary))
     print()
     print(format_by_kind(scores))
-    if a.json:
-        Path(a.json).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    _write_json(a.json, summary)
     return 0
 
 
