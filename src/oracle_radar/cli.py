@@ -199,6 +199,7 @@ def cmd_bench_fusion(a: argparse.Namespace) -> int:
     from oracle_radar.bench.calibration import calibration_scenarios
     from oracle_radar.bench.fusion import (
         best_single_check,
+        error_mix,
         format_sweep,
         format_tab2,
         run_fusion_bench,
@@ -223,6 +224,12 @@ def cmd_bench_fusion(a: argparse.Namespace) -> int:
                 f"the combination in {wins} of {runs} runs"
             )
             report[f"beats_best_single_{lab}"] = [wins, runs]
+            mix = error_mix(scores, label=lab)
+            print(
+                f"3 people, 3 radars, {lab} poses, % of person-frames: "
+                + ", ".join(f"{k} {v:.1f}" for k, v in mix.items())
+            )
+            report[f"error_mix_{lab}"] = mix
     if not a.no_sweep:
         sweep = summarize_sweep(run_slot_sweep(scen, a.workers))
         print("slot length sweep (radars r1, r2, r3, true poses):")

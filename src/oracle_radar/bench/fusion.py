@@ -54,6 +54,7 @@ class FusionScore:
     misses: int
     false_positives: int
     placed: int  # radars of the combination that had a pose
+    objects: int = 0  # person-frames of the truth in the run
 
 
 def score_fusion(
@@ -125,6 +126,7 @@ def score_fusion(
                             r.num_misses,
                             r.num_false_positives,
                             len(placed),
+                            r.num_objects,
                         )
                     )
     return out
@@ -252,3 +254,30 @@ def format_sweep(summary: dict[float, dict[str, float]]) -> str:
             f"{s['motp_std']:.3f} | {best - s['mota']:.1f} | {s['runs']} |"
         )
     return "\n".join(lines)
+
+
+def error_mix(
+    scores: list[FusionScore],
+    n_people: int = 3,
+    n_radars: int = 3,
+    label: str = "GT",
+    rule: str = "decorrelation",
+) -> dict[str, float]:
+    """Misses, false positives and switches as percentages of person-frames, over the runs
+    of one (people, radars, poses) cell at T_c = T_s."""
+    sel = [
+        s
+        for s in scores
+        if s.n_people == n_people
+        and len(s.radars) == n_radars
+        and s.poses == label
+        and s.rule == rule
+        and s.slot_ratio == 1.0
+    ]
+    objects = sum(s.objects for s in sel)
+    if not objects:
+        return {}
+    return {
+        k: 100.0 * sum(getattr(s, k) for s in sel) / objects
+        for k in ("misses", "false_positives", "switches")
+    }
