@@ -1,6 +1,8 @@
 """People's trajectories: the paper's six kinds of walk (Sec. V-B, Fig. 7).
 
-- ``in-line``: one after the other along the same straight line, back and forth;
+- ``in-line``: one after the other along the same straight line, back and forth; at each end
+  the file turns as a queue, so the walk back is 0.5 m to the side of the walk out (people
+  in file do not walk through each other);
 - ``parallel``: abreast on parallel lines, back and forth;
 - ``circular``: on concentric circles around the room's centre;
 - ``free``: each person between random waypoints, keeping a personal distance;
@@ -163,8 +165,17 @@ def make_motion(
         for i in range(n_people):
             jitter = rng.uniform(0.95, 1.05)
             if kind == "in-line":
-                line = np.array([[1.0, cy], [W - 1.0, cy]])
-                xy[i] = _walk_polyline(line, base_speed, t, offset_m=1.1 * i)
+                h = 0.25
+                lap = np.array(
+                    [
+                        [1.0, cy - h],
+                        [W - 1.0, cy - h],
+                        [W - 1.0, cy + h],
+                        [1.0, cy + h],
+                        [1.0, cy - h],
+                    ]
+                )
+                xy[i] = _walk_polyline(lap, base_speed, t, offset_m=1.1 * i, loop=True)
             elif kind == "parallel":
                 line = np.array([[1.0, cy + lanes[i]], [W - 1.0, cy + lanes[i]]])
                 xy[i] = _walk_polyline(line, base_speed * jitter, t)
