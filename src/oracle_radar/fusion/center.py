@@ -70,7 +70,9 @@ class FusionConfig:
     keep_m (1), keep_s (0.7), keep_min_slots (3): a confirmed track is deleted with fewer
         than keep_m associated slots in its last keep_s seconds, and never on fewer than
         keep_min_slots slots (long slots would otherwise delete a track after one miss).
-    merge_distance_m (0.35): confirmed central tracks closer than this are merged.
+    merge_distance_m (0.35): confirmed central tracks closer than this are merged...
+    merge_veto (True): ...unless one radar fed both in one slot of the deletion window (that
+        radar resolves two people there).
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -94,6 +96,8 @@ class FusionConfig:
     ridge: str = "correlation"
     max_latency_s: float = 0.1
     memory_s: float = 5.0
+    merge_veto: bool = True
+    absorb_gate: float | None = 18.0
 
     def __post_init__(self) -> None:
         if self.rule not in ("decorrelation", "ci"):
@@ -137,6 +141,8 @@ class FusionStats:
     confirmed: int = 0
     deleted: int = 0
     merged: int = 0
+    merges_vetoed: int = 0
+    absorbed: int = 0
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -189,6 +195,8 @@ class FusionCenter:
         self.chits = np.zeros(0, dtype=np.uint64)
         self.cage = np.zeros(0, dtype=np.int64)
         self.cconf = np.zeros(0, dtype=bool)
+        # per central track and radar: the last slot that radar fed it (-1: never)
+        self.cfed = np.full((0, len(self.poses)), -1, dtype=np.int64)
         self.next_id = 1
         # sensor-track memory, sorted by key = radar_index << 32 | track id
         self.mkey = np.zeros(0, dtype=np.int64)
@@ -423,9 +431,19 @@ class FusionCenter:
             if len(pc):
                 self._fuse_sc(pc, ps, keys, xs, Cs, midx, found, recent, tau)
                 hit[pc] = True
+                self.cfed[pc, ridx[ps]] = m
 
         # 4. sensor-to-sensor association of the leftovers, radar after radar
         rest = np.flatnonzero(~used_s)
+        if len(rest) and cfg.absorb_gate is not None and self.cconf.any():
+            # a leftover inside the gate of a confirmed central track is that person seen
+            # twice (a radar's duplicate, or a track its radar already gave to another
+            # central track): it starts nothing
+            conf = np.flatnonzero(self.cconf)
+            D = mahalanobis_matrix(self.cx[conf], self.cC[conf], xs[rest], Cs[rest])
+            near = D.min(axis=0) <= cfg.absorb_gate
+            self.stats.absorbed += int(near.sum())
+            rest = rest[~near]
         if len(rest):
             hit = self._start_tracks(rest, keys, ridx, xs, Cs, tau, hit)
 
@@ -475,6 +493,9 @@ class FusionCenter:
         self.chits = np.concatenate([self.chits, np.zeros(n_new, dtype=np.uint64)])
         self.cage = np.concatenate([self.cage, np.zeros(n_new, dtype=np.int64)])
         self.cconf = np.concatenate([self.cconf, np.zeros(n_new, dtype=bool)])
+        fed = np.full((n_new, len(self.poses)), -1, dtype=np.int64)
+        fed[owner_of[rest], ridx[rest]] = self.m
+        self.cfed = np.concatenate([self.cfed, fed])
         self.stats.started += n_new
         self._mem_store(
             keys[rest], xs[rest], Cs[rest], tau, ids[owner_of[rest]], np.full(len(rest), tau)
@@ -586,6 +607,12 @@ class FusionCenter:
             for a, b in zip(conf[ii], conf[jj], strict=True):
                 if dead[a] or dead[b]:
                     continue
+                # a radar that fed both in one slot (within the deletion window) sees two
+                # people there: not duplicates
+                both = (self.cfed[a] == self.cfed[b]) & (self.cfed[a] >= self.m - keep_n)
+                if cfg.merge_veto and both.any():
+                    self.stats.merges_vetoed += 1
+                    continue
                 old, young = (a, b) if self.cage[a] >= self.cage[b] else (b, a)
                 dead[young] = True
                 self.chits[old] |= self.chits[young]
@@ -596,6 +623,7 @@ class FusionCenter:
             k = ~dead
             self.cx, self.cC, self.cid = self.cx[k], self.cC[k], self.cid[k]
             self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
+            self.cfed = self.cfed[k]
 
 
 def fuse_messages(
