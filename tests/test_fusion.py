@@ -388,3 +388,45 @@ def test_a_radar_that_stops_does_not_disturb_the_others() -> None:
     ids_after = {int(i) for s in late for i in s.ids}
     assert len(ids_after) == 1
     assert center.stats.bad_tracks == 0 and center.stats.malformed == 0
+
+
+def _walkers(offsets_by_radar, n_slots=45, v=(1.0, 0.0)):
+    """Messages of radars (same pose) tracking people at y offsets (metres) walking at
+    ``v``: ``{radar: [(track id, y offset, first slot, last slot), ...]}``."""
+    C = np.diag([0.05**2, 0.05**2, 0.2**2, 0.2**2])
+    msgs = []
+    for k in range(n_slots):
+        for r, (name, tracks) in enumerate(sorted(offsets_by_radar.items())):
+            t = (k + 0.3 + 0.2 * r) * T
+            live = [(i, y) for i, y, a, b in tracks if a <= k <= b]
+            states = np.array([[v[0] * t, y, v[0], v[1]] for _i, y in live]).reshape(-1, 4)
+            msgs.append(
+                RadarMessage.with_tracks(
+                    name, t, [i for i, _ in live], states, np.repeat(C[None], len(live), 0)
+                )
+            )
+    return msgs
+
+
+def _confirmed_counts(msgs, **cfg) -> list[int]:
+    poses = {"a": Pose2D(), "b": Pose2D()}
+    slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **cfg))
+    return [len(s.ids) for s in slots]
+
+
+def test_two_people_a_radar_resolves_are_not_merged() -> None:
+    """Two people 0.3 m apart (closer than the merge distance): radar a tracks both, radar b
+    sees one blob between them. The central tracks must stay two; without the veto the
+    merge rule would make them one."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99), (2, 0.3, 0, 99)], "b": [(1, 0.15, 0, 99)]})
+    counts = _confirmed_counts(msgs)
+    assert counts[5:] == [2] * len(counts[5:])
+    assert _confirmed_counts(msgs, merge_veto=False)[-1] == 1
+
+
+def test_a_radar_duplicate_track_starts_no_central_track() -> None:
+    """Radar b briefly tracks one person twice (ids 2 and 7, 5 cm apart, for 6 slots):
+    the leftover is inside the gate of the confirmed central track and starts nothing."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99)], "b": [(2, 0.0, 0, 99), (7, 0.05, 15, 20)]})
+    assert max(_confirmed_counts(msgs)[5:]) == 1
+    assert max(_confirmed_counts(msgs, absorb_gate=None)[5:]) == 2
