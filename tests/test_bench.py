@@ -103,3 +103,164 @@ def test_realism_bench_scores_every_radar(tmp_path, monkeypatch) -> None:
     scores = score_sequence(SC)
     assert [s.radar for s in scores] == ["r1", "r2", "r3", "r4"]
     assert all(0 < s.mota <= 1 and s.objects > 0 for s in scores)
+
+
+# --------------------------------------------------------------------------- bench accuracy
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    d = tmp_path_factory.mktemp("report")
+    _oracle("bench", "accuracy", "--quick", "-o", str(d))
+    return d
+
+
+def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
+    md = (quick_report / "report.md").read_text()
+    for heading in (
+        "## Targets",
+        "## Tab. 1",
+        "## Tab. 2 / Fig. 8",
+        "## Tab. 2 with covariance intersection",
+        "## Fig. 10: slot length, GT poses",
+        "## Fig. 11",
+        "## Peer baselines",
+    ):
+        assert heading in md, heading
+    for png in ("tab1", "fig8", "fig10", "fig11", "baselines"):
+        data = (quick_report / f"{png}.png").read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, png
+        assert f"({png}.png)" in md
+    res = json.loads((quick_report / "results.json").read_text())
+    assert len(res["dataset"]) == 2
+    assert {"tab1", "tab2", "fig10", "fig11", "baselines", "runs", "machine"} <= set(res)
+    methods = {r["rule"] for r in res["runs"]["fusion"]}
+    assert methods == {"decorrelation", "ci", "naive", "stonesoup"}
+    # a table cell is the mean of its runs
+    cell = res["tab2"]["decorrelation"]["3-3-GT"]
+    runs = [
+        r
+        for r in res["runs"]["fusion"]
+        if r["n_people"] == 3
+        and len(r["radars"]) == 3
+        and r["poses"] == "GT"
+        and r["rule"] == "decorrelation"
+    ]
+    assert cell["runs"] == len(runs) == 4
+    assert cell["mota"] == pytest.approx(sum(100 * r["mota"] for r in runs) / 4)
+
+
+def test_accuracy_report_matches_oracle_evaluate(quick_report, tmp_path) -> None:
+    """Oracle: one run of the report redone with `oracle simulate`, `fuse`, `evaluate`."""
+    res = json.loads((quick_report / "results.json").read_text())
+    seq = res["dataset"][0]
+    (run,) = [
+        r
+        for r in res["runs"]["fusion"]
+        if r["seed"] == seq["seed"]
+        and r["radars"] == ["r1", "r2", "r4"]
+        and r["poses"] == "GT"
+        and r["rule"] == "ci"
+    ]
+    sim = tmp_path / "sim"
+    _oracle(
+        "simulate",
+        "--setup",
+        str(seq["setup"]),
+        "--trajectory",
+        seq["trajectory"],
+        "--people",
+        str(seq["people"]),
+        "--duration",
+        str(seq["duration_s"]),
+        "--seed",
+        str(seq["seed"]),
+        "-o",
+        str(sim),
+    )
+    _oracle(
+        "fuse",
+        str(sim / "recording.jsonl"),
+        "--poses",
+        str(sim / "poses.json"),
+        "--frame",
+        "r1",
+        "--radars",
+        "r1,r2,r4",
+        "--fusion",
+        "ci",
+        "-o",
+        str(tmp_path / "f.csv"),
+    )
+    r = json.loads(
+        _oracle(
+            "evaluate",
+            "--truth",
+            str(sim / "truth.csv"),
+            "--truth-poses",
+            str(sim / "poses.json"),
+            "--tracks",
+            str(tmp_path / "f.csv"),
+            "--json",
+        )
+    )
+    assert run["mota"] == pytest.approx(r["mota"], abs=0.01)
+    assert run["motp_m"] == pytest.approx(r["motp_m"], abs=0.002)
+    assert run["idf1"] == pytest.approx(r["idf1"], abs=0.01)
+
+
+def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
+    out = tmp_path / "speed"
+    _oracle("bench", "speed", "--quick", "--repeats", "1", "-o", str(out))
+    res = json.loads((out / "speed.json").read_text())
+    (lab,) = res["fusion"]
+    assert (lab["radars"], lab["people"], lab["duration_s"]) == (4, 3, 40.0)
+    assert lab["realtime_factor"] == pytest.approx(lab["duration_s"] / lab["total_s"])
+    assert 0 < lab["slot_p50_ms"] <= lab["slot_p99_ms"]
+    assert 0.5 < lab["mota"] <= 1.0
+    ss = res["stonesoup"]
+    assert ss["ratio"] == pytest.approx(ss["stonesoup_s"] / ss["ours_s"])
+    assert ss["data_s"] == 10.0 and ss["track_sets"] < lab["track_sets"]
+    assert res["tracker"]["frames_per_s"] > 0 and res["calibration_s"] > 0
+    assert (out / "speed.png").read_bytes()[:4] == b"\x89PNG"
+    assert "x real time" in (out / "speed.md").read_text()
+    # the timed run's output is what `oracle fuse` gives on the same sequence
+    sim = tmp_path / "lab"
+    _oracle(
+        "simulate",
+        "--setup",
+        "1",
+        "--trajectory",
+        "free",
+        "--people",
+        "3",
+        "--seed",
+        "2",
+        "-o",
+        str(sim),
+    )
+    _oracle(
+        "fuse",
+        str(sim / "recording.jsonl"),
+        "--poses",
+        str(sim / "poses.json"),
+        "--frame",
+        "r1",
+        "--slot",
+        repr(1 / 15),
+        "-o",
+        str(tmp_path / "f.csv"),
+    )
+    r = json.loads(
+        _oracle(
+            "evaluate",
+            "--truth",
+            str(sim / "truth.csv"),
+            "--truth-poses",
+            str(sim / "poses.json"),
+            "--tracks",
+            str(tmp_path / "f.csv"),
+            "--json",
+        )
+    )
+    assert lab["mota"] == pytest.approx(r["mota"], abs=0.01)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -239,24 +240,108 @@ def cmd_bench_fusion(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_accuracy(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.accuracy import paper_dataset, quick_dataset, run_accuracy
+    from oracle_radar.bench.report import write_report
+
+    baselines = ("naive",) if a.no_stonesoup else ("naive", "stonesoup")
+    if "stonesoup" in baselines:
+        try:
+            import stonesoup  # noqa: F401
+        except ImportError:
+            print(
+                "error: the Stone Soup baseline needs Stone Soup: "
+                "pip install 'oracle-radar[bench]' (or pass --no-stonesoup)",
+                file=sys.stderr,
+            )
+            return 2
+    scen = quick_dataset() if a.quick else paper_dataset(a.sequences, a.duration)
+    res = run_accuracy(scen, a.workers, baselines)
+    data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
+    print("\n".join(data["targets"]))
+    print(f"wrote {Path(a.output) / 'report.md'} and results.json, figures beside it")
+    return 0
+
+
+def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.baselines import tune_baselines
+
+    rows = tune_baselines(a.workers)
+    print("| baseline | settings | MOTA % | MOTP m | IDF1 % | runs |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        kw = ", ".join(f"{k}={v:g}" for k, v in r["settings"].items())
+        print(
+            f"| {r['baseline']} | {kw} | {r['mota']:.1f} | {r['motp_m']:.3f} | "
+            f"{r['idf1']:.1f} | {r['runs']} |"
+        )
+    _write_json(a.json, rows)
+    return 0
+
+
 def cmd_bench_speed(a: argparse.Namespace) -> int:
+    import dataclasses
+
     from oracle_radar.bench.speed import (
+        HALL_GRID,
         calibration_speed,
         format_fusion_speed,
+        format_peer,
         fusion_speed,
         hall_scenario,
+        peer_speed,
+        plot_speed,
+        tracker_speed,
     )
     from oracle_radar.sim.simulate import Scenario
 
     lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=40.0, seed=2)
     rows = [fusion_speed(lab, a.repeats)]
-    for n_radars, n_people in ((4, 10), (16, 25), (64, 100)) if not a.quick else ():
+    for n_radars, n_people in () if a.quick else HALL_GRID:
         rows.append(fusion_speed(hall_scenario(n_radars, n_people, a.hall_duration), a.repeats))
-    print(format_fusion_speed(rows))
+    trk = tracker_speed(lab, repeats=a.repeats)
     cal = calibration_speed(lab, a.repeats)
-    print(
-        f"calibration of 4 radars from 40 s of 3-person tracks: {cal:.3f} s (median of {a.repeats})"
-    )
+    peer = None
+    if not a.no_stonesoup:
+        peer = peer_speed(lab, data_s=10.0 if a.quick else None, repeats=a.repeats)
+    lines = [
+        "## Fusion center",
+        "",
+        format_fusion_speed(rows),
+        "",
+        "## Per-radar tracker and calibration (the lab: 4 radars, 3 people, 40 s)",
+        "",
+        f"- per-radar tracker (DBSCAN + Kalman + m/n), radar r1: {trk.frames} frames, "
+        f"{trk.points} points in {trk.total_s:.3f} s: {trk.frames_per_s:.0f} frames/s "
+        f"({trk.frames_per_s / lab.radar.frame_rate_hz:.0f}x the radar's "
+        f"{lab.radar.frame_rate_hz:g} Hz)",
+        f"- calibration of 4 radars from 40 s of 3-person tracks: {cal:.3f} s "
+        f"(median of {a.repeats}; target <= 0.2 s)",
+    ]
+    if peer is not None:
+        lines += ["", "## The same fusion work in Stone Soup", "", format_peer(peer)]
+    text = "\n".join(lines)
+    print(text)
+    if a.output:
+        out = Path(a.output)
+        out.mkdir(parents=True, exist_ok=True)
+        command = shlex.join(["oracle", *a.argv])
+        (out / "speed.md").write_text(
+            f"# oracle-radar speed\n\nCommand: `{command}`\n\n{text}\n\n![speed](speed.png)\n"
+        )
+        plot_speed(rows, out / "speed.png")
+        from oracle_radar.bench.report import _clean, machine
+
+        data = {
+            "command": command,
+            "machine": machine(),
+            "fusion": [dataclasses.asdict(r) for r in rows],
+            "tracker": dataclasses.asdict(trk),
+            "calibration_s": cal,
+            "stonesoup": dataclasses.asdict(peer) if peer else None,
+        }
+        (out / "speed.json").write_text(json.dumps(_clean(data), indent=1))
+        print(f"wrote {out / 'speed.md'}, speed.json and speed.png", file=sys.stderr)
     return 0
 
 
@@ -438,12 +523,34 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sweep-only", action="store_true", help="only the T_c / T_s sweep")
     s.add_argument("--json", help="also write the results as JSON to this file")
     s.set_defaults(func=cmd_bench_fusion)
+    s = b.add_parser(
+        "accuracy",
+        help="the paper's campaign (Tab. 1, 2, Fig. 8, 10, 11) and peer baselines: a report",
+    )
+    s.add_argument("-o", "--output", default="oracle-report", help="report folder (oracle-report)")
+    s.add_argument("--quick", action="store_true", help="two 20 s sequences (about a minute)")
+    s.add_argument("--sequences", type=int, default=55, help="sequences (default: the paper's 55)")
+    s.add_argument("--duration", type=float, default=40.0, help="seconds per sequence (40)")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument(
+        "--no-stonesoup", action="store_true", help="skip the Stone Soup baseline (an extra)"
+    )
+    s.set_defaults(func=cmd_bench_accuracy)
+    s = b.add_parser(
+        "tune-baselines",
+        help="choose the baselines' settings on tuning sequences (not the benchmark's)",
+    )
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the table as JSON to this file")
+    s.set_defaults(func=cmd_bench_tune_baselines)
     s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")
     s.add_argument("recording")
     s.add_argument("--poses", required=True, help="poses of the recording's radars")
     s.add_argument("--picture", help="write a PNG of per-radar and fused tracks")
     s.set_defaults(func=cmd_bench_realdata)
-    s = b.add_parser("speed", help="fusion and calibration speed, 4 to 64 radars")
+    s = b.add_parser(
+        "speed", help="tracker, calibration and fusion speed, 1 to 64 radars; vs Stone Soup"
+    )
     s.add_argument("--repeats", type=int, default=5)
     s.add_argument(
         "--hall-duration",
@@ -451,7 +558,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=10.0,
         help="seconds simulated for the large halls (default 10)",
     )
-    s.add_argument("--quick", action="store_true", help="only the lab (4 radars, 3 people)")
+    s.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the lab (4 radars, 3 people); Stone Soup on its first 10 s",
+    )
+    s.add_argument("--no-stonesoup", action="store_true", help="skip the Stone Soup comparison")
+    s.add_argument("-o", "--output", help="also write speed.md, speed.json, speed.png here")
     s.set_defaults(func=cmd_bench_speed)
     return p
 
@@ -486,7 +599,9 @@ def reference_markdown(width: int = 100) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     a = parser.parse_args(argv)
+    a.argv = argv
     try:
         return int(a.func(a) or 0)
     except (FormatError, CliError) as exc:

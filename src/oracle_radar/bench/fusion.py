@@ -55,6 +55,17 @@ class FusionScore:
     false_positives: int
     placed: int  # radars of the combination that had a pose
     objects: int = 0  # person-frames of the truth in the run
+    idf1: float = float("nan")
+    duration_s: float = float("nan")
+
+
+def _score_table(sim, tab: TrackTable, ref: str):
+    """CLEAR-MOT of a fused table in ``ref``'s frame against the world-frame truth."""
+    world_of_ref = sim.poses.poses[ref]
+    world = TrackTable(
+        tab.t, tab.ids, world_of_ref.apply_points(tab.xy) if len(tab) else tab.xy, tab.v
+    )
+    return evaluate_tables(sim.truth, world)
 
 
 def score_fusion(
@@ -65,23 +76,35 @@ def score_fusion(
     slot_ratios=(1.0,),
     combos: Iterable[tuple[str, ...]] | None = None,
     calibrate: bool = True,
+    baselines: Iterable[str] = (),
+    baseline_sizes: Iterable[int] = (3,),
 ) -> list[FusionScore]:
+    """Score every radar combination of one sequence (see the module text).
+
+    ``rules`` are the fusion center's rules; ``baselines`` (``naive``, ``stonesoup``) run on
+    the combinations of ``baseline_sizes`` radars, at T_c = T_s, with the same poses and
+    inputs. A score's ``rule`` names the method."""
+    from oracle_radar.bench.baselines import fuse_baseline
+
     sim = cached_simulate(scenario)
     names = [s.name for s in sim.sites]
     truth_rel = sim.poses.relative_to(names[0])
-    world_of_ref = sim.poses.poses[names[0]]
     pose_sets = {"GT": truth_rel.poses}
     if calibrate:
         pose_sets["SF"] = Calibrator(reference=names[0]).fit(sim.messages).poses_.poses
     if combos is None:
         combos = [c for k in range(1, max_radars + 1) for c in itertools.combinations(names, k)]
+    baselines, baseline_sizes = tuple(baselines), set(baseline_sizes)
     by_radar = {r: [m for m in sim.messages if m.radar == r] for r in names}
     out = []
     for combo in combos:
         for label, poses in pose_sets.items():
             placed = tuple(r for r in combo if r in poses)
-            for rule in rules:
-                for ratio in slot_ratios:
+            methods = list(rules)
+            if len(combo) in baseline_sizes:
+                methods += baselines
+            for rule in methods:
+                for ratio in slot_ratios if rule in rules else (1.0,):
                     if len(combo) == 1:  # the radar's own tracker, mapped with its pose
                         if label == "SF" or rule != rules[0] or ratio != slot_ratios[0]:
                             continue
@@ -97,19 +120,15 @@ def score_fusion(
                         # T_s as `oracle fuse` measures it: the median frame period of the
                         # fused radars' messages
                         T_s = median_frame_period(msgs)
-                        slots, _ = fuse_messages(
-                            msgs,
-                            {r_: poses[r_] for r_ in placed},
-                            FusionConfig(slot_s=ratio * T_s, rule=rule),
-                        )
-                        tab = slots_to_table(slots)
-                        world = TrackTable(
-                            tab.t,
-                            tab.ids,
-                            world_of_ref.apply_points(tab.xy) if len(tab) else tab.xy,
-                            tab.v,
-                        )
-                        r = evaluate_tables(sim.truth, world)
+                        sub = {r_: poses[r_] for r_ in placed}
+                        if rule in rules:
+                            slots, _ = fuse_messages(
+                                msgs, sub, FusionConfig(slot_s=ratio * T_s, rule=rule)
+                            )
+                            tab = slots_to_table(slots)
+                        else:
+                            tab = fuse_baseline(rule, msgs, sub, T_s)
+                        r = _score_table(sim, tab, names[0])
                     out.append(
                         FusionScore(
                             scenario.setup,
@@ -127,6 +146,8 @@ def score_fusion(
                             r.num_false_positives,
                             len(placed),
                             r.num_objects,
+                            r.idf1,
+                            scenario.duration_s,
                         )
                     )
     return out
@@ -226,10 +247,15 @@ def run_slot_sweep(
     )
 
 
-def summarize_sweep(scores: list[FusionScore]) -> dict[float, dict[str, float]]:
+def summarize_sweep(scores: list[FusionScore], label: str = "GT") -> dict[float, dict[str, float]]:
+    """T_c / T_s -> mean/std MOTA (%) and MOTP (m) of the 3-radar runs with ``label`` poses."""
     out = {}
     for ratio in sorted({s.slot_ratio for s in scores}):
-        sel = [s for s in scores if s.slot_ratio == ratio and len(s.radars) == 3]
+        sel = [
+            s for s in scores if s.slot_ratio == ratio and len(s.radars) == 3 and s.poses == label
+        ]
+        if not sel:
+            continue
         mota = np.array([100 * s.mota for s in sel])
         motp = np.array([s.motp_m for s in sel if np.isfinite(s.motp_m)])
         out[ratio] = {

@@ -1,8 +1,11 @@
-"""Speed of the fusion center and of self-calibration (a benchmark, not a test).
+"""Speed of the per-radar tracker, self-calibration and the fusion center (a benchmark).
 
 Inputs are simulated once (cached); then the same work is timed several times in this
 process and the median is reported, with per-slot latency percentiles from timing every
-slot, and the real-time factor (seconds of data per second of compute) on one core.
+slot, and the real-time factor (seconds of data per second of compute) on one core. The
+same fusion work is also given to Stone Soup (:mod:`oracle_radar.bench.baselines`) in this
+process, and both outputs are scored against the truth, so the speed ratio comes with the
+accuracy it buys.
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from oracle_radar.calibration import Calibrator
-from oracle_radar.fusion import FusionCenter, FusionConfig
+from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput, slots_to_table
+from oracle_radar.io.tables import TrackTable
+from oracle_radar.metrics.clear import evaluate_tables
+from oracle_radar.sensor.tracker import track_messages
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.scenario import grid_hall
 from oracle_radar.sim.simulate import Scenario
@@ -31,9 +37,11 @@ class FusionSpeed:
     slot_p50_ms: float
     slot_p99_ms: float
     peak_mib: float
+    mota: float = float("nan")  # of the timed run's output against the truth
+    motp_m: float = float("nan")
 
 
-def _timed_fusion(msgs, poses, slot_s: float) -> tuple[float, np.ndarray]:
+def _timed_fusion(msgs, poses, slot_s: float) -> tuple[float, np.ndarray, list[SlotOutput]]:
     cfg = FusionConfig(slot_s=slot_s)
     order = sorted(msgs, key=lambda m: m.rx)
     center = FusionCenter(poses, cfg, t0=min(m.t for m in msgs) - slot_s)
@@ -47,12 +55,21 @@ def _timed_fusion(msgs, poses, slot_s: float) -> tuple[float, np.ndarray]:
         return out
 
     center._process_slot = timed
+    out: list[SlotOutput] = []
     t0 = time.perf_counter()
     for m in order:
-        center.step(m.rx)
+        out += center.step(m.rx)
         center.push(m)
-    center.flush()
-    return time.perf_counter() - t0, np.array(per_slot)
+    out += center.flush()
+    return time.perf_counter() - t0, np.array(per_slot), out
+
+
+def score_in_world(sim, tab: TrackTable, ref: str, until_t: float | None = None):
+    """CLEAR-MOT of a table in ``ref``'s frame against the truth (up to ``until_t``)."""
+    w = sim.poses.poses[ref]
+    world = TrackTable(tab.t, tab.ids, w.apply_points(tab.xy) if len(tab) else tab.xy, tab.v)
+    kw = {} if until_t is None else {"t_range": (float(sim.truth.t[0]), until_t)}
+    return evaluate_tables(sim.truth, world, **kw)
 
 
 def fusion_speed(scenario: Scenario, repeats: int = 5) -> FusionSpeed:
@@ -63,9 +80,10 @@ def fusion_speed(scenario: Scenario, repeats: int = 5) -> FusionSpeed:
     T = 1.0 / scenario.radar.frame_rate_hz
     totals, slots = [], []
     for _ in range(repeats):
-        tot, ps = _timed_fusion(msgs, poses, T)
+        tot, ps, out = _timed_fusion(msgs, poses, T)
         totals.append(tot)
         slots.append(ps)
+    score = score_in_world(sim, slots_to_table(out), ref)
     tracemalloc.start()
     _timed_fusion(msgs, poses, T)
     _, peak = tracemalloc.get_traced_memory()
@@ -82,7 +100,13 @@ def fusion_speed(scenario: Scenario, repeats: int = 5) -> FusionSpeed:
         float(np.percentile(ps, 50) * 1e3),
         float(np.percentile(ps, 99) * 1e3),
         peak / 2**20,
+        score.mota,
+        score.motp_m,
     )
+
+
+#: (radars, people) of the large-hall rows of `oracle bench speed`.
+HALL_GRID = ((1, 1), (4, 10), (16, 1), (16, 25), (16, 100), (64, 10), (64, 100))
 
 
 def hall_scenario(n_radars: int, n_people: int, duration_s: float, seed: int = 0) -> Scenario:
@@ -110,13 +134,132 @@ def calibration_speed(scenario: Scenario, repeats: int = 5) -> float:
 def format_fusion_speed(rows: list[FusionSpeed]) -> str:
     lines = [
         "| radars | people | data s | track sets | fusion s | x real time | slot p50 ms "
-        "| slot p99 ms | peak MiB |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| slot p99 ms | peak MiB | MOTA % |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r.radars} | {r.people} | {r.duration_s:g} | {r.track_sets} | "
             f"{r.total_s:.3f} | {r.realtime_factor:.0f} | {r.slot_p50_ms:.2f} | "
-            f"{r.slot_p99_ms:.2f} | {r.peak_mib:.1f} |"
+            f"{r.slot_p99_ms:.2f} | {r.peak_mib:.1f} | {100 * r.mota:.1f} |"
         )
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class TrackerSpeed:
+    frames: int
+    points: int
+    total_s: float
+    frames_per_s: float
+
+
+def tracker_speed(scenario: Scenario, radar: str = "r1", repeats: int = 5) -> TrackerSpeed:
+    """The per-radar tracker (clustering + Kalman tracks + m/n) over one radar's clouds."""
+    sim = cached_simulate(scenario)
+    frames = [
+        m.replace(track_ids=None, states=None, covs=None) for m in sim.messages if m.radar == radar
+    ]
+    frames = [m for m in frames if m.points is not None]
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in track_messages(frames):
+            pass
+        ts.append(time.perf_counter() - t)
+    total = float(np.median(ts))
+    return TrackerSpeed(
+        len(frames), int(sum(len(m.points) for m in frames)), total, len(frames) / total
+    )
+
+
+@dataclass(frozen=True)
+class PeerSpeed:
+    """The same fusion work (same messages, poses, slot grid) by us and by Stone Soup."""
+
+    data_s: float
+    track_sets: int
+    ours_s: float
+    stonesoup_s: float
+    ratio: float  # Stone Soup time / our time
+    ours_mota: float
+    stonesoup_mota: float
+    ours_motp_m: float
+    stonesoup_motp_m: float
+
+
+def peer_speed(scenario: Scenario, data_s: float | None = None, repeats: int = 3) -> PeerSpeed:
+    """Fuse the first ``data_s`` seconds of a sequence (all of it by default) with our
+    fusion center and with Stone Soup, timing both in this process (median of repeats for
+    ours; Stone Soup once when it takes over a second)."""
+    from oracle_radar.bench.baselines import fuse_stonesoup
+
+    sim = cached_simulate(scenario)
+    ref = sim.sites[0].name
+    poses = sim.poses.relative_to(ref).poses
+    t_first = min(m.t for m in sim.messages)
+    span = data_s if data_s is not None else scenario.duration_s
+    msgs = [m for m in sim.messages if m.has_tracks and m.t <= t_first + span]
+    T = 1.0 / scenario.radar.frame_rate_hz
+    ours = []
+    for _ in range(repeats):
+        tot, _, out = _timed_fusion(msgs, poses, T)
+        ours.append(tot)
+    until = t_first + span if data_s is not None else None
+    s_ours = score_in_world(sim, slots_to_table(out), ref, until)
+    theirs = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        tab = fuse_stonesoup(msgs, poses, T)
+        theirs.append(time.perf_counter() - t)
+        if theirs[-1] > 1.0:
+            break
+    s_theirs = score_in_world(sim, tab, ref, until)
+    a, b = float(np.median(ours)), float(np.median(theirs))
+    return PeerSpeed(
+        span, len(msgs), a, b, b / a, s_ours.mota, s_theirs.mota, s_ours.motp_m, s_theirs.motp_m
+    )
+
+
+def format_peer(p: PeerSpeed) -> str:
+    return "\n".join(
+        [
+            "| pipeline | fusion s | MOTA % | MOTP m |",
+            "|---|---|---|---|",
+            f"| oracle-radar | {p.ours_s:.3f} | {100 * p.ours_mota:.1f} | {p.ours_motp_m:.3f} |",
+            f"| Stone Soup | {p.stonesoup_s:.3f} | {100 * p.stonesoup_mota:.1f} | "
+            f"{p.stonesoup_motp_m:.3f} |",
+            "",
+            f"Same {p.track_sets} track sets ({p.data_s:g} s of 4 radars): oracle-radar is "
+            f"{p.ratio:.0f}x faster than Stone Soup (target >= 20x).",
+        ]
+    )
+
+
+def plot_speed(rows: list[FusionSpeed], path) -> None:
+    """Log-log: fusion compute per second of data against radars x people."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    load = np.array([r.radars * r.people for r in rows], dtype=float)
+    per_s = np.array([r.total_s / r.duration_s for r in rows])
+    axes[0].loglog(load, per_s, "o-")
+    for r, x, y in zip(rows, load, per_s, strict=True):
+        axes[0].annotate(f"{r.radars}r x {r.people}p", (x, y), fontsize=7)
+    axes[0].axhline(1.0, color="red", ls="--", lw=1)
+    axes[0].set_xlabel("radars x people")
+    axes[0].set_ylabel("compute s per s of data (< 1: real time)")
+    axes[1].loglog(load, [r.slot_p50_ms for r in rows], "o-", label="p50")
+    axes[1].loglog(load, [r.slot_p99_ms for r in rows], "s--", label="p99")
+    axes[1].set_xlabel("radars x people")
+    axes[1].set_ylabel("slot latency ms")
+    axes[1].legend()
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("Fusion center speed, one core")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
