@@ -73,6 +73,9 @@ class FusionConfig:
     merge_distance_m (0.35): confirmed central tracks closer than this are merged...
     merge_veto (True): ...unless one radar fed both in one slot of the deletion window (that
         radar resolves two people there).
+    absorb_gate (18.0): a sensor track left over after association whose Mahalanobis
+        distance to a confirmed central track is at most this starts no new central track
+        (it is that person seen twice); None: every leftover starts one.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's

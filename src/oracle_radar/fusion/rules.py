@@ -1,7 +1,7 @@
 """Track-to-track fusion rules (the paper's Sec. IV-B-3), batched over pairs.
 
 All kernels take states ``x`` (n, 4) and covariances ``C`` (n, 4, 4) and return the fused
-``(x, C)``. Precision ``P = C^-1`` everywhere is computed by solving, and every result passes
+``(x, C)``. Precision ``P = C^-1`` everywhere is a batched LU inverse, and every result passes
 through the PD repair and ridge regularisation of Sec. V-A when given a counter.
 
 - :func:`fuse_independent` (Eq. 12-13): ``C = (P_a + P_b)^-1``,
@@ -24,9 +24,9 @@ from oracle_radar.filters.covariance import CovarianceRepairs, repair
 
 
 def precision(C: np.ndarray) -> np.ndarray:
-    """``C^-1`` for a batch of symmetric positive-definite matrices (via solve)."""
-    eye = np.broadcast_to(np.eye(C.shape[-1]), C.shape)
-    P = np.linalg.solve(C, eye)
+    """``C^-1`` for a batch of symmetric positive-definite matrices, symmetrised. (LAPACK's
+    batched inverse: the same LU solve as ``solve(C, I)`` with half the call overhead.)"""
+    P = np.linalg.inv(C)
     return 0.5 * (P + np.swapaxes(P, -1, -2))
 
 
