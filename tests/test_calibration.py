@@ -293,3 +293,56 @@ def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:
     assert np.hypot(s["x"] - c["x"], s["y"] - c["y"]) < 0.3
     assert abs(s["theta_deg"] - c["theta_deg"]) < 8
     assert got["reference"] == "ori" and got["radars"]["ori"]["x"] == 0.0
+
+
+def _edge(a, b, Z, overlap_s=20.0, rms_m=0.08, std=(0.03, 0.03, 0.005), alternatives=()):
+    from oracle_radar.calibration.pairwise import PairResult
+
+    return PairResult(
+        a,
+        b,
+        "ok",
+        pose=Z,
+        cov=np.diag(np.square(std)),
+        overlap_s=overlap_s,
+        rms_m=rms_m,
+        n_points=int(overlap_s * 15),
+        alternatives=tuple(alternatives),
+    )
+
+
+def test_network_trusts_the_stronger_cycle_over_two_agreeing_wrong_edges() -> None:
+    """r2's edges with r1 and r4 are both shifted by one person along a file of walkers (so
+    they agree with each other); its edge with r3 is right and stronger, and closes
+    consistent cycles with r1 and r4. The network must place r2 by the right edge, and
+    take r2-r4's runner-up pose (the right one) instead of dropping it."""
+    from oracle_radar.calibration.network import solve_network
+
+    X = {
+        "r1": Pose2D(),
+        "r2": Pose2D(3.4, 5.9, 2.1),
+        "r3": Pose2D(0.1, 7.8, np.pi),
+        "r4": Pose2D(-3.3, 1.9, -1.04),
+    }
+
+    def rel(a, b, shift=(0.0, 0.0)):
+        Xb = X[b] if b != "r2" else Pose2D(X[b].x_m + shift[0], X[b].y_m + shift[1], X[b].theta_rad)
+        Xa = X[a] if a != "r2" else Pose2D(X[a].x_m + shift[0], X[a].y_m + shift[1], X[a].theta_rad)
+        return Xa.inverse().compose(Xb)
+
+    wrong = (0.7, 1.05)
+    right_24 = _edge("r2", "r4", rel("r2", "r4"), overlap_s=8.0)
+    edges = [
+        _edge("r1", "r3", rel("r1", "r3"), overlap_s=50.0),
+        _edge("r1", "r4", rel("r1", "r4"), overlap_s=45.0),
+        _edge("r3", "r4", rel("r3", "r4"), overlap_s=45.0),
+        _edge("r3", "r2", rel("r3", "r2"), overlap_s=60.0),
+        _edge("r1", "r2", rel("r1", "r2", wrong), overlap_s=35.0),
+        _edge("r2", "r4", rel("r2", "r4", wrong), overlap_s=33.0, alternatives=[right_24]),
+    ]
+    poses, _covs, unreachable, dropped, used = solve_network(["r1", "r2", "r3", "r4"], "r1", edges)
+    assert not unreachable
+    for r, p in X.items():
+        assert np.hypot(poses[r].x_m - p.x_m, poses[r].y_m - p.y_m) < 0.02, r
+    assert [(d.reference, d.other) for d in dropped] == [("r1", "r2")]
+    assert any(u is right_24 for u in used)

@@ -8,11 +8,22 @@ of their squares, started from a spanning tree of the most certain edges. A rada
 path of edges to the reference is unreachable and reported, not guessed.
 
 The solve is robust to wrong edges (a pair calibrated on a wrong association, e.g. two
-radars facing each other along the line that two people walk towards each other on): while
-some edge's whitened residual exceeds the chi-square gate (3 dof), the edge whose removal
-lowers the total cost most is dropped (among removals that leave it about equally low, the
-edge with the least support, overlap per RMS residual), as long as every radar stays
-reachable; dropped edges are reported.
+radars facing each other along the line that two people walk towards each other on, or a
+shift by one person along people walking in file), in two steps:
+
+1. maximum consensus: edges are taken strongest first (support: consistent overlap per RMS
+   residual), Kruskal-style; an edge joining two groups of radars places one group relative
+   to the other, an edge inside a group is kept only if it agrees with the poses the group
+   already has (chi-square gate, 3 dof, on the edge's covariance plus a floor for the
+   group's own uncertainty); when it does not, its runner-up poses (``alternatives``, other
+   trajectory associations) are tried in turn. Two wrong edges that agree with each other
+   thus cannot outvote one stronger right edge and the cycle it closes.
+2. while some kept edge's whitened residual at the joint solution exceeds the gate, the
+   edge whose removal lowers the total cost most is dropped (among removals that leave it
+   about equally low, the edge with the least support), as long as every radar stays
+   reachable.
+
+Dropped edges are reported, and edges solved with one of their alternatives are returned.
 """
 
 from __future__ import annotations
@@ -43,11 +54,16 @@ def solve_network(
     *,
     robust: bool = True,
     max_drops: int = 10,
-) -> tuple[dict[str, Pose2D], dict[str, np.ndarray], dict[str, str], list[PairResult]]:
-    """Poses (reference frame), their 3x3 covariances, unreachable radars with reasons, and
-    the edges dropped as inconsistent."""
+) -> tuple[
+    dict[str, Pose2D], dict[str, np.ndarray], dict[str, str], list[PairResult], list[PairResult]
+]:
+    """Poses (reference frame), their 3x3 covariances, unreachable radars with reasons, the
+    edges dropped as inconsistent, and the edges the poses rest on (an edge's alternative
+    where it was chosen)."""
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
+    if robust:
+        ok, dropped = _consensus(radars, ok)
     X, covs, unreachable, _cost = _solve(radars, reference, ok, edges)
     while robust and len(dropped) < max_drops:
         chi2 = _edge_chi2(ok, X)
@@ -71,7 +87,46 @@ def solve_network(
         _, _, e, X, covs, unreachable = min(tied, key=lambda t: t[1])
         ok = [x for x in ok if x is not e]
         dropped.append(e)
-    return X, covs, unreachable, dropped
+    return X, covs, unreachable, dropped, ok
+
+
+#: the uncertainty a group of already placed radars adds to a cycle check: 0.15 m, 3 deg
+_GROUP_FLOOR = np.diag([0.15**2, 0.15**2, np.radians(3.0) ** 2])
+
+
+def _consensus(
+    radars: Sequence[str], edges: Sequence[PairResult]
+) -> tuple[list[PairResult], list[PairResult]]:
+    """Step 1 of the module text: the edges kept (an alternative in place of its primary
+    where one was chosen) and the primaries rejected."""
+    group = {r: r for r in radars}  # radar -> group id
+    pose = {r: Pose2D() for r in radars}  # radar's pose in its group's frame
+    for e in edges:
+        for r in (e.reference, e.other):
+            group.setdefault(r, r)
+            pose.setdefault(r, Pose2D())
+    kept, rejected = [], []
+    for e in sorted(edges, key=_support, reverse=True):
+        a, b = e.reference, e.other
+        if group[a] != group[b]:
+            # place b's group in a's: X_m <- X_a Z X_b^-1 X_m
+            M = pose[a].compose(e.pose).compose(pose[b].inverse())
+            gb = group[b]
+            for r in list(group):
+                if group[r] == gb:
+                    group[r], pose[r] = group[a], M.compose(pose[r])
+            kept.append(e)
+            continue
+        for h in (e, *sorted(e.alternatives, key=_support, reverse=True)):
+            if h.pose is None or h.cov is None:
+                continue
+            r = _err(h.pose, pose[a], pose[b])
+            if r @ np.linalg.solve(h.cov + _GROUP_FLOOR, r) <= EDGE_GATE:
+                kept.append(h)
+                break
+        else:
+            rejected.append(e)
+    return kept, rejected
 
 
 def _support(e: PairResult) -> float:

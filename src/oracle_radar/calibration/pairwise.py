@@ -36,7 +36,7 @@ negative; see the reading notes): a pair is acceptable when its overlap ``K T_c`
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -77,6 +77,9 @@ class CalibrationConfig:
         covariance counts one independent sample per this many seconds of overlap.
     check_sufficiency (True): apply the two checks above (the paper's variants in the
         benchmark turn them off to reproduce the paper, which always returns a pose).
+    max_alternatives (2), alternative_ratio (0.5): consensus: keep up to this many runner-up
+        transforms whose score is at least this fraction of the best, for the network solve
+        to choose among when the best is inconsistent with the other radars.
     """
 
     method: str = "consensus"
@@ -95,6 +98,8 @@ class CalibrationConfig:
     max_theta_std_deg: float = 2.0
     residual_correlation_s: float = 1.0
     check_sufficiency: bool = True
+    max_alternatives: int = 2
+    alternative_ratio: float = 0.5
 
     def __post_init__(self) -> None:
         if self.method not in ("consensus", "paper"):
@@ -147,6 +152,9 @@ class PairResult:
     pairs: tuple[tuple[str, str, float, float], ...] = ()  # (ref label, other label, s, rms)
     candidates: int = 0
     info: dict = field(default_factory=dict)
+    #: runner-up poses from other trajectory associations nearly as well supported (e.g. a
+    #: shift by one person along people walking in file): the network solve may pick one
+    alternatives: tuple[PairResult, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -295,11 +303,13 @@ def _inliers(S: Stacked, R: np.ndarray, t: np.ndarray, b: float, gate_m: float) 
     return _unique_best(S.ko, r, m)
 
 
-def _select_consensus(cands: list[Candidate], S: Stacked, cfg: CalibrationConfig) -> np.ndarray:
-    """Mask of the stacked samples explained by the transform that explains the most."""
+def _select_consensus(
+    cands: list[Candidate], S: Stacked, cfg: CalibrationConfig
+) -> list[tuple[np.ndarray, float, np.ndarray, np.ndarray]]:
+    """Masks of the stacked samples explained by the best transforms, best first: each
+    ``(mask, score, R, t)``, one per distinct transform (0.3 m or 5 deg apart)."""
     good = [n for n, c in enumerate(cands) if c.rms_m <= cfg.max_rms_m]
-    best = np.zeros(len(S.p), dtype=bool)
-    best_score = -1.0
+    found: list[tuple[np.ndarray, float, np.ndarray, np.ndarray]] = []
     good.sort(key=lambda n: -cands[n].overlap_s / (1.0 + cands[n].rms_m / 0.1))
     for n in good[: cfg.max_hypotheses]:
         m = S.c == n
@@ -317,9 +327,19 @@ def _select_consensus(cands: list[Candidate], S: Stacked, cfg: CalibrationConfig
         # in file) the one that fits them closer wins
         r = bias_residuals(S.p[m], S.q[m], R, t, b)
         score = float(np.sum((1.0 - (r / cfg.inlier_rms_m) ** 2).clip(0.0) ** 2))
-        if score > best_score:
-            best, best_score = m, score
-    return best
+        same = next((k for k, f in enumerate(found) if _same_transform(f[2], f[3], R, t)), None)
+        if same is None:
+            found.append((m, score, R, t))
+        elif score > found[same][1]:
+            found[same] = (m, score, R, t)
+    found.sort(key=lambda f: -f[1])
+    return found
+
+
+def _same_transform(Ra, ta, Rb, tb, pos_m: float = 0.3, ang_deg: float = 5.0) -> bool:
+    ang = abs(np.degrees(np.arctan2(Ra[1, 0], Ra[0, 0]) - np.arctan2(Rb[1, 0], Rb[0, 0])))
+    ang = min(ang % 360.0, 360.0 - ang % 360.0)
+    return bool(np.linalg.norm(ta - tb) < pos_m and ang < ang_deg)
 
 
 def _pose_cov(
@@ -382,11 +402,38 @@ def calibrate_pair(
             reason=f"no trajectory pair overlaps in time for {cfg.min_overlap_s:g} s",
         )
     S = stack_candidates(cands, ref, oth)
+    alternatives: list[np.ndarray] = []
     if cfg.method == "consensus":
-        mask = _select_consensus(cands, S, cfg)
+        found = _select_consensus(cands, S, cfg)
+        mask = found[0][0] if found else np.zeros(len(S.p), dtype=bool)
+        # runner-up transforms nearly as well supported (symmetric walks) are kept for the
+        # network solve to choose among
+        alternatives = [
+            f[0]
+            for f in found[1 : 1 + cfg.max_alternatives]
+            if f[1] >= cfg.alternative_ratio * found[0][1]
+        ]
     else:
         chosen = {id(c) for c in _select_paper(cands, ref, oth, cfg, slot_s)}
         mask = np.isin(S.c, [n for n, c in enumerate(cands) if id(c) in chosen])
+    res = _finish(base, cands, S, mask, cfg, slot_s, ref, oth)
+    if res.ok and alternatives:
+        alts = [_finish(base, cands, S, m, cfg, slot_s, ref, oth) for m in alternatives]
+        res = replace(res, alternatives=tuple(x for x in alts if x.ok))
+    return res
+
+
+def _finish(
+    base: dict,
+    cands: list[Candidate],
+    S: Stacked,
+    mask: np.ndarray,
+    cfg: CalibrationConfig,
+    slot_s: float,
+    ref: list[Trajectory],
+    oth: list[Trajectory],
+) -> PairResult:
+    """The pose, its covariance and the checks of one choice of samples."""
     if mask.sum() < 5:
         return PairResult(
             **base,
