@@ -184,14 +184,23 @@ def _solve(
             out[r] = Pose2D(v[3 * k], v[3 * k + 1], v[3 * k + 2])
         return out
 
+    # vectorised edge errors: radar index -1 is the reference (identity pose)
+    ia = np.array([idx.get(e.reference, -1) for e in used])
+    ib = np.array([idx.get(e.other, -1) for e in used])
+    Z = np.array([[e.pose.x_m, e.pose.y_m, e.pose.theta_rad] for e in used]).reshape(-1, 3)
+    cz, sz = np.cos(Z[:, 2]), np.sin(Z[:, 2])
+    Wm = np.array(whiten).reshape(-1, 3, 3)
+
     def fun(v: np.ndarray) -> np.ndarray:
-        X = poses_of(v)
-        return np.concatenate(
-            [
-                W @ _err(e.pose, X[e.reference], X[e.other])
-                for e, W in zip(used, whiten, strict=True)
-            ]
+        P = np.vstack([v.reshape(-1, 3), np.zeros((1, 3))])  # last row: the reference
+        A, B = P[ia], P[ib]
+        ca, sa = np.cos(A[:, 2]), np.sin(A[:, 2])
+        dx, dy = B[:, 0] - A[:, 0], B[:, 1] - A[:, 1]
+        rx, ry = ca * dx + sa * dy - Z[:, 0], -sa * dx + ca * dy - Z[:, 1]  # X_a^-1 X_b - t_z
+        e = np.column_stack(
+            [cz * rx + sz * ry, -sz * rx + cz * ry, wrap_angle(B[:, 2] - A[:, 2] - Z[:, 2])]
         )
+        return np.einsum("nij,nj->ni", Wm, e).ravel()
 
     v0 = np.concatenate([[init[r].x_m, init[r].y_m, init[r].theta_rad] for r in free])
     sol = least_squares(

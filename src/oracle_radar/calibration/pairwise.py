@@ -67,7 +67,7 @@ class CalibrationConfig:
     max_hypotheses (40): consensus: proposals tried (the best candidates by cost).
     estimate_range_bias (True): consensus: estimate the common near-surface range bias.
     estimate_clock (False): scan the other radar's clock offset and apply it.
-    clock_search_s (0.25): scan +- this many seconds (25 ms, then 5 ms steps).
+    clock_search_s (0.25): scan +- this many seconds (50 ms, then 5 ms steps).
     min_total_overlap_s (5.0): below this much inlier overlap the result is "insufficient".
     max_position_std_m (0.15), max_theta_std_deg (2.0): when the pose's standard deviation
         (with the clock offset as a fourth unknown) exceeds these, the trajectories do not
@@ -514,7 +514,7 @@ def _scan_clock(
     """The other radar's clock offset (s) that minimises the weighted RMS residual of the
     chosen samples, each moved back along its velocity (``p(t - c) ≈ p(t) - c v``), with the
     final fit's weights ``w`` and range bias ``b`` held fixed: a coarse scan over
-    ``+- clock_search_s`` in 25 ms steps, a fine one in 5 ms steps around its best, and a
+    ``+- clock_search_s`` in 50 ms steps, a fine one in 5 ms steps around its best, and a
     parabola through the best three; and the RMS gain over no offset (m)."""
     q = _biased(S.q[mask], b)
 
@@ -523,7 +523,7 @@ def _scan_clock(
         R, t = fit_rigid(p, q, w)
         return float(np.sqrt(np.average(((p @ R.T + t - q) ** 2).sum(1), weights=w)))
 
-    coarse = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.025)
+    coarse = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.05)
     c0 = float(coarse[int(np.argmin([rms(c) for c in coarse]))])
     step = 0.005
     fine = c0 + step * np.arange(-5, 6)
