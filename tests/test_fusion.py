@@ -430,3 +430,19 @@ def test_a_radar_duplicate_track_starts_no_central_track() -> None:
     msgs = _walkers({"a": [(1, 0.0, 0, 99)], "b": [(2, 0.0, 0, 99), (7, 0.05, 15, 20)]})
     assert max(_confirmed_counts(msgs)[5:]) == 1
     assert max(_confirmed_counts(msgs, absorb_gate=None)[5:]) == 2
+
+
+def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
+    """One radar at 15 Hz, T_c = T_s / 5: four slots in five get no track set. Those carry
+    no evidence, so the person's central track is confirmed and kept; counting them as
+    misses (m/n over slots) would never confirm it."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99)]}, n_slots=45)
+    poses = {"a": Pose2D()}
+
+    def counts(**kw):
+        slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T / 5, **kw))
+        return np.array([len(s.ids) for s in slots])
+
+    c = counts()
+    assert (c[20:-10] == 1).all()
+    assert counts(skip_empty_slots=False).max() == 0

@@ -76,6 +76,8 @@ class FusionConfig:
     absorb_gate (18.0): a sensor track left over after association whose Mahalanobis
         distance to a confirmed central track is at most this starts no new central track
         (it is that person seen twice); None: every leftover starts one.
+    skip_empty_slots (True): a slot in which no radar reported (slots shorter than the
+        radars' frame period) is neither a hit nor a miss for the m/n logic.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -101,6 +103,7 @@ class FusionConfig:
     memory_s: float = 5.0
     merge_veto: bool = True
     absorb_gate: float | None = 18.0
+    skip_empty_slots: bool = True
 
     def __post_init__(self) -> None:
         if self.rule not in ("decorrelation", "ci"):
@@ -334,7 +337,9 @@ class FusionCenter:
         """All radars' track sets of slot ``m``, in the central frame, propagated to ``tau``
         (Eq. 6-7 plus process noise): keys (n,), radar index (n,), x (n, 4), C (n, 4, 4)."""
         cfg = self.config
-        msgs = [msg for msg in self.buffer.pop(m, {}).values() if msg.n_tracks]
+        arrived = self.buffer.pop(m, {})
+        self._slot_empty = not arrived  # no radar reported in this slot: no evidence
+        msgs = [msg for msg in arrived.values() if msg.n_tracks]
         if not msgs:
             return (
                 np.zeros(0, dtype=np.int64),
@@ -451,7 +456,8 @@ class FusionCenter:
             hit = self._start_tracks(rest, keys, ridx, xs, Cs, tau, hit)
 
         # 5. m/n management, merging; forget stale memories
-        self._manage(hit, tau)
+        if not (self._slot_empty and cfg.skip_empty_slots):
+            self._manage(hit, tau)
         if len(self.mkey):
             stale = tau - self.mfused_t > cfg.memory_s
             if stale.any():
