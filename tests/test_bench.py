@@ -21,24 +21,45 @@ def _oracle(*args):
     return p.stdout
 
 
+def _fuse_and_evaluate(sim, out, *fuse_args) -> dict:
+    """`oracle fuse` of a simulated folder (output in r1's frame), then `oracle evaluate`."""
+    _oracle(
+        "fuse",
+        str(sim / "recording.jsonl"),
+        "--poses",
+        str(sim / "poses.json"),
+        "--frame",
+        "r1",
+        *fuse_args,
+        "-o",
+        str(out),
+    )
+    return json.loads(
+        _oracle(
+            "evaluate",
+            "--truth",
+            str(sim / "truth.csv"),
+            "--truth-poses",
+            str(sim / "poses.json"),
+            "--tracks",
+            str(out),
+            "--json",
+        )
+    )
+
+
+def _simulate(out, setup, trajectory, people, seed, duration=None) -> None:
+    args = ["simulate", "--setup", str(setup), "--trajectory", trajectory]
+    args += ["--people", str(people), "--seed", str(seed), "-o", str(out)]
+    if duration is not None:
+        args += ["--duration", str(duration)]
+    _oracle(*args)
+
+
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     d = tmp_path_factory.mktemp("bench")
-    _oracle(
-        "simulate",
-        "--setup",
-        "1",
-        "--trajectory",
-        "free",
-        "--people",
-        "2",
-        "--duration",
-        "12",
-        "--seed",
-        "5",
-        "-o",
-        str(d),
-    )
+    _simulate(d, 1, "free", 2, 5, duration=12)
     return d
 
 
@@ -47,30 +68,7 @@ def test_fusion_bench_matches_the_cli(simulated, tmp_path, monkeypatch) -> None:
     to 0.1 mm is the only difference allowed)."""
     monkeypatch.setenv("ORACLE_CACHE", str(tmp_path / "cache"))
     (score,) = score_fusion(SC, combos=[("r1", "r2", "r3")], calibrate=False)
-    _oracle(
-        "fuse",
-        str(simulated / "recording.jsonl"),
-        "--poses",
-        str(simulated / "poses.json"),
-        "--frame",
-        "r1",
-        "--radars",
-        "r1,r2,r3",
-        "-o",
-        str(tmp_path / "f.csv"),
-    )
-    r = json.loads(
-        _oracle(
-            "evaluate",
-            "--truth",
-            str(simulated / "truth.csv"),
-            "--truth-poses",
-            str(simulated / "poses.json"),
-            "--tracks",
-            str(tmp_path / "f.csv"),
-            "--json",
-        )
-    )
+    r = _fuse_and_evaluate(simulated, tmp_path / "f.csv", "--radars", "r1,r2,r3")
     assert score.mota == pytest.approx(r["mota"], abs=0.01)
     assert score.motp_m == pytest.approx(r["motp_m"], abs=0.002)
     table = format_tab2(summarize_tab2([score]))
@@ -163,47 +161,8 @@ def test_accuracy_report_matches_oracle_evaluate(quick_report, tmp_path) -> None
         and r["rule"] == "ci"
     ]
     sim = tmp_path / "sim"
-    _oracle(
-        "simulate",
-        "--setup",
-        str(seq["setup"]),
-        "--trajectory",
-        seq["trajectory"],
-        "--people",
-        str(seq["people"]),
-        "--duration",
-        str(seq["duration_s"]),
-        "--seed",
-        str(seq["seed"]),
-        "-o",
-        str(sim),
-    )
-    _oracle(
-        "fuse",
-        str(sim / "recording.jsonl"),
-        "--poses",
-        str(sim / "poses.json"),
-        "--frame",
-        "r1",
-        "--radars",
-        "r1,r2,r4",
-        "--fusion",
-        "ci",
-        "-o",
-        str(tmp_path / "f.csv"),
-    )
-    r = json.loads(
-        _oracle(
-            "evaluate",
-            "--truth",
-            str(sim / "truth.csv"),
-            "--truth-poses",
-            str(sim / "poses.json"),
-            "--tracks",
-            str(tmp_path / "f.csv"),
-            "--json",
-        )
-    )
+    _simulate(sim, seq["setup"], seq["trajectory"], seq["people"], seq["seed"], seq["duration_s"])
+    r = _fuse_and_evaluate(sim, tmp_path / "f.csv", "--radars", "r1,r2,r4", "--fusion", "ci")
     assert run["mota"] == pytest.approx(r["mota"], abs=0.01)
     assert run["motp_m"] == pytest.approx(r["motp_m"], abs=0.002)
     assert run["idf1"] == pytest.approx(r["idf1"], abs=0.01)
@@ -226,41 +185,6 @@ def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
     assert "x real time" in (out / "speed.md").read_text()
     # the timed run's output is what `oracle fuse` gives on the same sequence
     sim = tmp_path / "lab"
-    _oracle(
-        "simulate",
-        "--setup",
-        "1",
-        "--trajectory",
-        "free",
-        "--people",
-        "3",
-        "--seed",
-        "2",
-        "-o",
-        str(sim),
-    )
-    _oracle(
-        "fuse",
-        str(sim / "recording.jsonl"),
-        "--poses",
-        str(sim / "poses.json"),
-        "--frame",
-        "r1",
-        "--slot",
-        repr(1 / 15),
-        "-o",
-        str(tmp_path / "f.csv"),
-    )
-    r = json.loads(
-        _oracle(
-            "evaluate",
-            "--truth",
-            str(sim / "truth.csv"),
-            "--truth-poses",
-            str(sim / "poses.json"),
-            "--tracks",
-            str(tmp_path / "f.csv"),
-            "--json",
-        )
-    )
+    _simulate(sim, 1, "free", 3, 2)
+    r = _fuse_and_evaluate(sim, tmp_path / "f.csv", "--slot", repr(1 / 15))
     assert lab["mota"] == pytest.approx(r["mota"], abs=0.01)

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from oracle_radar.bench.calibration import CalScore, score_calibration
-from oracle_radar.bench.fusion import SWEEP_RATIOS, FusionScore, score_fusion
+from oracle_radar.bench.fusion import SWEEP_RATIOS, FusionScore, score_fusion, select
 from oracle_radar.bench.parallel import flat_map
 from oracle_radar.sim.people import TRAJECTORY_KINDS
 from oracle_radar.sim.simulate import Scenario
@@ -149,16 +149,7 @@ def summarize_fig11(scores: list[FusionScore], label: str = "SF") -> dict:
     for kind in TRAJECTORY_KINDS:
         row = {}
         for name, combo in FIG11_COMBOS.items():
-            sel = [
-                s
-                for s in scores
-                if s.setup == 1
-                and s.trajectory == kind
-                and s.radars == combo
-                and s.poses == label
-                and s.rule == "decorrelation"
-                and s.slot_ratio == 1.0
-            ]
+            sel = select(scores, poses=label, setup=1, trajectory=kind, radars=combo)
             if sel:
                 st = _stats(sel)
                 st["mota_runs"] = [100 * s.mota for s in sel]
@@ -195,15 +186,7 @@ def summarize_baselines(scores: list[FusionScore], n_radars: int = 3) -> dict:
         for label in ("GT", "SF"):
             row: dict = {}
             for m in methods:
-                sel = [
-                    s
-                    for s in scores
-                    if s.n_people == n
-                    and len(s.radars) == n_radars
-                    and s.poses == label
-                    and s.rule == m
-                    and s.slot_ratio == 1.0
-                ]
+                sel = select(scores, n_people=n, n_radars=n_radars, poses=label, rule=m)
                 if not sel:
                     continue
                 st = _stats(sel)

@@ -291,7 +291,7 @@ def tuning_dataset(people: int = 3, duration_s: float = 40.0):
 
 def _tune_one(scenario) -> list[tuple[str, int, float, float, float]]:
     from oracle_radar.calibration.calibrator import median_frame_period
-    from oracle_radar.metrics.clear import evaluate_tables
+    from oracle_radar.metrics.evaluate import evaluate_in_world
     from oracle_radar.sim.cache import cached_simulate
 
     sim = cached_simulate(scenario)
@@ -299,15 +299,11 @@ def _tune_one(scenario) -> list[tuple[str, int, float, float, float]]:
     poses = {r: p for r, p in sim.poses.relative_to("r1").poses.items() if r in combo}
     msgs = [m for m in sim.messages if m.radar in combo]
     T = median_frame_period(msgs)
-    w = sim.poses.poses["r1"]
     out = []
     for name, grid in TUNING_GRID.items():
         for i, kw in enumerate(grid):
             tab = fuse_baseline(name, msgs, poses, T, **kw)
-            world = TrackTable(
-                tab.t, tab.ids, w.apply_points(tab.xy) if len(tab) else tab.xy, tab.v
-            )
-            r = evaluate_tables(sim.truth, world)
+            r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], tab)
             out.append((name, i, r.mota, r.motp_m, r.idf1))
     return out
 

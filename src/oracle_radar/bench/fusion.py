@@ -19,8 +19,8 @@ from oracle_radar.bench.parallel import flat_map
 from oracle_radar.calibration import Calibrator
 from oracle_radar.calibration.calibrator import median_frame_period
 from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
-from oracle_radar.io.tables import TrackTable
-from oracle_radar.metrics.clear import clear_mot, evaluate_tables, frames_from_messages
+from oracle_radar.metrics.clear import clear_mot, frames_from_messages
+from oracle_radar.metrics.evaluate import evaluate_in_world
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.simulate import Scenario
 
@@ -57,15 +57,6 @@ class FusionScore:
     objects: int = 0  # person-frames of the truth in the run
     idf1: float = float("nan")
     duration_s: float = float("nan")
-
-
-def _score_table(sim, tab: TrackTable, ref: str):
-    """CLEAR-MOT of a fused table in ``ref``'s frame against the world-frame truth."""
-    world_of_ref = sim.poses.poses[ref]
-    world = TrackTable(
-        tab.t, tab.ids, world_of_ref.apply_points(tab.xy) if len(tab) else tab.xy, tab.v
-    )
-    return evaluate_tables(sim.truth, world)
 
 
 def score_fusion(
@@ -128,7 +119,7 @@ def score_fusion(
                             tab = slots_to_table(slots)
                         else:
                             tab = fuse_baseline(rule, msgs, sub, T_s)
-                        r = _score_table(sim, tab, names[0])
+                        r = evaluate_in_world(sim.truth, sim.poses.poses[names[0]], tab)
                     out.append(
                         FusionScore(
                             scenario.setup,
@@ -153,6 +144,30 @@ def score_fusion(
     return out
 
 
+def select(
+    scores: Iterable[FusionScore],
+    *,
+    n_people: int | None = None,
+    n_radars: int | None = None,
+    poses: str | None = None,
+    rule: str | None = "decorrelation",
+    slot_ratio: float | None = 1.0,
+    **fields,
+) -> list[FusionScore]:
+    """The scores matching every criterion given (None: any); ``fields``: other attributes
+    that must be equal (e.g. ``setup=1``, ``radars=("r1", "r3")``)."""
+    return [
+        s
+        for s in scores
+        if (n_people is None or s.n_people == n_people)
+        and (n_radars is None or len(s.radars) == n_radars)
+        and (poses is None or s.poses == poses)
+        and (rule is None or s.rule == rule)
+        and (slot_ratio is None or s.slot_ratio == slot_ratio)
+        and all(getattr(s, k) == v for k, v in fields.items())
+    ]
+
+
 def _run(args):
     scenario, kw = args
     return score_fusion(scenario, **kw)
@@ -174,13 +189,7 @@ def summarize_tab2(scores: list[FusionScore], rule: str = "decorrelation") -> di
         }
     )
     for n, k, label in keys:
-        sel = [
-            s
-            for s in scores
-            if (s.n_people, len(s.radars), s.poses) == (n, k, label)
-            and s.rule == rule
-            and s.slot_ratio == 1.0
-        ]
+        sel = select(scores, n_people=n, n_radars=k, poses=label, rule=rule)
         mota = np.array([100 * s.mota for s in sel])
         motp = np.array([s.motp_m for s in sel if np.isfinite(s.motp_m)])
         out[(n, k, label)] = {
@@ -220,17 +229,10 @@ def best_single_check(
         if len(s.radars) == 1 and s.n_people == n_people
     }
     wins = runs = 0
-    for s in scores:
-        if (
-            s.n_people == n_people
-            and len(s.radars) == n_radars
-            and s.poses == label
-            and s.rule == "decorrelation"
-            and s.slot_ratio == 1.0
-        ):
-            best = max(single[(s.setup, s.trajectory, s.seed, r)] for r in s.radars)
-            runs += 1
-            wins += s.mota > best
+    for s in select(scores, n_people=n_people, n_radars=n_radars, poses=label):
+        best = max(single[(s.setup, s.trajectory, s.seed, r)] for r in s.radars)
+        runs += 1
+        wins += s.mota > best
     return wins, runs
 
 
@@ -251,9 +253,7 @@ def summarize_sweep(scores: list[FusionScore], label: str = "GT") -> dict[float,
     """T_c / T_s -> mean/std MOTA (%) and MOTP (m) of the 3-radar runs with ``label`` poses."""
     out = {}
     for ratio in sorted({s.slot_ratio for s in scores}):
-        sel = [
-            s for s in scores if s.slot_ratio == ratio and len(s.radars) == 3 and s.poses == label
-        ]
+        sel = select(scores, n_radars=3, poses=label, rule=None, slot_ratio=ratio)
         if not sel:
             continue
         mota = np.array([100 * s.mota for s in sel])
@@ -291,15 +291,7 @@ def error_mix(
 ) -> dict[str, float]:
     """Misses, false positives and switches as percentages of person-frames, over the runs
     of one (people, radars, poses) cell at T_c = T_s."""
-    sel = [
-        s
-        for s in scores
-        if s.n_people == n_people
-        and len(s.radars) == n_radars
-        and s.poses == label
-        and s.rule == rule
-        and s.slot_ratio == 1.0
-    ]
+    sel = select(scores, n_people=n_people, n_radars=n_radars, poses=label, rule=rule)
     objects = sum(s.objects for s in sel)
     if not objects:
         return {}

@@ -19,7 +19,7 @@ import numpy as np
 from oracle_radar.calibration import Calibrator
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput, slots_to_table
 from oracle_radar.io.tables import TrackTable
-from oracle_radar.metrics.clear import evaluate_tables
+from oracle_radar.metrics.evaluate import evaluate_in_world
 from oracle_radar.sensor.tracker import track_messages
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.scenario import grid_hall
@@ -66,10 +66,8 @@ def _timed_fusion(msgs, poses, slot_s: float) -> tuple[float, np.ndarray, list[S
 
 def score_in_world(sim, tab: TrackTable, ref: str, until_t: float | None = None):
     """CLEAR-MOT of a table in ``ref``'s frame against the truth (up to ``until_t``)."""
-    w = sim.poses.poses[ref]
-    world = TrackTable(tab.t, tab.ids, w.apply_points(tab.xy) if len(tab) else tab.xy, tab.v)
     kw = {} if until_t is None else {"t_range": (float(sim.truth.t[0]), until_t)}
-    return evaluate_tables(sim.truth, world, **kw)
+    return evaluate_in_world(sim.truth, sim.poses.poses[ref], tab, **kw)
 
 
 def fusion_speed(scenario: Scenario, repeats: int = 5) -> FusionSpeed:

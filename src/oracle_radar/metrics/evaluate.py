@@ -5,6 +5,18 @@ from __future__ import annotations
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.tables import TrackTable
 from oracle_radar.metrics.clear import ClearMot, evaluate_tables
+from oracle_radar.models.pose import Pose2D
+
+
+def evaluate_in_world(
+    truth: TrackTable, ref_pose: Pose2D, tracks: TrackTable, max_distance_m: float = 0.5, **kw
+) -> ClearMot:
+    """CLEAR-MOT of ``tracks`` given in a radar's frame, mapped into the world with that
+    radar's true pose ``ref_pose`` (``kw`` as :func:`frames_from_tables`)."""
+    world = TrackTable(
+        tracks.t, tracks.ids, ref_pose.apply_points(tracks.xy) if len(tracks) else tracks.xy, None
+    )
+    return evaluate_tables(truth, world, max_distance_m, **kw)
 
 
 def evaluate_fused(
@@ -23,8 +35,4 @@ def evaluate_fused(
         raise KeyError(
             f"reference radar {ref!r} is not in the truth poses ({', '.join(truth_poses.names)})"
         )
-    pose = truth_poses.poses[ref]
-    world = TrackTable(
-        fused.t, fused.ids, pose.apply_points(fused.xy) if len(fused) else fused.xy, None
-    )
-    return evaluate_tables(truth, world, max_distance_m)
+    return evaluate_in_world(truth, truth_poses.poses[ref], fused, max_distance_m)
