@@ -188,3 +188,19 @@ def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
     _simulate(sim, 1, "free", 3, 2)
     r = _fuse_and_evaluate(sim, tmp_path / "f.csv", "--slot", repr(1 / 15))
     assert lab["mota"] == pytest.approx(r["mota"], abs=0.01)
+
+
+def test_the_paper_dataset_has_55_sequences_over_every_cell() -> None:
+    from collections import Counter
+
+    from oracle_radar.bench.accuracy import paper_dataset
+    from oracle_radar.bench.calibration import calibration_scenarios
+
+    ds = paper_dataset()
+    assert len(ds) == 55 and len({s.seed for s in ds}) == 55
+    cells = Counter((s.setup, s.trajectory, s.n_people) for s in ds)
+    assert len(cells) == 36 and sum(v == 2 for v in cells.values()) == 19
+    assert all(cells[(s, k, 3)] == 2 for s in (1, 2) for k in {c[1] for c in cells})
+    assert {s.duration_s for s in ds} == {40.0}
+    # its first 36 are the sequences of `oracle bench calibration` / `fusion`
+    assert {s.seed for s in ds[:36]} == {s.seed for s in calibration_scenarios()}

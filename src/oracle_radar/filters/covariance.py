@@ -38,7 +38,7 @@ class CovarianceRepairs:
 
 
 def symmetrize(P: np.ndarray) -> np.ndarray:
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
+    return 0.5 * (P + P.mT)
 
 
 def make_pd(
@@ -130,7 +130,7 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     finite = np.isfinite(P).all(axis=(-1, -2))
     Ps = np.where(finite[..., None, None], P, 0.0)
     sym = (
-        np.abs(Ps - np.swapaxes(Ps, -1, -2)).max(axis=(-1, -2))
+        np.abs(Ps - Ps.mT).max(axis=(-1, -2))
         <= tol * np.maximum(1.0, np.abs(Ps).max(axis=(-1, -2))) + 1e-12
     )
     w = np.linalg.eigvalsh(symmetrize(Ps))

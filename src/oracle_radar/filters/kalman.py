@@ -28,9 +28,9 @@ def kf_predict(
     -------
     x_pred : (n, d), P_pred : (n, d, d)
     """
-    x_pred = np.einsum("...ij,...j->...i", F, x)
-    P_pred = F @ P @ np.swapaxes(F, -1, -2) + Q
-    return x_pred, 0.5 * (P_pred + np.swapaxes(P_pred, -1, -2))
+    x_pred = (F @ x[..., None])[..., 0]
+    P_pred = F @ P @ F.mT + Q
+    return x_pred, 0.5 * (P_pred + P_pred.mT)
 
 
 @dataclass(frozen=True)
@@ -77,13 +77,13 @@ def kf_update(
     y = z - x @ Ht
     PHt = P @ Ht  # (n, d, m)
     S = H @ PHt + R
-    S = 0.5 * (S + np.swapaxes(S, -1, -2))
+    S = 0.5 * (S + S.mT)
     # K = P H^T S^-1  <=>  S K^T = H P^T = (P H^T)^T ; S is symmetric.
-    Kt = np.linalg.solve(S, np.swapaxes(PHt, -1, -2))  # (n, m, d)
-    K = np.swapaxes(Kt, -1, -2)
-    x_post = x + np.einsum("nij,nj->ni", K, y)
+    Kt = np.linalg.solve(S, PHt.mT)  # (n, m, d)
+    K = Kt.mT
+    x_post = x + (K @ y[..., None])[..., 0]
     I_KH = np.eye(x.shape[-1]) - K @ H
-    P_post = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ Kt
-    P_post = 0.5 * (P_post + np.swapaxes(P_post, -1, -2))
+    P_post = I_KH @ P @ I_KH.mT + K @ R @ Kt
+    P_post = 0.5 * (P_post + P_post.mT)
     nis = np.einsum("ni,ni->n", y, np.linalg.solve(S, y[..., None])[..., 0])
     return UpdateResult(x_post, P_post, y, S, nis)

@@ -347,10 +347,11 @@ class FusionCenter:
                 np.zeros((0, 4)),
                 np.zeros((0, 4, 4)),
             )
-        ridx = np.concatenate([np.full(msg.n_tracks, self.radar_index[msg.radar]) for msg in msgs])
+        counts = [msg.n_tracks for msg in msgs]
+        ridx = np.repeat([self.radar_index[msg.radar] for msg in msgs], counts)
         x = np.concatenate([msg.states for msg in msgs])
         C = np.concatenate([msg.covs for msg in msgs])
-        dt = np.concatenate([np.full(msg.n_tracks, tau - msg.t) for msg in msgs])
+        dt = np.repeat([tau - msg.t for msg in msgs], counts)
         tids = np.concatenate([msg.track_ids for msg in msgs]).astype(np.int64)
         # bad input (NaN, infinite, not symmetric PSD) is dropped and counted, never fused
         ok = np.isfinite(x).all(axis=1) & is_psd(C)
@@ -358,8 +359,8 @@ class FusionCenter:
             self.stats.bad_tracks += int((~ok).sum())
             ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
         Rb = self._Rb[ridx]  # blkdiag(R, R) per track
-        x = np.einsum("nij,nj->ni", Rb, x) + self._tb[ridx]
-        C = Rb @ C @ np.swapaxes(Rb, 1, 2)
+        x = (Rb @ x[..., None])[..., 0] + self._tb[ridx]
+        C = Rb @ C @ Rb.mT
         x, C = kf_predict(x, C, cv_transition(dt), cv_process_noise(dt, cfg.q_accel))
         C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
         keys = (ridx << 32) | tids
@@ -528,9 +529,9 @@ class FusionCenter:
         Pdec = safe(
             Pc - Pbar, self.repairs, "decorrelated-cost", self.config.c_max, self.scale_free
         )
-        y = np.einsum("nij,nj->ni", Pc, self.cx[rows]) - np.einsum("nij,nj->ni", Pbar, self.mx[mi])
+        y = (Pc @ self.cx[rows][..., None])[..., 0] - (Pbar @ self.mx[mi][..., None])[..., 0]
         Cdec = precision(Pdec)
-        xdec = np.einsum("nij,nj->ni", Cdec, y)
+        xdec = (Cdec @ y[..., None])[..., 0]
         D = D.copy()
         D[rows, k] = self._pair_mahalanobis(xdec, Cdec, xs[js], Cs[js])
         return D
@@ -550,24 +551,24 @@ class FusionCenter:
             same[fm] = self.mcentral[midx[ps[fm]]] == self.cid[pc[fm]]
             Ps = precision(Cs_)
             dP = Ps.copy()
-            dy = np.einsum("nij,nj->ni", Ps, xs_)
+            dy = (Ps @ xs_[..., None])[..., 0]
             if same.any():
                 mi = midx[ps[same]]
                 Pbar = precision(self.mC[mi])
                 dP[same] -= Pbar
-                dy[same] -= np.einsum("nij,nj->ni", Pbar, self.mx[mi])
+                dy[same] -= (Pbar @ self.mx[mi][..., None])[..., 0]
             self.stats.decorrelated_fusions += int(same.sum())
             self.stats.independent_fusions += int((~same).sum())
             u = np.unique(pc)
             Pc = precision(self.cC[u])
             P = Pc.copy()
-            y = np.einsum("nij,nj->ni", Pc, self.cx[u])
+            y = (Pc @ self.cx[u][..., None])[..., 0]
             pos = np.searchsorted(u, pc)
             np.add.at(P, pos, dP)
             np.add.at(y, pos, dy)
             P = safe(P, self.repairs, "sc:precision", cfg.c_max, self.scale_free)
             C = safe(precision(P), self.repairs, "sc:covariance", cfg.c_max, self.scale_free)
-            self.cx[u] = np.einsum("nij,nj->ni", C, y)
+            self.cx[u] = (C @ y[..., None])[..., 0]
             self.cC[u] = C
         self._mem_store(keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau))
 

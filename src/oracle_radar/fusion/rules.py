@@ -27,7 +27,7 @@ def precision(C: np.ndarray) -> np.ndarray:
     """``C^-1`` for a batch of symmetric positive-definite matrices, symmetrised. (LAPACK's
     batched inverse: the same LU solve as ``solve(C, I)`` with half the call overhead.)"""
     P = np.linalg.inv(C)
-    return 0.5 * (P + np.swapaxes(P, -1, -2))
+    return 0.5 * (P + P.mT)
 
 
 def safe(
@@ -46,7 +46,7 @@ def _from_information(Pf: np.ndarray, y: np.ndarray, counters, site, c_max, scal
     Pf = safe(Pf, counters, site + ":precision", c_max, scale_free)
     C = precision(Pf)  # the inverse of a precision is a covariance
     C = safe(C, counters, site + ":covariance", c_max, scale_free)
-    x = np.einsum("nij,nj->ni", C, y)
+    x = (C @ y[..., None])[..., 0]
     return x, C
 
 
@@ -55,7 +55,7 @@ def fuse_independent(
 ):
     """Eq. (12)-(13)."""
     Pa, Pb = precision(Ca), precision(Cb)
-    y = np.einsum("nij,nj->ni", Pa, xa) + np.einsum("nij,nj->ni", Pb, xb)
+    y = (Pa @ xa[..., None])[..., 0] + (Pb @ xb[..., None])[..., 0]
     return _from_information(Pa + Pb, y, counters, site, c_max, scale_free)
 
 
@@ -66,9 +66,9 @@ def fuse_decorrelated(
     sensor's previously fused estimate ``(xbar, Cbar)`` predicted to now."""
     Pc, Ps, Pbar = precision(Cc), precision(Cs), precision(Cbar)
     y = (
-        np.einsum("nij,nj->ni", Pc, xc)
-        + np.einsum("nij,nj->ni", Ps, xs)
-        - np.einsum("nij,nj->ni", Pbar, xbar)
+        (Pc @ xc[..., None])[..., 0]
+        + (Ps @ xs[..., None])[..., 0]
+        - (Pbar @ xbar[..., None])[..., 0]
     )
     return _from_information(Pc + Ps - Pbar, y, counters, site, c_max, scale_free)
 
@@ -97,7 +97,5 @@ def fuse_ci(xa, Ca, xb, Cb, *, counters=None, c_max=None, site="ci", scale_free=
     wb = np.where(tr[rows, k] <= tr.min(axis=1) + 1e-15, wb, _CI_GRID[tr.argmin(axis=1)])
     W = wb[:, None, None]
     Pf = W * Pa + (1 - W) * Pb
-    y = W[:, :, 0] * np.einsum("nij,nj->ni", Pa, xa) + (1 - W[:, :, 0]) * np.einsum(
-        "nij,nj->ni", Pb, xb
-    )
+    y = W[:, :, 0] * (Pa @ xa[..., None])[..., 0] + (1 - W[:, :, 0]) * (Pb @ xb[..., None])[..., 0]
     return _from_information(Pf, y, counters, site, c_max, scale_free)
