@@ -171,6 +171,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"bad tracks {st.bad_tracks}, unknown radar {st.unknown_radar}; restarts {st.restarts}"
     )
     print(
+        f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
+        f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "
+        f"leftovers absorbed {st.absorbed}"
+    )
+    print(
         f"covariance repairs: PD (Eq. 16) {rep.pd_repairs}, ridge (Eq. 17-18) "
         f"{rep.ridge_repairs} of {rep.checked} checked"
     )

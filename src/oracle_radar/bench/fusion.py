@@ -209,7 +209,8 @@ def format_tab2(summary: dict) -> str:
     ]
     for (n, k, label), s in summary.items():
         pm, pp = PAPER_TAB2.get((n, k), (float("nan"), float("nan")))
-        paper = f"{pm:.0f} | {pp:.2f}" if label == "SF" or k == 1 else "- | -"
+        has = (n, k) in PAPER_TAB2 and (label == "SF" or k == 1)
+        paper = f"{pm:.0f} | {pp:.2f}" if has else "- | -"
         lines.append(
             f"| {n} | {k} | {label if k > 1 else 'own'} | {s['mota']:.1f} ± "
             f"{s['mota_std']:.1f} | {s['motp']:.3f} ± {s['motp_std']:.3f} | "

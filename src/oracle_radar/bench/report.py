@@ -377,7 +377,7 @@ def write_report(res: AccuracyResults, out_dir: str | Path, command: str) -> dic
             "sweep": [dataclasses.asdict(s) for s in res.sweep],
         },
     }
-    (out / "results.json").write_text(json.dumps(_clean(data), indent=1))
+    (out / "results.json").write_text(json.dumps(_clean(data), separators=(",", ":")))
     return data
 
 
