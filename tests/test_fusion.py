@@ -446,3 +446,29 @@ def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
     c = counts()
     assert (c[20:-10] == 1).all()
     assert counts(skip_empty_slots=False).max() == 0
+
+
+def test_a_radar_swapping_its_ids_does_not_drag_the_central_tracks() -> None:
+    """Two people walk abreast 0.25 m apart; radar a swaps its two track ids between them
+    at slot 20 (a per-radar identity switch), radar b does not. Re-solving the association
+    every slot (``id_bonus``: previous pairs only preferred) follows the people; keeping
+    previous pairs while they stay inside the gate (the paper's order, the default) fuses
+    a's tracks into the wrong central tracks and drags them off their lanes."""
+    msgs = _walkers(
+        {
+            "a": [(1, 0.0, 0, 19), (2, 0.25, 0, 19), (1, 0.25, 20, 99), (2, 0.0, 20, 99)],
+            "b": [(5, 0.0, 0, 99), (6, 0.25, 0, 99)],
+        }
+    )
+    poses = {"a": Pose2D(), "b": Pose2D()}
+
+    def lane_error(**kw) -> float:
+        slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **kw))
+        err = 0.0
+        for s in slots[22:40]:
+            for y in s.states[:, 1]:
+                err = max(err, min(abs(y - 0.0), abs(y - 0.25)))
+        return err
+
+    assert lane_error(id_bonus=9.0) < 0.03
+    assert lane_error() > 0.06

@@ -78,6 +78,11 @@ class FusionConfig:
         (it is that person seen twice); None: every leftover starts one.
     skip_empty_slots (True): a slot in which no radar reported (slots shorter than the
         radars' frame period) is neither a hit nor a miss for the m/n logic.
+    id_bonus (None): None is the paper's order: previous associations still inside the gate
+        are kept first and only the rest are assigned. A number: sensor-to-center association
+        is one gated Hungarian per radar over all its tracks, with this much cost taken off
+        the pair that was associated before (robust to a radar swapping its ids; a little
+        more accurate on the simulator, but slower with many tracks per radar).
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -104,6 +109,7 @@ class FusionConfig:
     merge_veto: bool = True
     absorb_gate: float | None = 18.0
     skip_empty_slots: bool = True
+    id_bonus: float | None = None
 
     def __post_init__(self) -> None:
         if self.rule not in ("decorrelation", "ci"):
@@ -402,8 +408,9 @@ class FusionCenter:
             ci = np.where((prev >= 0) & (self.cid[ci] == prev), ci, -1)
             recent = np.zeros(N, dtype=bool)
             recent[found] = (tau - self.mfused_t[midx[found]]) <= t_th
-            # 3a. previous associations still inside the gate are kept
-            js = np.flatnonzero(ci >= 0)
+            # 3a. (the paper's order, id_bonus None) previous associations still inside the
+            # gate are kept; with id_bonus they only get a bonus in 3b
+            js = np.flatnonzero(ci >= 0) if cfg.id_bonus is None else np.zeros(0, dtype=np.int64)
             kept_c = kept_s = np.zeros(0, dtype=np.int64)
             if len(js):
                 d = self._pair_mahalanobis(self.cx[ci[js]], self.cC[ci[js]], xs[js], Cs[js])
@@ -414,7 +421,8 @@ class FusionCenter:
                 used_s[kept_s] = True
                 self.stats.sc_kept += len(kept_s)
             # 3b. the rest: Mahalanobis costs (decorrelated for pairs fused within T_th),
-            # Hungarian per radar (a central track takes at most one track of each radar)
+            # Hungarian per radar (a central track takes at most one track of each radar),
+            # the gate on the cost itself, the previous pair preferred by id_bonus
             rs = np.flatnonzero(~used_s)
             new_c = new_s = np.zeros(0, dtype=np.int64)
             if len(rs):
@@ -428,7 +436,12 @@ class FusionCenter:
                     rows = np.flatnonzero(~taken[:, r])
                     if not len(rows):
                         continue
-                    a, b = assign(D[np.ix_(rows, cols)], cfg.gate)
+                    sub = D[np.ix_(rows, cols)]
+                    if cfg.id_bonus is not None:
+                        same = ci[rs[cols]][None, :] == rows[:, None]
+                        ok = sub <= cfg.gate
+                        sub = np.where(ok, sub - cfg.id_bonus * same, np.inf) + cfg.id_bonus
+                    a, b = assign(sub, cfg.gate + (cfg.id_bonus or 0.0))
                     lc.append(rows[a])
                     ls.append(rs[cols[b]])
                 if lc:
