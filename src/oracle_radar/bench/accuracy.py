@@ -17,7 +17,6 @@ its seed on demand (and cached), then
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -212,7 +211,3 @@ def summarize_baselines(scores: list[FusionScore], n_radars: int = 3) -> dict:
                 }
                 out[(n, label)] = row
     return out
-
-
-def combos_of(n_radars: int, names=("r1", "r2", "r3", "r4")) -> list[tuple[str, ...]]:
-    return list(itertools.combinations(names, n_radars))

@@ -45,7 +45,7 @@ NAIVE_DEFAULTS = {"merge_gate_m": 0.5, "id_gate_m": 1.0}
 
 def _prepare(messages: Iterable[RadarMessage], poses: Mapping[str, Pose2D]) -> list[RadarMessage]:
     return sorted(
-        (m for m in messages if m.has_tracks and m.radar in poses and m.n_tracks >= 0),
+        (m for m in messages if m.has_tracks and m.radar in poses),
         key=lambda m: m.t,
     )
 

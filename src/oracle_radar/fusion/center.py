@@ -343,9 +343,7 @@ class FusionCenter:
         """All radars' track sets of slot ``m``, in the central frame, propagated to ``tau``
         (Eq. 6-7 plus process noise): keys (n,), radar index (n,), x (n, 4), C (n, 4, 4)."""
         cfg = self.config
-        arrived = self.buffer.pop(m, {})
-        self._slot_empty = not arrived  # no radar reported in this slot: no evidence
-        msgs = [msg for msg in arrived.values() if msg.n_tracks]
+        msgs = [msg for msg in self.buffer.pop(m, {}).values() if msg.n_tracks]
         if not msgs:
             return (
                 np.zeros(0, dtype=np.int64),
@@ -378,6 +376,7 @@ class FusionCenter:
         T = self.T
         t_th = cfg.t_th_slots * T
         self.stats.slots += 1
+        empty = not self.buffer.get(m)  # no radar reported in this slot: no evidence
         keys, ridx, xs, Cs = self._sensor_tracks(m, tau)
         if len(self.seen) > 4096:
             self.seen = {k for k in self.seen if k[1] > tau - 4 * T - cfg.max_latency_s}
@@ -470,7 +469,7 @@ class FusionCenter:
             hit = self._start_tracks(rest, keys, ridx, xs, Cs, tau, hit)
 
         # 5. m/n management, merging; forget stale memories
-        if not (self._slot_empty and cfg.skip_empty_slots):
+        if not (empty and cfg.skip_empty_slots):
             self._manage(hit, tau)
         if len(self.mkey):
             stale = tau - self.mfused_t > cfg.memory_s
