@@ -119,7 +119,9 @@ def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
         "## Targets",
         "## Tab. 1",
         "## Tab. 2 / Fig. 8",
+        "## Tab. 2 with the paper's association",
         "## Tab. 2 with covariance intersection",
+        "## Fig. 10: slot length, GT poses, paper's association",
         "## Fig. 10: slot length, GT poses",
         "## Fig. 11",
         "## Peer baselines",
@@ -133,7 +135,7 @@ def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
     assert len(res["dataset"]) == 2
     assert {"tab1", "tab2", "fig10", "fig11", "baselines", "runs", "machine"} <= set(res)
     methods = {r["rule"] for r in res["runs"]["fusion"]}
-    assert methods == {"decorrelation", "ci", "naive", "stonesoup"}
+    assert methods == {"decorrelation", "ci", "paper", "naive", "stonesoup"}
     # a table cell is the mean of its runs
     cell = res["tab2"]["decorrelation"]["3-3-GT"]
     runs = [
@@ -148,7 +150,11 @@ def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
     assert cell["mota"] == pytest.approx(sum(100 * r["mota"] for r in runs) / 4)
 
 
-def test_accuracy_report_matches_oracle_evaluate(quick_report, tmp_path) -> None:
+@pytest.mark.parametrize(
+    ("rule", "args"),
+    [("ci", ("--fusion", "ci")), ("paper", ("--association", "paper"))],
+)
+def test_accuracy_report_matches_oracle_evaluate(quick_report, tmp_path, rule, args) -> None:
     """Oracle: one run of the report redone with `oracle simulate`, `fuse`, `evaluate`."""
     res = json.loads((quick_report / "results.json").read_text())
     seq = res["dataset"][0]
@@ -158,11 +164,11 @@ def test_accuracy_report_matches_oracle_evaluate(quick_report, tmp_path) -> None
         if r["seed"] == seq["seed"]
         and r["radars"] == ["r1", "r2", "r4"]
         and r["poses"] == "GT"
-        and r["rule"] == "ci"
+        and r["rule"] == rule
     ]
     sim = tmp_path / "sim"
     _simulate(sim, seq["setup"], seq["trajectory"], seq["people"], seq["seed"], seq["duration_s"])
-    r = _fuse_and_evaluate(sim, tmp_path / "f.csv", "--radars", "r1,r2,r4", "--fusion", "ci")
+    r = _fuse_and_evaluate(sim, tmp_path / "f.csv", "--radars", "r1,r2,r4", *args)
     assert run["mota"] == pytest.approx(r["mota"], abs=0.01)
     assert run["motp_m"] == pytest.approx(r["motp_m"], abs=0.002)
     assert run["idf1"] == pytest.approx(r["idf1"], abs=0.01)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from scipy.optimize import minimize_scalar
 from scipy.stats import chi2
 
@@ -408,20 +409,34 @@ def _walkers(offsets_by_radar, n_slots=45, v=(1.0, 0.0)):
     return msgs
 
 
-def _confirmed_counts(msgs, **cfg) -> list[int]:
+def _confirmed_counts(msgs, paper: bool = False, **cfg) -> list[int]:
     poses = {"a": Pose2D(), "b": Pose2D()}
-    slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **cfg))
+    config = FusionConfig.paper(slot_s=T, **cfg) if paper else FusionConfig(slot_s=T, **cfg)
+    slots, _ = fuse_messages(msgs, poses, config)
     return [len(s.ids) for s in slots]
 
 
-def test_two_people_a_radar_resolves_are_not_merged() -> None:
-    """Two people 0.3 m apart (closer than the merge distance): radar a tracks both, radar b
-    sees one blob between them. The central tracks must stay two; without the veto the
-    merge rule would make them one."""
+@pytest.mark.parametrize("paper", [False, True], ids=["gnn-suppress", "paper-merge"])
+def test_two_people_a_radar_resolves_are_not_merged(paper: bool) -> None:
+    """Two people 0.3 m apart (closer than the merge / suppression distance): radar a tracks
+    both, radar b sees one blob between them. Both people must stay reported; without the
+    veto the merge rule (paper) or the suppression of the younger (gnn) would leave one."""
     msgs = _walkers({"a": [(1, 0.0, 0, 99), (2, 0.3, 0, 99)], "b": [(1, 0.15, 0, 99)]})
-    counts = _confirmed_counts(msgs)
+    counts = _confirmed_counts(msgs, paper)
     assert counts[5:] == [2] * len(counts[5:])
-    assert _confirmed_counts(msgs, merge_veto=False)[-1] == 1
+    assert _confirmed_counts(msgs, paper, merge_veto=False)[-1] == 1
+
+
+def test_one_person_two_radars_see_apart_is_reported_once() -> None:
+    """Radars a and b see one person 0.25 m apart (a bias each), each track far outside the
+    other's gate: two central tracks start, but only the older is reported while they stay
+    together (gnn), and the paper's merge leaves one track too."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99)], "b": [(1, 0.25, 0, 99)]})
+    assert max(_confirmed_counts(msgs, gate=5.0, absorb_gate=5.0)[5:]) == 1
+    assert max(_confirmed_counts(msgs, True, gate=5.0, absorb_gate=5.0)[5:]) == 1
+    assert (
+        max(_confirmed_counts(msgs, gate=5.0, absorb_gate=5.0, suppress_distance_m=None)[5:]) == 2
+    )
 
 
 def test_a_radar_duplicate_track_starts_no_central_track() -> None:
@@ -451,9 +466,9 @@ def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
 def test_a_radar_swapping_its_ids_does_not_drag_the_central_tracks() -> None:
     """Two people walk abreast 0.25 m apart; radar a swaps its two track ids between them
     at slot 20 (a per-radar identity switch), radar b does not. Re-solving the association
-    every slot (``id_bonus``: previous pairs only preferred) follows the people; keeping
-    previous pairs while they stay inside the gate (the paper's order, the default) fuses
-    a's tracks into the wrong central tracks and drags them off their lanes."""
+    every slot ("gnn", also with a bonus for the previous pair) follows the people; keeping
+    previous pairs while they stay inside the gate (the paper's order) fuses a's tracks
+    into the wrong central tracks and drags them off their lanes."""
     msgs = _walkers(
         {
             "a": [(1, 0.0, 0, 19), (2, 0.25, 0, 19), (1, 0.25, 20, 99), (2, 0.0, 20, 99)],
@@ -462,13 +477,15 @@ def test_a_radar_swapping_its_ids_does_not_drag_the_central_tracks() -> None:
     )
     poses = {"a": Pose2D(), "b": Pose2D()}
 
-    def lane_error(**kw) -> float:
-        slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **kw))
+    def lane_error(paper: bool = False, **kw) -> float:
+        cfg = FusionConfig.paper(slot_s=T, **kw) if paper else FusionConfig(slot_s=T, **kw)
+        slots, _ = fuse_messages(msgs, poses, cfg)
         err = 0.0
         for s in slots[22:40]:
             for y in s.states[:, 1]:
                 err = max(err, min(abs(y - 0.0), abs(y - 0.25)))
         return err
 
+    assert lane_error() < 0.03
     assert lane_error(id_bonus=9.0) < 0.03
-    assert lane_error() > 0.06
+    assert lane_error(paper=True) > 0.06

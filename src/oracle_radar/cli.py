@@ -155,7 +155,8 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             f"{a.poses}: no pose for radar(s) {', '.join(missing)} of the recording "
             "(restrict with --radars)"
         )
-    cfg = FusionConfig(slot_s=a.slot, rule=a.fusion, ridge=a.ridge)
+    make = FusionConfig.paper if a.association == "paper" else FusionConfig
+    cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge)
     slots, center = fuse_messages(msgs, {r: poses.poses[r] for r in names}, cfg)
     table = slots_to_table(slots)
     write_fused(a.output, table)
@@ -173,7 +174,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     print(
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
         f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "
-        f"leftovers absorbed {st.absorbed}"
+        f"leftovers absorbed {st.absorbed}; duplicate track-slots not reported {st.suppressed}"
     )
     print(
         f"covariance repairs: PD (Eq. 16) {rep.pd_repairs}, ridge (Eq. 17-18) "
@@ -204,6 +205,7 @@ def cmd_bench_calibration(a: argparse.Namespace) -> int:
 def cmd_bench_fusion(a: argparse.Namespace) -> int:
     from oracle_radar.bench.calibration import calibration_scenarios
     from oracle_radar.bench.fusion import (
+        METHODS,
         best_single_check,
         error_mix,
         format_sweep,
@@ -217,8 +219,8 @@ def cmd_bench_fusion(a: argparse.Namespace) -> int:
     scen = calibration_scenarios(seeds=range(a.seeds), duration_s=a.duration)
     report = {}
     if not a.sweep_only:
-        scores = run_fusion_bench(scen, a.workers, rules=("decorrelation", "ci"))
-        for rule in ("decorrelation", "ci"):
+        scores = run_fusion_bench(scen, a.workers, rules=METHODS)
+        for rule in METHODS:
             summary = summarize_tab2(scores, rule)
             print(f"fusion rule: {rule}")
             print(format_tab2(summary))
@@ -485,6 +487,14 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("decorrelation", "ci"),
         default="decorrelation",
         help="fusion rule: information decorrelation (default) or covariance intersection",
+    )
+    s.add_argument(
+        "--association",
+        choices=("gnn", "paper"),
+        default="gnn",
+        help="sensor-to-center association: association filters and a global nearest "
+        "neighbour every slot (default), or the paper's (previous pairs kept, decorrelated "
+        "costs, A_th = 18, duplicates merged)",
     )
     s.add_argument(
         "--ridge",

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from oracle_radar.bench.calibration import CalScore, score_calibration
-from oracle_radar.bench.fusion import SWEEP_RATIOS, FusionScore, score_fusion, select
+from oracle_radar.bench.fusion import METHODS, SWEEP_RATIOS, FusionScore, score_fusion, select
 from oracle_radar.bench.parallel import flat_map
 from oracle_radar.sim.people import TRAJECTORY_KINDS
 from oracle_radar.sim.simulate import Scenario
@@ -86,14 +86,15 @@ def _job(args) -> list[tuple[str, object]]:
     out: list[tuple[str, object]] = [
         ("calibration", s) for s in score_calibration(scenario, ("old", "new", "ours"))
     ]
-    out += [
-        ("fusion", s)
-        for s in score_fusion(scenario, rules=("decorrelation", "ci"), baselines=baselines)
-    ]
+    out += [("fusion", s) for s in score_fusion(scenario, rules=METHODS, baselines=baselines)]
     out += [
         ("sweep", s)
         for s in score_fusion(
-            scenario, slot_ratios=SWEEP_RATIOS, combos=[("r1", "r2", "r3")], calibrate=True
+            scenario,
+            rules=("decorrelation", "paper"),
+            slot_ratios=SWEEP_RATIOS,
+            combos=[("r1", "r2", "r3")],
+            calibrate=True,
         )
     ]
     return out
@@ -178,7 +179,7 @@ def summarize_baselines(scores: list[FusionScore], n_radars: int = 3) -> dict:
     reports in how many runs its MOTA beats the combination's best single radar."""
     best = best_single(scores)
     methods = sorted({s.rule for s in scores if len(s.radars) == n_radars})
-    order = ["decorrelation", "ci", "naive", "stonesoup"]
+    order = ["decorrelation", "ci", "paper", "naive", "stonesoup"]
     methods = [m for m in order if m in methods] + [m for m in methods if m not in order]
     out: dict = {}
     for n in sorted({s.n_people for s in scores}):

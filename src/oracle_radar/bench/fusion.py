@@ -113,9 +113,7 @@ def score_fusion(
                         T_s = median_frame_period(msgs)
                         sub = {r_: poses[r_] for r_ in placed}
                         if rule in rules:
-                            slots, _ = fuse_messages(
-                                msgs, sub, FusionConfig(slot_s=ratio * T_s, rule=rule)
-                            )
+                            slots, _ = fuse_messages(msgs, sub, method_config(rule, ratio * T_s))
                             tab = slots_to_table(slots)
                         else:
                             tab = fuse_baseline(rule, msgs, sub, T_s)
@@ -142,6 +140,18 @@ def score_fusion(
                         )
                     )
     return out
+
+
+#: The fusion center's methods the benchmark scores: our default association ("gnn") with
+#: information decorrelation or covariance intersection, and the paper's association.
+METHODS = ("decorrelation", "ci", "paper")
+
+
+def method_config(method: str, slot_s: float) -> FusionConfig:
+    """The :class:`FusionConfig` of a benchmark method (:data:`METHODS`)."""
+    if method == "paper":
+        return FusionConfig.paper(slot_s=slot_s)
+    return FusionConfig(slot_s=slot_s, rule=method)
 
 
 def select(
@@ -250,11 +260,14 @@ def run_slot_sweep(
     )
 
 
-def summarize_sweep(scores: list[FusionScore], label: str = "GT") -> dict[float, dict[str, float]]:
-    """T_c / T_s -> mean/std MOTA (%) and MOTP (m) of the 3-radar runs with ``label`` poses."""
+def summarize_sweep(
+    scores: list[FusionScore], label: str = "GT", rule: str = "decorrelation"
+) -> dict[float, dict[str, float]]:
+    """T_c / T_s -> mean/std MOTA (%) and MOTP (m) of the 3-radar runs of method ``rule``
+    with ``label`` poses."""
     out = {}
     for ratio in sorted({s.slot_ratio for s in scores}):
-        sel = select(scores, n_radars=3, poses=label, rule=None, slot_ratio=ratio)
+        sel = select(scores, n_radars=3, poses=label, rule=rule, slot_ratio=ratio)
         if not sel:
             continue
         mota = np.array([100 * s.mota for s in sel])

@@ -34,8 +34,9 @@ from oracle_radar.bench.fusion import (
 )
 
 METHOD_NAMES = {
-    "decorrelation": "ORACLE (information decorrelation)",
-    "ci": "ORACLE, covariance intersection",
+    "decorrelation": "ours: GNN association, information decorrelation",
+    "ci": "ours: GNN association, covariance intersection",
+    "paper": "ORACLE as published: the paper's association, decorrelation",
     "naive": "naive nearest-neighbour merge",
     "stonesoup": "Stone Soup GNN, tracks as detections",
     "best single radar": "best single radar of the combination",
@@ -257,9 +258,14 @@ def write_report(res: AccuracyResults, out_dir: str | Path, command: str) -> dic
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tab1 = summarize_calibration(res.calibration)
-    tab2 = {rule: summarize_tab2(res.fusion, rule) for rule in ("decorrelation", "ci")}
+    tab2 = {rule: summarize_tab2(res.fusion, rule) for rule in ("decorrelation", "ci", "paper")}
     sweeps = {lab: summarize_sweep(res.sweep, lab) for lab in ("GT", "SF")}
     sweeps = {k: v for k, v in sweeps.items() if v}
+    paper_sweeps = {
+        f"{lab}, paper's association": summarize_sweep(res.sweep, lab, "paper")
+        for lab in ("GT", "SF")
+    }
+    paper_sweeps = {k: v for k, v in paper_sweeps.items() if v}
     fig11 = summarize_fig11(res.fusion)
     base = summarize_baselines(res.fusion)
     checks = {}
@@ -272,7 +278,7 @@ def write_report(res: AccuracyResults, out_dir: str | Path, command: str) -> dic
     plot_tab1(res, out / "tab1.png")
     plot_fig8(tab2["decorrelation"], out / "fig8.png")
     if sweeps:
-        plot_fig10(sweeps, out / "fig10.png")
+        plot_fig10({**sweeps, **paper_sweeps}, out / "fig10.png")
     if fig11:
         plot_fig11(fig11, out / "fig11.png")
     if base:
@@ -303,17 +309,26 @@ def write_report(res: AccuracyResults, out_dir: str | Path, command: str) -> dic
         "",
         "## Tab. 2 / Fig. 8: fused accuracy, information decorrelation",
         "",
+        'Our default association (`FusionConfig(association="gnn")`: association filters '
+        "and a global-nearest-neighbour assignment every slot).",
+        "",
         format_tab2(tab2["decorrelation"]),
         "",
         "![Fig. 8](fig8.png)",
+        "",
+        "## Tab. 2 with the paper's association (`oracle fuse --association paper`)",
+        "",
+        format_tab2(tab2["paper"]),
         "",
         "## Tab. 2 with covariance intersection (`--fusion ci`)",
         "",
         format_tab2(tab2["ci"]),
         "",
     ]
-    for lab, sw in sweeps.items():
-        md += [f"## Fig. 10: slot length, {lab} poses (paper: > 90 % on [0.8, 5])", ""]
+    for lab, sw in {**sweeps, **paper_sweeps}.items():
+        poses, _, method = lab.partition(", ")
+        what = f"{poses} poses" + (f", {method}" if method else "")
+        md += [f"## Fig. 10: slot length, {what} (paper: > 90 % on [0.8, 5])", ""]
         md += [format_sweep(sw), ""]
     if sweeps:
         md += ["![Fig. 10](fig10.png)", ""]
@@ -368,6 +383,7 @@ def write_report(res: AccuracyResults, out_dir: str | Path, command: str) -> dic
         "tab1": tab1,
         "tab2": tab2,
         "fig10": sweeps,
+        "fig10_paper_association": paper_sweeps,
         "fig11": fig11,
         "baselines": base,
         "checks": checks,

@@ -17,18 +17,30 @@ Per slot:
    process noise ``Q(tau_m - tau_k)`` that Eq. 7 leaves out, so propagated covariances stay
    honest);
 2. central tracks are predicted by ``T_c`` (Eq. 8-9);
-3. radar by radar, sensor-to-center association: previous associations still within the
-   Mahalanobis gate ``A_th`` are kept; the rest is assigned by the Hungarian algorithm on the
-   Mahalanobis cost, where a pair fused within ``T_th`` is compared after removing the
-   sensor's previous contribution from the central track (decorrelation); accepted if
-   ``<= A_th``; then fused (Eq. 14-15 within ``T_th``, Eq. 12-13 otherwise, or covariance
-   intersection);
+3. sensor-to-center association, radar by radar, then fusion (Eq. 14-15 within ``T_th``,
+   Eq. 12-13 otherwise, or covariance intersection). Two association methods:
+
+   - ``"paper"`` (the paper's order): previous associations still within the Mahalanobis
+     gate ``A_th`` are kept; the rest is assigned by the Hungarian algorithm on the
+     Mahalanobis cost, where a pair fused within ``T_th`` is compared after removing the
+     sensor's previous contribution from the central track (decorrelation); accepted if
+     ``<= A_th``.
+   - ``"gnn"`` (the default): each central track carries a second, *association* filter
+     fed by the same sensor tracks fused as if independent. Every slot each radar's tracks
+     are assigned afresh (a gated Hungarian per radar) on the association filters; the
+     estimate is still fused by decorrelation. The paper's order lets a radar's track that
+     swapped people keep dragging its central track, and its decorrelated cost is
+     smallest for the central track the sensor built itself, so two radars that see one
+     person a little apart keep two tracks. The over-confident association filter makes
+     the better-supported track win every radar's track of its person.
 4. sensor-to-sensor association of the leftovers, radar after radar, fusing matches
    (Eq. 12-13) into new tentative central tracks;
 5. m/n management: a central track is confirmed after ``confirm_m`` associated slots of its
    last ``confirm_n``, deleted when it has fewer than ``keep_m`` in its last ``keep_s``
-   seconds; of two confirmed central tracks closer than ``merge_distance_m`` the younger is
-   merged into the older (no duplicate tracks of one person).
+   seconds. No duplicate tracks of one person: with ``"paper"`` the younger of two
+   confirmed tracks closer than ``merge_distance_m`` is merged into the older; with
+   ``"gnn"`` the younger is not reported while they are closer than
+   ``suppress_distance_m`` (merging would end a person's track whenever two people meet).
 
 The paper's decorrelated association cost subtracts the last communicated state from both
 tracks' states; we use the equivalent-in-spirit and well-defined form: the central track
@@ -45,7 +57,6 @@ from typing import Any
 import numpy as np
 
 from oracle_radar.association.assignment import assign
-from oracle_radar.association.gating import mahalanobis_matrix
 from oracle_radar.filters.covariance import CovarianceRepairs, is_psd
 from oracle_radar.filters.kalman import kf_predict
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
@@ -56,33 +67,60 @@ from oracle_radar.models.motion import cv_process_noise, cv_transition
 from oracle_radar.models.pose import Pose2D
 from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
+#: The fusion rules and association methods of :class:`FusionConfig`.
+RULES = ("decorrelation", "ci")
+ASSOCIATIONS = ("gnn", "paper")
+
+#: The settings that :meth:`FusionConfig.paper` changes: the paper's association order with
+#: its A_th, our CV noise for it and the merging of duplicates (tuned on the simulator's
+#: tuning sequences, `oracle_radar.bench.baselines.tuning_dataset`).
+PAPER_SETTINGS = {
+    "association": "paper",
+    "gate": 18.0,
+    "q_accel": 1.5,
+    "absorb_gate": 18.0,
+    "merge_distance_m": 0.35,
+    "suppress_distance_m": None,
+}
+
 
 @dataclass(frozen=True)
 class FusionConfig:
-    """Settings of the fusion center (defaults in brackets; the paper's where it gives one).
+    """Settings of the fusion center (defaults in brackets; :meth:`paper` for the paper's).
 
     slot_s (None): T_c; None = the radars' median frame period (needs ``t0`` or data).
-    gate (18.0): A_th, the Mahalanobis acceptance threshold (paper: 18).
+    association ("gnn"): how sensor tracks find their central track each slot.
+        "gnn": every central track also runs an *association filter*, the same sensor
+        tracks fused as if they were independent (double counted, so it is confident and
+        keeps to its person); each radar's tracks are assigned to the central tracks by one
+        gated Hungarian per radar per slot on the association filters (global nearest
+        neighbour; a radar's id swap or a person passing another cannot drag a track
+        along). The estimate itself is fused by ``rule``.
+        "paper": the paper's order: previous associations still inside the gate are kept,
+        the rest are assigned on decorrelated costs against the estimate.
+    gate (50.0; paper: 18): the Mahalanobis acceptance threshold A_th.
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
-    q_accel (1.5): white-noise acceleration PSD of the central CV model, m^2/s^3.
+    q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
+        m^2/s^3.
     rule ("decorrelation"): "decorrelation" (the paper) or "ci" (covariance intersection).
     confirm_m, confirm_n (2, 3): m/n confirmation of central tracks, in slots.
     keep_m (1), keep_s (0.7), keep_min_slots (3): a confirmed track is deleted with fewer
         than keep_m associated slots in its last keep_s seconds, and never on fewer than
         keep_min_slots slots (long slots would otherwise delete a track after one miss).
-    merge_distance_m (0.35): confirmed central tracks closer than this are merged...
+    merge_distance_m (0.0; paper mode 0.35): confirmed central tracks closer than this are
+        merged (0: never)...
     merge_veto (True): ...unless one radar fed both in one slot of the deletion window (that
         radar resolves two people there).
-    absorb_gate (18.0): a sensor track left over after association whose Mahalanobis
-        distance to a confirmed central track is at most this starts no new central track
-        (it is that person seen twice); None: every leftover starts one.
+    suppress_distance_m (0.35; paper mode None): of two confirmed central tracks closer than
+        this, not vetoed as above, only the older is reported; the younger is kept and is
+        reported again when they part (two radars that see one person apart make two
+        tracks; merging them would end one person's track when two people meet).
+    absorb_gate (50.0; paper mode 18): a sensor track left over after association whose
+        Mahalanobis distance to a confirmed central track is at most this starts no new
+        central track (it is that person seen twice); None: every leftover starts one.
     skip_empty_slots (True): a slot in which no radar reported (slots shorter than the
         radars' frame period) is neither a hit nor a miss for the m/n logic.
-    id_bonus (None): None is the paper's order: previous associations still inside the gate
-        are kept first and only the rest are assigned. A number: sensor-to-center association
-        is one gated Hungarian per radar over all its tracks, with this much cost taken off
-        the pair that was associated before (robust to a radar swapping its ids; a little
-        more accurate on the simulator, but slower with many tracks per radar).
+    id_bonus (0.0): "gnn" only: cost taken off the pair associated in the previous slot.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -92,28 +130,38 @@ class FusionConfig:
     """
 
     slot_s: float | None = None
-    gate: float = 18.0
+    association: str = "gnn"
+    gate: float = 50.0
     t_th_slots: float = 1.3
-    q_accel: float = 1.5
+    q_accel: float = 4.0
     rule: str = "decorrelation"
     confirm_m: int = 2
     confirm_n: int = 3
     keep_m: int = 1
     keep_s: float = 0.7
     keep_min_slots: int = 3
-    merge_distance_m: float = 0.35
+    merge_distance_m: float = 0.0
     c_max: float | None = 50.0
     ridge: str = "correlation"
     max_latency_s: float = 0.1
     memory_s: float = 5.0
     merge_veto: bool = True
-    absorb_gate: float | None = 18.0
+    suppress_distance_m: float | None = 0.35
+    absorb_gate: float | None = 50.0
     skip_empty_slots: bool = True
-    id_bonus: float | None = None
+    id_bonus: float = 0.0
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> FusionConfig:
+        """The paper's association (Sec. IV-B) with its A_th = 18 (:data:`PAPER_SETTINGS`);
+        ``overrides`` as the constructor's."""
+        return cls(**{**PAPER_SETTINGS, **overrides})
 
     def __post_init__(self) -> None:
-        if self.rule not in ("decorrelation", "ci"):
-            raise ValueError("rule must be 'decorrelation' or 'ci'")
+        if self.rule not in RULES:
+            raise ValueError(f"rule must be one of {', '.join(RULES)}")
+        if self.association not in ASSOCIATIONS:
+            raise ValueError(f"association must be one of {', '.join(ASSOCIATIONS)}")
         if not 1 <= self.confirm_m <= self.confirm_n <= 62:
             raise ValueError("need 1 <= confirm_m <= confirm_n <= 62")
         if self.ridge not in ("correlation", "raw"):
@@ -155,6 +203,7 @@ class FusionStats:
     merged: int = 0
     merges_vetoed: int = 0
     absorbed: int = 0
+    suppressed: int = 0  # track-slots not reported (suppress_distance_m)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -188,6 +237,7 @@ class FusionCenter:
         self.radar_index = {name: k for k, name in enumerate(self.poses)}
         self.T = float(self.config.slot_s)
         self.scale_free = self.config.ridge == "correlation"
+        self.gnn = self.config.association == "gnn"
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
         self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
             -1, 4, 4
@@ -203,6 +253,10 @@ class FusionCenter:
         # central tracks
         self.cx = np.zeros((0, 4))
         self.cC = np.zeros((0, 4, 4))
+        # the association filter of each central track (assoc_filter): the same sensor
+        # tracks fused as if independent; associations are decided on it
+        self.ax = np.zeros((0, 4))
+        self.aC = np.zeros((0, 4, 4))
         self.cid = np.zeros(0, dtype=np.int64)
         self.chits = np.zeros(0, dtype=np.uint64)
         self.cage = np.zeros(0, dtype=np.int64)
@@ -374,6 +428,7 @@ class FusionCenter:
         cfg = self.config
         tau = self.tau(m)
         T = self.T
+        gnn = self.gnn
         t_th = cfg.t_th_slots * T
         self.stats.slots += 1
         empty = not self.buffer.get(m)  # no radar reported in this slot: no evidence
@@ -383,9 +438,11 @@ class FusionCenter:
 
         # 2. predict central tracks (Eq. 8-9) and sensor memories to tau
         if len(self.cx):
-            self.cx, self.cC = kf_predict(
-                self.cx, self.cC, cv_transition(T), cv_process_noise(T, cfg.q_accel)
-            )
+            F, Q = cv_transition(T), cv_process_noise(T, cfg.q_accel)
+            self.cx, self.cC = kf_predict(self.cx, self.cC, F, Q)
+            if gnn:
+                self.ax, self.aC = kf_predict(self.ax, self.aC, F, Q)
+        ax, aC = (self.ax, self.aC) if gnn else (self.cx, self.cC)  # what associates
         if len(self.mkey):
             dtm = tau - self.mt
             self.mx, self.mC = kf_predict(
@@ -407,9 +464,8 @@ class FusionCenter:
             ci = np.where((prev >= 0) & (self.cid[ci] == prev), ci, -1)
             recent = np.zeros(N, dtype=bool)
             recent[found] = (tau - self.mfused_t[midx[found]]) <= t_th
-            # 3a. (the paper's order, id_bonus None) previous associations still inside the
-            # gate are kept; with id_bonus they only get a bonus in 3b
-            js = np.flatnonzero(ci >= 0) if cfg.id_bonus is None else np.zeros(0, dtype=np.int64)
+            # 3a. (paper) previous associations still inside the gate are kept
+            js = np.flatnonzero(ci >= 0) if not gnn else np.zeros(0, dtype=np.int64)
             kept_c = kept_s = np.zeros(0, dtype=np.int64)
             if len(js):
                 d = self._pair_mahalanobis(self.cx[ci[js]], self.cC[ci[js]], xs[js], Cs[js])
@@ -419,28 +475,36 @@ class FusionCenter:
                 kept_s, kept_c = js[first], ci[js[first]]
                 used_s[kept_s] = True
                 self.stats.sc_kept += len(kept_s)
-            # 3b. the rest: Mahalanobis costs (decorrelated for pairs fused within T_th),
-            # Hungarian per radar (a central track takes at most one track of each radar),
-            # the gate on the cost itself, the previous pair preferred by id_bonus
+            # 3b. the rest (gnn: all): Mahalanobis costs (paper: decorrelated for pairs fused
+            # within T_th; gnn: on the association filters), Hungarian per radar (a central
+            # track takes at most one track of each radar), the gate on the cost itself
             rs = np.flatnonzero(~used_s)
             new_c = new_s = np.zeros(0, dtype=np.int64)
             if len(rs):
-                D = mahalanobis_matrix(self.cx, self.cC, xs[rs], Cs[rs])
-                D = self._decorrelated_costs(D, rs, ci, recent, midx, xs, Cs)
+                D = self._gated_costs(ax, aC, xs[rs], Cs[rs], cfg.gate)
+                if not gnn and cfg.rule == "decorrelation":
+                    D = self._decorrelated_costs(D, rs, ci, recent, midx, xs, Cs)
+                bonus = cfg.id_bonus if gnn else 0.0
                 taken = np.zeros((M, len(self.poses)), dtype=bool)
                 taken[kept_c, ridx[kept_s]] = True
-                lc, ls = [], []
-                for r in np.unique(ridx[rs]):
-                    cols = np.flatnonzero(ridx[rs] == r)
-                    rows = np.flatnonzero(~taken[:, r])
-                    if not len(rows):
-                        continue
+                feas = (D <= cfg.gate) & ~taken[:, ridx[rs]]
+                # a track with one feasible central track that no other track of its radar
+                # can take is assigned as is; the Hungarian only solves the contested rest
+                n_col = feas.sum(axis=0)
+                fc, fj = np.nonzero(feas)
+                key = fc * len(self.poses) + ridx[rs[fj]]
+                _, inv, n_row = np.unique(key, return_inverse=True, return_counts=True)
+                sole = (n_col[fj] == 1) & (n_row[inv] == 1)
+                lc, ls = [fc[sole]], [rs[fj[sole]]]
+                contested = np.unique(fj[~sole])
+                for r in np.unique(ridx[rs[contested]]):
+                    cols = contested[ridx[rs[contested]] == r]
+                    rows = np.flatnonzero(feas[:, cols].any(axis=1))
                     sub = D[np.ix_(rows, cols)]
-                    if cfg.id_bonus is not None:
+                    if bonus:
                         same = ci[rs[cols]][None, :] == rows[:, None]
-                        ok = sub <= cfg.gate
-                        sub = np.where(ok, sub - cfg.id_bonus * same, np.inf) + cfg.id_bonus
-                    a, b = assign(sub, cfg.gate + (cfg.id_bonus or 0.0))
+                        sub = np.where(sub <= cfg.gate, sub - bonus * same, np.inf) + bonus
+                    a, b = assign(sub, cfg.gate + bonus)
                     lc.append(rows[a])
                     ls.append(rs[cols[b]])
                 if lc:
@@ -461,7 +525,7 @@ class FusionCenter:
             # twice (a radar's duplicate, or a track its radar already gave to another
             # central track): it starts nothing
             conf = np.flatnonzero(self.cconf)
-            D = mahalanobis_matrix(self.cx[conf], self.cC[conf], xs[rest], Cs[rest])
+            D = self._gated_costs(ax[conf], aC[conf], xs[rest], Cs[rest], cfg.absorb_gate)
             near = D.min(axis=0) <= cfg.absorb_gate
             self.stats.absorbed += int(near.sum())
             rest = rest[~near]
@@ -476,7 +540,40 @@ class FusionCenter:
             if stale.any():
                 self._mem_keep(~stale)
         c = self.cconf
+        if cfg.suppress_distance_m:
+            shadow = self._shadowed(cfg.suppress_distance_m)
+            self.stats.suppressed += int(shadow.sum())
+            c = c & ~shadow
         return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
+
+    def _shadowed(self, dist_m: float) -> np.ndarray:
+        """Confirmed central tracks not reported this slot: the younger of two closer than
+        ``dist_m`` that no radar fed both of in one slot of the deletion window (they are
+        most likely one person, seen apart by two radars; the track is kept, and reported
+        again as soon as the two part)."""
+        out = np.zeros(len(self.cx), dtype=bool)
+        conf = np.flatnonzero(self.cconf)
+        if len(conf) < 2:
+            return out
+        p = self.cx[conf, :2]
+        dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
+        ii, jj = np.nonzero(np.triu(dd < dist_m, k=1))
+        if not len(ii):
+            return out
+        keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
+        a, b = conf[ii], conf[jj]
+        fa, fb = self.cfed[a], self.cfed[b]
+        apart = ~((fa == fb) & (fa >= self.m - keep_n)).any(axis=1)
+        if not self.config.merge_veto:
+            apart[:] = True
+        older_a = self.cage[a] >= self.cage[b]
+        young = np.where(older_a, b, a)[apart]
+        old = np.where(older_a, a, b)[apart]
+        # in age order, so a chain of three reports only its oldest
+        for o, y in sorted(zip(old, young, strict=True), key=lambda t: -self.cage[t[0]]):
+            if not out[o]:
+                out[y] = True
+        return out
 
     def _start_tracks(self, rest, keys, ridx, xs, Cs, tau, hit):
         cfg = self.config
@@ -487,7 +584,7 @@ class FusionCenter:
             js = rest[ridx[rest] == r]
             take = np.zeros(len(js), dtype=bool)
             if len(gx):
-                a, b = assign(mahalanobis_matrix(gx, gC, xs[js], Cs[js]), cfg.gate)
+                a, b = assign(self._gated_costs(gx, gC, xs[js], Cs[js], cfg.gate), cfg.gate)
                 if len(a):
                     gx[a], gC[a] = fuse_independent(
                         gx[a],
@@ -511,6 +608,9 @@ class FusionCenter:
         self.next_id += n_new
         self.cx = np.concatenate([self.cx, gx])
         self.cC = np.concatenate([self.cC, gC])
+        if self.gnn:
+            self.ax = np.concatenate([self.ax, gx])
+            self.aC = np.concatenate([self.aC, gC])
         self.cid = np.concatenate([self.cid, ids])
         self.chits = np.concatenate([self.chits, np.zeros(n_new, dtype=np.uint64)])
         self.cage = np.concatenate([self.cage, np.zeros(n_new, dtype=np.int64)])
@@ -523,6 +623,23 @@ class FusionCenter:
             keys[rest], xs[rest], Cs[rest], tau, ids[owner_of[rest]], np.full(len(rest), tau)
         )
         return np.concatenate([hit, np.ones(n_new, dtype=bool)])
+
+    def _gated_costs(self, xa, Ca, xb, Cb, gate: float) -> np.ndarray:
+        """The (M, N) squared Mahalanobis distances, computed only for pairs that can be
+        inside ``gate`` (``inf`` elsewhere): a pair's distance is at least
+        ``|dp|^2 / (tr Ca_p + tr Cb_p)`` (``p``: the position block), a cheap bound that
+        prunes most pairs of a large scene before any 4x4 solve."""
+        M, N = len(xa), len(xb)
+        D = np.full((M, N), np.inf)
+        if not (M and N):
+            return D
+        dp = xa[:, None, :2] - xb[None, :, :2]
+        ta = Ca[:, 0, 0] + Ca[:, 1, 1]
+        tb = Cb[:, 0, 0] + Cb[:, 1, 1]
+        ii, jj = np.nonzero((dp**2).sum(-1) <= gate * (ta[:, None] + tb[None, :]))
+        if len(ii):
+            D[ii, jj] = self._pair_mahalanobis(xa[ii], Ca[ii], xb[jj], Cb[jj])
+        return D
 
     def _pair_mahalanobis(self, xa, Ca, xb, Cb) -> np.ndarray:
         d = xa - xb
@@ -582,7 +699,25 @@ class FusionCenter:
             C = safe(precision(P), self.repairs, "sc:covariance", cfg.c_max, self.scale_free)
             self.cx[u] = (C @ y[..., None])[..., 0]
             self.cC[u] = C
+        if self.gnn:
+            self._fuse_assoc(pc, xs_, Ps if cfg.rule != "ci" else precision(Cs_))
         self._mem_store(keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau))
+
+    def _fuse_assoc(self, pc, xs_, Ps) -> None:
+        """The association filters: every pair fused as if independent (``Ps``: the sensor
+        tracks' precisions)."""
+        cfg = self.config
+        u = np.unique(pc)
+        Pa = precision(self.aC[u])
+        P = Pa.copy()
+        y = (Pa @ self.ax[u][..., None])[..., 0]
+        pos = np.searchsorted(u, pc)
+        np.add.at(P, pos, Ps)
+        np.add.at(y, pos, (Ps @ xs_[..., None])[..., 0])
+        # a sum of positive definite precisions: repaired once, as a covariance
+        C = safe(precision(P), self.repairs, "assoc:covariance", cfg.c_max, self.scale_free)
+        self.ax[u] = (C @ y[..., None])[..., 0]
+        self.aC[u] = C
 
     def _fuse_ci_rounds(self, pc, xs_, Cs_) -> None:
         """Covariance intersection is pairwise: fuse each central track with its matched
@@ -644,6 +779,8 @@ class FusionCenter:
             self.stats.deleted += int(dead.sum())
             k = ~dead
             self.cx, self.cC, self.cid = self.cx[k], self.cC[k], self.cid[k]
+            if self.gnn:
+                self.ax, self.aC = self.ax[k], self.aC[k]
             self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
             self.cfed = self.cfed[k]
 
