@@ -13,7 +13,7 @@ from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
 from oracle_radar.calibration.pairwise import _select_paper, candidates
-from oracle_radar.calibration.rigid import fit_rigid_with_range_bias
+from oracle_radar.calibration.rigid import bias_residuals, fit_rigid_with_range_bias, residuals
 from oracle_radar.calibration.trajectories import Trajectory
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.metrics.calibration import pose_errors
@@ -137,6 +137,28 @@ def test_range_bias_is_recovered(rng) -> None:
     np.testing.assert_allclose(tt, rel.t, atol=1e-6)
     _R0, t0 = fit_rigid(pb, pa)  # without the bias term the translation is off by ~2b
     assert np.linalg.norm(t0 - rel.t) > 0.1
+
+
+def test_range_bias_fit_never_leaves_a_better_kabsch_fit(rng) -> None:
+    """A 4 s straight walk seen by two facing radars, noisy, no true bias: the joint fit must
+    not end worse than the Kabsch fit it starts from. (An undamped Gauss-Newton step with b
+    clipped at 0 after the joint solve turned a 0.10 m fit into a 1.9 m one here, 60 deg off,
+    and flipped radars of the simulator's vs-in-line walks by a half turn.)"""
+    t = np.arange(0, 4, 1 / RATE)
+    w = np.c_[1.0 + 0.9 * t, np.full(len(t), 1.9)]
+    A, B = Pose2D(0.0, 0.0, np.pi / 2), Pose2D(0.0, 3.9, -np.pi / 2)
+    pa = A.inverse().apply_points(w) + rng.normal(0, 0.08, (len(t), 2))
+    pb = B.inverse().apply_points(w) + rng.normal(0, 0.08, (len(t), 2))
+    weights = rng.uniform(3, 75, len(t))
+    R0, t0 = fit_rigid(pb, pa, weights)
+    R, tt, b = fit_rigid_with_range_bias(pb, pa, weights)
+    res0 = weights @ residuals(pb, pa, R0, t0) ** 2
+    res = weights @ bias_residuals(pb, pa, R, tt, b) ** 2
+    assert res <= res0 * (1 + 1e-9)
+    rel = A.inverse().compose(B)
+    assert np.linalg.norm(tt - rel.t) < 0.3
+    dth = np.arctan2(R[1, 0], R[0, 0]) - rel.theta_rad
+    assert abs(np.degrees(np.arctan2(np.sin(dth), np.cos(dth)))) < 5.0
 
 
 def test_time_alignment_pairs_nearest_within_tolerance() -> None:

@@ -66,24 +66,47 @@ def fit_rigid_with_range_bias(
     R, t = fit_rigid(p, q, w)
     th, b = float(np.arctan2(R[1, 0], R[0, 0])), 0.0
     sw = np.sqrt(w)
+    ridge = np.diag([0.0, 0.0, 0.0, 1e-6 * max(float(w.sum()), 1.0)])
+
+    def residual(th: float, t: np.ndarray, b: float) -> np.ndarray:
+        return (p + b * up) @ rotation_matrix(th).T + t - (q + b * uq)
+
+    def cost(r: np.ndarray) -> float:
+        return float(w @ (r**2).sum(axis=1))
+
+    r = residual(th, t, b)
+    f = cost(r)
     for _ in range(iterations):
         c, s_ = np.cos(th), np.sin(th)
         R = np.array([[c, -s_], [s_, c]])
         dR = np.array([[-s_, -c], [c, -s_]])
-        pb = p + b * up
-        r = pb @ R.T + t - (q + b * uq)  # (k, 2)
         J = np.empty((len(p), 2, 4))
-        J[:, :, 0] = pb @ dR.T
+        J[:, :, 0] = (p + b * up) @ dR.T
         J[:, :, 1] = [1.0, 0.0]
         J[:, :, 2] = [0.0, 1.0]
         J[:, :, 3] = up @ R.T - uq
         Jw = (J * sw[:, None, None]).reshape(-1, 4)
         rw = (r * sw[:, None]).ravel()
-        A = Jw.T @ Jw + np.diag([0.0, 0.0, 0.0, 1e-6 * max(float(w.sum()), 1.0)])
-        step = -np.linalg.solve(A, Jw.T @ rw)
-        th += step[0]
-        t = t + step[1:3]
-        b = float(np.clip(b + step[3], 0.0, max_bias_m))
+        step = -np.linalg.solve(Jw.T @ Jw + ridge, Jw.T @ rw)
+        b_new = b + step[3]
+        if not 0.0 <= b_new <= max_bias_m:
+            # b at its bound: the other three parameters re-solved with b held there (a
+            # clipped joint step would move theta and t for a b that was not taken)
+            b_new = float(np.clip(b_new, 0.0, max_bias_m))
+            rw3 = rw + Jw[:, 3] * (b_new - b)
+            step[:3] = -np.linalg.solve(Jw[:, :3].T @ Jw[:, :3], Jw[:, :3].T @ rw3)
+            step[3] = b_new - b
+        # backtracking: a Gauss-Newton step far from the optimum can overshoot
+        for _half in range(12):
+            r_new = residual(th + step[0], t + step[1:3], b + step[3])
+            f_new = cost(r_new)
+            if f_new <= f:
+                break
+            step = 0.5 * step
+        else:
+            break
+        th, t, b = th + step[0], t + step[1:3], float(np.clip(b + step[3], 0.0, max_bias_m))
+        r, f = r_new, f_new
         if np.abs(step).max() < 1e-7:
             break
     return rotation_matrix(th), t, b
