@@ -29,6 +29,11 @@ def _walk(rng, t, center=(3.5, 2.0), kind="lissajous", phase=0.0):
     return np.column_stack([cx + 2.0 * np.sin(a), cy + 1.2 * np.sin(2 * a + 0.3)])
 
 
+#: The synthetic walks here have no near-surface range bias: the calibrator's prior on it
+#: (0.08 m by default, for real and simulated trackers) is set to their truth.
+NO_BIAS = {"range_bias_prior_m": 0.0}
+
+
 def _trajs(
     poses: dict[str, Pose2D],
     walks: list[np.ndarray],
@@ -214,7 +219,7 @@ def test_masking_repairs_a_planted_wrong_association(rng) -> None:
 
     assert err(cfg_old) > 0.1
     assert err(cfg_new) < 0.02
-    assert err(CalibrationConfig(slot_s=1 / RATE)) < 0.05  # consensus as well
+    assert err(CalibrationConfig(slot_s=1 / RATE, **NO_BIAS)) < 0.05  # consensus as well
 
 
 def test_network_places_a_radar_that_never_sees_the_reference_people(rng) -> None:
@@ -234,7 +239,8 @@ def test_network_places_a_radar_that_never_sees_the_reference_people(rng) -> Non
         return np.full(len(tt), k in sees)
 
     trajs = _trajs(poses, [left, right], t, 0.03, rng, visible)
-    cal = Calibrator(reference="r1", config=CalibrationConfig(slot_s=1 / RATE)).fit(trajs)
+    cfg = CalibrationConfig(slot_s=1 / RATE, **NO_BIAS)
+    cal = Calibrator(reference="r1", config=cfg).fit(trajs)
     assert not cal.unreachable_
     assert "via" in cal.poses_.info["r3"]
     err = pose_errors(cal.poses_, PoseSet(poses))

@@ -66,6 +66,13 @@ class CalibrationConfig:
     inlier_rms_m (0.25): consensus: RMS under a proposal for a pair to count as an inlier.
     max_hypotheses (40): consensus: proposals tried (the best candidates by cost).
     estimate_range_bias (True): consensus: estimate the common near-surface range bias.
+    range_bias_prior_m (0.08), range_bias_prior_std_m (0.02): a prior ``b ~ N(b0, std^2)`` on
+        the range bias (None: no prior). A pair's own estimate of ``b`` is poor: it is
+        observable only when the radars see people from different sides, and other
+        systematic track errors leak into it (on the simulator the per-pair estimates spread
+        over 0-0.11 m while the tracker's true offset is 0.06-0.085 m). 0.08 m is about half
+        a body's depth; set it for your radars' trackers (0 for trackers that report body
+        centres). The prior counts one sample per ``residual_correlation_s``.
     estimate_clock (False): scan the other radar's clock offset and apply it.
     clock_search_s (0.25): scan +- this many seconds (50 ms, then 5 ms steps).
     min_total_overlap_s (5.0): below this much inlier overlap the result is "insufficient".
@@ -91,6 +98,8 @@ class CalibrationConfig:
     inlier_rms_m: float = 0.25
     max_hypotheses: int = 40
     estimate_range_bias: bool = True
+    range_bias_prior_m: float | None = 0.08
+    range_bias_prior_std_m: float = 0.02
     estimate_clock: bool = False
     clock_search_s: float = 0.25
     min_total_overlap_s: float = 5.0
@@ -315,7 +324,7 @@ def _select_consensus(
         m = S.c == n
         for _ in range(3):  # propose, collect inliers, refit on them, collect again
             if cfg.estimate_range_bias:
-                R, t, b = fit_rigid_with_range_bias(S.p[m], S.q[m], S.w[m])
+                R, t, b = fit_rigid_with_range_bias(S.p[m], S.q[m], S.w[m], **_bias_prior(cfg))
             else:
                 (R, t), b = fit_rigid(S.p[m], S.q[m], S.w[m]), 0.0
             new = _inliers(S, R, t, b, cfg.inlier_rms_m)
@@ -334,6 +343,18 @@ def _select_consensus(
             found[same] = (m, score, R, t)
     found.sort(key=lambda f: -f[1])
     return found
+
+
+def _bias_prior(cfg: CalibrationConfig) -> dict[str, float]:
+    """The range-bias prior of :func:`fit_rigid_with_range_bias` (samples are correlated over
+    ``residual_correlation_s``)."""
+    if cfg.range_bias_prior_m is None:
+        return {}
+    return {
+        "prior_m": cfg.range_bias_prior_m,
+        "prior_std_m": cfg.range_bias_prior_std_m,
+        "samples_per_independent": max(cfg.residual_correlation_s / (cfg.slot_s or 1 / 15), 1.0),
+    }
 
 
 def _same_transform(Ra, ta, Rb, tb, pos_m: float = 0.3, ang_deg: float = 5.0) -> bool:
@@ -445,7 +466,13 @@ def _finish(
     def fit(clock_s: float):
         p = S.p[mask] - clock_s * S.v[mask]  # the other radar's samples, clock-corrected
         if cfg.method == "consensus":
-            return robust_fit(p, S.q[mask], S.w[mask], with_bias=cfg.estimate_range_bias)
+            return robust_fit(
+                p,
+                S.q[mask],
+                S.w[mask],
+                with_bias=cfg.estimate_range_bias,
+                bias_prior=_bias_prior(cfg),
+            )
         R, t = fit_rigid(p, S.q[mask])
         return R, t, 0.0, np.ones(len(p))
 
