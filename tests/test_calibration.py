@@ -252,6 +252,26 @@ def test_network_places_a_radar_that_never_sees_the_reference_people(rng) -> Non
     assert "r3" in cal2.unreachable_
 
 
+def test_a_half_turn_ambiguity_is_refused_not_guessed(rng) -> None:
+    """Two people walk point-symmetrically about the room's centre (the simulator's
+    vs-in-line walks): the true pose and the one turned by half a turn about the centre
+    explain both radars' trajectories equally well. With two radars nothing can tell them
+    apart, so the radar is not placed and the reason says so; a third walker who breaks the
+    symmetry lets it be placed."""
+    t = np.arange(0, 40, 1 / RATE)
+    c = np.array([3.5, 2.0])
+    f = np.column_stack([1.8 * np.sin(2 * np.pi * t / 17), 0.9 * np.sin(2 * np.pi * t / 11 + 0.4)])
+    walks = [c + f, c - f]
+    poses = {"a": Pose2D(0.0, 2.0, -np.pi / 2), "b": Pose2D(7.0, 2.0, np.pi / 2)}
+    cfg = CalibrationConfig(slot_s=1 / RATE, **NO_BIAS)
+    cal = Calibrator(reference="a", config=cfg).fit(_trajs(poses, walks, t, 0.03, rng))
+    assert "b" in cal.unreachable_ and "equally well" in cal.unreachable_["b"]
+    third = _walk(rng, t, center=(4.5, 3.0), phase=1.3)
+    cal = Calibrator(reference="a", config=cfg).fit(_trajs(poses, [*walks, third], t, 0.03, rng))
+    err = pose_errors(cal.poses_, PoseSet(poses))
+    assert err["b"]["position_m"] < 0.05
+
+
 @pytest.mark.parametrize("case", ["short", "disjoint", "straight"])
 def test_insufficient_data_is_reported_not_guessed(rng, case) -> None:
     poses = {"a": Pose2D(0.0, 0.0, -np.pi / 2), "b": Pose2D(7.0, 4.0, np.pi / 2)}

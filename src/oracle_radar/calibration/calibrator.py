@@ -110,7 +110,12 @@ class Calibrator:
             pairs.append(calibrate_pair(a, b, trajs.get(a, []), trajs.get(b, []), cfg, slot))
         from oracle_radar.calibration.network import solve_network
 
-        poses, covs, unreachable, dropped, used = solve_network(order, ref, pairs)
+        poses, covs, unreachable, dropped, used = solve_network(
+            order,
+            ref,
+            pairs,
+            max_ambiguity=cfg.max_ambiguity if cfg.method == "consensus" else None,
+        )
         # where the network chose a pair's runner-up pose, report that one
         pairs = [next((a for a in p.alternatives if any(a is u for u in used)), p) for p in pairs]
         self.pairs_ = pairs

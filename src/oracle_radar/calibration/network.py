@@ -54,12 +54,18 @@ def solve_network(
     *,
     robust: bool = True,
     max_drops: int = 10,
+    max_ambiguity: float | None = None,
 ) -> tuple[
     dict[str, Pose2D], dict[str, np.ndarray], dict[str, str], list[PairResult], list[PairResult]
 ]:
     """Poses (reference frame), their 3x3 covariances, unreachable radars with reasons, the
     edges dropped as inconsistent, and the edges the poses rest on (an edge's alternative
-    where it was chosen)."""
+    where it was chosen).
+
+    ``max_ambiguity``: an edge whose runner-up pose scored at least this fraction of its
+    best (``info["ambiguity"]``: symmetric walks, a person seen from above) is used only
+    where a cycle of other edges confirms it; a radar that hangs on such an edge alone is
+    not placed."""
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
     if robust:
@@ -87,7 +93,39 @@ def solve_network(
         _, _, e, X, covs, unreachable = min(tied, key=lambda t: t[1])
         ok = [x for x in ok if x is not e]
         dropped.append(e)
+    if max_ambiguity is not None:
+        weak = [
+            e for e in ok if e.info.get("ambiguity", 0.0) >= max_ambiguity and _is_bridge(e, ok)
+        ]
+        if weak:
+            ok = [e for e in ok if not any(e is w for w in weak)]
+            X, covs, unreachable, _cost = _solve(radars, reference, ok, edges)
+            for w in weak:
+                for r in (w.reference, w.other):
+                    if r in unreachable:
+                        unreachable[r] = (
+                            f"two poses against {w.other if r == w.reference else w.reference}"
+                            f" explain the trajectories about equally well (runner-up score "
+                            f"{w.info['ambiguity']:.2f} of the best) and no other radar "
+                            "confirms either"
+                        )
     return X, covs, unreachable, dropped, ok
+
+
+def _is_bridge(e: PairResult, edges: Sequence[PairResult]) -> bool:
+    """Whether ``e`` is the only path between its radars among ``edges``."""
+    adj: dict[str, set[str]] = {}
+    for x in edges:
+        if x is not e:
+            adj.setdefault(x.reference, set()).add(x.other)
+            adj.setdefault(x.other, set()).add(x.reference)
+    seen, todo = {e.reference}, [e.reference]
+    while todo:
+        for n in adj.get(todo.pop(), ()):
+            if n not in seen:
+                seen.add(n)
+                todo.append(n)
+    return e.other not in seen
 
 
 #: the uncertainty a group of already placed radars adds to a cycle check: 0.15 m, 3 deg

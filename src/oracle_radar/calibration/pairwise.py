@@ -87,6 +87,9 @@ class CalibrationConfig:
     max_alternatives (2), alternative_ratio (0.5): consensus: keep up to this many runner-up
         transforms whose score is at least this fraction of the best, for the network solve
         to choose among when the best is inconsistent with the other radars.
+    max_ambiguity (0.8): consensus: a pair whose runner-up transform scores at least this
+        fraction of its best places a radar only where another path through the network
+        confirms it (None: always).
     """
 
     method: str = "consensus"
@@ -109,6 +112,7 @@ class CalibrationConfig:
     check_sufficiency: bool = True
     max_alternatives: int = 2
     alternative_ratio: float = 0.5
+    max_ambiguity: float | None = 0.8
 
     def __post_init__(self) -> None:
         if self.method not in ("consensus", "paper"):
@@ -424,6 +428,7 @@ def calibrate_pair(
         )
     S = stack_candidates(cands, ref, oth)
     alternatives: list[np.ndarray] = []
+    ambiguity = 0.0
     if cfg.method == "consensus":
         found = _select_consensus(cands, S, cfg)
         mask = found[0][0] if found else np.zeros(len(S.p), dtype=bool)
@@ -434,10 +439,13 @@ def calibrate_pair(
             for f in found[1 : 1 + cfg.max_alternatives]
             if f[1] >= cfg.alternative_ratio * found[0][1]
         ]
+        if len(found) > 1 and found[0][1] > 0:
+            ambiguity = found[1][1] / found[0][1]
     else:
         chosen = {id(c) for c in _select_paper(cands, ref, oth, cfg, slot_s)}
         mask = np.isin(S.c, [n for n, c in enumerate(cands) if id(c) in chosen])
     res = _finish(base, cands, S, mask, cfg, slot_s, ref, oth)
+    res.info["ambiguity"] = ambiguity
     if res.ok and alternatives:
         alts = [_finish(base, cands, S, m, cfg, slot_s, ref, oth) for m in alternatives]
         res = replace(res, alternatives=tuple(x for x in alts if x.ok))
