@@ -286,6 +286,21 @@ def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.fusion import tune_fusion
+
+    rows = tune_fusion(a.workers)
+    print("| fusion center | MOTA % | MOTP m | IDF1 % | reported ids | started | runs |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['variant']} | {r['mota']:.1f} | {r['motp_m']:.3f} | {r['idf1']:.1f} | "
+            f"{r['ids']:.1f} | {r['started']:.1f} | {r['runs']} |"
+        )
+    _write_json(a.json, rows)
+    return 0
+
+
 def cmd_bench_speed(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -558,6 +573,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write the table as JSON to this file")
     s.set_defaults(func=cmd_bench_tune_baselines)
+    s = b.add_parser(
+        "tune-fusion",
+        help="the fusion center's association variants on the baselines' tuning sequences",
+    )
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the table as JSON to this file")
+    s.set_defaults(func=cmd_bench_tune_fusion)
     s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")
     s.add_argument("recording")
     s.add_argument("--poses", required=True, help="poses of the recording's radars")

@@ -313,3 +313,68 @@ def error_mix(
         k: 100.0 * sum(getattr(s, k) for s in sel) / objects
         for k in ("misses", "false_positives", "switches")
     }
+
+
+# --------------------------------------------------------------------------- tuning
+
+#: The fusion center's variants `oracle bench tune-fusion` compares: name -> a function of the
+#: slot length returning its config. The default was chosen with this table.
+FUSION_VARIANTS = {
+    "paper's association (A_th 18, merge at 0.35 m)": lambda T: FusionConfig.paper(slot_s=T),
+    "paper's association, A_th 50": lambda T: FusionConfig.paper(
+        slot_s=T, gate=50.0, absorb_gate=50.0
+    ),
+    "paper's association, suppression instead of merging": lambda T: FusionConfig.paper(
+        slot_s=T, merge_distance_m=0.0, suppress_distance_m=0.35
+    ),
+    "GNN, A_th 18": lambda T: FusionConfig(slot_s=T, gate=18.0, absorb_gate=18.0),
+    "GNN, merging instead of suppression": lambda T: FusionConfig(
+        slot_s=T, merge_distance_m=0.35, suppress_distance_m=None
+    ),
+    "GNN, q 1.5": lambda T: FusionConfig(slot_s=T, q_accel=1.5),
+    "GNN, bonus 2 for the previous pair": lambda T: FusionConfig(slot_s=T, id_bonus=2.0),
+    "GNN (the default)": lambda T: FusionConfig(slot_s=T),
+    "GNN, covariance intersection": lambda T: FusionConfig(slot_s=T, rule="ci"),
+}
+
+
+def _tune_fusion_one(scenario) -> list[tuple[str, float, float, float, int, int]]:
+    from oracle_radar.metrics.evaluate import evaluate_in_world
+
+    sim = cached_simulate(scenario)
+    combo = ("r1", "r2", "r3")
+    poses = {r: p for r, p in sim.poses.relative_to("r1").poses.items() if r in combo}
+    msgs = [m for m in sim.messages if m.radar in combo]
+    T = median_frame_period(msgs)
+    out = []
+    for name, make in FUSION_VARIANTS.items():
+        slots, center = fuse_messages(msgs, poses, make(T))
+        tab = slots_to_table(slots)
+        r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], tab)
+        ids = len(np.unique(tab.ids)) if len(tab) else 0
+        out.append((name, r.mota, r.motp_m, r.idf1, ids, center.stats.started))
+    return out
+
+
+def tune_fusion(workers: int = 1) -> list[dict]:
+    """Every variant of :data:`FUSION_VARIANTS` on the baselines' tuning sequences (12, seeds
+    5000+, 3 people, radars r1-r3, true poses, T_c = T_s): mean MOTA, MOTP, IDF1, reported
+    central ids and central tracks started per sequence."""
+    from oracle_radar.bench.baselines import tuning_dataset
+
+    rows = flat_map(_tune_fusion_one, tuning_dataset(3), workers, progress="sequences")
+    out = []
+    for name in FUSION_VARIANTS:
+        sel = np.array([r[1:] for r in rows if r[0] == name], dtype=float)
+        out.append(
+            {
+                "variant": name,
+                "mota": float(100 * sel[:, 0].mean()),
+                "motp_m": float(np.nanmean(sel[:, 1])),
+                "idf1": float(100 * np.nanmean(sel[:, 2])),
+                "ids": float(sel[:, 3].mean()),
+                "started": float(sel[:, 4].mean()),
+                "runs": len(sel),
+            }
+        )
+    return out
