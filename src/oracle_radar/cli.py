@@ -193,7 +193,10 @@ def cmd_bench_calibration(a: argparse.Namespace) -> int:
     )
 
     scores = run_calibration_bench(
-        calibration_scenarios(seeds=range(a.seeds), duration_s=a.duration), a.workers
+        calibration_scenarios(
+            seeds=range(a.first_seed, a.first_seed + a.seeds), duration_s=a.duration
+        ),
+        a.workers,
     )
     summary = summarize_calibration(scores)
     print(format_calibration(summary))
@@ -541,6 +544,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_bench_realism)
     s = b.add_parser("calibration", help="the paper's Tab. 1 on the simulator (old/new/ours)")
     s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument(
+        "--first-seed", type=int, default=0, help="repetition index of the first seed (default 0)"
+    )
     s.add_argument("--duration", type=float, default=40.0)
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write the summary as JSON to this file")
