@@ -289,16 +289,23 @@ def tuning_dataset(people: int = 3, duration_s: float = 40.0):
     ]
 
 
-def _tune_one(scenario) -> list[tuple[str, int, float, float, float]]:
+def tuning_inputs(scenario):
+    """One tuning sequence as the tuning tables use it: the simulation, poses of r1-r3 in
+    r1's frame, their messages and the median frame period."""
     from oracle_radar.calibration.calibrator import median_frame_period
-    from oracle_radar.metrics.evaluate import evaluate_in_world
     from oracle_radar.sim.cache import cached_simulate
 
     sim = cached_simulate(scenario)
     combo = ("r1", "r2", "r3")
     poses = {r: p for r, p in sim.poses.relative_to("r1").poses.items() if r in combo}
     msgs = [m for m in sim.messages if m.radar in combo]
-    T = median_frame_period(msgs)
+    return sim, poses, msgs, median_frame_period(msgs)
+
+
+def _tune_one(scenario) -> list[tuple[str, int, float, float, float]]:
+    from oracle_radar.metrics.evaluate import evaluate_in_world
+
+    sim, poses, msgs, T = tuning_inputs(scenario)
     out = []
     for name, grid in TUNING_GRID.items():
         for i, kw in enumerate(grid):

@@ -339,13 +339,9 @@ FUSION_VARIANTS = {
 
 
 def _tune_fusion_one(scenario) -> list[tuple[str, float, float, float, int, int]]:
-    from oracle_radar.metrics.evaluate import evaluate_in_world
+    from oracle_radar.bench.baselines import tuning_inputs
 
-    sim = cached_simulate(scenario)
-    combo = ("r1", "r2", "r3")
-    poses = {r: p for r, p in sim.poses.relative_to("r1").poses.items() if r in combo}
-    msgs = [m for m in sim.messages if m.radar in combo]
-    T = median_frame_period(msgs)
+    sim, poses, msgs, T = tuning_inputs(scenario)
     out = []
     for name, make in FUSION_VARIANTS.items():
         slots, center = fuse_messages(msgs, poses, make(T))

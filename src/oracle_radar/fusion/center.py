@@ -688,36 +688,32 @@ class FusionCenter:
                 dy[same] -= (Pbar @ self.mx[mi][..., None])[..., 0]
             self.stats.decorrelated_fusions += int(same.sum())
             self.stats.independent_fusions += int((~same).sum())
-            u = np.unique(pc)
-            Pc = precision(self.cC[u])
-            P = Pc.copy()
-            y = (Pc @ self.cx[u][..., None])[..., 0]
-            pos = np.searchsorted(u, pc)
-            np.add.at(P, pos, dP)
-            np.add.at(y, pos, dy)
-            P = safe(P, self.repairs, "sc:precision", cfg.c_max, self.scale_free)
-            C = safe(precision(P), self.repairs, "sc:covariance", cfg.c_max, self.scale_free)
-            self.cx[u] = (C @ y[..., None])[..., 0]
-            self.cC[u] = C
+            self._add_information(self.cx, self.cC, pc, dP, dy, "sc")
         if self.gnn:
-            self._fuse_assoc(pc, xs_, Ps if cfg.rule != "ci" else precision(Cs_))
+            # the association filters: every pair fused as if independent
+            Ps = Ps if cfg.rule != "ci" else precision(Cs_)
+            self._add_information(self.ax, self.aC, pc, Ps, (Ps @ xs_[..., None])[..., 0], None)
         self._mem_store(keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau))
 
-    def _fuse_assoc(self, pc, xs_, Ps) -> None:
-        """The association filters: every pair fused as if independent (``Ps``: the sensor
-        tracks' precisions)."""
+    def _add_information(self, x, C, pc, dP, dy, site: str | None) -> None:
+        """In place: rows ``pc`` of the tracks ``(x, C)`` gain the information ``(dP, dy)``
+        (summed per track). ``site``: the repair counters' name, the precision repaired
+        too; None: only the covariance (``dP`` is a sum of positive definite precisions)."""
         cfg = self.config
         u = np.unique(pc)
-        Pa = precision(self.aC[u])
-        P = Pa.copy()
-        y = (Pa @ self.ax[u][..., None])[..., 0]
+        Pu = precision(C[u])
+        P = Pu.copy()
+        y = (Pu @ x[u][..., None])[..., 0]
         pos = np.searchsorted(u, pc)
-        np.add.at(P, pos, Ps)
-        np.add.at(y, pos, (Ps @ xs_[..., None])[..., 0])
-        # a sum of positive definite precisions: repaired once, as a covariance
-        C = safe(precision(P), self.repairs, "assoc:covariance", cfg.c_max, self.scale_free)
-        self.ax[u] = (C @ y[..., None])[..., 0]
-        self.aC[u] = C
+        np.add.at(P, pos, dP)
+        np.add.at(y, pos, dy)
+        if site is not None:
+            P = safe(P, self.repairs, f"{site}:precision", cfg.c_max, self.scale_free)
+        Cn = safe(
+            precision(P), self.repairs, f"{site or 'assoc'}:covariance", cfg.c_max, self.scale_free
+        )
+        x[u] = (Cn @ y[..., None])[..., 0]
+        C[u] = Cn
 
     def _fuse_ci_rounds(self, pc, xs_, Cs_) -> None:
         """Covariance intersection is pairwise: fuse each central track with its matched
