@@ -97,7 +97,9 @@ class FusionConfig:
         neighbour; a radar's id swap or a person passing another cannot drag a track
         along). The estimate itself is fused by ``rule``.
         "paper": the paper's order: previous associations still inside the gate are kept,
-        the rest are assigned on decorrelated costs against the estimate.
+        the rest are assigned on costs against the estimate (decorrelated with the
+        "decorrelation" rule; covariance intersection keeps no per-sensor information to
+        remove).
     gate (50.0; paper: 18): the Mahalanobis acceptance threshold A_th.
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
@@ -253,8 +255,8 @@ class FusionCenter:
         # central tracks
         self.cx = np.zeros((0, 4))
         self.cC = np.zeros((0, 4, 4))
-        # the association filter of each central track (assoc_filter): the same sensor
-        # tracks fused as if independent; associations are decided on it
+        # the association filter of each central track (association "gnn"): the same
+        # sensor tracks fused as if independent; associations are decided on it
         self.ax = np.zeros((0, 4))
         self.aC = np.zeros((0, 4, 4))
         self.cid = np.zeros(0, dtype=np.int64)
