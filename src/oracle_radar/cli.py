@@ -572,20 +572,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-stonesoup", action="store_true", help="skip the Stone Soup baseline (an extra)"
     )
     s.set_defaults(func=cmd_bench_accuracy)
-    s = b.add_parser(
-        "tune-baselines",
-        help="choose the baselines' settings on tuning sequences (not the benchmark's)",
-    )
-    s.add_argument("--workers", type=int, default=2)
-    s.add_argument("--json", help="also write the table as JSON to this file")
-    s.set_defaults(func=cmd_bench_tune_baselines)
-    s = b.add_parser(
-        "tune-fusion",
-        help="the fusion center's association variants on the baselines' tuning sequences",
-    )
-    s.add_argument("--workers", type=int, default=2)
-    s.add_argument("--json", help="also write the table as JSON to this file")
-    s.set_defaults(func=cmd_bench_tune_fusion)
+    for name, func, text in (
+        (
+            "tune-baselines",
+            cmd_bench_tune_baselines,
+            "choose the baselines' settings on tuning sequences (not the benchmark's)",
+        ),
+        (
+            "tune-fusion",
+            cmd_bench_tune_fusion,
+            "the fusion center's association variants on the baselines' tuning sequences",
+        ),
+    ):
+        s = b.add_parser(name, help=text)
+        s.add_argument("--workers", type=int, default=2)
+        s.add_argument("--json", help="also write the table as JSON to this file")
+        s.set_defaults(func=func)
     s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")
     s.add_argument("recording")
     s.add_argument("--poses", required=True, help="poses of the recording's radars")

@@ -240,6 +240,8 @@ class FusionCenter:
         self.T = float(self.config.slot_s)
         self.scale_free = self.config.ridge == "correlation"
         self.gnn = self.config.association == "gnn"
+        # the deletion window in slots (never fewer than keep_min_slots)
+        self.keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
         self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
             -1, 4, 4
@@ -554,20 +556,10 @@ class FusionCenter:
         most likely one person, seen apart by two radars; the track is kept, and reported
         again as soon as the two part)."""
         out = np.zeros(len(self.cx), dtype=bool)
-        conf = np.flatnonzero(self.cconf)
-        if len(conf) < 2:
+        a, b, vetoed = self._close_pairs(np.flatnonzero(self.cconf), dist_m)
+        if not len(a):
             return out
-        p = self.cx[conf, :2]
-        dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
-        ii, jj = np.nonzero(np.triu(dd < dist_m, k=1))
-        if not len(ii):
-            return out
-        keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
-        a, b = conf[ii], conf[jj]
-        fa, fb = self.cfed[a], self.cfed[b]
-        apart = ~((fa == fb) & (fa >= self.m - keep_n)).any(axis=1)
-        if not self.config.merge_veto:
-            apart[:] = True
+        apart = ~vetoed
         older_a = self.cage[a] >= self.cage[b]
         young = np.where(older_a, b, a)[apart]
         old = np.where(older_a, a, b)[apart]
@@ -625,6 +617,23 @@ class FusionCenter:
             keys[rest], xs[rest], Cs[rest], tau, ids[owner_of[rest]], np.full(len(rest), tau)
         )
         return np.concatenate([hit, np.ones(n_new, dtype=bool)])
+
+    def _close_pairs(
+        self, idx: np.ndarray, dist_m: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs ``(a, b)`` of tracks ``idx`` closer than ``dist_m`` (in index order),
+        and whether each is vetoed as a duplicate: a radar fed both in one slot of the
+        deletion window, so it sees two people there (``merge_veto``)."""
+        empty = np.zeros(0, dtype=np.int64)
+        if len(idx) < 2:
+            return empty, empty, np.zeros(0, dtype=bool)
+        p = self.cx[idx, :2]
+        dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
+        ii, jj = np.nonzero(np.triu(dd < dist_m, k=1))
+        a, b = idx[ii], idx[jj]
+        fa = self.cfed[a]
+        both = ((fa == self.cfed[b]) & (fa >= self.m - self.keep_n)).any(axis=1)
+        return a, b, both & self.config.merge_veto
 
     def _gated_costs(self, xa, Ca, xb, Cb, gate: float) -> np.ndarray:
         """The (M, N) squared Mahalanobis distances, computed only for pairs that can be
@@ -739,7 +748,6 @@ class FusionCenter:
 
     def _manage(self, hit: np.ndarray, tau: float) -> None:
         cfg = self.config
-        keep_n = max(cfg.keep_min_slots, min(62, round(cfg.keep_s / self.T)))
         self.chits = push_hits(self.chits, hit)
         self.cage = self.cage + 1
         newly, dead = mn_decide(
@@ -749,30 +757,23 @@ class FusionCenter:
             confirm_m=cfg.confirm_m,
             confirm_n=cfg.confirm_n,
             keep_m=cfg.keep_m,
-            keep_n=keep_n,
+            keep_n=self.keep_n,
         )
         self.stats.confirmed += int(newly.sum())
         self.cconf |= newly
         # merge duplicates: the younger of two confirmed tracks closer than merge_distance_m
-        conf = np.flatnonzero(self.cconf & ~dead)
-        if len(conf) > 1:
-            p = self.cx[conf, :2]
-            dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
-            ii, jj = np.nonzero(np.triu(dd < cfg.merge_distance_m, k=1))
-            for a, b in zip(conf[ii], conf[jj], strict=True):
-                if dead[a] or dead[b]:
-                    continue
-                # a radar that fed both in one slot (within the deletion window) sees two
-                # people there: not duplicates
-                both = (self.cfed[a] == self.cfed[b]) & (self.cfed[a] >= self.m - keep_n)
-                if cfg.merge_veto and both.any():
-                    self.stats.merges_vetoed += 1
-                    continue
-                old, young = (a, b) if self.cage[a] >= self.cage[b] else (b, a)
-                dead[young] = True
-                self.chits[old] |= self.chits[young]
-                self.mcentral[self.mcentral == self.cid[young]] = self.cid[old]
-                self.stats.merged += 1
+        pa, pb, vetoed = self._close_pairs(np.flatnonzero(self.cconf & ~dead), cfg.merge_distance_m)
+        for a, b, v in zip(pa, pb, vetoed, strict=True):
+            if dead[a] or dead[b]:
+                continue
+            if v:
+                self.stats.merges_vetoed += 1
+                continue
+            old, young = (a, b) if self.cage[a] >= self.cage[b] else (b, a)
+            dead[young] = True
+            self.chits[old] |= self.chits[young]
+            self.mcentral[self.mcentral == self.cid[young]] = self.cid[old]
+            self.stats.merged += 1
         if dead.any():
             self.stats.deleted += int(dead.sum())
             k = ~dead
