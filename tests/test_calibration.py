@@ -147,8 +147,9 @@ def test_range_bias_is_recovered(rng) -> None:
 def test_range_bias_fit_never_leaves_a_better_kabsch_fit(rng) -> None:
     """A 4 s straight walk seen by two facing radars, noisy, no true bias: the joint fit must
     not end worse than the Kabsch fit it starts from. (An undamped Gauss-Newton step with b
-    clipped at 0 after the joint solve turned a 0.10 m fit into a 1.9 m one here, 60 deg off,
-    and flipped radars of the simulator's vs-in-line walks by a half turn.)"""
+    clipped at 0 after the joint solve turned the 0.15 m RMS Kabsch fit of this case into a
+    0.79 m one, 1.5 m and 13 deg off, and flipped radars of the simulator's vs-in-line walks
+    by a half turn.)"""
     t = np.arange(0, 4, 1 / RATE)
     w = np.c_[1.0 + 0.9 * t, np.full(len(t), 1.9)]
     A, B = Pose2D(0.0, 0.0, np.pi / 2), Pose2D(0.0, 3.9, -np.pi / 2)
