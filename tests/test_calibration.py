@@ -13,7 +13,12 @@ from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
 from oracle_radar.calibration.pairwise import _select_paper, candidates
-from oracle_radar.calibration.rigid import bias_residuals, fit_rigid_with_range_bias, residuals
+from oracle_radar.calibration.rigid import (
+    bias_residuals,
+    fit_rigid_with_range_bias,
+    kabsch_sse,
+    residuals,
+)
 from oracle_radar.calibration.trajectories import Trajectory
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.metrics.calibration import pose_errors
@@ -165,6 +170,64 @@ def test_range_bias_fit_never_leaves_a_better_kabsch_fit(rng) -> None:
     assert np.linalg.norm(tt - rel.t) < 0.3
     dth = np.arctan2(R[1, 0], R[0, 0]) - rel.theta_rad
     assert abs(np.degrees(np.arctan2(np.sin(dth), np.cos(dth)))) < 5.0
+
+
+@pytest.mark.parametrize("prior", [None, 0.08])
+def test_range_bias_fit_is_the_minimum_scipy_finds(rng, prior) -> None:
+    """The closed-form profile fit against a generic optimiser on the joint problem: SciPy's
+    bounded L-BFGS-B over (theta, t, b) from many starts (and the prior's term added by
+    hand) never finds a lower cost than the profile fit's answer, and agrees with it."""
+    from scipy.optimize import minimize
+
+    n = 150
+    p = rng.uniform(0.5, 6.0, (n, 2))
+    b_true, th0 = 0.06, 2.3
+    R0 = rotation(th0)
+    q = (p + b_true * p / np.linalg.norm(p, axis=1, keepdims=True)) @ R0.T + [1.0, 2.0]
+    q = q - b_true * q / np.linalg.norm(q, axis=1, keepdims=True) + rng.normal(0, 0.05, (n, 2))
+    w = rng.uniform(1.0, 10.0, n)
+    kw = {} if prior is None else {"prior_m": prior, "prior_std_m": 0.02}
+    R, t, b = fit_rigid_with_range_bias(p, q, w, **kw)
+    data = float(w @ bias_residuals(p, q, R, t, b) ** 2)
+    lam = 0.0
+    if prior is not None:  # the documented weight: data-only residual variance / std^2
+        R1, t1, b1 = fit_rigid_with_range_bias(p, q, w)
+        lam = float(w @ bias_residuals(p, q, R1, t1, b1) ** 2) / (2 * n - 4) / 0.02**2
+
+    def cost(x):
+        r = bias_residuals(p, q, rotation(x[0]), x[1:3], x[3])
+        return float(w @ r**2) + lam * (x[3] - (prior or 0.0)) ** 2
+
+    ours = data + lam * (b - (prior or 0.0)) ** 2
+    best = min(
+        (
+            minimize(
+                cost,
+                [th0 + dth, 1.0, 2.0, b0],
+                method="L-BFGS-B",
+                bounds=[(None, None), (None, None), (None, None), (0.0, 0.3)],
+            )
+            for dth in (-0.2, 0.0, 0.2)
+            for b0 in (0.0, 0.15, 0.3)
+        ),
+        key=lambda r: r.fun,
+    )
+    assert ours <= best.fun * (1 + 1e-7)
+    assert b == pytest.approx(best.x[3], abs=1e-4)
+    np.testing.assert_allclose(t, best.x[1:3], atol=1e-4)
+
+
+def test_kabsch_sse_is_the_fit_residual(rng) -> None:
+    """The closed-form residual of the best rigid fit, batched, against the SVD fit."""
+    q = rng.uniform(0, 5, (40, 2))
+    w = rng.uniform(0.5, 2.0, 40)
+    ps = np.stack(
+        [q @ rotation(a).T + rng.normal(0, s, (40, 2)) for a, s in ((0.3, 0.1), (-2.0, 0.5))]
+    )
+    got = kabsch_sse(ps, q, w)
+    for k, p in enumerate(ps):
+        R, t = fit_rigid(p, q, w)
+        assert got[k] == pytest.approx(float(w @ residuals(p, q, R, t) ** 2), rel=1e-9)
 
 
 def test_time_alignment_pairs_nearest_within_tolerance() -> None:

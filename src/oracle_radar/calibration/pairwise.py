@@ -43,11 +43,13 @@ from scipy.optimize import linear_sum_assignment
 
 from oracle_radar.calibration.align import align_times
 from oracle_radar.calibration.rigid import (
+    _fit_with_range_bias,
     bias_residuals,
     fit_rigid,
-    fit_rigid_with_range_bias,
+    kabsch_sse,
     residuals,
     robust_fit,
+    unit_vectors,
 )
 from oracle_radar.calibration.trajectories import Trajectory
 from oracle_radar.models.pose import Pose2D
@@ -265,7 +267,7 @@ class Stacked:
     """All candidates' aligned samples stacked: other-radar points ``p``, reference points
     ``q``, other-radar velocities ``v``, prior weights ``w`` (from both tracks' variances),
     candidate index ``c`` and sample keys ``kr``/``ko`` (each reference sample and each
-    other-radar sample may be used once)."""
+    other-radar sample may be used once); ``up``/``uq``: the points' unit vectors."""
 
     p: np.ndarray
     q: np.ndarray
@@ -274,6 +276,12 @@ class Stacked:
     c: np.ndarray
     kr: np.ndarray
     ko: np.ndarray
+    up: np.ndarray = field(init=False)
+    uq: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "up", unit_vectors(self.p))
+        object.__setattr__(self, "uq", unit_vectors(self.q))
 
 
 def stack_candidates(
@@ -311,7 +319,7 @@ def _unique_best(keys: np.ndarray, r: np.ndarray, mask: np.ndarray) -> np.ndarra
 
 
 def _inliers(S: Stacked, R: np.ndarray, t: np.ndarray, b: float, gate_m: float) -> np.ndarray:
-    r = bias_residuals(S.p, S.q, R, t, b)
+    r = bias_residuals(S.p, S.q, R, t, b, S.up, S.uq)
     m = _unique_best(S.kr, r, r <= gate_m)
     return _unique_best(S.ko, r, m)
 
@@ -328,7 +336,9 @@ def _select_consensus(
         m = S.c == n
         for _ in range(3):  # propose, collect inliers, refit on them, collect again
             if cfg.estimate_range_bias:
-                R, t, b = fit_rigid_with_range_bias(S.p[m], S.q[m], S.w[m], **_bias_prior(cfg))
+                R, t, b = _fit_with_range_bias(
+                    S.p[m], S.up[m], S.q[m], S.uq[m], S.w[m], **_bias_prior(cfg)
+                )
             else:
                 (R, t), b = fit_rigid(S.p[m], S.q[m], S.w[m]), 0.0
             new = _inliers(S, R, t, b, cfg.inlier_rms_m)
@@ -338,7 +348,7 @@ def _select_consensus(
         # soft score: inliers count by how well they fit (Tukey's biweight kernel), so of two
         # transforms that explain as many samples (mirror-symmetric walkers, people walking
         # in file) the one that fits them closer wins
-        r = bias_residuals(S.p[m], S.q[m], R, t, b)
+        r = bias_residuals(S.p[m], S.q[m], R, t, b, S.up[m], S.uq[m])
         score = float(np.sum((1.0 - (r / cfg.inlier_rms_m) ** 2).clip(0.0) ** 2))
         same = next((k for k, f in enumerate(found) if _same_transform(f[2], f[3], R, t)), None)
         if same is None:
@@ -552,17 +562,20 @@ def _scan_clock(
     ``+- clock_search_s`` in 50 ms steps, a fine one in 5 ms steps around its best, and a
     parabola through the best three; and the RMS gain over no offset (m)."""
     q = _biased(S.q[mask], b)
+    p0, v = S.p[mask], S.v[mask]
+    ws = float(w.sum())
 
-    def rms(c: float) -> float:
-        p = _biased(S.p[mask] - c * S.v[mask], b)
-        R, t = fit_rigid(p, q, w)
-        return float(np.sqrt(np.average(((p @ R.T + t - q) ** 2).sum(1), weights=w)))
+    def rms(c: np.ndarray) -> np.ndarray:  # one rigid fit per offset, all at once
+        p = p0[None] - np.asarray(c, dtype=float)[:, None, None] * v[None]
+        if b:
+            p = p + b * p / np.maximum(np.linalg.norm(p, axis=2, keepdims=True), 1e-9)
+        return np.sqrt(kabsch_sse(p, q, w) / ws)
 
     coarse = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.05)
-    c0 = float(coarse[int(np.argmin([rms(c) for c in coarse]))])
+    c0 = float(coarse[int(np.argmin(rms(coarse)))])
     step = 0.005
     fine = c0 + step * np.arange(-5, 6)
-    errs = np.array([rms(c) for c in fine])
+    errs = rms(fine)
     k = int(np.argmin(errs))
     best = float(fine[k])
     if 0 < k < len(fine) - 1:
@@ -570,4 +583,4 @@ def _scan_clock(
         den = a - 2 * b0 + c
         if den > 0:
             best += 0.5 * (a - c) / den * step
-    return best, float(max(rms(0.0) - errs[k], 0.0))
+    return best, float(max(rms([0.0])[0] - errs[k], 0.0))

@@ -46,7 +46,6 @@ def fit_rigid_with_range_bias(
     w: np.ndarray | None = None,
     *,
     max_bias_m: float = 0.3,
-    iterations: int = 10,
     prior_m: float = 0.0,
     prior_std_m: float | None = None,
     samples_per_independent: float = 1.0,
@@ -56,83 +55,110 @@ def fit_rigid_with_range_bias(
     A radar sees the near surface of a body, so its centroid lies ``b`` short of the body's
     centre along the line of sight: ``p_true = p + b u_p`` with ``u_p = p / |p|`` (points in
     each radar's own frame, radar at the origin). The model
-    ``q + b u_q = R(theta) (p + b u_p) + t`` is solved jointly for ``(theta, t, b)`` by
-    Gauss-Newton from the Kabsch solution at ``b = prior_m`` (an alternation between Kabsch
-    and ``b`` converges slowly because ``t`` absorbs part of ``b``), with backtracking, and
-    ``b`` kept in ``[0, max_bias_m]`` (a step that would leave it re-solves the pose with
-    ``b`` at the bound).
+    ``q + b u_q = R(theta) (p + b u_p) + t`` is solved for ``(theta, t, b)`` with ``b`` in
+    ``[0, max_bias_m]``, exactly: for a fixed ``b`` the best ``(theta, t)`` is the Kabsch
+    solution, and its cost is ``f(b) = S_p(b) + S_q(b) - 2 |(alpha(b), beta(b))|``, where the
+    centred sums of squares ``S`` and the cross-covariance terms ``alpha = H_xx + H_yy``,
+    ``beta = H_xy - H_yx`` are quadratics in ``b`` whose coefficients are a few weighted sums
+    over the samples. So the profile ``f(b)`` costs nothing to evaluate: it is minimised on a
+    grid over the bounds, then by Newton steps on its analytic derivatives (the global
+    minimum in the bounds up to the grid's resolution, 0.01 m, between separate minima).
 
     ``b`` is observable only when the radars see people from different sides; when it is
-    not, the normal equations are near singular in ``b`` and it stays near where it starts.
-    With ``prior_std_m``, the fit is then redone with the Gaussian prior
-    ``b ~ N(prior_m, prior_std_m^2)`` in the units of the data: its weight is the first
-    fit's residual variance over ``prior_std_m^2`` (so noiseless data are fitted exactly),
-    times ``samples_per_independent`` (tracker residuals are correlated in time, so the
-    samples carry that many times less information than their count says).
+    not, ``f`` is nearly flat. With ``prior_std_m``, the Gaussian prior
+    ``b ~ N(prior_m, prior_std_m^2)`` is added in the units of the data: its weight is the
+    data-only fit's residual variance over ``prior_std_m^2`` (so noiseless data are fitted
+    exactly), times ``samples_per_independent`` (tracker residuals are correlated in time,
+    so the samples carry that many times less information than their count says).
     """
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
     w = np.ones(len(p)) if w is None else np.asarray(w, dtype=float)
-    up = p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
-    uq = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-9)
-    b = float(np.clip(prior_m, 0.0, max_bias_m))
-    R, t = fit_rigid(p + b * up, q + b * uq, w)
-    th = float(np.arctan2(R[1, 0], R[0, 0]))
-    sw = np.sqrt(w)
-    eps = 1e-6 * max(float(w.sum()), 1.0)
+    return _fit_with_range_bias(
+        p,
+        unit_vectors(p),
+        q,
+        unit_vectors(q),
+        w,
+        max_bias_m=max_bias_m,
+        prior_m=prior_m,
+        prior_std_m=prior_std_m,
+        samples_per_independent=samples_per_independent,
+    )
 
-    def residual(th: float, t: np.ndarray, b: float) -> np.ndarray:
-        return (p + b * up) @ rotation_matrix(th).T + t - (q + b * uq)
 
-    def gauss_newton(th: float, t: np.ndarray, b: float, lam: float):
-        def cost(r: np.ndarray, b: float) -> float:
-            return float(w @ (r**2).sum(axis=1)) + lam * (b - prior_m) ** 2
+def unit_vectors(p: np.ndarray) -> np.ndarray:
+    """Each point's direction from its radar (the origin); 0 at the origin."""
+    return p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
 
-        ridge = np.diag([0.0, 0.0, 0.0, lam + eps])
-        r = residual(th, t, b)
-        f = cost(r, b)
-        for _ in range(iterations):
-            c, s_ = np.cos(th), np.sin(th)
-            R = np.array([[c, -s_], [s_, c]])
-            dR = np.array([[-s_, -c], [c, -s_]])
-            J = np.empty((len(p), 2, 4))
-            J[:, :, 0] = (p + b * up) @ dR.T
-            J[:, :, 1] = [1.0, 0.0]
-            J[:, :, 2] = [0.0, 1.0]
-            J[:, :, 3] = up @ R.T - uq
-            Jw = (J * sw[:, None, None]).reshape(-1, 4)
-            rw = (r * sw[:, None]).ravel()
-            g = Jw.T @ rw
-            g[3] += lam * (b - prior_m)
-            step = -np.linalg.solve(Jw.T @ Jw + ridge, g)
-            b_new = b + step[3]
-            if not 0.0 <= b_new <= max_bias_m:
-                # b at its bound: the other three parameters re-solved with b held there (a
-                # clipped joint step would move theta and t for a b that was not taken)
-                b_new = float(np.clip(b_new, 0.0, max_bias_m))
-                rw3 = rw + Jw[:, 3] * (b_new - b)
-                step[:3] = -np.linalg.solve(Jw[:, :3].T @ Jw[:, :3], Jw[:, :3].T @ rw3)
-                step[3] = b_new - b
-            # backtracking: a Gauss-Newton step far from the optimum can overshoot
-            for _half in range(12):
-                r_new = residual(th + step[0], t + step[1:3], b + step[3])
-                f_new = cost(r_new, b + step[3])
-                if f_new <= f:
-                    break
-                step = 0.5 * step
-            else:
+
+def _fit_with_range_bias(
+    p: np.ndarray,
+    up: np.ndarray,
+    q: np.ndarray,
+    uq: np.ndarray,
+    w: np.ndarray,
+    *,
+    max_bias_m: float = 0.3,
+    prior_m: float = 0.0,
+    prior_std_m: float | None = None,
+    samples_per_independent: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`fit_rigid_with_range_bias` with the unit vectors ``u_p, u_q`` given."""
+    ws = w.sum()
+    # centred about the weighted means, so the centroid's own dependence on b drops out
+    X = np.hstack([p, up, q, uq])
+    X = X - (w @ X) / ws
+    G = (X * w[:, None]).T @ X  # 8 x 8 weighted Gram matrix of (p, u_p, q, u_q)
+    P, U, Q, V = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8)
+
+    # S(b) = s0 + 2 b s1 + b^2 s2 for both point sets together; H(b) = H0 + b H1 + b^2 H2
+    s0 = np.trace(G[P, P]) + np.trace(G[Q, Q])
+    s1 = np.trace(G[P, U]) + np.trace(G[Q, V])
+    s2 = np.trace(G[U, U]) + np.trace(G[V, V])
+    H0, H1, H2 = G[P, Q], G[P, V] + G[U, Q], G[U, V]
+    ab = np.array([[h[0, 0] + h[1, 1], h[0, 1] - h[1, 0]] for h in (H0, H1, H2)])  # (3, 2)
+    lo, hi = 0.0, float(max_bias_m)
+
+    def profile(b: np.ndarray) -> np.ndarray:
+        a = ab[0] + np.multiply.outer(b, ab[1]) + np.multiply.outer(b**2, ab[2])
+        return s0 + 2 * b * s1 + b**2 * s2 - 2 * np.hypot(a[..., 0], a[..., 1])
+
+    def minimise(lam: float) -> float:
+        grid = np.linspace(lo, hi, max(round((hi - lo) / 0.01) + 1, 2))
+        f = profile(grid) + lam * (grid - prior_m) ** 2
+        k = int(np.argmin(f))
+        b = float(grid[k])
+        left, right = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, len(grid) - 1)])
+        for _ in range(30):  # Newton on f'(b) = 0 inside the bracket around the grid minimum
+            a = ab[0] + b * ab[1] + b * b * ab[2]
+            da = ab[1] + 2 * b * ab[2]
+            n = float(np.hypot(a[0], a[1]))
+            if n < 1e-300:
                 break
-            th, t = th + step[0], t + step[1:3]
-            b = float(np.clip(b + step[3], 0.0, max_bias_m))
-            r, f = r_new, f_new
-            if np.abs(step).max() < 1e-7:
+            g = 2 * s1 + 2 * b * s2 - 2 * float(a @ da) / n + 2 * lam * (b - prior_m)
+            dn = float(a @ da) / n
+            h = 2 * s2 - 2 * (float(da @ da) + 2 * float(a @ ab[2]) - dn * dn) / n + 2 * lam
+            if h <= 0:
                 break
-        return th, t, b, float(w @ (r**2).sum(axis=1))
+            b_new = min(max(b - g / h, left), right)
+            if abs(b_new - b) < 1e-12:
+                b = b_new
+                break
+            b = b_new
+        return b
 
-    th, t, b, f = gauss_newton(th, t, b, 0.0)
+    b = minimise(0.0)
     if prior_std_m:
+        f = max(float(profile(np.array(b))), 0.0)
         lam = samples_per_independent * f / max(2 * len(p) - 4, 1) / prior_std_m**2
         if lam > 0:
-            th, t, b, f = gauss_newton(th, t, b, lam)
-    return rotation_matrix(th), t, b
+            b = minimise(lam)
+    a = ab[0] + b * ab[1] + b * b * ab[2]
+    R = rotation_matrix(float(np.arctan2(a[1], a[0])))
+    pb, qb = p + b * up, q + b * uq
+    t = (w @ qb) / ws - R @ ((w @ pb) / ws)
+    return R, t, b
 
 
 def rotation_matrix(theta_rad: float) -> np.ndarray:
@@ -156,20 +182,46 @@ def robust_fit(
     ``prior_weight`` of :func:`fit_rigid_with_range_bias`. Returns ``R, t, b, w``."""
     w = w0.copy()
     R, t, b = np.eye(2), np.zeros(2), 0.0
+    up, uq = unit_vectors(p), unit_vectors(q)
     for _ in range(iterations):
         if with_bias:
-            R, t, b = fit_rigid_with_range_bias(p, q, w, **(bias_prior or {}))
+            R, t, b = _fit_with_range_bias(p, up, q, uq, w, **(bias_prior or {}))
         else:
             R, t = fit_rigid(p, q, w)
-        r = bias_residuals(p, q, R, t, b)
+        r = bias_residuals(p, q, R, t, b, up, uq)
         w = w0 / (1.0 + (r / scale_m) ** 2)
     return R, t, b, w
 
 
 def bias_residuals(
-    p: np.ndarray, q: np.ndarray, R: np.ndarray, t: np.ndarray, b: float
+    p: np.ndarray,
+    q: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    b: float,
+    up: np.ndarray | None = None,
+    uq: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Residual norms of the model ``q + b u_q = R (p + b u_p) + t`` (m)."""
-    up = p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
-    uq = q / np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-9)
-    return np.linalg.norm((p + b * up) @ R.T + t - (q + b * uq), axis=1)
+    """Residual norms of the model ``q + b u_q = R (p + b u_p) + t`` (m); ``up, uq``: the
+    points' :func:`unit_vectors`, when already at hand."""
+    if b == 0.0:
+        d = p @ R.T + t - q
+    else:
+        up = unit_vectors(p) if up is None else up
+        uq = unit_vectors(q) if uq is None else uq
+        d = (p + b * up) @ R.T + t - (q + b * uq)
+    return np.sqrt((d * d).sum(axis=1))
+
+
+def kabsch_sse(p: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted sum of squared residuals of the best rigid fit of ``p`` to ``q``, in closed
+    form (2-D: ``S_p + S_q - 2 |(H_xx + H_yy, H_xy - H_yx)|`` with ``H`` the centred
+    cross-covariance); ``p`` may carry leading batch axes (``(..., k, 2)``), one fit each."""
+    ws = w.sum()
+    pc = p - np.einsum("k,...kd->...d", w, p)[..., None, :] / ws
+    qc = q - (w @ q) / ws
+    H = np.einsum("k,...ki,kj->...ij", w, pc, qc)
+    sp = np.einsum("k,...kd,...kd->...", w, pc, pc)
+    sq = float(np.einsum("k,kd,kd->", w, qc, qc))
+    a = np.hypot(H[..., 0, 0] + H[..., 1, 1], H[..., 0, 1] - H[..., 1, 0])
+    return np.maximum(sp + sq - 2 * a, 0.0)
