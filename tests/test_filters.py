@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from oracle_radar.filters.covariance import CovarianceRepairs, is_psd, make_pd, regularize_condition
+from oracle_radar.filters.covariance import (
+    CovarianceRepairs,
+    is_psd,
+    make_pd,
+    regularize_condition,
+    repair,
+    repair_segments,
+)
 from oracle_radar.filters.kalman import kf_predict, kf_update
 from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
 
@@ -120,3 +127,23 @@ def test_is_psd_flags_nan_asymmetric_and_negative() -> None:
         ]
     )
     assert is_psd(mats).tolist() == [True, False, False, False, True]
+
+
+@pytest.mark.parametrize("bad", [False, True])
+def test_segmented_repair_equals_one_repair_per_segment(rng, bad) -> None:
+    """One batched check for several sites gives the same matrices and the same counters as
+    a repair call per site, with and without matrices that need repair."""
+    A = rng.normal(size=(7, 4, 4))
+    C = A @ A.mT + 0.5 * np.eye(4)
+    if bad:
+        C[1] = np.diag([1.0, 1.0, 1.0, -0.2])  # indefinite (Eq. 16)
+        C[5] = np.eye(4)
+        C[5, 0, 2] = C[5, 2, 0] = 0.999  # ill-conditioned correlation (Eq. 17-18)
+    ca, cb = CovarianceRepairs(), CovarianceRepairs()
+    got = repair_segments(C, [("one", 3), ("two", 4)], 50.0, counters=ca)
+    want = np.concatenate(
+        [repair(C[:3], 50.0, counters=cb, site="one"), repair(C[3:], 50.0, counters=cb, site="two")]
+    )
+    np.testing.assert_array_equal(got, want)
+    assert ca.as_dict() == cb.as_dict()
+    assert (ca.pd_repairs, ca.ridge_repairs) == ((1, 1) if bad else (0, 0))

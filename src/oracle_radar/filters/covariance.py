@@ -138,6 +138,25 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return finite & sym & ok
 
 
+def _needs_repair(
+    C: np.ndarray, c_max: float | None, scale_free: bool, eps: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Of a batch of symmetric matrices, which are not positive definite (Eq. 16) and which
+    are PD but worse conditioned than ``c_max`` (Eq. 17-18): one ``eigvalsh`` of the batch
+    (of the correlation matrices when ``scale_free``)."""
+    if scale_free:
+        sd = np.sqrt(np.clip(np.diagonal(C, axis1=-2, axis2=-1), 1e-300, None))
+        M = C / (sd[..., :, None] * sd[..., None, :])
+    else:
+        M = C
+    w = np.linalg.eigvalsh(M)
+    scale = np.maximum(np.abs(w).max(axis=-1), 1.0)
+    bad_pd = w[:, 0] <= eps * scale
+    if c_max is None:
+        return bad_pd, np.zeros(len(C), dtype=bool)
+    return bad_pd, ~bad_pd & (w[:, -1] > c_max * w[:, 0])
+
+
 def repair(
     C: np.ndarray,
     c_max: float | None = 50.0,
@@ -157,19 +176,7 @@ def repair(
         ]
     if len(C) == 0:
         return C
-    if scale_free:
-        sd = np.sqrt(np.clip(np.diagonal(C, axis1=-2, axis2=-1), 1e-300, None))
-        M = C / (sd[..., :, None] * sd[..., None, :])
-    else:
-        M = C
-    w = np.linalg.eigvalsh(M)
-    scale = np.maximum(np.abs(w).max(axis=-1), 1.0)
-    bad_pd = w[:, 0] <= eps * scale
-    bad_cond = (
-        (~bad_pd & (w[:, -1] > c_max * w[:, 0]))
-        if c_max is not None
-        else np.zeros(len(C), dtype=bool)
-    )
+    bad_pd, bad_cond = _needs_repair(C, c_max, scale_free, eps)
     if counters is not None:
         counters.checked += len(C)
     if not (bad_pd.any() or bad_cond.any()):
@@ -187,3 +194,31 @@ def repair(
         sub = regularize_condition(sub, c_max, counters=counters, site=site, scale_free=scale_free)
     out[idx] = sub
     return out
+
+
+def repair_segments(
+    C: np.ndarray,
+    sites: list[tuple[str, int]],
+    c_max: float | None = 50.0,
+    *,
+    scale_free: bool = True,
+    counters: CovarianceRepairs | None = None,
+    eps: float = 1e-9,
+) -> np.ndarray:
+    """:func:`repair` of a batch made of consecutive segments ``(site, length)`` counted under
+    their own site names, with one eigen-decomposition for the whole batch when nothing
+    needs repair (the common case); the same result and counts as one call per segment."""
+    C = symmetrize(np.asarray(C, dtype=float))
+    if len(C) == 0:
+        return C
+    bad_pd, bad_cond = _needs_repair(C, c_max, scale_free, eps)
+    if not (bad_pd.any() or bad_cond.any()):
+        if counters is not None:
+            counters.checked += len(C)
+        return C
+    out, a = [], 0
+    for site, n in sites:
+        kw = {"scale_free": scale_free, "counters": counters, "site": site, "eps": eps}
+        out.append(repair(C[a : a + n], c_max, **kw))
+        a += n
+    return np.concatenate(out)

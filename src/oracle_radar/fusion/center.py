@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from oracle_radar.association.assignment import assign
-from oracle_radar.filters.covariance import CovarianceRepairs, is_psd
+from oracle_radar.filters.covariance import CovarianceRepairs, is_psd, repair_segments
 from oracle_radar.filters.kalman import kf_predict
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
 from oracle_radar.io.errors import FormatError
@@ -242,6 +242,7 @@ class FusionCenter:
         self.gnn = self.config.association == "gnn"
         # the deletion window in slots (never fewer than keep_min_slots)
         self.keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
+        self._FQ = cv_transition(self.T), cv_process_noise(self.T, self.config.q_accel)
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
         self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
             -1, 4, 4
@@ -442,7 +443,7 @@ class FusionCenter:
 
         # 2. predict central tracks (Eq. 8-9) and sensor memories to tau
         if len(self.cx):
-            F, Q = cv_transition(T), cv_process_noise(T, cfg.q_accel)
+            F, Q = self._FQ
             self.cx, self.cC = kf_predict(self.cx, self.cC, F, Q)
             if gnn:
                 self.ax, self.aC = kf_predict(self.ax, self.aC, F, Q)
@@ -683,8 +684,10 @@ class FusionCenter:
         x_bar_s)`` (``P_bar`` only for pairs fused into this central track within T_th)."""
         cfg = self.config
         xs_, Cs_ = xs[ps], Cs[ps]
+        jobs = []
         if cfg.rule == "ci":
             self._fuse_ci_rounds(pc, xs_, Cs_)
+            Ps = precision(Cs_) if self.gnn else None
         else:
             same = np.zeros(len(pc), dtype=bool)
             fm = found[ps] & recent[ps]
@@ -699,32 +702,45 @@ class FusionCenter:
                 dy[same] -= (Pbar @ self.mx[mi][..., None])[..., 0]
             self.stats.decorrelated_fusions += int(same.sum())
             self.stats.independent_fusions += int((~same).sum())
-            self._add_information(self.cx, self.cC, pc, dP, dy, "sc")
+            jobs.append((self.cx, self.cC, dP, dy, "sc"))
         if self.gnn:
             # the association filters: every pair fused as if independent
-            Ps = Ps if cfg.rule != "ci" else precision(Cs_)
-            self._add_information(self.ax, self.aC, pc, Ps, (Ps @ xs_[..., None])[..., 0], None)
+            jobs.append((self.ax, self.aC, Ps, (Ps @ xs_[..., None])[..., 0], None))
+        if jobs:
+            self._add_information(pc, jobs)
         self._mem_store(keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau))
 
-    def _add_information(self, x, C, pc, dP, dy, site: str | None) -> None:
-        """In place: rows ``pc`` of the tracks ``(x, C)`` gain the information ``(dP, dy)``
-        (summed per track). ``site``: the repair counters' name, the precision repaired
-        too; None: only the covariance (``dP`` is a sum of positive definite precisions)."""
+    def _add_information(self, pc, jobs) -> None:
+        """In place, for each job ``(x, C, dP, dy, site)``: rows ``pc`` of the tracks
+        ``(x, C)`` gain the information ``(dP, dy)`` (summed per track). ``site``: the repair
+        counters' name, the precision repaired too; None: only the covariance (``dP`` is a
+        sum of positive definite precisions). The jobs share ``pc`` and are solved as one
+        batch."""
         cfg = self.config
         u = np.unique(pc)
-        Pu = precision(C[u])
+        n = len(u)
+        Pu = precision(np.concatenate([C[u] for _x, C, *_ in jobs]))
         P = Pu.copy()
-        y = (Pu @ x[u][..., None])[..., 0]
+        y = (Pu @ np.concatenate([x[u] for x, *_ in jobs])[..., None])[..., 0]
         pos = np.searchsorted(u, pc)
-        np.add.at(P, pos, dP)
-        np.add.at(y, pos, dy)
-        if site is not None:
-            P = safe(P, self.repairs, f"{site}:precision", cfg.c_max, self.scale_free)
-        Cn = safe(
-            precision(P), self.repairs, f"{site or 'assoc'}:covariance", cfg.c_max, self.scale_free
+        for k, (_x, _C, dP, dy, _site) in enumerate(jobs):
+            np.add.at(P, pos + k * n, dP)
+            np.add.at(y, pos + k * n, dy)
+        for k, (*_, site) in enumerate(jobs):
+            if site is not None:
+                seg = slice(k * n, (k + 1) * n)
+                P[seg] = safe(P[seg], self.repairs, f"{site}:precision", cfg.c_max, self.scale_free)
+        Cn = repair_segments(
+            precision(P),
+            [(f"{site or 'assoc'}:covariance", n) for *_, site in jobs],
+            cfg.c_max,
+            scale_free=self.scale_free,
+            counters=self.repairs,
         )
-        x[u] = (Cn @ y[..., None])[..., 0]
-        C[u] = Cn
+        for k, (x, C, *_) in enumerate(jobs):
+            Ck = Cn[k * n : (k + 1) * n]
+            x[u] = (Ck @ y[k * n : (k + 1) * n, :, None])[..., 0]
+            C[u] = Ck
 
     def _fuse_ci_rounds(self, pc, xs_, Cs_) -> None:
         """Covariance intersection is pairwise: fuse each central track with its matched
@@ -762,7 +778,11 @@ class FusionCenter:
         self.stats.confirmed += int(newly.sum())
         self.cconf |= newly
         # merge duplicates: the younger of two confirmed tracks closer than merge_distance_m
-        pa, pb, vetoed = self._close_pairs(np.flatnonzero(self.cconf & ~dead), cfg.merge_distance_m)
+        pa = pb = vetoed = ()
+        if cfg.merge_distance_m:
+            pa, pb, vetoed = self._close_pairs(
+                np.flatnonzero(self.cconf & ~dead), cfg.merge_distance_m
+            )
         for a, b, v in zip(pa, pb, vetoed, strict=True):
             if dead[a] or dead[b]:
                 continue

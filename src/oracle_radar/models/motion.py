@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+_EYE4 = np.eye(4)
+
 
 def cv_transition(dt_s: float | np.ndarray) -> np.ndarray:
     """State transition ``F(dt)`` of the CV model.
@@ -24,7 +26,8 @@ def cv_transition(dt_s: float | np.ndarray) -> np.ndarray:
     F : array of shape (4, 4), or (n, 4, 4) for an array of steps.
     """
     dt = np.asarray(dt_s, dtype=float)
-    F = np.broadcast_to(np.eye(4), (*dt.shape, 4, 4)).copy()
+    F = np.empty((*dt.shape, 4, 4))
+    F[...] = _EYE4
     F[..., 0, 2] = dt
     F[..., 1, 3] = dt
     return F
