@@ -118,6 +118,47 @@ def test_split_cluster_of_one_person_is_one_track(rng) -> None:
     assert out.n_tracks == 1
 
 
+def _converging_pair(rng, k):
+    """Two people 1.6 m apart who close to 0.6 m and walk on side by side: at 0.6 m with
+    0.15 m spread their clouds chain into one DBSCAN cluster (eps 0.4 m)."""
+    gap = max(1.6 - 0.1 * k, 0.6)
+    return np.vstack(
+        [
+            _person_points(rng, np.array([-gap / 2, 3.0 + 0.02 * k]), n=15, spread=0.15),
+            _person_points(rng, np.array([gap / 2, 3.0 + 0.02 * k]), n=15, spread=0.15),
+        ]
+    )
+
+
+@pytest.mark.parametrize("split", [True, False])
+def test_side_by_side_people_keep_two_tracks_when_clusters_merge(rng, split) -> None:
+    """Once two people are tracked apart, a cluster that holds both tracks' predictions is
+    split between them: both tracks live on and stay on their people. Without the split the
+    merged cluster feeds one track and the other dies (the reason the split exists)."""
+    trk = RadarTracker("r", TrackerConfig(split_clusters=split))
+    n_tracks = []
+    for k in range(60):
+        out = trk.step(k / 15, _converging_pair(rng, k))
+        n_tracks.append(out.n_tracks)
+    merged = trk._clusters(_converging_pair(rng, 59))[0]
+    assert len(merged) == 1  # DBSCAN alone sees one cluster at 0.6 m
+    if split:
+        assert min(n_tracks[20:]) == 2
+        x = np.sort(out.states[:, 0])
+        np.testing.assert_allclose(x, [-0.3, 0.3], atol=0.12)
+    else:
+        assert n_tracks[-1] == 1
+
+
+def test_one_person_with_a_wide_cloud_is_never_split_into_two_tracks(rng) -> None:
+    """The split needs two confirmed tracks: a single person's wide cloud stays one track."""
+    trk = RadarTracker("r")
+    for k in range(60):
+        out = trk.step(k / 15, _person_points(rng, np.array([0.02 * k, 3.0]), n=30, spread=0.25))
+        assert out.n_tracks <= 1
+    assert out.n_tracks == 1
+
+
 def test_out_of_order_frame_is_dropped_and_counted(rng) -> None:
     trk = RadarTracker("r")
     for k in range(6):

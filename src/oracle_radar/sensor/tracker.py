@@ -47,6 +47,12 @@ class TrackerConfig:
         min_cluster_points (4): clusters with fewer points are not measurements.
         min_snr (None): points below this SNR are dropped first (None keeps all).
         max_height_m (None): points higher than this are dropped when z is meaningful.
+        split_clusters (True): a cluster that holds the predicted positions of two or more
+            confirmed tracks is split between them, each point to the nearest prediction
+            (people walking side by side merge into one DBSCAN cluster; the tracks know
+            there are two), when the predictions are...
+        split_min_separation_m (0.35): ...at least this far apart, and each lies within...
+        split_radius_m (0.35): ...this distance of one of the cluster's points.
     Measurement model
         sigma_r_m (0.06), sigma_az_deg (2.0): noise of a cluster centroid in range and
             azimuth; the azimuth term grows as 1/cos(azimuth).
@@ -73,6 +79,9 @@ class TrackerConfig:
     min_cluster_points: int = 4
     min_snr: float | None = None
     max_height_m: float | None = None
+    split_clusters: bool = True
+    split_min_separation_m: float = 0.35
+    split_radius_m: float = 0.35
     sigma_r_m: float = 0.06
     sigma_az_deg: float = 2.0
     sigma_body_m: float = 0.10
@@ -144,7 +153,11 @@ class RadarTracker:
         self.stats_ = TrackerStats()
 
     # ------------------------------------------------------------------ helpers
-    def _clusters(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _clusters(
+        self, points: np.ndarray, seeds: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Centroids and sizes of the frame's clusters; ``seeds``: the confirmed tracks'
+        predicted positions, for :meth:`_split`."""
         cfg = self.config
         pts = np.asarray(points, dtype=float)
         if pts.size == 0:
@@ -164,12 +177,38 @@ class RadarTracker:
         ok = labels >= 0
         if not ok.any():
             return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        if cfg.split_clusters and seeds is not None and len(seeds) > 1:
+            labels = self._split(pts[:, :2], labels, seeds)
         lab = labels[ok]
         counts = np.bincount(lab)
         sums = np.zeros((len(counts), 2))
         np.add.at(sums, lab, pts[ok, :2])
         big = counts >= cfg.min_cluster_points
         return sums[big] / counts[big, None], counts[big]
+
+    def _split(self, xy: np.ndarray, labels: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """Labels with every cluster that holds two or more ``seeds`` (each within
+        ``split_radius_m`` of one of its points, and ``split_min_separation_m`` apart)
+        divided between them by nearest seed (new labels after the existing ones)."""
+        cfg = self.config
+        d = np.linalg.norm(xy[:, None, :] - seeds[None, :, :], axis=-1)  # (points, seeds)
+        d = np.where(labels[:, None] >= 0, d, np.inf)
+        near = d.argmin(axis=0)
+        inside = d[near, np.arange(len(seeds))] <= cfg.split_radius_m
+        host = np.where(inside, labels[near], -1)  # the cluster each seed lies in
+        hosts, n = np.unique(host[host >= 0], return_counts=True)
+        out = labels.copy()
+        nxt = int(labels.max()) + 1
+        for c in hosts[n >= 2]:
+            s = np.flatnonzero(host == c)
+            sd = np.linalg.norm(seeds[s][:, None] - seeds[s][None, :], axis=-1)
+            if sd[np.triu_indices(len(s), 1)].min() < cfg.split_min_separation_m:
+                continue
+            pts = np.flatnonzero(labels == c)
+            owner = d[np.ix_(pts, s)].argmin(axis=1)
+            out[pts] = np.where(owner == 0, c, nxt + owner - 1)
+            nxt += len(s) - 1
+        return out
 
     # ------------------------------------------------------------------ step
     def step(
@@ -194,7 +233,8 @@ class RadarTracker:
                 self.x_, self.P_, cv_transition(dt), cv_process_noise(dt, cfg.q_accel)
             )
         # 2. measurements
-        z, _counts = self._clusters(points if points is not None else np.zeros((0, 5)))
+        seeds = self.x_[self.confirmed_, :2] if self.confirmed_.sum() > 1 else None
+        z, _counts = self._clusters(points if points is not None else np.zeros((0, 5)), seeds)
         self.stats_.clusters += len(z)
         R = measurement_cov(z, cfg) if len(z) else np.zeros((0, 2, 2))
 
