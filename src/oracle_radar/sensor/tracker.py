@@ -2,11 +2,14 @@
 
 Each frame:
 
-1. cluster the ground-plane point cloud with DBSCAN (optionally with scaled doppler as a
-   third feature) and keep clusters with at least ``min_cluster_points`` points;
-2. take each cluster's centroid as a position measurement with a range/azimuth-dependent
+1. predict every track with the CV model over the frame interval;
+2. cluster the ground-plane point cloud with DBSCAN (optionally with scaled doppler as a
+   third feature); a cluster that holds the predicted positions of two or more confirmed
+   tracks is split between them, each point to the nearest prediction (the track-aided
+   clustering of TI's people-tracking firmware does the same job by associating points to
+   tracks); keep clusters with at least ``min_cluster_points`` points;
+3. take each cluster's centroid as a position measurement with a range/azimuth-dependent
    covariance (:func:`measurement_cov`);
-3. predict every track with the CV model over the frame interval;
 4. gate measurement-track pairs by the Mahalanobis distance of the innovation and assign
    them with the Hungarian algorithm;
 5. update assigned tracks (Joseph form); unassigned tracks coast on their prediction;
