@@ -43,9 +43,9 @@ from scipy.optimize import linear_sum_assignment
 
 from oracle_radar.calibration.align import align_times
 from oracle_radar.calibration.rigid import (
-    _fit_with_range_bias,
     bias_residuals,
     fit_rigid,
+    fit_rigid_with_range_bias,
     kabsch_sse,
     residuals,
     robust_fit,
@@ -226,9 +226,10 @@ def candidates(
 
 
 def _biased(p: np.ndarray, b: float) -> np.ndarray:
+    """Points moved ``b`` farther from their radar (``p``: (..., 2))."""
     if b == 0.0:
         return p
-    return p + b * p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
+    return p + b * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
 
 
 def _select_paper(
@@ -336,8 +337,8 @@ def _select_consensus(
         m = S.c == n
         for _ in range(3):  # propose, collect inliers, refit on them, collect again
             if cfg.estimate_range_bias:
-                R, t, b = _fit_with_range_bias(
-                    S.p[m], S.up[m], S.q[m], S.uq[m], S.w[m], **_bias_prior(cfg)
+                R, t, b = fit_rigid_with_range_bias(
+                    S.p[m], S.q[m], S.w[m], up=S.up[m], uq=S.uq[m], **_bias_prior(cfg)
                 )
             else:
                 (R, t), b = fit_rigid(S.p[m], S.q[m], S.w[m]), 0.0
@@ -566,9 +567,7 @@ def _scan_clock(
     ws = float(w.sum())
 
     def rms(c: np.ndarray) -> np.ndarray:  # one rigid fit per offset, all at once
-        p = p0[None] - np.asarray(c, dtype=float)[:, None, None] * v[None]
-        if b:
-            p = p + b * p / np.maximum(np.linalg.norm(p, axis=2, keepdims=True), 1e-9)
+        p = _biased(p0[None] - np.asarray(c, dtype=float)[:, None, None] * v[None], b)
         return np.sqrt(kabsch_sse(p, q, w) / ws)
 
     coarse = np.arange(-cfg.clock_search_s, cfg.clock_search_s + 1e-9, 0.05)

@@ -40,6 +40,11 @@ def residuals(p: np.ndarray, q: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.
     return np.linalg.norm(p @ R.T + t - q, axis=1)
 
 
+def unit_vectors(p: np.ndarray) -> np.ndarray:
+    """Each point's direction from its radar (the origin); 0 at the origin. ``p``: (..., 2)."""
+    return p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)
+
+
 def fit_rigid_with_range_bias(
     p: np.ndarray,
     q: np.ndarray,
@@ -49,6 +54,8 @@ def fit_rigid_with_range_bias(
     prior_m: float = 0.0,
     prior_std_m: float | None = None,
     samples_per_independent: float = 1.0,
+    up: np.ndarray | None = None,
+    uq: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Rigid fit that also estimates a common range bias ``b`` of both radars.
 
@@ -70,41 +77,13 @@ def fit_rigid_with_range_bias(
     data-only fit's residual variance over ``prior_std_m^2`` (so noiseless data are fitted
     exactly), times ``samples_per_independent`` (tracker residuals are correlated in time,
     so the samples carry that many times less information than their count says).
+    ``up, uq``: the points' :func:`unit_vectors`, when already at hand.
     """
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
     w = np.ones(len(p)) if w is None else np.asarray(w, dtype=float)
-    return _fit_with_range_bias(
-        p,
-        unit_vectors(p),
-        q,
-        unit_vectors(q),
-        w,
-        max_bias_m=max_bias_m,
-        prior_m=prior_m,
-        prior_std_m=prior_std_m,
-        samples_per_independent=samples_per_independent,
-    )
-
-
-def unit_vectors(p: np.ndarray) -> np.ndarray:
-    """Each point's direction from its radar (the origin); 0 at the origin."""
-    return p / np.maximum(np.linalg.norm(p, axis=1, keepdims=True), 1e-9)
-
-
-def _fit_with_range_bias(
-    p: np.ndarray,
-    up: np.ndarray,
-    q: np.ndarray,
-    uq: np.ndarray,
-    w: np.ndarray,
-    *,
-    max_bias_m: float = 0.3,
-    prior_m: float = 0.0,
-    prior_std_m: float | None = None,
-    samples_per_independent: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """:func:`fit_rigid_with_range_bias` with the unit vectors ``u_p, u_q`` given."""
+    up = unit_vectors(p) if up is None else up
+    uq = unit_vectors(q) if uq is None else uq
     ws = w.sum()
     # centred about the weighted means, so the centroid's own dependence on b drops out
     X = np.hstack([p, up, q, uq])
@@ -185,7 +164,7 @@ def robust_fit(
     up, uq = unit_vectors(p), unit_vectors(q)
     for _ in range(iterations):
         if with_bias:
-            R, t, b = _fit_with_range_bias(p, up, q, uq, w, **(bias_prior or {}))
+            R, t, b = fit_rigid_with_range_bias(p, q, w, up=up, uq=uq, **(bias_prior or {}))
         else:
             R, t = fit_rigid(p, q, w)
         r = bias_residuals(p, q, R, t, b, up, uq)
