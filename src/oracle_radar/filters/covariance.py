@@ -128,7 +128,7 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     (smallest eigenvalue >= ``-tol * max(1, |largest eigenvalue|)``) and finite."""
     P = np.asarray(P, dtype=float)
     finite = np.isfinite(P).all(axis=(-1, -2))
-    Ps = np.where(finite[..., None, None], P, 0.0)
+    Ps = P if finite.all() else np.where(finite[..., None, None], P, 0.0)
     sym = (
         np.abs(Ps - Ps.mT).max(axis=(-1, -2))
         <= tol * np.maximum(1.0, np.abs(Ps).max(axis=(-1, -2))) + 1e-12
@@ -145,16 +145,17 @@ def _needs_repair(
     are PD but worse conditioned than ``c_max`` (Eq. 17-18): one ``eigvalsh`` of the batch
     (of the correlation matrices when ``scale_free``)."""
     if scale_free:
-        sd = np.sqrt(np.clip(np.diagonal(C, axis1=-2, axis2=-1), 1e-300, None))
+        sd = np.sqrt(np.maximum(np.diagonal(C, axis1=-2, axis2=-1), 1e-300))
         M = C / (sd[..., :, None] * sd[..., None, :])
     else:
         M = C
     w = np.linalg.eigvalsh(M)
-    scale = np.maximum(np.abs(w).max(axis=-1), 1.0)
-    bad_pd = w[:, 0] <= eps * scale
+    lo, hi = w[:, 0], w[:, -1]  # eigenvalues come in ascending order
+    scale = np.maximum(np.maximum(np.abs(lo), np.abs(hi)), 1.0)
+    bad_pd = lo <= eps * scale
     if c_max is None:
         return bad_pd, np.zeros(len(C), dtype=bool)
-    return bad_pd, ~bad_pd & (w[:, -1] > c_max * w[:, 0])
+    return bad_pd, ~bad_pd & (hi > c_max * lo)
 
 
 def repair(

@@ -497,12 +497,16 @@ class FusionCenter:
                 # can take is assigned as is; the Hungarian only solves the contested rest
                 n_col = feas.sum(axis=0)
                 fc, fj = np.nonzero(feas)
-                key = fc * len(self.poses) + ridx[rs[fj]]
-                _, inv, n_row = np.unique(key, return_inverse=True, return_counts=True)
-                sole = (n_col[fj] == 1) & (n_row[inv] == 1)
+                # feasible tracks of each radar per central track: (M, radars)
+                r_rs = ridx[rs]
+                n_row = np.zeros((M, len(self.poses)), dtype=np.int64)
+                np.add.at(n_row, (fc, r_rs[fj]), 1)
+                sole = (n_col[fj] == 1) & (n_row[fc, r_rs[fj]] == 1)
                 lc, ls = [fc[sole]], [rs[fj[sole]]]
-                contested = np.unique(fj[~sole])
-                for r in np.unique(ridx[rs[contested]]):
+                is_contested = np.zeros(len(rs), dtype=bool)
+                is_contested[fj[~sole]] = True
+                contested = np.flatnonzero(is_contested)
+                for r in sorted(set(r_rs[contested].tolist())):
                     cols = contested[ridx[rs[contested]] == r]
                     rows = np.flatnonzero(feas[:, cols].any(axis=1))
                     sub = D[np.ix_(rows, cols)]
@@ -630,8 +634,9 @@ class FusionCenter:
             return empty, empty, np.zeros(0, dtype=bool)
         p = self.cx[idx, :2]
         dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
-        ii, jj = np.nonzero(np.triu(dd < dist_m, k=1))
-        a, b = idx[ii], idx[jj]
+        ii, jj = np.nonzero(dd < dist_m)
+        upper = ii < jj
+        a, b = idx[ii[upper]], idx[jj[upper]]
         fa = self.cfed[a]
         both = ((fa == self.cfed[b]) & (fa >= self.m - self.keep_n)).any(axis=1)
         return a, b, both & self.config.merge_veto
