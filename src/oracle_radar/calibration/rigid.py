@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oracle_radar.models.pose import rotation
+
 
 def fit_rigid(
     p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None
@@ -115,8 +117,8 @@ def fit_rigid_with_range_bias(
             n = float(np.hypot(a[0], a[1]))
             if n < 1e-300:
                 break
-            g = 2 * s1 + 2 * b * s2 - 2 * float(a @ da) / n + 2 * lam * (b - prior_m)
-            dn = float(a @ da) / n
+            dn = float(a @ da) / n  # d|a|/db
+            g = 2 * s1 + 2 * b * s2 - 2 * dn + 2 * lam * (b - prior_m)
             h = 2 * s2 - 2 * (float(da @ da) + 2 * float(a @ ab[2]) - dn * dn) / n + 2 * lam
             if h <= 0:
                 break
@@ -134,15 +136,10 @@ def fit_rigid_with_range_bias(
         if lam > 0:
             b = minimise(lam)
     a = ab[0] + b * ab[1] + b * b * ab[2]
-    R = rotation_matrix(float(np.arctan2(a[1], a[0])))
+    R = rotation(float(np.arctan2(a[1], a[0])))
     pb, qb = p + b * up, q + b * uq
     t = (w @ qb) / ws - R @ ((w @ pb) / ws)
     return R, t, b
-
-
-def rotation_matrix(theta_rad: float) -> np.ndarray:
-    c, s_ = np.cos(theta_rad), np.sin(theta_rad)
-    return np.array([[c, -s_], [s_, c]])
 
 
 def robust_fit(
@@ -157,8 +154,9 @@ def robust_fit(
 ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
     """Iteratively reweighted rigid fit (Cauchy weights ``1 / (1 + (r / scale)^2)`` times the
     prior weights ``w0``): points of momentary track errors (a merged cluster, a track that
-    briefly follows someone else) lose their pull. ``bias_prior``: the ``prior_m`` and
-    ``prior_weight`` of :func:`fit_rigid_with_range_bias`. Returns ``R, t, b, w``."""
+    briefly follows someone else) lose their pull. ``bias_prior``: the prior keywords of
+    :func:`fit_rigid_with_range_bias` (``prior_m``, ``prior_std_m``,
+    ``samples_per_independent``). Returns ``R, t, b, w``."""
     w = w0.copy()
     R, t, b = np.eye(2), np.zeros(2), 0.0
     up, uq = unit_vectors(p), unit_vectors(q)

@@ -507,7 +507,7 @@ class FusionCenter:
                 is_contested[fj[~sole]] = True
                 contested = np.flatnonzero(is_contested)
                 for r in sorted(set(r_rs[contested].tolist())):
-                    cols = contested[ridx[rs[contested]] == r]
+                    cols = contested[r_rs[contested] == r]
                     rows = np.flatnonzero(feas[:, cols].any(axis=1))
                     sub = D[np.ix_(rows, cols)]
                     if bonus:
