@@ -150,6 +150,31 @@ def test_side_by_side_people_keep_two_tracks_when_clusters_merge(rng, split) -> 
         assert n_tracks[-1] == 1
 
 
+def test_split_pieces_are_flagged_and_carry_the_extra_measurement_noise(rng) -> None:
+    """The pieces of a split cluster are flagged (a far third person is not), and their
+    extra variance shows in the tracks: the same frames with ``split_sigma_m`` 0.3 leave a
+    larger position covariance than with 0, and identical tracks before the first split."""
+    frames = [_converging_pair(rng, k) for k in range(60)]
+    far = _person_points(rng, np.array([3.0, 5.0]), n=15, spread=0.15)
+    seeds = np.array([[-0.3, 3.0 + 0.02 * 59], [0.3, 3.0 + 0.02 * 59]])
+    z, counts, flags = RadarTracker("r")._clusters(np.vstack([frames[-1], far]), seeds)
+    assert len(z) == 3 and counts.sum() == 45
+    np.testing.assert_array_equal(flags, np.linalg.norm(z - [3.0, 5.0], axis=1) > 1.0)
+    outs = {}
+    for sd in (0.0, 0.3):
+        trk = RadarTracker("r", TrackerConfig(split_sigma_m=sd))
+        outs[sd] = [trk.step(k / 15, f) for k, f in enumerate(frames)]
+    same = [np.array_equal(a.covs, b.covs) for a, b in zip(outs[0.0], outs[0.3], strict=True)]
+    first = same.index(False)
+    assert 5 < first < 50  # the tracks confirm, then the clouds merge and split
+    for a, b in zip(outs[0.0][first:], outs[0.3][first:], strict=True):
+        assert a.n_tracks == b.n_tracks == 2
+        assert np.all(
+            np.trace(b.covs[:, :2, :2], axis1=1, axis2=2)
+            > np.trace(a.covs[:, :2, :2], axis1=1, axis2=2)
+        )
+
+
 def test_one_person_with_a_wide_cloud_is_never_split_into_two_tracks(rng) -> None:
     """The split needs two confirmed tracks: a single person's wide cloud stays one track."""
     trk = RadarTracker("r")

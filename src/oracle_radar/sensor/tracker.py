@@ -9,7 +9,9 @@ Each frame:
    clustering of TI's people-tracking firmware does the same job by associating points to
    tracks); keep clusters with at least ``min_cluster_points`` points;
 3. take each cluster's centroid as a position measurement with a range/azimuth-dependent
-   covariance (:func:`measurement_cov`);
+   covariance (:func:`measurement_cov`), plus ``split_sigma_m`` squared for the pieces of a
+   split cluster (the cut between two people is a guess; the larger variance also
+   down-weights these samples in self-calibration, which weights by precision);
 4. gate measurement-track pairs by the Mahalanobis distance of the innovation and assign
    them with the Hungarian algorithm;
 5. update assigned tracks (Joseph form); unassigned tracks coast on their prediction;
@@ -56,6 +58,9 @@ class TrackerConfig:
             there are two), when the predictions are...
         split_min_separation_m (0.35): ...at least this far apart, and each lies within...
         split_radius_m (0.35): ...this distance of one of the cluster's points.
+        split_sigma_m (0.15): isotropic std added to the measurement noise of a centroid
+            from a split cluster (the boundary between two people is a guess, so its
+            centroid is a worse measurement than a whole cluster's).
     Measurement model
         sigma_r_m (0.06), sigma_az_deg (2.0): noise of a cluster centroid in range and
             azimuth; the azimuth term grows as 1/cos(azimuth).
@@ -85,6 +90,7 @@ class TrackerConfig:
     split_clusters: bool = True
     split_min_separation_m: float = 0.35
     split_radius_m: float = 0.35
+    split_sigma_m: float = 0.15
     sigma_r_m: float = 0.06
     sigma_az_deg: float = 2.0
     sigma_body_m: float = 0.10
@@ -106,6 +112,8 @@ class TrackerConfig:
             raise ValueError("need 1 <= keep_m <= keep_n <= 62")
         if self.eps_m <= 0 or self.min_samples < 1:
             raise ValueError("eps_m must be > 0 and min_samples >= 1")
+        if not self.split_sigma_m >= 0:
+            raise ValueError("split_sigma_m must be >= 0")
 
 
 def measurement_cov(xy_m: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
@@ -158,13 +166,15 @@ class RadarTracker:
     # ------------------------------------------------------------------ helpers
     def _clusters(
         self, points: np.ndarray, seeds: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Centroids and sizes of the frame's clusters; ``seeds``: the confirmed tracks'
-        predicted positions, for :meth:`_split`."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centroids, sizes and split flags of the frame's clusters; ``seeds``: the
+        confirmed tracks' predicted positions, for :meth:`_split`. A flag is True for a
+        piece of a cluster that :meth:`_split` divided."""
         cfg = self.config
         pts = np.asarray(points, dtype=float)
+        empty = np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
         if pts.size == 0:
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+            return empty
         keep = np.ones(len(pts), dtype=bool)
         if cfg.min_snr is not None and pts.shape[1] > 4:
             keep &= pts[:, 4] >= cfg.min_snr
@@ -172,27 +182,33 @@ class RadarTracker:
             keep &= pts[:, 2] <= cfg.max_height_m
         pts = pts[keep]
         if len(pts) == 0:
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+            return empty
         feats = pts[:, :2]
         if cfg.doppler_weight_s > 0 and pts.shape[1] > 3:
             feats = np.column_stack([feats, cfg.doppler_weight_s * pts[:, 3]])
         labels = dbscan(feats, cfg.eps_m, cfg.min_samples)
         ok = labels >= 0
         if not ok.any():
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+            return empty
+        split = np.zeros(0, dtype=bool)
         if cfg.split_clusters and seeds is not None and len(seeds) > 1:
-            labels = self._split(pts[:, :2], labels, seeds)
+            labels, split = self._split(pts[:, :2], labels, seeds)
         lab = labels[ok]
         counts = np.bincount(lab)
         sums = np.zeros((len(counts), 2))
         np.add.at(sums, lab, pts[ok, :2])
+        flags = np.zeros(len(counts), dtype=bool)
+        flags[: len(split)] = split[: len(counts)]
         big = counts >= cfg.min_cluster_points
-        return sums[big] / counts[big, None], counts[big]
+        return sums[big] / counts[big, None], counts[big], flags[big]
 
-    def _split(self, xy: np.ndarray, labels: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    def _split(
+        self, xy: np.ndarray, labels: np.ndarray, seeds: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Labels with every cluster that holds two or more ``seeds`` (each within
         ``split_radius_m`` of one of its points, and ``split_min_separation_m`` apart)
-        divided between them by nearest seed (new labels after the existing ones)."""
+        divided between them by nearest seed (new labels after the existing ones), and
+        a flag per new label: True for the pieces of a divided cluster."""
         cfg = self.config
         d = np.linalg.norm(xy[:, None, :] - seeds[None, :, :], axis=-1)  # (points, seeds)
         d = np.where(labels[:, None] >= 0, d, np.inf)
@@ -202,6 +218,7 @@ class RadarTracker:
         hosts, n = np.unique(host[host >= 0], return_counts=True)
         out = labels.copy()
         nxt = int(labels.max()) + 1
+        pieces: list[int] = []
         for c in hosts[n >= 2]:
             s = np.flatnonzero(host == c)
             sd = np.linalg.norm(seeds[s][:, None] - seeds[s][None, :], axis=-1)
@@ -211,7 +228,10 @@ class RadarTracker:
             owner = d[np.ix_(pts, s)].argmin(axis=1)
             out[pts] = np.where(owner == 0, c, nxt + owner - 1)
             nxt += len(s) - 1
-        return out
+            pieces.extend([int(c), *range(nxt - len(s) + 1, nxt)])
+        split = np.zeros(nxt, dtype=bool)
+        split[pieces] = True
+        return out, split
 
     # ------------------------------------------------------------------ step
     def step(
@@ -237,9 +257,13 @@ class RadarTracker:
             )
         # 2. measurements
         seeds = self.x_[self.confirmed_, :2] if self.confirmed_.sum() > 1 else None
-        z, _counts = self._clusters(points if points is not None else np.zeros((0, 5)), seeds)
+        z, _counts, split = self._clusters(
+            points if points is not None else np.zeros((0, 5)), seeds
+        )
         self.stats_.clusters += len(z)
         R = measurement_cov(z, cfg) if len(z) else np.zeros((0, 2, 2))
+        if split.any():
+            R[split] += cfg.split_sigma_m**2 * np.eye(2)
 
         # 4. gate + assign: d_ij = y^T (H P_i H^T + R_j)^-1 y
         n_trk = len(self.x_)
