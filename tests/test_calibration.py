@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from hypothesis import strategies as st
 from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
-from oracle_radar.calibration.pairwise import _select_paper, candidates
+from oracle_radar.calibration.pairwise import SceneMatch, _select_paper, candidates
 from oracle_radar.calibration.rigid import (
     bias_residuals,
     fit_rigid_with_range_bias,
@@ -458,3 +459,70 @@ def test_network_trusts_the_stronger_cycle_over_two_agreeing_wrong_edges() -> No
         assert np.hypot(poses[r].x_m - p.x_m, poses[r].y_m - p.y_m) < 0.02, r
     assert [(d.reference, d.other) for d in dropped] == [("r1", "r2")]
     assert any(u is right_24 for u in used)
+
+
+def _file_shift_case(rng):
+    """Radar a tracks three walkers; radar b tracks walker 1 whole and walker 2 only in 2 s
+    pieces (too short to pair). Walker 3 walks walker 1's path 1.1 m to the side, as the
+    next person in a file does, and only a sees them; a's track of walker 1 is the noisier
+    one. Pairing b's walker 1 with a's walker 3 then fits tighter than the true pair: a
+    pose shifted by 1.1 m wins on the paired samples, though it leaves b's pieces of walker
+    2, and a's walker 1, with nobody to match."""
+    t = np.arange(0, 40, 1 / RATE)
+    w1 = _walk(rng, t)
+    w2 = _walk(rng, t, center=(4.0, 2.5), phase=2.5)
+    poses = {"a": Pose2D(0.0, 2.0, -np.pi / 2), "b": Pose2D(7.0, 4.0, np.pi / 2)}
+
+    def visible(name, k, tt):
+        return np.full(len(tt), name == "a" or k == 0) | ((name == "b") & (k == 1) & (tt % 3 < 2))
+
+    trajs = _trajs(poses, [w1, w2, w1 + np.array([1.1, 0.0])], t, 0.0, rng, visible)
+    for tr in trajs["a"]:
+        tr.xy_m[:] += rng.normal(0, 0.08 if tr.track_id == 1 else 0.02, tr.xy_m.shape)
+    pieces = []
+    for tr in trajs["b"]:
+        tr.xy_m[:] += rng.normal(0, 0.02, tr.xy_m.shape)
+        cut = np.flatnonzero(np.diff(tr.t_s) > 1.5 / RATE) + 1
+        for n, k in enumerate(np.split(np.arange(len(tr.t_s)), cut)):
+            pieces.append(Trajectory("b", tr.track_id, n, tr.t_s[k], tr.xy_m[k], v_mps=tr.v_mps[k]))
+    trajs["b"] = pieces
+    return trajs, poses
+
+
+def test_a_shift_along_a_file_loses_to_the_pose_that_matches_all_samples(rng) -> None:
+    trajs, poses = _file_shift_case(rng)
+    assert max(len(tr.t_s) for tr in trajs["b"] if tr.track_id == 2) * (1 / RATE) < 3.0
+
+    def err(margin):
+        cfg = CalibrationConfig(slot_s=1 / RATE, match_margin=margin, **NO_BIAS)
+        cal = Calibrator(reference="a", config=cfg).fit(trajs)
+        return pose_errors(cal.poses_, PoseSet(poses))["b"]["position_m"], cal.pairs_[0]
+
+    e, pair = err(0.1)
+    assert e < 0.05
+    assert pair.info["matched_samples"] > 1.1 * pair.alternatives[0].info["matched_samples"]
+    e_none, _ = err(None)  # the consensus scores alone pick the shifted pose
+    assert abs(e_none - 1.1) < 0.1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_scene_match_counts_every_sample_under_the_true_pose_only(seed) -> None:
+    """Noiseless tracks under any rigid placement: the true transform matches every sample
+    both ways; moved by a metre, or turned by 10 degrees, it matches fewer; samples 2 s
+    apart in time are not matched."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, 30, 1 / RATE)
+    walks = [_walk(rng, t, phase=p) for p in rng.uniform(0, 6, 2)]
+    x, y, th = rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-np.pi, np.pi)
+    poses = {"a": Pose2D(x, y, th), "b": Pose2D(x + 6.0, y + 1.0, th + 2.5)}
+    trajs = _trajs(poses, walks, t)
+    n = sum(len(tr.t_s) for v in trajs.values() for tr in v)
+    sm = SceneMatch(trajs, 1 / RATE)
+    Z = poses["a"].inverse().compose(poses["b"])
+    assert sm.matched("a", "b", Z.R, Z.t) == n
+    moved = Z.compose(Pose2D(1.0, 0.0, 0.0))
+    turned = Z.compose(Pose2D(0.0, 0.0, np.radians(10)))
+    assert sm.matched("a", "b", moved.R, moved.t) < 0.8 * n
+    assert sm.matched("a", "b", turned.R, turned.t) < n
+    late = {"a": trajs["a"], "b": [replace(tr, t_s=tr.t_s + 2.0) for tr in trajs["b"]]}
+    assert SceneMatch(late, 1 / RATE).matched("a", "b", Z.R, Z.t) < 0.5 * n

@@ -15,7 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from oracle_radar.calibration.pairwise import CalibrationConfig, PairResult, calibrate_pair
+from oracle_radar.calibration.pairwise import (
+    CalibrationConfig,
+    PairResult,
+    SceneMatch,
+    calibrate_pair,
+)
 from oracle_radar.calibration.trajectories import Trajectory, extract_trajectories
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.recording import RadarMessage, iter_recording
@@ -106,8 +111,9 @@ class Calibrator:
         todo = [(ref, o) for o in others]
         if self.all_pairs:
             todo += [(a, b) for k, a in enumerate(others) for b in others[k + 1 :]]
+        match = SceneMatch(trajs, slot, cfg.match_gate_m)
         for a, b in todo:
-            pairs.append(calibrate_pair(a, b, trajs.get(a, []), trajs.get(b, []), cfg, slot))
+            pairs.append(calibrate_pair(a, b, trajs.get(a, []), trajs.get(b, []), cfg, slot, match))
         from oracle_radar.calibration.network import solve_network
 
         poses, covs, unreachable, dropped, used = solve_network(

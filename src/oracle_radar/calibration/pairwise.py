@@ -20,7 +20,12 @@ momentary track errors pull little. A wrong pair (two different people walking s
 paths, the paper's Fig. 9) fits well on its own but with a transform that explains fewer
 samples than the true one. The fit also estimates the radars' common range bias (people are
 seen by their near surface; see
-:func:`~oracle_radar.calibration.rigid.fit_rigid_with_range_bias`).
+:func:`~oracle_radar.calibration.rigid.fit_rigid_with_range_bias`). When runner-up transforms
+score nearly as well (people walking in file: a shift by one person pairs about as many
+trajectory samples), each is also rated by :class:`SceneMatch`, the number of all both
+radars' samples it puts next to a sample of the other radar at the same time, with no
+trajectory association; a runner-up that matches clearly more (``match_margin``) replaces
+the best.
 
 Known limit: a scene that is symmetric as a whole (two people walking towards each other
 along one line, watched by a radar layout with the same 180-degree symmetry) has two
@@ -40,6 +45,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from oracle_radar.calibration.align import align_times
 from oracle_radar.calibration.rigid import (
@@ -92,6 +98,14 @@ class CalibrationConfig:
     max_ambiguity (0.8): consensus: a pair whose runner-up transform scores at least this
         fraction of its best places a radar only where another path through the network
         confirms it (None: always).
+    match_margin (0.1): consensus: when a pair has runner-up transforms, each is also
+        rated by :class:`SceneMatch`: how many of all both radars' samples it puts within
+        ``match_gate_m`` of a sample of the other radar, with no trajectory association. A
+        runner-up that matches more than ``1 + match_margin`` times the samples the best
+        matches takes its place (a shift by one person along people walking in file pairs
+        as many trajectory samples as the true pose, but leaves the head and the tail of
+        the file unmatched). None: the consensus scores alone decide.
+    match_gate_m (0.5): the gate of :class:`SceneMatch`, per axis.
     """
 
     method: str = "consensus"
@@ -115,6 +129,8 @@ class CalibrationConfig:
     max_alternatives: int = 2
     alternative_ratio: float = 0.5
     max_ambiguity: float | None = 0.8
+    match_margin: float | None = 0.1
+    match_gate_m: float = 0.5
 
     def __post_init__(self) -> None:
         if self.method not in ("consensus", "paper"):
@@ -378,6 +394,52 @@ def _same_transform(Ra, ta, Rb, tb, pos_m: float = 0.3, ang_deg: float = 5.0) ->
     return bool(np.linalg.norm(ta - tb) < pos_m and ang < ang_deg)
 
 
+class SceneMatch:
+    """How many of two radars' track samples agree under a candidate transform, without
+    any trajectory association (scan matching on tracks).
+
+    Under ``x_a = R x_b + t`` a sample of ``b`` is *matched* when ``a`` has a sample within
+    ``gate_m`` (per axis) and 1.5 slots of it; ``a``'s samples are mapped into ``b`` the same
+    way. A shift by one person along people walking in file matches the middle of the file
+    as well as the true pose does, but not its head and tail.
+
+    ``trajs``: radar -> its trajectories; per-radar search trees are built once, on demand.
+    """
+
+    def __init__(
+        self, trajs: dict[str, list[Trajectory]], slot_s: float, gate_m: float = 0.5
+    ) -> None:
+        self.trajs = trajs
+        self.scale = np.array([1.0 / gate_m, 1.0 / gate_m, 1.0 / (1.5 * slot_s)])
+        self._cache: dict[str, tuple] = {}
+
+    def _radar(self, name: str) -> tuple[np.ndarray, cKDTree | None]:
+        if name not in self._cache:
+            trs = self.trajs.get(name, [])
+            txy = (
+                np.column_stack(
+                    [np.vstack([tr.xy_m for tr in trs]), np.concatenate([tr.t_s for tr in trs])]
+                )
+                if trs
+                else np.zeros((0, 3))
+            )
+            self._cache[name] = (txy, cKDTree(txy * self.scale) if len(txy) else None)
+        return self._cache[name]
+
+    def _one_way(self, into: str, frm: str, R: np.ndarray, t: np.ndarray) -> int:
+        _, tree = self._radar(into)
+        txy, _ = self._radar(frm)
+        if tree is None or len(txy) == 0:
+            return 0
+        q = np.column_stack([txy[:, :2] @ R.T + t, txy[:, 2]]) * self.scale
+        d, _ = tree.query(q, p=np.inf, distance_upper_bound=1.0)
+        return int(np.isfinite(d).sum())
+
+    def matched(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> int:
+        """Samples of either radar matched by the other, under ``x_a = R x_b + t``."""
+        return self._one_way(a, b, R, t) + self._one_way(b, a, R.T, -R.T @ t)
+
+
 def _pose_cov(
     p: np.ndarray,
     q: np.ndarray,
@@ -422,8 +484,11 @@ def calibrate_pair(
     oth: list[Trajectory],
     cfg: CalibrationConfig,
     slot_s: float,
+    match: SceneMatch | None = None,
 ) -> PairResult:
-    """Pose of radar ``other`` in the frame of ``reference`` from their trajectories."""
+    """Pose of radar ``other`` in the frame of ``reference`` from their trajectories
+    (``match``: a :class:`SceneMatch` holding both radars' trajectories, to share its
+    search trees between pairs; built here when None)."""
     base = {"reference": reference, "other": other}
     if not ref or not oth:
         who = reference if not ref else other
@@ -440,25 +505,43 @@ def calibrate_pair(
     S = stack_candidates(cands, ref, oth)
     alternatives: list[np.ndarray] = []
     ambiguity = 0.0
+    scores: list[float] = []
     if cfg.method == "consensus":
         found = _select_consensus(cands, S, cfg)
-        mask = found[0][0] if found else np.zeros(len(S.p), dtype=bool)
-        # runner-up transforms nearly as well supported (symmetric walks) are kept for the
-        # network solve to choose among
-        alternatives = [
-            f[0]
-            for f in found[1 : 1 + cfg.max_alternatives]
+        top = [
+            f
+            for f in found[: 1 + cfg.max_alternatives]
             if f[1] >= cfg.alternative_ratio * found[0][1]
         ]
-        if len(found) > 1 and found[0][1] > 0:
+        if len(top) > 1 and cfg.match_margin is not None:
+            # runner-up transforms pair about as many trajectory samples (symmetric walks,
+            # people in file): one that matches clearly more of all samples goes first
+            if match is None:
+                match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
+            scores = [float(match.matched(reference, other, f[2], f[3])) for f in top]
+            k = int(np.argmax(scores))
+            if k and scores[k] > (1.0 + cfg.match_margin) * scores[0]:
+                top.insert(0, top.pop(k))
+                scores.insert(0, scores.pop(k))
+                ambiguity = scores[1] / scores[0]
+            else:
+                ambiguity = found[1][1] / found[0][1]
+        elif len(found) > 1 and found[0][1] > 0:
             ambiguity = found[1][1] / found[0][1]
+        mask = top[0][0] if top else np.zeros(len(S.p), dtype=bool)
+        # the runner-ups are kept for the network solve to choose among
+        alternatives = [f[0] for f in top[1:]]
     else:
         chosen = {id(c) for c in _select_paper(cands, ref, oth, cfg, slot_s)}
         mask = np.isin(S.c, [n for n, c in enumerate(cands) if id(c) in chosen])
     res = _finish(base, cands, S, mask, cfg, slot_s, ref, oth)
     res.info["ambiguity"] = ambiguity
+    if scores:
+        res.info["matched_samples"] = scores[0]
     if res.ok and alternatives:
         alts = [_finish(base, cands, S, m, cfg, slot_s, ref, oth) for m in alternatives]
+        for x, sc in zip(alts, scores[1:], strict=False):
+            x.info["matched_samples"] = sc
         res = replace(res, alternatives=tuple(x for x in alts if x.ok))
     return res
 
