@@ -523,10 +523,9 @@ def calibrate_pair(
             if k and scores[k] > (1.0 + cfg.match_margin) * scores[0]:
                 top.insert(0, top.pop(k))
                 scores.insert(0, scores.pop(k))
-                ambiguity = scores[1] / scores[0]
-            else:
-                ambiguity = found[1][1] / found[0][1]
-        elif len(found) > 1 and found[0][1] > 0:
+        # the runner-up's consensus score against the best's: when the two measures
+        # disagree the pair stays as ambiguous as the consensus found it
+        if len(found) > 1 and found[0][1] > 0:
             ambiguity = found[1][1] / found[0][1]
         mask = top[0][0] if top else np.zeros(len(S.p), dtype=bool)
         # the runner-ups are kept for the network solve to choose among
