@@ -361,6 +361,13 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     )
     r = json.loads(p.stdout)
     assert r["mota"] > 0.7 and r["motp_m"] < 0.2
+    args = ["fuse", str(d / "recording.jsonl"), "--poses", str(d / "poses.json"), "--frame", "r1"]
+    p = run(*args, "-o", str(d / "far.csv"), "--boundary", "100,100 101,100 101,101")
+    assert p.returncode == 0, p.stderr
+    assert "outside the boundary" in p.stdout
+    assert len((d / "far.csv").read_text().strip().splitlines()) == 1  # the header alone
+    p = run(*args, "-o", str(d / "bad.csv"), "--boundary", "1,2 3")
+    assert p.returncode != 0 and "--boundary" in p.stderr
     p = run(
         "fuse",
         str(d / "recording.jsonl"),
@@ -489,3 +496,40 @@ def test_a_radar_swapping_its_ids_does_not_drag_the_central_tracks() -> None:
     assert lane_error() < 0.03
     assert lane_error(id_bonus=9.0) < 0.03
     assert lane_error(paper=True) > 0.06
+
+
+def test_boundary_drops_a_ghost_behind_the_wall_and_keeps_the_id_of_who_steps_out() -> None:
+    """Radar a tracks a person (y = 0) and a wall ghost (y = 3, beyond the wall at y = 2);
+    radar b the person only. With the room as the boundary only the person is reported;
+    the room's notch (1 < x < 2 for y < 0.5) hides the person for a while, and the same
+    central id comes back: the track was kept, only not reported."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99), (5, 3.0, 0, 99)], "b": [(1, 0.0, 0, 99)]})
+    room = ((-1, -1), (1, -1), (1, 0.5), (2, 0.5), (2, -1), (10, -1), (10, 2), (-1, 2))
+    poses = {"a": Pose2D(), "b": Pose2D()}
+    plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, boundary=room))
+    assert max(len(s.ids) for s in plain) == 2
+    rows = [(s.t, i, x) for s in slots for i, x in zip(s.ids, s.states, strict=True)]
+    assert rows and all(x[1] < 1.0 for _t, _i, x in rows)  # no ghost
+    assert len({i for _t, i, _x in rows}) == 1  # one id, before and after the notch
+    xs = np.array([x[0] for _t, _i, x in rows])
+    assert xs.min() < 1.0 and xs.max() > 2.0 and not np.any((xs > 1.1) & (xs < 1.9))
+    assert center.stats.outside > 0
+
+
+def test_inside_polygon_matches_matplotlib(rng) -> None:
+    from matplotlib.path import Path
+
+    from oracle_radar.fusion.region import as_polygon, inside
+
+    for _ in range(20):
+        k = int(rng.integers(3, 12))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        poly = rng.uniform(0.5, 3.0, (k, 1)) * np.column_stack([np.cos(ang), np.sin(ang)])
+        pts = rng.uniform(-3.5, 3.5, (400, 2))
+        np.testing.assert_array_equal(
+            inside(pts, as_polygon(poly)), Path(poly).contains_points(pts)
+        )
+    for bad in ([(0, 0), (1, 1)], [(0, 0), (1, 1), (2, 2)], [(0, 0), (1, np.nan), (1, 1)]):
+        with pytest.raises(ValueError, match="boundary"):
+            FusionConfig(boundary=bad)

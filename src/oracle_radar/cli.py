@@ -130,6 +130,18 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     return 0
 
 
+def _polygon(text: str | None) -> tuple[tuple[float, float], ...] | None:
+    """``"x,y x,y x,y ..."`` (m) as vertices; None for None."""
+    if text is None:
+        return None
+    try:
+        return tuple(
+            (float(x), float(y)) for x, y in (v.split(",") for v in text.replace(";", " ").split())
+        )
+    except ValueError:
+        raise CliError(f"--boundary: expected 'x,y x,y x,y ...' in metres, got {text!r}") from None
+
+
 def cmd_fuse(a: argparse.Namespace) -> int:
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
     from oracle_radar.io.poses import read_poses
@@ -156,7 +168,10 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             "(restrict with --radars)"
         )
     make = FusionConfig.paper if a.association == "paper" else FusionConfig
-    cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge)
+    try:
+        cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary))
+    except ValueError as exc:
+        raise CliError(f"--boundary: {exc}") from None
     slots, center = fuse_messages(msgs, {r: poses.poses[r] for r in names}, cfg)
     table = slots_to_table(slots)
     write_fused(a.output, table)
@@ -175,6 +190,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
         f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "
         f"leftovers absorbed {st.absorbed}; duplicate track-slots not reported {st.suppressed}"
+        + (f"; track-slots outside the boundary {st.outside}" if cfg.boundary else "")
     )
     print(
         f"covariance repairs: PD (Eq. 16) {rep.pd_repairs}, ridge (Eq. 17-18) "
@@ -524,6 +540,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--frame",
         help="express the output in this radar's frame (default: the frame of the poses file)",
+    )
+    s.add_argument(
+        "--boundary",
+        metavar="'X,Y X,Y X,Y ...'",
+        help="report only central tracks inside this polygon (m, in the output frame), e.g. "
+        "the room's walls: drops the ghosts that wall reflections make behind them",
     )
     s.set_defaults(func=cmd_fuse)
 

@@ -318,23 +318,25 @@ def error_mix(
 # --------------------------------------------------------------------------- tuning
 
 #: The fusion center's variants `oracle bench tune-fusion` compares: name -> a function of the
-#: slot length returning its config. The default was chosen with this table.
+#: slot length and the room's walls (a polygon in the central frame) returning its config.
+#: The default was chosen with this table.
 FUSION_VARIANTS = {
-    "paper's association (A_th 18, merge at 0.35 m)": lambda T: FusionConfig.paper(slot_s=T),
-    "paper's association, A_th 50": lambda T: FusionConfig.paper(
+    "paper's association (A_th 18, merge at 0.35 m)": lambda T, room: FusionConfig.paper(slot_s=T),
+    "paper's association, A_th 50": lambda T, room: FusionConfig.paper(
         slot_s=T, gate=50.0, absorb_gate=50.0
     ),
-    "paper's association, suppression instead of merging": lambda T: FusionConfig.paper(
+    "paper's association, suppression instead of merging": lambda T, room: FusionConfig.paper(
         slot_s=T, merge_distance_m=0.0, suppress_distance_m=0.35
     ),
-    "GNN, A_th 18": lambda T: FusionConfig(slot_s=T, gate=18.0, absorb_gate=18.0),
-    "GNN, merging instead of suppression": lambda T: FusionConfig(
+    "GNN, A_th 18": lambda T, room: FusionConfig(slot_s=T, gate=18.0, absorb_gate=18.0),
+    "GNN, merging instead of suppression": lambda T, room: FusionConfig(
         slot_s=T, merge_distance_m=0.35, suppress_distance_m=None
     ),
-    "GNN, q 1.5": lambda T: FusionConfig(slot_s=T, q_accel=1.5),
-    "GNN, bonus 2 for the previous pair": lambda T: FusionConfig(slot_s=T, id_bonus=2.0),
-    "GNN (the default)": lambda T: FusionConfig(slot_s=T),
-    "GNN, covariance intersection": lambda T: FusionConfig(slot_s=T, rule="ci"),
+    "GNN, q 1.5": lambda T, room: FusionConfig(slot_s=T, q_accel=1.5),
+    "GNN, bonus 2 for the previous pair": lambda T, room: FusionConfig(slot_s=T, id_bonus=2.0),
+    "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
+    "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
+    "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),
 }
 
 
@@ -342,9 +344,11 @@ def _tune_fusion_one(scenario) -> list[tuple[str, float, float, float, int, int]
     from oracle_radar.bench.baselines import tuning_inputs
 
     sim, poses, msgs, T = tuning_inputs(scenario)
+    W, D = sim.room.width_m, sim.room.depth_m
+    room = sim.poses.poses["r1"].inverse().apply_points(np.array([[0, 0], [W, 0], [W, D], [0, D]]))
     out = []
     for name, make in FUSION_VARIANTS.items():
-        slots, center = fuse_messages(msgs, poses, make(T))
+        slots, center = fuse_messages(msgs, poses, make(T, tuple(map(tuple, room))))
         tab = slots_to_table(slots)
         r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], tab)
         ids = len(np.unique(tab.ids)) if len(tab) else 0

@@ -59,6 +59,7 @@ import numpy as np
 from oracle_radar.association.assignment import assign
 from oracle_radar.filters.covariance import CovarianceRepairs, is_psd, repair_segments
 from oracle_radar.filters.kalman import kf_predict
+from oracle_radar.fusion.region import as_polygon, inside
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseSet
@@ -129,6 +130,10 @@ class FusionConfig:
         Eq. 17-18 on the covariance itself).
     max_latency_s (0.1): a slot is processed this long after its end (fusion-center clock).
     memory_s (5.0): sensor-track memories unseen for this long are forgotten.
+    boundary (None): vertices ``((x, y), ...)`` of a polygon in the central frame (m): a
+        confirmed central track outside it is not reported (it is still tracked, so a person
+        who steps back inside keeps the id). Set it to the room's walls to drop the ghosts
+        that wall reflections make behind them (see :mod:`oracle_radar.fusion.region`).
     """
 
     slot_s: float | None = None
@@ -152,6 +157,7 @@ class FusionConfig:
     absorb_gate: float | None = 50.0
     skip_empty_slots: bool = True
     id_bonus: float = 0.0
+    boundary: tuple[tuple[float, float], ...] | None = None
 
     @classmethod
     def paper(cls, **overrides: Any) -> FusionConfig:
@@ -170,6 +176,9 @@ class FusionConfig:
             raise ValueError("ridge must be 'correlation' or 'raw'")
         if self.slot_s is not None and not self.slot_s > 0:
             raise ValueError("slot_s must be > 0")
+        if self.boundary is not None:
+            poly = as_polygon(self.boundary)
+            object.__setattr__(self, "boundary", tuple((float(x), float(y)) for x, y in poly))
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,6 +215,7 @@ class FusionStats:
     merges_vetoed: int = 0
     absorbed: int = 0
     suppressed: int = 0  # track-slots not reported (suppress_distance_m)
+    outside: int = 0  # track-slots not reported (outside the boundary)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -243,6 +253,8 @@ class FusionCenter:
         # the deletion window in slots (never fewer than keep_min_slots)
         self.keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
         self._FQ = cv_transition(self.T), cv_process_noise(self.T, self.config.q_accel)
+        b = self.config.boundary
+        self._boundary = None if b is None else as_polygon(b)
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
         self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
             -1, 4, 4
@@ -553,6 +565,10 @@ class FusionCenter:
             shadow = self._shadowed(cfg.suppress_distance_m)
             self.stats.suppressed += int(shadow.sum())
             c = c & ~shadow
+        if self._boundary is not None and c.any():
+            out = c & ~inside(self.cx[:, :2], self._boundary)
+            self.stats.outside += int(out.sum())
+            c = c & ~out
         return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
 
     def _shadowed(self, dist_m: float) -> np.ndarray:
