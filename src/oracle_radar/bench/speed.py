@@ -229,7 +229,8 @@ def format_peer(p: PeerSpeed) -> str:
             f"{p.stonesoup_motp_m:.3f} |",
             "",
             f"Same {p.track_sets} track sets ({p.data_s:g} s of 4 radars): oracle-radar is "
-            f"{p.ratio:.0f}x faster than Stone Soup (target >= 20x).",
+            f"{p.ratio:.1f}x faster than Stone Soup (target >= 20x: "
+            f"{'met' if p.ratio >= 20 else 'NOT met'}).",
         ]
     )
 
