@@ -197,8 +197,9 @@ class RadarTracker:
         counts = np.bincount(lab)
         sums = np.zeros((len(counts), 2))
         np.add.at(sums, lab, pts[ok, :2])
-        flags = np.zeros(len(counts), dtype=bool)
-        flags[: len(split)] = split[: len(counts)]
+        flags = np.zeros(len(counts), dtype=bool)  # labels past the last used one are empty
+        n = min(len(split), len(counts))
+        flags[:n] = split[:n]
         big = counts >= cfg.min_cluster_points
         return sums[big] / counts[big, None], counts[big], flags[big]
 
