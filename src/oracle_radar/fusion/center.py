@@ -253,8 +253,8 @@ class FusionCenter:
         # the deletion window in slots (never fewer than keep_min_slots)
         self.keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
         self._FQ = cv_transition(self.T), cv_process_noise(self.T, self.config.q_accel)
-        b = self.config.boundary
-        self._boundary = None if b is None else as_polygon(b)
+        b = self.config.boundary  # validated by FusionConfig
+        self._boundary = None if b is None else np.asarray(b, dtype=float)
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
         self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
             -1, 4, 4
@@ -566,9 +566,11 @@ class FusionCenter:
             self.stats.suppressed += int(shadow.sum())
             c = c & ~shadow
         if self._boundary is not None and c.any():
-            out = c & ~inside(self.cx[:, :2], self._boundary)
-            self.stats.outside += int(out.sum())
-            c = c & ~out
+            shown = np.flatnonzero(c)
+            out = shown[~inside(self.cx[shown, :2], self._boundary)]
+            self.stats.outside += len(out)
+            c = c.copy()  # c may be self.cconf itself
+            c[out] = False
         return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
 
     def _shadowed(self, dist_m: float) -> np.ndarray:

@@ -227,9 +227,10 @@ class RadarTracker:
                 continue
             pts = np.flatnonzero(labels == c)
             owner = d[np.ix_(pts, s)].argmin(axis=1)
+            new = range(nxt, nxt + len(s) - 1)  # labels of the pieces past the first
             out[pts] = np.where(owner == 0, c, nxt + owner - 1)
-            nxt += len(s) - 1
-            pieces.extend([int(c), *range(nxt - len(s) + 1, nxt)])
+            pieces.extend([int(c), *new])
+            nxt += len(new)
         split = np.zeros(nxt, dtype=bool)
         split[pieces] = True
         return out, split
