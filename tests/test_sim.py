@@ -146,10 +146,18 @@ def test_trajectory_kinds_walk_at_walking_speed_inside_the_room(kind) -> None:
     speed = np.linalg.norm(m.v_mps, axis=-1)
     assert 0.4 < np.median(speed) < 1.6
     assert Room().contains(m.xy_m.reshape(-1, 2), margin_m=0.1).all()
-    # people keep a distance from each other most of the time
-    d = np.linalg.norm(m.xy_m[:, None] - m.xy_m[None, :], axis=-1)
-    iu = np.triu_indices(3, 1)
-    assert np.mean(d[iu[0], iu[1]] > 0.3) > 0.9
+
+
+@pytest.mark.parametrize("kind", TRAJECTORY_KINDS)
+@pytest.mark.parametrize("n", [2, 3])
+def test_people_never_walk_into_each_other(kind, n) -> None:
+    # two bodies of radius 0.18 m (the radar model's) cannot come closer than 0.36 m; a
+    # walk through another person is a track no tracker could keep
+    for seed in range(5):
+        m = make_motion(kind, n, 40.0, rng=np.random.default_rng(seed))
+        d = np.linalg.norm(m.xy_m[:, None] - m.xy_m[None, :], axis=-1)
+        iu = np.triu_indices(n, 1)
+        assert d[iu[0], iu[1]].min() >= 0.4, (kind, n, seed)
 
 
 def test_setups_point_into_the_room() -> None:

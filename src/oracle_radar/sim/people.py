@@ -195,12 +195,24 @@ def make_motion(
                 b = np.array([W - 1.3, D - 1.2]) + nrm * lanes[i]
                 xy[i] = _walk_polyline(np.array([a, b]), base_speed * jitter, t, offset_m=1.0 * i)
             elif kind == "vs-in-line":
-                side = 0.2 if i % 2 == 0 else -0.2
-                line = np.array([[1.0, cy + side], [W - 1.0, cy + side]])
-                L = W - 2.0
-                off = 0.0 if i % 2 == 0 else L  # start at opposite ends
-                off += 1.2 * (i // 2)
-                xy[i] = _walk_polyline(line, base_speed * jitter, t, offset_m=off)
+                # one line walked both ways, 0.25 m either side of it: every walker goes out
+                # on one side and back on the other, so two walkers coming towards each
+                # other pass shoulder to shoulder, and a third who follows one of them turns
+                # at the end like a queue instead of walking into the one ahead
+                h = 0.25
+                lap = np.array(
+                    [
+                        [1.0, cy + h],
+                        [W - 1.0, cy + h],
+                        [W - 1.0, cy - h],
+                        [1.0, cy - h],
+                        [1.0, cy + h],
+                    ]
+                )
+                L = 2 * (W - 2.0) + 4 * h
+                off = 0.0 if i % 2 == 0 else L / 2  # start at opposite ends
+                off -= 1.2 * (i // 2)  # the followers 1.2 m behind
+                xy[i] = _walk_polyline(lap, base_speed, t, offset_m=off, loop=True)
     # round the corners of the walk (turns take ~1 s) and add a lateral sway
     if kind != "free":
         xy = gaussian_filter1d(xy, sigma=0.25 / dt_s, axis=1, mode="nearest")
