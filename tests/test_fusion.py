@@ -533,3 +533,64 @@ def test_inside_polygon_matches_matplotlib(rng) -> None:
     for bad in ([(0, 0), (1, 1)], [(0, 0), (1, 1), (2, 2)], [(0, 0), (1, np.nan), (1, 1)]):
         with pytest.raises(ValueError, match="boundary"):
             FusionConfig(boundary=bad)
+
+
+def _lane_errors(slots, lanes) -> np.ndarray:
+    """For each lane (y), the distance to the nearest reported track, per slot."""
+    return np.array(
+        [[np.min(np.abs(s.states[:, 1] - y), initial=np.inf) for y in lanes] for s in slots]
+    )
+
+
+def test_two_radars_that_disagree_on_a_central_track_see_two_people() -> None:
+    """Three people walk abreast at y = 0, 0.7, 1.4. Radar a resolves the first two; b sees
+    the first and a blob of the other two (1.05); c sees the third and a blob of the first
+    two (0.35). Without the consistency check b's blob and a's second track share one
+    central track, which sits between the second and the third person; with it the
+    disagreement (0.35 m on 5 cm stds) takes b's blob off after ``consistency_slots`` slots
+    and each person has a track on their lane."""
+    msgs = _walkers(
+        {
+            "a": [(1, 0.0, 0, 99), (2, 0.7, 0, 99)],
+            "b": [(1, 0.0, 0, 99), (2, 1.05, 0, 99)],
+            "c": [(1, 1.4, 0, 99), (2, 0.35, 0, 99)],
+        },
+        n_slots=60,
+    )
+    poses = {r: Pose2D() for r in "abc"}
+    lanes = (0.0, 0.7, 1.4)
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    assert _lane_errors(slots[-15:], lanes).max() < 0.05
+    assert center.stats.ejected > 0 and center.stats.ejected_coasting == 0
+    plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, consistency_gate=None))
+    assert _lane_errors(plain[-15:], lanes).max() > 0.2
+
+
+def test_a_radar_track_that_coasts_off_is_taken_off_and_starts_nothing() -> None:
+    """One person (y = 0) seen by radars a and b. From slot 20 b's track loses its person
+    and coasts away sideways (0.1 m per slot) with a growing covariance. It is taken off
+    the central track once it disagrees for ``consistency_slots`` slots, and it starts no
+    central track of its own; a track with a steady covariance (a second person stepping
+    away slowly, 0.03 m per slot) does start one."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99)], "b": [(1, 0.0, 0, 99)]}, n_slots=40)
+    poses = {"a": Pose2D(), "b": Pose2D()}
+
+    def drifting(step: float, grow: float) -> list[RadarMessage]:
+        out = []
+        for msg in msgs:
+            k = int(msg.t / T)
+            if msg.radar == "b" and k >= 20:
+                x = msg.states.copy()
+                x[:, 1] += step * (k - 19)
+                msg = RadarMessage.with_tracks(
+                    "b", msg.t, msg.track_ids, x, msg.covs * grow ** (k - 19)
+                )
+            out.append(msg)
+        return out
+
+    coast, center = fuse_messages(drifting(0.1, 1.25), poses, FusionConfig(slot_s=T))
+    assert center.stats.ejected_coasting > 0
+    assert max(len(s.ids) for s in coast) == 1
+    walk, center = fuse_messages(drifting(0.03, 1.0), poses, FusionConfig(slot_s=T))
+    assert center.stats.ejected > 0 and center.stats.ejected_coasting == 0
+    assert max(len(s.ids) for s in walk) == 2

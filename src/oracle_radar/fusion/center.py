@@ -18,7 +18,9 @@ Per slot:
    honest);
 2. central tracks are predicted by ``T_c`` (Eq. 8-9);
 3. sensor-to-center association, radar by radar, then fusion (Eq. 14-15 within ``T_th``,
-   Eq. 12-13 otherwise, or covariance intersection). Two association methods:
+   Eq. 12-13 otherwise, or covariance intersection), after a consistency check: two
+   radars' tracks of one central track that disagree for several slots are two people
+   (``consistency_gate``). Two association methods:
 
    - ``"paper"`` (the paper's order): previous associations still within the Mahalanobis
      gate ``A_th`` are kept; the rest is assigned by the Hungarian algorithm on the
@@ -68,6 +70,10 @@ from oracle_radar.models.motion import cv_process_noise, cv_transition
 from oracle_radar.models.pose import Pose2D
 from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
+#: A sensor track whose reported position variance grew by this factor since its last
+#: message is coasting (its radar predicts it without detections).
+COAST_GROWTH = 1.1
+
 #: The fusion rules and association methods of :class:`FusionConfig`.
 RULES = ("decorrelation", "ci")
 ASSOCIATIONS = ("gnn", "paper")
@@ -82,6 +88,7 @@ PAPER_SETTINGS = {
     "absorb_gate": 18.0,
     "merge_distance_m": 0.35,
     "suppress_distance_m": None,
+    "consistency_gate": None,
 }
 
 
@@ -124,6 +131,16 @@ class FusionConfig:
     skip_empty_slots (True): a slot in which no radar reported (slots shorter than the
         radars' frame period) is neither a hit nor a miss for the m/n logic.
     id_bonus (0.0): "gnn" only: cost taken off the pair associated in the previous slot.
+    consistency_gate (9.2; paper mode None), consistency_slots (6): two radars' tracks given
+        to one central track whose positions differ by more than this squared Mahalanobis
+        distance (on their own covariances; 9.2 is chi-square 2 at 99 %) see two people: the
+        one further from the central track's prediction is taken off it once the two have
+        disagreed for consistency_slots slots in a row, and it may start a central track
+        (it is not absorbed). A radar in front of three people walking abreast sees two
+        blobs, each between two people; glued to one central track with another radar's
+        view of one of them, they pull it between the two. A track taken off while its
+        radar coasts it (its reported position variance grew since its last message) starts
+        nothing: it is a lost track drifting off. None: no check.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -157,6 +174,8 @@ class FusionConfig:
     absorb_gate: float | None = 50.0
     skip_empty_slots: bool = True
     id_bonus: float = 0.0
+    consistency_gate: float | None = 9.2
+    consistency_slots: int = 6
     boundary: tuple[tuple[float, float], ...] | None = None
 
     @classmethod
@@ -214,6 +233,8 @@ class FusionStats:
     merged: int = 0
     merges_vetoed: int = 0
     absorbed: int = 0
+    ejected: int = 0  # sensor tracks taken off a central track (consistency_gate)...
+    ejected_coasting: int = 0  # ...of which coasting (they start nothing)
     suppressed: int = 0  # track-slots not reported (suppress_distance_m)
     outside: int = 0  # track-slots not reported (outside the boundary)
     decorrelated_fusions: int = 0
@@ -288,6 +309,8 @@ class FusionCenter:
         self.mt = np.zeros(0)
         self.mcentral = np.zeros(0, dtype=np.int64)  # central id it was fused into (-1: none)
         self.mfused_t = np.zeros(0)
+        self.mvar = np.zeros(0)  # its reported position variance (trace), as sent
+        self.mstrike = np.zeros(0, dtype=np.int64)  # slots in a row it disagreed with others
 
     # ------------------------------------------------------------------ input
     def slot_of(self, t: float) -> int:
@@ -385,6 +408,7 @@ class FusionCenter:
             self.mcentral[keep],
             self.mfused_t[keep],
         )
+        self.mvar, self.mstrike = self.mvar[keep], self.mstrike[keep]
 
     def _mem_lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = np.searchsorted(self.mkey, keys)
@@ -392,11 +416,14 @@ class FusionCenter:
         found[found] = self.mkey[idx[found]] == keys[found]
         return idx, found
 
-    def _mem_store(self, keys, x, C, t, central, fused_t) -> None:
+    def _mem_store(self, keys, x, C, t, central, fused_t, var, strike=None) -> None:
+        if strike is None:
+            strike = np.zeros(len(keys), dtype=np.int64)
         idx, found = self._mem_lookup(keys)
         fi = idx[found]
         self.mx[fi], self.mC[fi], self.mt[fi] = x[found], C[found], t
         self.mcentral[fi], self.mfused_t[fi] = central[found], fused_t[found]
+        self.mvar[fi], self.mstrike[fi] = var[found], strike[found]
         new = ~found
         if new.any():
             self.mkey = np.concatenate([self.mkey, keys[new]])
@@ -405,14 +432,18 @@ class FusionCenter:
             self.mt = np.concatenate([self.mt, np.full(int(new.sum()), t)])
             self.mcentral = np.concatenate([self.mcentral, central[new]])
             self.mfused_t = np.concatenate([self.mfused_t, fused_t[new]])
+            self.mvar = np.concatenate([self.mvar, var[new]])
+            self.mstrike = np.concatenate([self.mstrike, strike[new]])
             o = np.argsort(self.mkey, kind="stable")
             self.mkey, self.mx, self.mC = self.mkey[o], self.mx[o], self.mC[o]
             self.mt, self.mcentral, self.mfused_t = self.mt[o], self.mcentral[o], self.mfused_t[o]
+            self.mvar, self.mstrike = self.mvar[o], self.mstrike[o]
 
     # ------------------------------------------------------------------ the slot
     def _sensor_tracks(self, m: int, tau: float):
         """All radars' track sets of slot ``m``, in the central frame, propagated to ``tau``
-        (Eq. 6-7 plus process noise): keys (n,), radar index (n,), x (n, 4), C (n, 4, 4)."""
+        (Eq. 6-7 plus process noise): keys (n,), radar index (n,), x (n, 4), C (n, 4, 4),
+        and the position variance (trace) each radar reported (n,), before propagation."""
         cfg = self.config
         msgs = [msg for msg in self.buffer.pop(m, {}).values() if msg.n_tracks]
         if not msgs:
@@ -421,6 +452,7 @@ class FusionCenter:
                 np.zeros(0, dtype=np.int64),
                 np.zeros((0, 4)),
                 np.zeros((0, 4, 4)),
+                np.zeros(0),
             )
         counts = [msg.n_tracks for msg in msgs]
         ridx = np.repeat([self.radar_index[msg.radar] for msg in msgs], counts)
@@ -433,13 +465,14 @@ class FusionCenter:
         if not ok.all():
             self.stats.bad_tracks += int((~ok).sum())
             ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
+        var = C[:, 0, 0] + C[:, 1, 1]  # invariant to the rotation below
         Rb = self._Rb[ridx]  # blkdiag(R, R) per track
         x = (Rb @ x[..., None])[..., 0] + self._tb[ridx]
         C = Rb @ C @ Rb.mT
         x, C = kf_predict(x, C, cv_transition(dt), cv_process_noise(dt, cfg.q_accel))
         C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
         keys = (ridx << 32) | tids
-        return keys, ridx, x, C
+        return keys, ridx, x, C, var
 
     def _process_slot(self, m: int) -> SlotOutput:
         cfg = self.config
@@ -449,7 +482,7 @@ class FusionCenter:
         t_th = cfg.t_th_slots * T
         self.stats.slots += 1
         empty = not self.buffer.get(m)  # no radar reported in this slot: no evidence
-        keys, ridx, xs, Cs = self._sensor_tracks(m, tau)
+        keys, ridx, xs, Cs, var = self._sensor_tracks(m, tau)
         if len(self.seen) > 4096:
             self.seen = {k for k in self.seen if k[1] > tau - 4 * T - cfg.max_latency_s}
 
@@ -469,6 +502,7 @@ class FusionCenter:
         M, N = len(self.cx), len(keys)
         hit = np.zeros(M, dtype=bool)
         used_s = np.zeros(N, dtype=bool)
+        ejected = np.zeros(N, dtype=bool)  # taken off a central track: another person
         pc = np.zeros(0, dtype=np.int64)
         ps = np.zeros(0, dtype=np.int64)
         midx, found = self._mem_lookup(keys)
@@ -534,8 +568,15 @@ class FusionCenter:
                     self.stats.sc_assigned += len(new_s)
             pc = np.concatenate([kept_c, new_c])
             ps = np.concatenate([kept_s, new_s])
+            strike = np.zeros(len(ps), dtype=np.int64)
+            if cfg.consistency_gate is not None and len(pc) > 1:
+                pc, ps, strike, gone, coasting = self._eject(
+                    pc, ps, xs, Cs, var, ax, aC, midx, found
+                )
+                used_s[gone] = False
+                ejected[gone[~coasting]] = True
             if len(pc):
-                self._fuse_sc(pc, ps, keys, xs, Cs, midx, found, recent, tau)
+                self._fuse_sc(pc, ps, keys, xs, Cs, var, strike, midx, found, recent, tau)
                 hit[pc] = True
                 self.cfed[pc, ridx[ps]] = m
 
@@ -547,11 +588,12 @@ class FusionCenter:
             # central track): it starts nothing
             conf = np.flatnonzero(self.cconf)
             D = self._gated_costs(ax[conf], aC[conf], xs[rest], Cs[rest], cfg.absorb_gate)
-            near = D.min(axis=0) <= cfg.absorb_gate
+            # (one taken off a central track by the consistency check is another person)
+            near = (D.min(axis=0) <= cfg.absorb_gate) & ~ejected[rest]
             self.stats.absorbed += int(near.sum())
             rest = rest[~near]
         if len(rest):
-            hit = self._start_tracks(rest, keys, ridx, xs, Cs, tau, hit)
+            hit = self._start_tracks(rest, keys, ridx, xs, Cs, var, tau, hit)
 
         # 5. m/n management, merging; forget stale memories
         if not (empty and cfg.skip_empty_slots):
@@ -573,6 +615,69 @@ class FusionCenter:
             c[out] = False
         return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
 
+    def _eject(self, pc, ps, xs, Cs, var, ax, aC, midx, found):
+        """The consistency check of the slot's sensor-to-center pairs ``(pc, ps)``: a
+        sensor track that has disagreed with another radar's track of its central track for
+        ``consistency_slots`` slots in a row is taken off it. Returns the pairs kept, their
+        strike counts (slots in a row of disagreement, kept in the sensor-track memory), the
+        sensor tracks taken off and which of those are coasting: a track whose reported
+        position variance grew by :data:`COAST_GROWTH` since its last message is one its
+        radar predicts without detections (a lost track drifting off): it starts nothing."""
+        cfg = self.config
+        out = self._disagreeing(pc, ps, xs, Cs, ax, aC, cfg.consistency_gate)
+        strike = np.zeros(len(ps), dtype=np.int64)
+        f = out & found[ps]
+        strike[f] = self.mstrike[midx[ps[f]]]
+        strike[out] += 1
+        out &= strike >= cfg.consistency_slots
+        gone = ps[out]
+        coasting = found[gone].copy()
+        coasting[coasting] = var[gone[coasting]] > self.mvar[midx[gone[coasting]]] * COAST_GROWTH
+        self.stats.ejected += len(gone)
+        self.stats.ejected_coasting += int(coasting.sum())
+        return pc[~out], ps[~out], strike[~out], gone, coasting
+
+    @staticmethod
+    def _disagreeing(pc, ps, xs, Cs, ax, aC, gate: float) -> np.ndarray:
+        """Which sensor-to-center pairs ``(pc, ps)`` to take off their central track because
+        two radars' tracks given to it disagree: of every two tracks of one central track
+        whose positions are further apart than ``gate`` (squared Mahalanobis distance on
+        their own covariances), the one further from the central track's prediction
+        ``(ax, aC)``. One track per radar goes to a central track, so two such tracks are
+        two radars' views; when they disagree they see two people (three people walking
+        abreast blur into two clusters for a radar in front of them, and each of its two
+        tracks sits between two people)."""
+        n = len(pc)
+        out = np.zeros(n, dtype=bool)
+        o = np.argsort(pc, kind="stable")
+        g = pc[o]
+        ii, jj = [], []
+        for k in range(1, n):
+            same = np.flatnonzero(g[k:] == g[:-k])
+            if not len(same):
+                break
+            ii.append(o[same])
+            jj.append(o[same + k])
+        if not ii:
+            return out
+        i, j = np.concatenate(ii), np.concatenate(jj)
+        si, sj = ps[i], ps[j]
+        dp = xs[si, :2] - xs[sj, :2]
+        S = Cs[si, :2, :2] + Cs[sj, :2, :2]
+        d2 = np.einsum("ni,ni->n", dp, np.linalg.solve(S, dp[..., None])[..., 0])
+        bad = d2 > gate
+        if not bad.any():
+            return out
+        i, j = i[bad], j[bad]
+        # the distance of each pair's two tracks to the prediction of their central track
+        u = np.unique(np.concatenate([i, j]))
+        dq = xs[ps[u], :2] - ax[pc[u], :2]
+        Sq = Cs[ps[u], :2, :2] + aC[pc[u], :2, :2]
+        dpred = np.zeros(n)
+        dpred[u] = np.einsum("ni,ni->n", dq, np.linalg.solve(Sq, dq[..., None])[..., 0])
+        out[np.where(dpred[i] >= dpred[j], i, j)] = True
+        return out
+
     def _shadowed(self, dist_m: float) -> np.ndarray:
         """Confirmed central tracks not reported this slot: the younger of two closer than
         ``dist_m`` that no radar fed both of in one slot of the deletion window (they are
@@ -592,7 +697,7 @@ class FusionCenter:
                 out[y] = True
         return out
 
-    def _start_tracks(self, rest, keys, ridx, xs, Cs, tau, hit):
+    def _start_tracks(self, rest, keys, ridx, xs, Cs, var, tau, hit):
         cfg = self.config
         gx = np.zeros((0, 4))
         gC = np.zeros((0, 4, 4))
@@ -637,7 +742,13 @@ class FusionCenter:
         self.cfed = np.concatenate([self.cfed, fed])
         self.stats.started += n_new
         self._mem_store(
-            keys[rest], xs[rest], Cs[rest], tau, ids[owner_of[rest]], np.full(len(rest), tau)
+            keys[rest],
+            xs[rest],
+            Cs[rest],
+            tau,
+            ids[owner_of[rest]],
+            np.full(len(rest), tau),
+            var[rest],
         )
         return np.concatenate([hit, np.ones(n_new, dtype=bool)])
 
@@ -700,7 +811,7 @@ class FusionCenter:
         D[rows, k] = self._pair_mahalanobis(xdec, Cdec, xs[js], Cs[js])
         return D
 
-    def _fuse_sc(self, pc, ps, keys, xs, Cs, midx, found, recent, tau) -> None:
+    def _fuse_sc(self, pc, ps, keys, xs, Cs, var, strike, midx, found, recent, tau) -> None:
         """Fuse every sensor-to-center pair of the slot. In information form the paper's
         sequential fusion of one radar after another is a sum, so all pairs are fused at
         once: ``P = P_c + sum_s (P_s - P_bar_s)``, ``y = P_c x_c + sum_s (P_s x_s - P_bar_s
@@ -731,7 +842,9 @@ class FusionCenter:
             jobs.append((self.ax, self.aC, Ps, (Ps @ xs_[..., None])[..., 0], None))
         if jobs:
             self._add_information(pc, jobs)
-        self._mem_store(keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau))
+        self._mem_store(
+            keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau), var[ps], strike
+        )
 
     def _add_information(self, pc, jobs) -> None:
         """In place, for each job ``(x, C, dP, dy, site)``: rows ``pc`` of the tracks
