@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from oracle_radar.calibration.rigid import fit_rigid
 from oracle_radar.models.pose import Pose2D
 from oracle_radar.sim.people import TRAJECTORY_KINDS, make_motion
 from oracle_radar.sim.radar import RadarModel, RadarSimulator
@@ -158,6 +159,18 @@ def test_people_never_walk_into_each_other(kind, n) -> None:
         d = np.linalg.norm(m.xy_m[:, None] - m.xy_m[None, :], axis=-1)
         iu = np.triu_indices(n, 1)
         assert d[iu[0], iu[1]].min() >= 0.4, (kind, n, seed)
+
+
+@pytest.mark.parametrize("kind", TRAJECTORY_KINDS)
+def test_two_walks_are_never_one_rigid_motion_of_each_other(kind) -> None:
+    # if one person's walk were the other's moved rigidly (e.g. turned by half a turn about
+    # the room's centre), a radar turned that way would see the same scene: no calibration
+    # could tell its pose from the truth
+    for seed in range(5):
+        xy = make_motion(kind, 2, 40.0, rng=np.random.default_rng(seed)).xy_m[:, ::10]
+        R, t = fit_rigid(xy[0], xy[1])
+        rms = np.sqrt(np.mean(np.sum((xy[0] @ R.T + t - xy[1]) ** 2, axis=1)))
+        assert rms > 0.3, (kind, seed, rms)
 
 
 def test_setups_point_into_the_room() -> None:

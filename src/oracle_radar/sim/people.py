@@ -162,8 +162,10 @@ def make_motion(
         speeds = rng.uniform(0.7, 1.2, n_people)
         xy = _free_paths(n_people, t, room, rng, speeds)
     else:
+        jitters = []
         for i in range(n_people):
             jitter = rng.uniform(0.95, 1.05)
+            jitters.append(jitter)
             if kind == "in-line":
                 h = 0.25
                 lap = np.array(
@@ -212,7 +214,11 @@ def make_motion(
                 L = 2 * (W - 2.0) + 4 * h
                 off = 0.0 if i % 2 == 0 else L / 2  # start at opposite ends
                 off -= 1.2 * (i // 2)  # the followers 1.2 m behind
-                xy[i] = _walk_polyline(lap, base_speed, t, offset_m=off, loop=True)
+                # each direction at its own pace (a follower keeps its leader's), so that the
+                # two directions are not the same walk turned by half a turn about the
+                # room's centre (which no calibration could tell from the truth)
+                speed = base_speed * jitters[i % 2]
+                xy[i] = _walk_polyline(lap, speed, t, offset_m=off, loop=True)
     # round the corners of the walk (turns take ~1 s) and add a lateral sway
     if kind != "free":
         xy = gaussian_filter1d(xy, sigma=0.25 / dt_s, axis=1, mode="nearest")
