@@ -526,3 +526,22 @@ def test_scene_match_counts_every_sample_under_the_true_pose_only(seed) -> None:
     assert sm.matched("a", "b", turned.R, turned.t) < n
     late = {"a": trajs["a"], "b": [replace(tr, t_s=tr.t_s + 2.0) for tr in trajs["b"]]}
     assert SceneMatch(late, 1 / RATE).matched("a", "b", Z.R, Z.t) < 0.5 * n
+
+
+def test_frames_at_another_phase_are_moved_to_the_reference_times() -> None:
+    """Two radars at the same frame rate half a frame apart in phase (33 ms): each
+    nearest-in-time sample pair is 33 ms apart, always the same way, which would act as a
+    clock offset of 33 ms and turn the pose. The other radar's samples are moved to the
+    reference times with their velocity, so noiseless walks still give the pose (oracle: the
+    construction; the only error left is the second-order term of that move)."""
+    t = np.arange(0, 30, 1 / RATE)
+    tb = t + 0.5 / RATE
+    poses = {"a": Pose2D(0.0, 0.0, 0.0), "b": Pose2D(6.0, 4.0, 2.5)}
+    walks = {"a": [_walk(None, t), _walk(None, t, phase=2.0)]}
+    walks["b"] = [_walk(None, tb), _walk(None, tb, phase=2.0)]
+    trajs = {}
+    for name, tt in (("a", t), ("b", tb)):
+        trajs[name] = _trajs({name: poses[name]}, walks[name], tt)[name]
+    cal = Calibrator(reference="a", config=CalibrationConfig(slot_s=1 / RATE)).fit(trajs)
+    err = pose_errors(cal.poses_, PoseSet(poses))["b"]
+    assert err["position_m"] < 1e-3 and err["orientation_deg"] < 0.01

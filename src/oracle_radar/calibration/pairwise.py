@@ -302,8 +302,11 @@ class Stacked:
 
 
 def stack_candidates(
-    cands: list[Candidate], ref: list[Trajectory], oth: list[Trajectory]
+    cands: list[Candidate], ref: list[Trajectory], oth: list[Trajectory], to_ref_time: bool = True
 ) -> Stacked:
+    """The samples of all candidate pairs, stacked. With ``to_ref_time`` the other radar's
+    samples are moved to their reference samples' times with their velocity (the paper's
+    nearest-in-time pairing does not)."""
     P, Q, V, W, C, KR, KO = [], [], [], [], [], [], []
     offs_r = np.cumsum([0] + [len(tr.t_s) for tr in ref])
     offs_o = np.cumsum([0] + [len(tr.t_s) for tr in oth])
@@ -312,9 +315,14 @@ def stack_candidates(
         a, b = ref[c.i], oth[c.j]
         if c.j not in vel:
             vel[c.j] = b.velocity()
-        P.append(b.xy_m[c.k_other])
+        # the other radar's sample moved to the reference sample's time: two radars' frames
+        # keep a constant phase, so nearest-in-time pairs are off by one constant lag (up to
+        # half a frame) that would act as a clock offset
+        v = vel[c.j][c.k_other]
+        dt = a.t_s[c.k_ref] - b.t_s[c.k_other] if to_ref_time else np.zeros(c.K)
+        P.append(b.xy_m[c.k_other] + v * dt[:, None])
         Q.append(a.xy_m[c.k_ref])
-        V.append(vel[c.j][c.k_other])
+        V.append(v)
         W.append(1.0 / (a.variance()[c.k_ref] + b.variance()[c.k_other] + 1e-4))
         C.append(np.full(c.K, n))
         KR.append(offs_r[c.i] + c.k_ref)
@@ -502,7 +510,7 @@ def calibrate_pair(
             status="no-overlap",
             reason=f"no trajectory pair overlaps in time for {cfg.min_overlap_s:g} s",
         )
-    S = stack_candidates(cands, ref, oth)
+    S = stack_candidates(cands, ref, oth, to_ref_time=cfg.method == "consensus")
     alternatives: list[np.ndarray] = []
     ambiguity = 0.0
     scores: list[float] = []
