@@ -140,7 +140,11 @@ class FusionConfig:
         blobs, each between two people; glued to one central track with another radar's
         view of one of them, they pull it between the two. A track taken off while its
         radar coasts it (its reported position variance grew since its last message) starts
-        nothing: it is a lost track drifting off. None: no check.
+        nothing: it is a lost track drifting off. None: no check. The count is of slots
+        in which the two were given to the track (slots without the radar's track set
+        neither add nor reset), not of seconds: at T_c = 10 T_s one slot's disagreement,
+        after 0.67 s of propagation, is weak evidence (a 1-slot check there costs points of
+        MOTA on the tuning sequences; 6 slots leave the result as without the check).
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
