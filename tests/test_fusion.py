@@ -368,6 +368,9 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     assert len((d / "far.csv").read_text().strip().splitlines()) == 1  # the header alone
     p = run(*args, "-o", str(d / "bad.csv"), "--boundary", "1,2 3")
     assert p.returncode != 0 and "--boundary" in p.stderr
+    p = run(*args, "-o", str(d / "plain.csv"), "--no-consistency-check")
+    assert p.returncode == 0, p.stderr
+    assert "taken off by the consistency check 0 (0 coasting)" in p.stdout
     p = run(
         "fuse",
         str(d / "recording.jsonl"),

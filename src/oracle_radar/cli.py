@@ -169,7 +169,8 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         )
     make = FusionConfig.paper if a.association == "paper" else FusionConfig
     try:
-        cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary))
+        kw = {"consistency_gate": None} if a.no_consistency_check else {}
+        cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary), **kw)
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
     slots, center = fuse_messages(msgs, {r: poses.poses[r] for r in names}, cfg)
@@ -189,7 +190,9 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     print(
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
         f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "
-        f"leftovers absorbed {st.absorbed}; duplicate track-slots not reported {st.suppressed}"
+        f"leftovers absorbed {st.absorbed}; duplicate track-slots not reported {st.suppressed}; "
+        f"sensor tracks taken off by the consistency check {st.ejected} "
+        f"({st.ejected_coasting} coasting)"
         + (f"; track-slots outside the boundary {st.outside}" if cfg.boundary else "")
     )
     print(
@@ -546,6 +549,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="'X,Y X,Y X,Y ...'",
         help="report only central tracks inside this polygon (m, in the output frame), e.g. "
         "the room's walls: drops the ghosts that wall reflections make behind them",
+    )
+    s.add_argument(
+        "--no-consistency-check",
+        action="store_true",
+        help="keep two radars' tracks on one central track even when they disagree for "
+        "several slots (by default the one further from its prediction is taken off: "
+        "FusionConfig.consistency_gate)",
     )
     s.set_defaults(func=cmd_fuse)
 
