@@ -405,14 +405,12 @@ class FusionCenter:
         return self.step(self.tau(last) + self.config.max_latency_s)
 
     # ------------------------------------------------------------------ memory
+    #: The sensor-track memory's parallel arrays, row k of each for key ``mkey[k]``.
+    _MEM = ("mkey", "mx", "mC", "mt", "mcentral", "mfused_t", "mvar", "mstrike")
+
     def _mem_keep(self, keep: np.ndarray) -> None:
-        self.mkey, self.mx, self.mC = self.mkey[keep], self.mx[keep], self.mC[keep]
-        self.mt, self.mcentral, self.mfused_t = (
-            self.mt[keep],
-            self.mcentral[keep],
-            self.mfused_t[keep],
-        )
-        self.mvar, self.mstrike = self.mvar[keep], self.mstrike[keep]
+        for f in self._MEM:
+            setattr(self, f, getattr(self, f)[keep])
 
     def _mem_lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = np.searchsorted(self.mkey, keys)
@@ -423,25 +421,23 @@ class FusionCenter:
     def _mem_store(self, keys, x, C, t, central, fused_t, var, strike=None) -> None:
         if strike is None:
             strike = np.zeros(len(keys), dtype=np.int64)
+        rows = dict(
+            zip(
+                self._MEM,
+                (keys, x, C, np.full(len(keys), t), central, fused_t, var, strike),
+                strict=True,
+            )
+        )
         idx, found = self._mem_lookup(keys)
         fi = idx[found]
-        self.mx[fi], self.mC[fi], self.mt[fi] = x[found], C[found], t
-        self.mcentral[fi], self.mfused_t[fi] = central[found], fused_t[found]
-        self.mvar[fi], self.mstrike[fi] = var[found], strike[found]
+        for f in self._MEM[1:]:
+            getattr(self, f)[fi] = rows[f][found]
         new = ~found
         if new.any():
-            self.mkey = np.concatenate([self.mkey, keys[new]])
-            self.mx = np.concatenate([self.mx, x[new]])
-            self.mC = np.concatenate([self.mC, C[new]])
-            self.mt = np.concatenate([self.mt, np.full(int(new.sum()), t)])
-            self.mcentral = np.concatenate([self.mcentral, central[new]])
-            self.mfused_t = np.concatenate([self.mfused_t, fused_t[new]])
-            self.mvar = np.concatenate([self.mvar, var[new]])
-            self.mstrike = np.concatenate([self.mstrike, strike[new]])
+            for f in self._MEM:
+                setattr(self, f, np.concatenate([getattr(self, f), rows[f][new]]))
             o = np.argsort(self.mkey, kind="stable")
-            self.mkey, self.mx, self.mC = self.mkey[o], self.mx[o], self.mC[o]
-            self.mt, self.mcentral, self.mfused_t = self.mt[o], self.mcentral[o], self.mfused_t[o]
-            self.mvar, self.mstrike = self.mvar[o], self.mstrike[o]
+            self._mem_keep(o)
 
     # ------------------------------------------------------------------ the slot
     def _sensor_tracks(self, m: int, tau: float):
@@ -641,8 +637,7 @@ class FusionCenter:
         self.stats.ejected_coasting += int(coasting.sum())
         return pc[~out], ps[~out], strike[~out], gone, coasting
 
-    @staticmethod
-    def _disagreeing(pc, ps, xs, Cs, ax, aC, gate: float) -> np.ndarray:
+    def _disagreeing(self, pc, ps, xs, Cs, ax, aC, gate: float) -> np.ndarray:
         """Which sensor-to-center pairs ``(pc, ps)`` to take off their central track because
         two radars' tracks given to it disagree: of every two tracks of one central track
         whose positions are further apart than ``gate`` (squared Mahalanobis distance on
@@ -666,19 +661,17 @@ class FusionCenter:
             return out
         i, j = np.concatenate(ii), np.concatenate(jj)
         si, sj = ps[i], ps[j]
-        dp = xs[si, :2] - xs[sj, :2]
-        S = Cs[si, :2, :2] + Cs[sj, :2, :2]
-        d2 = np.einsum("ni,ni->n", dp, np.linalg.solve(S, dp[..., None])[..., 0])
+        d2 = self._pair_mahalanobis(xs[si, :2], Cs[si, :2, :2], xs[sj, :2], Cs[sj, :2, :2])
         bad = d2 > gate
         if not bad.any():
             return out
         i, j = i[bad], j[bad]
         # the distance of each pair's two tracks to the prediction of their central track
         u = np.unique(np.concatenate([i, j]))
-        dq = xs[ps[u], :2] - ax[pc[u], :2]
-        Sq = Cs[ps[u], :2, :2] + aC[pc[u], :2, :2]
         dpred = np.zeros(n)
-        dpred[u] = np.einsum("ni,ni->n", dq, np.linalg.solve(Sq, dq[..., None])[..., 0])
+        dpred[u] = self._pair_mahalanobis(
+            xs[ps[u], :2], Cs[ps[u], :2, :2], ax[pc[u], :2], aC[pc[u], :2, :2]
+        )
         out[np.where(dpred[i] >= dpred[j], i, j)] = True
         return out
 

@@ -75,6 +75,16 @@ def _walk_polyline(
     return np.column_stack([x, y])
 
 
+def _queue_lap(W: float, cy: float, out_side_m: float) -> np.ndarray:
+    """The closed walk of people in file along the room's middle line (``y = cy``, x from
+    1 m to ``W - 1`` m): out along +x ``out_side_m`` off the line, back along -x on the other
+    side, so that a file turns at the ends like a queue instead of walking into itself."""
+    h = out_side_m
+    return np.array(
+        [[1.0, cy + h], [W - 1.0, cy + h], [W - 1.0, cy - h], [1.0, cy - h], [1.0, cy + h]]
+    )
+
+
 def _free_paths(
     n: int,
     t: np.ndarray,
@@ -167,16 +177,7 @@ def make_motion(
             jitter = rng.uniform(0.95, 1.05)
             jitters.append(jitter)
             if kind == "in-line":
-                h = 0.25
-                lap = np.array(
-                    [
-                        [1.0, cy - h],
-                        [W - 1.0, cy - h],
-                        [W - 1.0, cy + h],
-                        [1.0, cy + h],
-                        [1.0, cy - h],
-                    ]
-                )
+                lap = _queue_lap(W, cy, -0.25)
                 xy[i] = _walk_polyline(lap, base_speed, t, offset_m=1.1 * i, loop=True)
             elif kind == "parallel":
                 line = np.array([[1.0, cy + lanes[i]], [W - 1.0, cy + lanes[i]]])
@@ -201,17 +202,8 @@ def make_motion(
                 # on one side and back on the other, so two walkers coming towards each
                 # other pass shoulder to shoulder, and a third who follows one of them turns
                 # at the end like a queue instead of walking into the one ahead
-                h = 0.25
-                lap = np.array(
-                    [
-                        [1.0, cy + h],
-                        [W - 1.0, cy + h],
-                        [W - 1.0, cy - h],
-                        [1.0, cy - h],
-                        [1.0, cy + h],
-                    ]
-                )
-                L = 2 * (W - 2.0) + 4 * h
+                lap = _queue_lap(W, cy, 0.25)
+                L = np.linalg.norm(np.diff(lap, axis=0), axis=1).sum()
                 off = 0.0 if i % 2 == 0 else L / 2  # start at opposite ends
                 off -= 1.2 * (i // 2)  # the followers 1.2 m behind
                 # each direction at its own pace (a follower keeps its leader's), so that the
