@@ -370,7 +370,7 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     assert p.returncode != 0 and "--boundary" in p.stderr
     p = run(*args, "-o", str(d / "plain.csv"), "--no-consistency-check")
     assert p.returncode == 0, p.stderr
-    assert "taken off by the consistency check 0 (0 coasting)" in p.stdout
+    assert "taken off by the consistency check 0 (0 coasting, 0 joined another)" in p.stdout
     p = run(
         "fuse",
         str(d / "recording.jsonl"),
@@ -597,3 +597,35 @@ def test_a_radar_track_that_coasts_off_is_taken_off_and_starts_nothing() -> None
     walk, center = fuse_messages(drifting(0.03, 1.0), poses, FusionConfig(slot_s=T))
     assert center.stats.ejected > 0 and center.stats.ejected_coasting == 0
     assert max(len(s.ids) for s in walk) == 2
+
+
+def test_a_radar_track_that_moves_to_the_next_person_joins_that_persons_track() -> None:
+    """Two people, at y = 0 (radars a and e, 5 cm stds) and y = 1 (radars c and d, 12 cm).
+    Radar b (12 cm) tracks the first; from slot 20 its track slides to the second at 2 cm
+    per slot, reaching it at slot 69 (a radar's track moving from one person to the next).
+    The consistency check takes it off the first central track while it is still nearer
+    that one in cost; it then joins the second person's central track, whose members agree
+    with it, and no third central track starts. Without the join it starts one, a
+    duplicate of the second person reported beside the true one."""
+    base = _walkers(
+        {r: [(1, 0.0 if r in "abe" else 1.0, 0, 99)] for r in "abcde"},
+        n_slots=100,
+    )
+    msgs = []
+    for msg in base:
+        k = round(msg.t / T - 0.3 - 0.2 * "abcde".index(msg.radar))
+        x, C = msg.states.copy(), msg.covs.copy()
+        if msg.radar in "bcd":
+            C[:, :2, :2] *= (0.12 / 0.05) ** 2
+        if msg.radar == "b" and k >= 20:
+            x[:, 1] = min(1.0, 0.02 * (k - 19))
+        msgs.append(RadarMessage.with_tracks(msg.radar, msg.t, msg.track_ids, x, C))
+    poses = {r: Pose2D() for r in "abcde"}
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    assert center.stats.ejected == 1 and center.stats.rejoined == 1
+    assert center.stats.started == 2
+    assert max(len(s.ids) for s in slots) == 2
+    assert _lane_errors(slots[-15:], (0.0, 1.0)).max() < 0.05
+    alone, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, rejoin=False))
+    assert center.stats.ejected == 1 and center.stats.rejoined == 0
+    assert center.stats.started == 3 and max(len(s.ids) for s in alone) == 3

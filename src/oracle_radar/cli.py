@@ -192,7 +192,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "
         f"leftovers absorbed {st.absorbed}; duplicate track-slots not reported {st.suppressed}; "
         f"sensor tracks taken off by the consistency check {st.ejected} "
-        f"({st.ejected_coasting} coasting)"
+        f"({st.ejected_coasting} coasting, {st.rejoined} joined another)"
         + (f"; track-slots outside the boundary {st.outside}" if cfg.boundary else "")
     )
     print(

@@ -335,6 +335,9 @@ FUSION_VARIANTS = {
     "GNN, q 1.5": lambda T, room: FusionConfig(slot_s=T, q_accel=1.5),
     "GNN, bonus 2 for the previous pair": lambda T, room: FusionConfig(slot_s=T, id_bonus=2.0),
     "GNN, no consistency check": lambda T, room: FusionConfig(slot_s=T, consistency_gate=None),
+    "GNN, a track taken off never joins another": lambda T, room: FusionConfig(
+        slot_s=T, rejoin=False
+    ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),

@@ -145,6 +145,10 @@ class FusionConfig:
         neither add nor reset), not of seconds: at T_c = 10 T_s one slot's disagreement,
         after 0.67 s of propagation, is weak evidence (a 1-slot check there costs points of
         MOTA on the tuning sequences; 6 slots leave the result as without the check).
+    rejoin (True): a track taken off (not coasting) first joins another central track that
+        its radar does not feed, inside the gate, if none of that track's members disagrees
+        with it (a radar's track that moved from one person to the next belongs to the next
+        person's central track; a new one would duplicate it); only the rest start tracks.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -180,6 +184,7 @@ class FusionConfig:
     id_bonus: float = 0.0
     consistency_gate: float | None = 9.2
     consistency_slots: int = 6
+    rejoin: bool = True
     boundary: tuple[tuple[float, float], ...] | None = None
 
     @classmethod
@@ -239,6 +244,7 @@ class FusionStats:
     absorbed: int = 0
     ejected: int = 0  # sensor tracks taken off a central track (consistency_gate)...
     ejected_coasting: int = 0  # ...of which coasting (they start nothing)
+    rejoined: int = 0  # ...of which joined another central track
     suppressed: int = 0  # track-slots not reported (suppress_distance_m)
     outside: int = 0  # track-slots not reported (outside the boundary)
     decorrelated_fusions: int = 0
@@ -570,11 +576,19 @@ class FusionCenter:
             ps = np.concatenate([kept_s, new_s])
             strike = np.zeros(len(ps), dtype=np.int64)
             if cfg.consistency_gate is not None and len(pc) > 1:
-                pc, ps, strike, gone, coasting = self._eject(
+                pc, ps, strike, gone, gone_c, coasting = self._eject(
                     pc, ps, xs, Cs, var, ax, aC, midx, found
                 )
                 used_s[gone] = False
-                ejected[gone[~coasting]] = True
+                moved, moved_c = gone[~coasting], gone_c[~coasting]
+                jc = js = np.zeros(0, dtype=np.int64)
+                if cfg.rejoin:
+                    jc, js = self._rejoin(pc, ps, moved, moved_c, ridx, xs, Cs, ax, aC)
+                if len(js):
+                    pc, ps = np.concatenate([pc, jc]), np.concatenate([ps, js])
+                    strike = np.concatenate([strike, np.zeros(len(js), dtype=np.int64)])
+                    used_s[js] = True
+                ejected[np.setdiff1d(moved, js)] = True
             if len(pc):
                 self._fuse_sc(pc, ps, keys, xs, Cs, var, strike, midx, found, recent, tau)
                 hit[pc] = True
@@ -635,7 +649,37 @@ class FusionCenter:
         coasting[coasting] = var[gone[coasting]] > self.mvar[midx[gone[coasting]]] * COAST_GROWTH
         self.stats.ejected += len(gone)
         self.stats.ejected_coasting += int(coasting.sum())
-        return pc[~out], ps[~out], strike[~out], gone, coasting
+        return pc[~out], ps[~out], strike[~out], gone, pc[out], coasting
+
+    def _rejoin(self, pc, ps, moved, moved_c, ridx, xs, Cs, ax, aC):
+        """Central tracks for the sensor tracks ``moved`` just taken off the central tracks
+        ``moved_c`` (not coasting): a radar's track that moved from one person to the next
+        belongs to the next person's central track, if there is one. It joins a central
+        track inside the gate (association filters ``(ax, aC)``, one Hungarian) that its
+        radar does not feed this slot and none of whose members (this slot's tracks of other
+        radars, pairs ``(pc, ps)``) disagrees with it at ``consistency_gate``; the rest
+        start tracks of their own (a person no central track holds yet, as when a radar
+        resolves a third person its neighbours blur into two). Returns the new pairs."""
+        cfg = self.config
+        empty = np.zeros(0, dtype=np.int64)
+        M, G = len(ax), len(moved)
+        if not (M and G):
+            return empty, empty
+        D = self._gated_costs(ax, aC, xs[moved], Cs[moved], cfg.gate)
+        D[moved_c, np.arange(G)] = np.inf
+        feeds = np.zeros((M, len(self.poses)), dtype=bool)
+        feeds[pc, ridx[ps]] = True
+        D[feeds[:, ridx[moved]]] = np.inf
+        k, g = np.nonzero(np.isfinite(D[pc]))  # member k of a candidate central track
+        if len(k):
+            sk, sg = ps[k], moved[g]
+            d2 = self._pair_mahalanobis(xs[sk, :2], Cs[sk, :2, :2], xs[sg, :2], Cs[sg, :2, :2])
+            veto = np.zeros((M, G), dtype=bool)
+            np.logical_or.at(veto, (pc[k], g), d2 > cfg.consistency_gate)
+            D[veto] = np.inf
+        a, b = assign(D, cfg.gate)
+        self.stats.rejoined += len(b)
+        return a.astype(np.int64), moved[b]
 
     def _disagreeing(self, pc, ps, xs, Cs, ax, aC, gate: float) -> np.ndarray:
         """Which sensor-to-center pairs ``(pc, ps)`` to take off their central track because
