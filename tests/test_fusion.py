@@ -371,6 +371,13 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     p = run(*args, "-o", str(d / "plain.csv"), "--no-consistency-check")
     assert p.returncode == 0, p.stderr
     assert "taken off by the consistency check 0 (0 coasting, 0 joined another)" in p.stdout
+    assert "outside the shared area" in p.stdout
+    p = run(*args, "-o", str(d / "all.csv"), "--no-shared-area")
+    assert p.returncode == 0, p.stderr
+    assert "outside the shared area" not in p.stdout
+    assert len((d / "all.csv").read_text().splitlines()) >= len(
+        (d / "fused.csv").read_text().splitlines()
+    )
     p = run(
         "fuse",
         str(d / "recording.jsonl"),
@@ -629,3 +636,21 @@ def test_a_radar_track_that_moves_to_the_next_person_joins_that_persons_track() 
     alone, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, rejoin=False))
     assert center.stats.ejected == 1 and center.stats.rejoined == 0
     assert center.stats.started == 3 and max(len(s.ids) for s in alone) == 3
+
+
+def test_a_track_only_one_radar_sees_outside_the_shared_area_is_not_reported() -> None:
+    """Radars a and b track a person walking along y = 0; b loses them at slot 30 (x = 2 m)
+    and a alone follows them on, out of the area the two ever shared. From slot 10 a also
+    tracks a ghost at y = -3 (a wall reflection), 3 m outside that area: it is tracked but
+    never reported. The person stays reported all along (two radars have fed their track),
+    and with ``shared_margin_m=None`` the ghost is reported too."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 99), (2, -3.0, 10, 99)], "b": [(1, 0.0, 0, 30)]}, 60)
+    poses = {"a": Pose2D(), "b": Pose2D()}
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    errs = _lane_errors(slots[5:], (0.0, -3.0))
+    assert errs[:, 0].max() < 0.05  # the person, also beyond x = 2 m
+    assert (errs[:, 1] > 2).all()  # never the ghost
+    assert center.stats.outside_shared > 40
+    assert 1 in center.cid and 2 in center.cid  # the ghost is still tracked
+    plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, shared_margin_m=None))
+    assert _lane_errors(plain[-10:], (-3.0,)).max() < 0.05

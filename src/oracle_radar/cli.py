@@ -170,6 +170,8 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     make = FusionConfig.paper if a.association == "paper" else FusionConfig
     try:
         kw = {"consistency_gate": None} if a.no_consistency_check else {}
+        if a.no_shared_area:
+            kw["shared_margin_m"] = None
         cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary), **kw)
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
@@ -194,6 +196,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"sensor tracks taken off by the consistency check {st.ejected} "
         f"({st.ejected_coasting} coasting, {st.rejoined} joined another)"
         + (f"; track-slots outside the boundary {st.outside}" if cfg.boundary else "")
+        + (
+            f"; one radar's track-slots outside the shared area {st.outside_shared}"
+            if cfg.shared_margin_m is not None
+            else ""
+        )
     )
     print(
         f"covariance repairs: PD (Eq. 16) {rep.pd_repairs}, ridge (Eq. 17-18) "
@@ -556,6 +563,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep two radars' tracks on one central track even when they disagree for "
         "several slots (by default the one further from its prediction is taken off: "
         "FusionConfig.consistency_gate)",
+    )
+    s.add_argument(
+        "--no-shared-area",
+        action="store_true",
+        help="also report tracks only one radar has ever fed far outside the area where "
+        "two or more radars fed one track (by default they are not reported: "
+        "FusionConfig.shared_margin_m)",
     )
     s.set_defaults(func=cmd_fuse)
 

@@ -338,6 +338,9 @@ FUSION_VARIANTS = {
     "GNN, a track taken off never joins another": lambda T, room: FusionConfig(
         slot_s=T, rejoin=False
     ),
+    "GNN, lone tracks outside the shared area reported": lambda T, room: FusionConfig(
+        slot_s=T, shared_margin_m=None
+    ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),

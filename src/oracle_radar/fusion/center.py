@@ -89,6 +89,7 @@ PAPER_SETTINGS = {
     "merge_distance_m": 0.35,
     "suppress_distance_m": None,
     "consistency_gate": None,
+    "shared_margin_m": None,
 }
 
 
@@ -149,6 +150,13 @@ class FusionConfig:
         its radar does not feed, inside the gate, if none of that track's members disagrees
         with it (a radar's track that moved from one person to the next belongs to the next
         person's central track; a new one would duplicate it); only the rest start tracks.
+    shared_margin_m (0.6; paper mode None): a confirmed central track that only one radar
+        has ever fed is not reported further than this outside the area the radars share:
+        the convex hull of the places (0.25 m cells) where two or more radars fed one
+        confirmed track, learned as the run goes. A wall reflection makes one radar see a
+        person mirrored behind the wall, where no two radars ever agree on anyone; this
+        drops such ghosts without being told where the walls are (``boundary``). The track
+        is still tracked, and reported as soon as a second radar feeds it. None: off.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -186,6 +194,7 @@ class FusionConfig:
     consistency_slots: int = 6
     rejoin: bool = True
     boundary: tuple[tuple[float, float], ...] | None = None
+    shared_margin_m: float | None = 0.6
 
     @classmethod
     def paper(cls, **overrides: Any) -> FusionConfig:
@@ -247,6 +256,7 @@ class FusionStats:
     rejoined: int = 0  # ...of which joined another central track
     suppressed: int = 0  # track-slots not reported (suppress_distance_m)
     outside: int = 0  # track-slots not reported (outside the boundary)
+    outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -309,6 +319,7 @@ class FusionCenter:
         self.chits = np.zeros(0, dtype=np.uint64)
         self.cage = np.zeros(0, dtype=np.int64)
         self.cconf = np.zeros(0, dtype=bool)
+        self.cshared = np.zeros(0, dtype=bool)  # ever fed by two radars at once (confirmed)
         # per central track and radar: the last slot that radar fed it (-1: never)
         self.cfed = np.full((0, len(self.poses)), -1, dtype=np.int64)
         self.next_id = 1
@@ -321,6 +332,11 @@ class FusionCenter:
         self.mfused_t = np.zeros(0)
         self.mvar = np.zeros(0)  # its reported position variance (trace), as sent
         self.mstrike = np.zeros(0, dtype=np.int64)  # slots in a row it disagreed with others
+        # the area radars share: cells (SHARED_CELL_M) where two or more radars fed one
+        # confirmed central track, and their convex hull as (outward normal, offset) rows
+        self.shared_cells = np.zeros(0, dtype=np.int64)
+        self._shared_pts = np.zeros((0, 2))  # the hull's vertices
+        self._shared_hull: np.ndarray | None = None
 
     # ------------------------------------------------------------------ input
     def slot_of(self, t: float) -> int:
@@ -621,6 +637,10 @@ class FusionCenter:
             shadow = self._shadowed(cfg.suppress_distance_m)
             self.stats.suppressed += int(shadow.sum())
             c = c & ~shadow
+        if cfg.shared_margin_m is not None and c.any():
+            lone = self._outside_shared(c, cfg.shared_margin_m)
+            self.stats.outside_shared += int(lone.sum())
+            c = c & ~lone
         if self._boundary is not None and c.any():
             shown = np.flatnonzero(c)
             out = shown[~inside(self.cx[shown, :2], self._boundary)]
@@ -719,6 +739,42 @@ class FusionCenter:
         out[np.where(dpred[i] >= dpred[j], i, j)] = True
         return out
 
+    def _outside_shared(self, c: np.ndarray, margin_m: float) -> np.ndarray:
+        """Confirmed central tracks ``c`` that only one radar has ever fed (in the deletion
+        window of every slot) and that lie further than ``margin_m`` outside the area the
+        radars share (the convex hull of where two or more radars fed one confirmed track,
+        learned as the run goes).
+        One radar alone sees a wall reflection's ghost behind the wall, where no two radars
+        ever agree on anyone."""
+        recent = (self.cfed >= self.m - self.keep_n).sum(axis=1)
+        shared = np.flatnonzero(c & (recent >= 2))
+        self.cshared[shared] = True
+        if len(shared):
+            cell = np.floor(self.cx[shared, :2] / SHARED_CELL_M).astype(np.int64)
+            keys = np.unique((cell[:, 0] << 32) + (cell[:, 1] & 0xFFFFFFFF))
+            new = np.setdiff1d(keys, self.shared_cells, assume_unique=True)
+            if len(new):
+                self.shared_cells = np.union1d(self.shared_cells, new)
+                pts = _cell_corners(new)
+                if self._shared_hull is not None:
+                    n, off = self._shared_hull[:, :2], self._shared_hull[:, 2]
+                    pts = pts[(pts @ n.T + off).max(axis=1) > 1e-9]  # these widen it
+                if len(pts):
+                    hull = _hull(np.concatenate([self._shared_pts, pts]))
+                    if hull is not None:
+                        self._shared_pts = hull.points[hull.vertices]
+                        self._shared_hull = hull.equations
+                    else:  # not yet an area: keep the points
+                        self._shared_pts = np.concatenate([self._shared_pts, pts])
+        lone = c & (recent == 1) & ~self.cshared
+        if self._shared_hull is None or not lone.any():
+            return np.zeros(len(c), dtype=bool)
+        idx = np.flatnonzero(lone)
+        n, off = self._shared_hull[:, :2], self._shared_hull[:, 2]
+        out = np.zeros(len(c), dtype=bool)
+        out[idx] = (self.cx[idx, :2] @ n.T + off).max(axis=1) > margin_m
+        return out
+
     def _shadowed(self, dist_m: float) -> np.ndarray:
         """Confirmed central tracks not reported this slot: the younger of two closer than
         ``dist_m`` that no radar fed both of in one slot of the deletion window (they are
@@ -778,6 +834,7 @@ class FusionCenter:
         self.chits = np.concatenate([self.chits, np.zeros(n_new, dtype=np.uint64)])
         self.cage = np.concatenate([self.cage, np.zeros(n_new, dtype=np.int64)])
         self.cconf = np.concatenate([self.cconf, np.zeros(n_new, dtype=bool)])
+        self.cshared = np.concatenate([self.cshared, np.zeros(n_new, dtype=bool)])
         fed = np.full((n_new, len(self.poses)), -1, dtype=np.int64)
         fed[owner_of[rest], ridx[rest]] = self.m
         self.cfed = np.concatenate([self.cfed, fed])
@@ -969,6 +1026,7 @@ class FusionCenter:
             old, young = (a, b) if self.cage[a] >= self.cage[b] else (b, a)
             dead[young] = True
             self.chits[old] |= self.chits[young]
+            self.cshared[old] |= self.cshared[young]
             self.mcentral[self.mcentral == self.cid[young]] = self.cid[old]
             self.stats.merged += 1
         if dead.any():
@@ -978,7 +1036,36 @@ class FusionCenter:
             if self.gnn:
                 self.ax, self.aC = self.ax[k], self.aC[k]
             self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
-            self.cfed = self.cfed[k]
+            self.cfed, self.cshared = self.cfed[k], self.cshared[k]
+
+
+#: The grid (m) on which the area the radars share is remembered.
+SHARED_CELL_M = 0.25
+
+
+def _cell_corners(cells: np.ndarray) -> np.ndarray:
+    """The corners ``(4 n, 2)`` of grid cells (keys ``x << 32 | y`` on
+    :data:`SHARED_CELL_M` squares)."""
+    x = cells >> 32
+    y = cells & 0xFFFFFFFF
+    y = np.where(y >= 2**31, y - 2**32, y)
+    corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], dtype=float)
+    xy = np.stack([x, y], axis=1).astype(float)
+    return (xy[:, None, :] + corners[None]).reshape(-1, 2) * SHARED_CELL_M
+
+
+def _hull(pts: np.ndarray):
+    """The convex hull of points (scipy's; its ``equations`` are rows ``(nx, ny, c)`` with
+    ``n . p + c <= 0`` inside, so ``max(n . p + c)`` bounds the distance outside), or None
+    while they span no area."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(pts) < 3:
+        return None
+    try:
+        return ConvexHull(pts)
+    except QhullError:
+        return None
 
 
 def fuse_messages(
