@@ -332,10 +332,10 @@ class FusionCenter:
         self.mfused_t = np.zeros(0)
         self.mvar = np.zeros(0)  # its reported position variance (trace), as sent
         self.mstrike = np.zeros(0, dtype=np.int64)  # slots in a row it disagreed with others
-        # the area radars share: cells (SHARED_CELL_M) where two or more radars fed one
-        # confirmed central track, and their convex hull as (outward normal, offset) rows
-        self.shared_cells = np.zeros(0, dtype=np.int64)
-        self._shared_pts = np.zeros((0, 2))  # the hull's vertices
+        # the area radars share: the convex hull of the cells (SHARED_CELL_M) where two or
+        # more radars fed one confirmed central track: its vertices, and its edges as
+        # (outward normal, offset) rows
+        self._shared_pts = np.zeros((0, 2))
         self._shared_hull: np.ndarray | None = None
 
     # ------------------------------------------------------------------ input
@@ -747,25 +747,21 @@ class FusionCenter:
         One radar alone sees a wall reflection's ghost behind the wall, where no two radars
         ever agree on anyone."""
         recent = (self.cfed >= self.m - self.keep_n).sum(axis=1)
-        shared = np.flatnonzero(c & (recent >= 2))
-        self.cshared[shared] = True
-        if len(shared):
-            cell = np.floor(self.cx[shared, :2] / SHARED_CELL_M).astype(np.int64)
-            keys = np.unique((cell[:, 0] << 32) + (cell[:, 1] & 0xFFFFFFFF))
-            new = np.setdiff1d(keys, self.shared_cells, assume_unique=True)
-            if len(new):
-                self.shared_cells = np.union1d(self.shared_cells, new)
-                pts = _cell_corners(new)
-                if self._shared_hull is not None:
-                    n, off = self._shared_hull[:, :2], self._shared_hull[:, 2]
-                    pts = pts[(pts @ n.T + off).max(axis=1) > 1e-9]  # these widen it
-                if len(pts):
-                    hull = _hull(np.concatenate([self._shared_pts, pts]))
-                    if hull is not None:
-                        self._shared_pts = hull.points[hull.vertices]
-                        self._shared_hull = hull.equations
-                    else:  # not yet an area: keep the points
-                        self._shared_pts = np.concatenate([self._shared_pts, pts])
+        shared = c & (recent >= 2)
+        if shared.any():
+            self.cshared |= shared
+            pts = _cell_corners(self.cx[shared, :2])
+            if self._shared_hull is not None:  # only corners outside the hull widen it
+                n, off = self._shared_hull[:, :2], self._shared_hull[:, 2]
+                pts = pts[(pts @ n.T + off).max(axis=1) > 1e-9]
+            if len(pts):
+                pts = np.concatenate([self._shared_pts, pts])
+                hull = _hull(pts)
+                if hull is not None:
+                    self._shared_pts = hull.points[hull.vertices]
+                    self._shared_hull = hull.equations
+                else:  # not yet an area: keep the points
+                    self._shared_pts = pts
         lone = c & (recent == 1) & ~self.cshared
         if self._shared_hull is None or not lone.any():
             return np.zeros(len(c), dtype=bool)
@@ -1043,15 +1039,11 @@ class FusionCenter:
 SHARED_CELL_M = 0.25
 
 
-def _cell_corners(cells: np.ndarray) -> np.ndarray:
-    """The corners ``(4 n, 2)`` of grid cells (keys ``x << 32 | y`` on
-    :data:`SHARED_CELL_M` squares)."""
-    x = cells >> 32
-    y = cells & 0xFFFFFFFF
-    y = np.where(y >= 2**31, y - 2**32, y)
+def _cell_corners(xy: np.ndarray) -> np.ndarray:
+    """The corners ``(4 n, 2)`` of the :data:`SHARED_CELL_M` grid cells of points ``xy``."""
     corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], dtype=float)
-    xy = np.stack([x, y], axis=1).astype(float)
-    return (xy[:, None, :] + corners[None]).reshape(-1, 2) * SHARED_CELL_M
+    cell = np.floor(xy / SHARED_CELL_M)
+    return (cell[:, None, :] + corners[None]).reshape(-1, 2) * SHARED_CELL_M
 
 
 def _hull(pts: np.ndarray):
