@@ -74,7 +74,21 @@ def fuse_real(
     out["fusion_stats"] = {
         k: v
         for k, v in center.stats.as_dict().items()
-        if k in ("accepted", "late", "started", "merged", "ss_fused", "sc_kept", "sc_assigned")
+        if k
+        in (
+            "accepted",
+            "late",
+            "started",
+            "merged",
+            "ss_fused",
+            "sc_kept",
+            "sc_assigned",
+            "suppressed",
+            "ejected",
+            "ejected_coasting",
+            "rejoined",
+            "outside_shared",
+        )
     }
     if picture is not None:
         allxy = np.vstack([t.xy for t in world.values() if len(t)] + [fused.xy])
