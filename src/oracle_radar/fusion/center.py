@@ -109,7 +109,9 @@ class FusionConfig:
         the rest are assigned on costs against the estimate (decorrelated with the
         "decorrelation" rule; covariance intersection keeps no per-sensor information to
         remove).
-    gate (50.0; paper: 18): the Mahalanobis acceptance threshold A_th.
+    gate (80.0; paper: 18): the Mahalanobis acceptance threshold A_th (chosen on the tuning
+        sequences of ``oracle bench tune-fusion``: 50 gives the same MOTA and 2 points less
+        IDF1).
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
         m^2/s^3.
@@ -171,7 +173,7 @@ class FusionConfig:
 
     slot_s: float | None = None
     association: str = "gnn"
-    gate: float = 50.0
+    gate: float = 80.0
     t_th_slots: float = 1.3
     q_accel: float = 4.0
     rule: str = "decorrelation"
