@@ -599,14 +599,14 @@ class FusionCenter:
                 )
                 used_s[gone] = False
                 moved, moved_c = gone[~coasting], gone_c[~coasting]
-                jc = js = np.zeros(0, dtype=np.int64)
-                if cfg.rejoin:
+                if len(moved) and cfg.rejoin:
                     jc, js = self._rejoin(pc, ps, moved, moved_c, ridx, xs, Cs, ax, aC)
-                if len(js):
-                    pc, ps = np.concatenate([pc, jc]), np.concatenate([ps, js])
-                    strike = np.concatenate([strike, np.zeros(len(js), dtype=np.int64)])
-                    used_s[js] = True
-                ejected[np.setdiff1d(moved, js)] = True
+                    if len(js):
+                        pc, ps = np.concatenate([pc, jc]), np.concatenate([ps, js])
+                        strike = np.concatenate([strike, np.zeros(len(js), dtype=np.int64)])
+                        used_s[js] = True
+                        moved = np.setdiff1d(moved, js)
+                ejected[moved] = True
             if len(pc):
                 self._fuse_sc(pc, ps, keys, xs, Cs, var, strike, midx, found, recent, tau)
                 hit[pc] = True
