@@ -662,6 +662,9 @@ class FusionCenter:
         cfg = self.config
         out = self._disagreeing(pc, ps, xs, Cs, ax, aC, cfg.consistency_gate)
         strike = np.zeros(len(ps), dtype=np.int64)
+        if not out.any():  # the common slot: nobody disagrees, every strike count resets
+            none = np.zeros(0, dtype=np.int64)
+            return pc, ps, strike, none, none, np.zeros(0, dtype=bool)
         f = out & found[ps]
         strike[f] = self.mstrike[midx[ps[f]]]
         strike[out] += 1
