@@ -594,18 +594,10 @@ class FusionCenter:
             ps = np.concatenate([kept_s, new_s])
             strike = np.zeros(len(ps), dtype=np.int64)
             if cfg.consistency_gate is not None and len(pc) > 1:
-                pc, ps, strike, gone, gone_c, coasting = self._eject(
-                    pc, ps, xs, Cs, var, ax, aC, midx, found
+                pc, ps, strike, free, moved = self._check_consistency(
+                    pc, ps, ridx, xs, Cs, var, ax, aC, midx, found
                 )
-                used_s[gone] = False
-                moved, moved_c = gone[~coasting], gone_c[~coasting]
-                if len(moved) and cfg.rejoin:
-                    jc, js = self._rejoin(pc, ps, moved, moved_c, ridx, xs, Cs, ax, aC)
-                    if len(js):
-                        pc, ps = np.concatenate([pc, jc]), np.concatenate([ps, js])
-                        strike = np.concatenate([strike, np.zeros(len(js), dtype=np.int64)])
-                        used_s[js] = True
-                        moved = np.setdiff1d(moved, js)
+                used_s[free] = False
                 ejected[moved] = True
             if len(pc):
                 self._fuse_sc(pc, ps, keys, xs, Cs, var, strike, midx, found, recent, tau)
@@ -650,6 +642,23 @@ class FusionCenter:
             c = c.copy()  # c may be self.cconf itself
             c[out] = False
         return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
+
+    def _check_consistency(self, pc, ps, ridx, xs, Cs, var, ax, aC, midx, found):
+        """The consistency check (:meth:`_eject`) and the join of the tracks it takes off
+        (:meth:`_rejoin`, with ``rejoin``). Returns the slot's pairs ``(pc, ps)`` after both,
+        their strike counts, the sensor tracks left free (taken off and not joined) and,
+        of those, the ones not coasting (they may start central tracks)."""
+        pc, ps, strike, gone, gone_c, coasting = self._eject(
+            pc, ps, xs, Cs, var, ax, aC, midx, found
+        )
+        moved, moved_c = gone[~coasting], gone_c[~coasting]
+        if len(moved) and self.config.rejoin:
+            jc, js = self._rejoin(pc, ps, moved, moved_c, ridx, xs, Cs, ax, aC)
+            if len(js):
+                pc, ps = np.concatenate([pc, jc]), np.concatenate([ps, js])
+                strike = np.concatenate([strike, np.zeros(len(js), dtype=np.int64)])
+                gone, moved = np.setdiff1d(gone, js), np.setdiff1d(moved, js)
+        return pc, ps, strike, gone, moved
 
     def _eject(self, pc, ps, xs, Cs, var, ax, aC, midx, found):
         """The consistency check of the slot's sensor-to-center pairs ``(pc, ps)``: a
