@@ -654,3 +654,25 @@ def test_a_track_only_one_radar_sees_outside_the_shared_area_is_not_reported() -
     assert 1 in center.cid and 2 in center.cid  # the ghost is still tracked
     plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, shared_margin_m=None))
     assert _lane_errors(plain[-10:], (-3.0,)).max() < 0.05
+
+
+def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
+    """The three people abreast of the test above, fused in slots of 10 radar frames (0.67
+    s): a disagreement must last ``consistency_min_slots`` (3) slots, 2 s, not
+    ``consistency_slots`` (6), 4 s; with ``consistency_s`` long enough to ask for all 6,
+    nothing is taken off in the 3.3 s of the walk. In radar-frame slots both ask for 6."""
+    msgs = _walkers(
+        {
+            "a": [(1, 0.0, 0, 99), (2, 0.7, 0, 99)],
+            "b": [(1, 0.0, 0, 99), (2, 1.05, 0, 99)],
+            "c": [(1, 1.4, 0, 99), (2, 0.35, 0, 99)],
+        },
+        n_slots=50,
+    )
+    poses = {r: Pose2D() for r in "abc"}
+    _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T))
+    assert center.strike_n == 3 and center.stats.ejected > 0
+    _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T, consistency_s=10.0))
+    assert center.strike_n == 6 and center.stats.ejected == 0
+    assert FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T)).strike_n == 6
+    assert FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T / 5)).strike_n == 6

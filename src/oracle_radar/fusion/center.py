@@ -145,9 +145,12 @@ class FusionConfig:
         radar coasts it (its reported position variance grew since its last message) starts
         nothing: it is a lost track drifting off. None: no check. The count is of slots
         in which the two were given to the track (slots without the radar's track set
-        neither add nor reset), not of seconds: at T_c = 10 T_s one slot's disagreement,
-        after 0.67 s of propagation, is weak evidence (a 1-slot check there costs points of
-        MOTA on the tuning sequences; 6 slots leave the result as without the check).
+        neither add nor reset), so below T_s it counts radar frames. Slots longer than
+        ``consistency_s`` / consistency_slots need fewer of them, the slots in
+        ``consistency_s`` (0.4 s) but never fewer than ``consistency_min_slots`` (3): at
+        T_c = 10 T_s 6 slots are 4 s of two people under one track, while one slot's
+        disagreement after 0.67 s of propagation is weak evidence (1 slot there costs
+        points of MOTA on the tuning sequences, 3 gain some).
     rejoin (True): a track taken off (not coasting) first joins another central track that
         its radar does not feed, inside the gate, if none of that track's members disagrees
         with it (a radar's track that moved from one person to the next belongs to the next
@@ -194,6 +197,8 @@ class FusionConfig:
     id_bonus: float = 0.0
     consistency_gate: float | None = 9.2
     consistency_slots: int = 6
+    consistency_s: float = 0.4
+    consistency_min_slots: int = 3
     rejoin: bool = True
     boundary: tuple[tuple[float, float], ...] | None = None
     shared_margin_m: float | None = 0.6
@@ -295,6 +300,11 @@ class FusionCenter:
         self.gnn = self.config.association == "gnn"
         # the deletion window in slots (never fewer than keep_min_slots)
         self.keep_n = max(self.config.keep_min_slots, min(62, round(self.config.keep_s / self.T)))
+        # slots of disagreement in a row that take a track off (consistency_gate)
+        c = self.config
+        self.strike_n = min(
+            c.consistency_slots, max(c.consistency_min_slots, round(c.consistency_s / self.T))
+        )
         self._FQ = cv_transition(self.T), cv_process_noise(self.T, self.config.q_accel)
         b = self.config.boundary  # validated by FusionConfig
         self._boundary = None if b is None else np.asarray(b, dtype=float)
@@ -663,7 +673,7 @@ class FusionCenter:
     def _eject(self, pc, ps, xs, Cs, var, ax, aC, midx, found):
         """The consistency check of the slot's sensor-to-center pairs ``(pc, ps)``: a
         sensor track that has disagreed with another radar's track of its central track for
-        ``consistency_slots`` slots in a row is taken off it. Returns the pairs kept, their
+        ``strike_n`` slots in a row is taken off it. Returns the pairs kept, their
         strike counts (slots in a row of disagreement, kept in the sensor-track memory), the
         sensor tracks taken off and which of those are coasting: a track whose reported
         position variance grew by :data:`COAST_GROWTH` since its last message is one its
@@ -677,7 +687,7 @@ class FusionCenter:
         f = out & found[ps]
         strike[f] = self.mstrike[midx[ps[f]]]
         strike[out] += 1
-        out &= strike >= cfg.consistency_slots
+        out &= strike >= self.strike_n
         gone = ps[out]
         coasting = found[gone].copy()
         coasting[coasting] = var[gone[coasting]] > self.mvar[midx[gone[coasting]]] * COAST_GROWTH
