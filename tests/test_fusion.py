@@ -552,6 +552,19 @@ def _lane_errors(slots, lanes) -> np.ndarray:
     )
 
 
+def _three_abreast(n_slots: int) -> list[RadarMessage]:
+    """Three people abreast at y = 0, 0.7, 1.4 seen by radars a, b, c, each resolving a
+    different pair and blurring the other two into one track between them."""
+    return _walkers(
+        {
+            "a": [(1, 0.0, 0, 99), (2, 0.7, 0, 99)],
+            "b": [(1, 0.0, 0, 99), (2, 1.05, 0, 99)],
+            "c": [(1, 1.4, 0, 99), (2, 0.35, 0, 99)],
+        },
+        n_slots=n_slots,
+    )
+
+
 def test_two_radars_that_disagree_on_a_central_track_see_two_people() -> None:
     """Three people walk abreast at y = 0, 0.7, 1.4. Radar a resolves the first two; b sees
     the first and a blob of the other two (1.05); c sees the third and a blob of the first
@@ -559,14 +572,7 @@ def test_two_radars_that_disagree_on_a_central_track_see_two_people() -> None:
     central track, which sits between the second and the third person; with it the
     disagreement (0.35 m on 5 cm stds) takes b's blob off after ``consistency_slots`` slots
     and each person has a track on their lane."""
-    msgs = _walkers(
-        {
-            "a": [(1, 0.0, 0, 99), (2, 0.7, 0, 99)],
-            "b": [(1, 0.0, 0, 99), (2, 1.05, 0, 99)],
-            "c": [(1, 1.4, 0, 99), (2, 0.35, 0, 99)],
-        },
-        n_slots=60,
-    )
+    msgs = _three_abreast(60)
     poses = {r: Pose2D() for r in "abc"}
     lanes = (0.0, 0.7, 1.4)
     slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
@@ -661,14 +667,7 @@ def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
     s): a disagreement must last ``consistency_min_slots`` (3) slots, 2 s, not
     ``consistency_slots`` (6), 4 s; with ``consistency_s`` long enough to ask for all 6,
     nothing is taken off in the 3.3 s of the walk. In radar-frame slots both ask for 6."""
-    msgs = _walkers(
-        {
-            "a": [(1, 0.0, 0, 99), (2, 0.7, 0, 99)],
-            "b": [(1, 0.0, 0, 99), (2, 1.05, 0, 99)],
-            "c": [(1, 1.4, 0, 99), (2, 0.35, 0, 99)],
-        },
-        n_slots=50,
-    )
+    msgs = _three_abreast(50)
     poses = {r: Pose2D() for r in "abc"}
     _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T))
     assert center.strike_n == 3 and center.stats.ejected > 0
