@@ -57,6 +57,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from oracle_radar.association.assignment import assign
 from oracle_radar.filters.covariance import CovarianceRepairs, is_psd, repair_segments
@@ -345,10 +346,8 @@ class FusionCenter:
         self.mvar = np.zeros(0)  # its reported position variance (trace), as sent
         self.mstrike = np.zeros(0, dtype=np.int64)  # slots in a row it disagreed with others
         # the area radars share: the convex hull of the cells (SHARED_CELL_M) where two or
-        # more radars fed one confirmed central track: its vertices, and its edges as
-        # (outward normal, offset) rows
-        self._shared_pts = np.zeros((0, 2))
-        self._shared_hull: np.ndarray | None = None
+        # more radars fed one confirmed central track (None until they first do)
+        self._shared: ConvexHull | None = None
 
     # ------------------------------------------------------------------ input
     def slot_of(self, t: float) -> int:
@@ -774,25 +773,19 @@ class FusionCenter:
         shared = c & (recent >= 2)
         if shared.any():
             self.cshared |= shared
-            pts = _cell_corners(self.cx[shared, :2])
-            if self._shared_hull is not None:  # only corners outside the hull widen it
-                n, off = self._shared_hull[:, :2], self._shared_hull[:, 2]
-                pts = pts[(pts @ n.T + off).max(axis=1) > 1e-9]
+            pts = _cell_corners(self.cx[shared, :2])  # a cell's corners always span an area
+            if self._shared is not None:  # only corners outside the hull widen it
+                pts = pts[_outside_by(self._shared, pts) > 1e-9]
+                if len(pts):
+                    pts = np.concatenate([self._shared.points[self._shared.vertices], pts])
             if len(pts):
-                pts = np.concatenate([self._shared_pts, pts])
-                hull = _hull(pts)
-                if hull is not None:
-                    self._shared_pts = hull.points[hull.vertices]
-                    self._shared_hull = hull.equations
-                else:  # not yet an area: keep the points
-                    self._shared_pts = pts
+                self._shared = ConvexHull(pts)
         lone = c & (recent == 1) & ~self.cshared
-        if self._shared_hull is None or not lone.any():
+        if self._shared is None or not lone.any():
             return np.zeros(len(c), dtype=bool)
         idx = np.flatnonzero(lone)
-        n, off = self._shared_hull[:, :2], self._shared_hull[:, 2]
         out = np.zeros(len(c), dtype=bool)
-        out[idx] = (self.cx[idx, :2] @ n.T + off).max(axis=1) > margin_m
+        out[idx] = _outside_by(self._shared, self.cx[idx, :2]) > margin_m
         return out
 
     def _shadowed(self, dist_m: float) -> np.ndarray:
@@ -1070,18 +1063,12 @@ def _cell_corners(xy: np.ndarray) -> np.ndarray:
     return (cell[:, None, :] + corners[None]).reshape(-1, 2) * SHARED_CELL_M
 
 
-def _hull(pts: np.ndarray):
-    """The convex hull of points (scipy's; its ``equations`` are rows ``(nx, ny, c)`` with
-    ``n . p + c <= 0`` inside, so ``max(n . p + c)`` bounds the distance outside), or None
-    while they span no area."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    if len(pts) < 3:
-        return None
-    try:
-        return ConvexHull(pts)
-    except QhullError:
-        return None
+def _outside_by(hull: ConvexHull, xy: np.ndarray) -> np.ndarray:
+    """How far each point of ``xy`` lies outside ``hull`` (m; <= 0 inside): scipy's
+    ``equations`` are rows ``(nx, ny, c)`` with ``n . p + c <= 0`` inside, so the largest
+    ``n . p + c`` bounds the distance outside (exact off the corners)."""
+    eq = hull.equations
+    return (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1)
 
 
 def fuse_messages(
