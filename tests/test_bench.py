@@ -210,3 +210,10 @@ def test_the_paper_dataset_has_55_sequences_over_every_cell() -> None:
     assert {s.duration_s for s in ds} == {40.0}
     # its first 36 are the sequences of `oracle bench calibration` / `fusion`
     assert {s.seed for s in ds[:36]} == {s.seed for s in calibration_scenarios()}
+
+
+def test_tune_fusion_rejects_a_slot_ratio_that_is_not_positive() -> None:
+    from oracle_radar.bench.fusion import tune_fusion
+
+    with pytest.raises(ValueError, match="slot_ratio"):
+        tune_fusion(slot_ratio=0.0)

@@ -318,7 +318,10 @@ def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
 def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
     from oracle_radar.bench.fusion import tune_fusion
 
-    rows = tune_fusion(a.workers)
+    try:
+        rows = tune_fusion(a.workers, a.slot_ratio)
+    except ValueError as exc:
+        raise CliError(f"--slot-ratio: {exc}") from None
     print("| fusion center | MOTA % | MOTP m | IDF1 % | reported ids | started | runs |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
@@ -633,6 +636,13 @@ def build_parser() -> argparse.ArgumentParser:
         s = b.add_parser(name, help=text)
         s.add_argument("--workers", type=int, default=2)
         s.add_argument("--json", help="also write the table as JSON to this file")
+        if name == "tune-fusion":
+            s.add_argument(
+                "--slot-ratio",
+                type=float,
+                default=1.0,
+                help="slot length T_c in radar frame periods (default 1)",
+            )
         s.set_defaults(func=func)
     s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")
     s.add_argument("recording")

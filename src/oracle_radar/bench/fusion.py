@@ -349,10 +349,13 @@ FUSION_VARIANTS = {
 }
 
 
-def _tune_fusion_one(scenario) -> list[tuple[str, float, float, float, int, int]]:
+def _tune_fusion_one(
+    scenario, slot_ratio: float = 1.0
+) -> list[tuple[str, float, float, float, int, int]]:
     from oracle_radar.bench.baselines import tuning_inputs
 
     sim, poses, msgs, T = tuning_inputs(scenario)
+    T = T * slot_ratio
     W, D = sim.room.width_m, sim.room.depth_m
     room = sim.poses.poses["r1"].inverse().apply_points(np.array([[0, 0], [W, 0], [W, D], [0, D]]))
     out = []
@@ -365,13 +368,18 @@ def _tune_fusion_one(scenario) -> list[tuple[str, float, float, float, int, int]
     return out
 
 
-def tune_fusion(workers: int = 1) -> list[dict]:
+def tune_fusion(workers: int = 1, slot_ratio: float = 1.0) -> list[dict]:
     """Every variant of :data:`FUSION_VARIANTS` on the baselines' tuning sequences (12, seeds
-    5000+, 3 people, radars r1-r3, true poses, T_c = T_s): mean MOTA, MOTP, IDF1, reported
-    central ids and central tracks started per sequence."""
+    5000+, 3 people, radars r1-r3, true poses, T_c = ``slot_ratio`` T_s): mean MOTA, MOTP,
+    IDF1, reported central ids and central tracks started per sequence."""
+    import functools
+
     from oracle_radar.bench.baselines import tuning_dataset
 
-    rows = flat_map(_tune_fusion_one, tuning_dataset(3), workers, progress="sequences")
+    if not slot_ratio > 0:
+        raise ValueError("slot_ratio must be > 0")
+    one = functools.partial(_tune_fusion_one, slot_ratio=slot_ratio)
+    rows = flat_map(one, tuning_dataset(3), workers, progress="sequences")
     out = []
     for name in FUSION_VARIANTS:
         sel = np.array([r[1:] for r in rows if r[0] == name], dtype=float)
