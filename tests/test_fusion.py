@@ -464,6 +464,20 @@ def test_a_radar_duplicate_track_starts_no_central_track() -> None:
     assert max(_confirmed_counts(msgs, absorb_gate=None)[5:]) == 2
 
 
+def test_a_second_person_two_radars_resolve_beside_a_track_starts_one() -> None:
+    """Two people start side by side (0.25 m apart): for 10 slots radars a and b each see
+    one blob, so one central track holds both. Then each radar resolves the second person
+    (a new track of each, where the two agree). The new tracks lie inside the absorb gate of
+    the central track, but each radar feeds that track with its other track, so they are a
+    second person: a second central track starts. Absorbed, one track would stay."""
+    msgs = _walkers(
+        {"a": [(1, 0.0, 0, 99), (2, 0.25, 10, 99)], "b": [(1, 0.0, 0, 99), (2, 0.25, 10, 99)]}
+    )
+    counts = _confirmed_counts(msgs)[14:]
+    assert counts == [2] * len(counts)
+    assert max(_confirmed_counts(msgs, second_person_gate=None)) == 1
+
+
 def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
     """One radar at 15 Hz, T_c = T_s / 5: four slots in five get no track set. Those carry
     no evidence, so the person's central track is confirmed and kept; counting them as

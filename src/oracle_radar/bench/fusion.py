@@ -343,6 +343,9 @@ FUSION_VARIANTS = {
     "GNN, lone tracks outside the shared area reported": lambda T, room: FusionConfig(
         slot_s=T, shared_margin_m=None
     ),
+    "GNN, a second person's tracks absorbed": lambda T, room: FusionConfig(
+        slot_s=T, second_person_gate=None
+    ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),

@@ -90,6 +90,7 @@ PAPER_SETTINGS = {
     "merge_distance_m": 0.35,
     "suppress_distance_m": None,
     "consistency_gate": None,
+    "second_person_gate": None,
     "shared_margin_m": None,
 }
 
@@ -132,6 +133,13 @@ class FusionConfig:
     absorb_gate (50.0; paper mode 18): a sensor track left over after association whose
         Mahalanobis distance to a confirmed central track is at most this starts no new
         central track (it is that person seen twice); None: every leftover starts one.
+    second_person_gate (9.2; paper mode None): ...except leftovers of two radars that agree
+        with each other at this squared Mahalanobis distance (chi-square 2 at 99 %) and lie
+        beside one central track that both radars feed this slot with another track: each
+        radar sees two people there, so they are the second person and start a track. Two
+        people who start side by side are one cluster for every radar and one central
+        track; without this the radars' later tracks of the second person are absorbed
+        into it for good. None: off.
     skip_empty_slots (True): a slot in which no radar reported (slots shorter than the
         radars' frame period) is neither a hit nor a miss for the m/n logic.
     id_bonus (0.0): "gnn" only: cost taken off the pair associated in the previous slot.
@@ -197,6 +205,7 @@ class FusionConfig:
     skip_empty_slots: bool = True
     id_bonus: float = 0.0
     consistency_gate: float | None = 9.2
+    second_person_gate: float | None = 9.2
     consistency_slots: int = 6
     consistency_s: float = 0.4
     consistency_min_slots: int = 3
@@ -259,6 +268,7 @@ class FusionStats:
     merged: int = 0
     merges_vetoed: int = 0
     absorbed: int = 0
+    second_people: int = 0  # leftovers not absorbed: two radars see a second person
     ejected: int = 0  # sensor tracks taken off a central track (consistency_gate)...
     ejected_coasting: int = 0  # ...of which coasting (they start nothing)
     rejoined: int = 0  # ...of which joined another central track
@@ -621,6 +631,8 @@ class FusionCenter:
             # central track): it starts nothing
             conf = np.flatnonzero(self.cconf)
             D = self._gated_costs(ax[conf], aC[conf], xs[rest], Cs[rest], cfg.absorb_gate)
+            if cfg.second_person_gate is not None:
+                D = self._second_person(D, conf, rest, ridx, xs, Cs, m)
             # (one taken off a central track by the consistency check is another person)
             near = (D.min(axis=0) <= cfg.absorb_gate) & ~ejected[rest]
             self.stats.absorbed += int(near.sum())
@@ -723,6 +735,35 @@ class FusionCenter:
         a, b = assign(D, cfg.gate)
         self.stats.rejoined += len(b)
         return a.astype(np.int64), moved[b]
+
+    def _second_person(self, D, conf, rest, ridx, xs, Cs, m: int) -> np.ndarray:
+        """The absorb costs ``D`` (confirmed central tracks ``conf`` x leftovers ``rest``)
+        with the leftovers that are a second person set to ``inf``: leftovers of two
+        radars, within ``second_person_gate`` of each other, beside the same central track
+        that both radars feed this slot with another track. Each radar then sees two people
+        there, and the two agree on where the second one is (two people who start side by
+        side are one cluster for every radar, so one central track holds both; later the
+        radars resolve them, and absorbing the second person's tracks would keep them
+        under one track for good)."""
+        fed = (self.cfed[conf][:, ridx[rest]] == m) & (D <= self.config.absorb_gate)
+        cand = np.flatnonzero(fed.any(axis=0))
+        if len(cand) < 2:
+            return D
+        host = np.where(fed[:, cand], D[:, cand], np.inf).argmin(axis=0)
+        i, j = np.triu_indices(len(cand), 1)
+        j_s, i_s = rest[cand[j]], rest[cand[i]]
+        pair = (host[i] == host[j]) & (ridx[i_s] != ridx[j_s])
+        if not pair.any():
+            return D
+        i, j, i_s, j_s = i[pair], j[pair], i_s[pair], j_s[pair]
+        d2 = self._pair_mahalanobis(xs[i_s, :2], Cs[i_s, :2, :2], xs[j_s, :2], Cs[j_s, :2, :2])
+        agree = d2 <= self.config.second_person_gate
+        if agree.any():
+            second = np.unique(cand[np.concatenate([i[agree], j[agree]])])
+            D = D.copy()
+            D[:, second] = np.inf
+            self.stats.second_people += len(second)
+        return D
 
     def _disagreeing(self, pc, ps, xs, Cs, ax, aC, gate: float) -> np.ndarray:
         """Which sensor-to-center pairs ``(pc, ps)`` to take off their central track because
