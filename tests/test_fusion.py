@@ -480,13 +480,14 @@ def test_a_second_person_two_radars_resolve_beside_a_track_starts_one() -> None:
 
 def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
     """One radar at 15 Hz, T_c = T_s / 5: four slots in five get no track set. Those carry
-    no evidence, so the person's central track is confirmed and kept; counting them as
-    misses (m/n over slots) would never confirm it."""
+    no evidence, so with 2-of-3 confirmation the person's central track is confirmed and
+    kept; counting them as misses (m/n over slots) would never confirm it."""
     msgs = _walkers({"a": [(1, 0.0, 0, 99)]}, n_slots=45)
     poses = {"a": Pose2D()}
 
     def counts(**kw):
-        slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T / 5, **kw))
+        cfg = FusionConfig(slot_s=T / 5, confirm_m=2, confirm_n=3, **kw)
+        slots, _ = fuse_messages(msgs, poses, cfg)
         return np.array([len(s.ids) for s in slots])
 
     c = counts()

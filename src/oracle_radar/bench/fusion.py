@@ -343,6 +343,9 @@ FUSION_VARIANTS = {
     "GNN, lone tracks outside the shared area reported": lambda T, room: FusionConfig(
         slot_s=T, shared_margin_m=None
     ),
+    "GNN, central tracks confirmed on 2 of 3 slots": lambda T, room: FusionConfig(
+        slot_s=T, confirm_m=2, confirm_n=3
+    ),
     "GNN, a second person's tracks absorbed": lambda T, room: FusionConfig(
         slot_s=T, second_person_gate=None
     ),

@@ -118,7 +118,11 @@ class FusionConfig:
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
         m^2/s^3.
     rule ("decorrelation"): "decorrelation" (the paper) or "ci" (covariance intersection).
-    confirm_m, confirm_n (2, 3): m/n confirmation of central tracks, in slots.
+    confirm_m, confirm_n (1, 1): m/n confirmation of central tracks, in slots. Sensor
+        tracks arrive confirmed by their radar's own m/n logic, so a central track is
+        reported from its first slot; 2 of 3 delays every new person by a slot (0.67 s at
+        T_c = 10 T_s) and costs MOTA at every slot length on the tuning sequences (the
+        tune-fusion row "confirmed on 2 of 3 slots").
     keep_m (1), keep_s (0.7), keep_min_slots (3): a confirmed track is deleted with fewer
         than keep_m associated slots in its last keep_s seconds, and never on fewer than
         keep_min_slots slots (long slots would otherwise delete a track after one miss).
@@ -189,8 +193,8 @@ class FusionConfig:
     t_th_slots: float = 1.3
     q_accel: float = 4.0
     rule: str = "decorrelation"
-    confirm_m: int = 2
-    confirm_n: int = 3
+    confirm_m: int = 1
+    confirm_n: int = 1
     keep_m: int = 1
     keep_s: float = 0.7
     keep_min_slots: int = 3
