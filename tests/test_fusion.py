@@ -478,6 +478,25 @@ def test_a_second_person_two_radars_resolve_beside_a_track_starts_one() -> None:
     assert max(_confirmed_counts(msgs, second_person_gate=None)) == 1
 
 
+def test_a_track_no_radar_feeds_is_not_reported_after_unfed_report_s() -> None:
+    """Radar a loses its person for 6 frames (0.4 s) and finds them again with the same
+    track id. The central track is reported while its prediction is fresh (up to 0.3 s),
+    then hidden, and reported again with its id when the radar feeds it; it never ends.
+    With ``unfed_report_s`` None the bare prediction is reported throughout."""
+    msgs = _walkers({"a": [(1, 0.0, 0, 20), (1, 0.0, 27, 99)]})
+    poses = {"a": Pose2D()}
+    slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    ids = [tuple(s.ids) for s in slots]
+    first = ids[1]
+    assert len(first) == 1
+    gap = [k for k, i in enumerate(ids) if not i and 1 < k < len(ids) - 1]
+    # unfed for 5 and 6 slots (0.33 and 0.4 s): hidden; 1-4 slots (<= 0.27 s): reported
+    assert gap == [26, 27]
+    assert all(i == first for k, i in enumerate(ids) if k >= 1 and k not in gap)
+    slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, unfed_report_s=None))
+    assert all(tuple(s.ids) == first for s in slots[1:])
+
+
 def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
     """One radar at 15 Hz, T_c = T_s / 5: four slots in five get no track set. Those carry
     no evidence, so with 2-of-3 confirmation the person's central track is confirmed and

@@ -192,13 +192,19 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     print(
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
         f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "
-        f"leftovers absorbed {st.absorbed}; duplicate track-slots not reported {st.suppressed}; "
+        f"leftovers absorbed {st.absorbed} (second people started {st.second_people}); "
+        f"duplicate track-slots not reported {st.suppressed}; "
         f"sensor tracks taken off by the consistency check {st.ejected} "
         f"({st.ejected_coasting} coasting, {st.rejoined} joined another)"
         + (f"; track-slots outside the boundary {st.outside}" if cfg.boundary else "")
         + (
             f"; one radar's track-slots outside the shared area {st.outside_shared}"
             if cfg.shared_margin_m is not None
+            else ""
+        )
+        + (
+            f"; track-slots unfed for over {cfg.unfed_report_s:g} s {st.unfed}"
+            if cfg.unfed_report_s is not None
             else ""
         )
     )

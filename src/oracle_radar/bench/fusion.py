@@ -349,6 +349,9 @@ FUSION_VARIANTS = {
     "GNN, a second person's tracks absorbed": lambda T, room: FusionConfig(
         slot_s=T, second_person_gate=None
     ),
+    "GNN, tracks no radar fed for 0.3 s reported": lambda T, room: FusionConfig(
+        slot_s=T, unfed_report_s=None
+    ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),

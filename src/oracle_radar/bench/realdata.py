@@ -88,6 +88,8 @@ def fuse_real(
             "ejected_coasting",
             "rejoined",
             "outside_shared",
+            "second_people",
+            "unfed",
         )
     }
     if picture is not None:

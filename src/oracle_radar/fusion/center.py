@@ -91,6 +91,7 @@ PAPER_SETTINGS = {
     "suppress_distance_m": None,
     "consistency_gate": None,
     "second_person_gate": None,
+    "unfed_report_s": None,
     "shared_margin_m": None,
 }
 
@@ -175,6 +176,12 @@ class FusionConfig:
         person mirrored behind the wall, where no two radars ever agree on anyone; this
         drops such ghosts without being told where the walls are (``boundary``). The track
         is still tracked, and reported as soon as a second radar feeds it. None: off.
+    unfed_report_s (0.3; paper mode None): a confirmed central track that no radar has fed
+        for longer than this is not reported; it is kept (and reported again, with its id,
+        when a radar feeds it) until the m/n logic deletes it. After 0.3 s its estimate is
+        a bare prediction: a person whose radars' tracks all went to another central track,
+        or who turned while no radar saw them. At T_c = 10 T_s this is any slot that no
+        radar fed. None: report every confirmed track.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -216,6 +223,7 @@ class FusionConfig:
     rejoin: bool = True
     boundary: tuple[tuple[float, float], ...] | None = None
     shared_margin_m: float | None = 0.6
+    unfed_report_s: float | None = 0.3
 
     @classmethod
     def paper(cls, **overrides: Any) -> FusionConfig:
@@ -279,6 +287,7 @@ class FusionStats:
     suppressed: int = 0  # track-slots not reported (suppress_distance_m)
     outside: int = 0  # track-slots not reported (outside the boundary)
     outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
+    unfed: int = 0  # track-slots not reported (no radar fed the track for unfed_report_s)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -652,6 +661,11 @@ class FusionCenter:
             if stale.any():
                 self._mem_keep(~stale)
         c = self.cconf
+        if cfg.unfed_report_s is not None and c.any():
+            # slots since a radar last fed each track, against the slots in unfed_report_s
+            unfed = (m - self.cfed.max(axis=1)) * T > cfg.unfed_report_s
+            self.stats.unfed += int((c & unfed).sum())
+            c = c & ~unfed
         if cfg.suppress_distance_m:
             shadow = self._shadowed(cfg.suppress_distance_m)
             self.stats.suppressed += int(shadow.sum())
