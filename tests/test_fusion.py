@@ -497,6 +497,25 @@ def test_a_track_no_radar_feeds_is_not_reported_after_unfed_report_s() -> None:
     assert all(tuple(s.ids) == first for s in slots[1:])
 
 
+def test_the_gates_shrink_in_long_slots_but_not_below_the_papers() -> None:
+    """T_c <= 0.1 s keeps A_th 80 and the absorb gate 50; longer slots scale both by
+    0.1 s / T_c, but never so far that A_th drops below 18 (at 10 T_s both by 18 / 80); the
+    paper's mode keeps its A_th 18 everywhere."""
+    poses = {"a": Pose2D()}
+    for slot_s, gate, absorb in [
+        (1 / 15, 80, 50),
+        (0.1, 80, 50),
+        (0.2, 40, 25),
+        (2 / 3, 18, 11.25),
+    ]:
+        c = FusionCenter(poses, FusionConfig(slot_s=slot_s))
+        assert (c.gate, c.absorb_gate) == pytest.approx((gate, absorb))
+        p = FusionCenter(poses, FusionConfig.paper(slot_s=slot_s))
+        assert (p.gate, p.absorb_gate) == (18.0, 18.0)
+    c = FusionCenter(poses, FusionConfig(slot_s=2 / 3, gate_slot_s=None))
+    assert (c.gate, c.absorb_gate) == (80.0, 50.0)
+
+
 def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
     """One radar at 15 Hz, T_c = T_s / 5: four slots in five get no track set. Those carry
     no evidence, so with 2-of-3 confirmation the person's central track is confirmed and

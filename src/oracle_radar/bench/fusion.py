@@ -352,6 +352,7 @@ FUSION_VARIANTS = {
     "GNN, tracks no radar fed for 0.3 s reported": lambda T, room: FusionConfig(
         slot_s=T, unfed_report_s=None
     ),
+    "GNN, the same gates in long slots": lambda T, room: FusionConfig(slot_s=T, gate_slot_s=None),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),

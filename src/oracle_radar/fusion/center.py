@@ -92,6 +92,7 @@ PAPER_SETTINGS = {
     "consistency_gate": None,
     "second_person_gate": None,
     "unfed_report_s": None,
+    "gate_slot_s": None,
     "shared_margin_m": None,
 }
 
@@ -115,6 +116,14 @@ class FusionConfig:
     gate (80.0; paper: 18): the Mahalanobis acceptance threshold A_th (chosen on the tuning
         sequences of ``oracle bench tune-fusion``: 50 gives the same MOTA and 2 points less
         IDF1).
+    gate_slot_s (0.1 s; paper mode None), gate_floor (18.0): in slots longer than
+        gate_slot_s, ``gate`` and ``absorb_gate`` shrink by one factor, gate_slot_s / T_c,
+        but never so far that ``gate`` drops below gate_floor (the paper's A_th): at
+        T_c = 10 T_s a central track predicted 0.67 s ahead has a position std of about
+        0.6 m, and a wide gate lets a sensor track join, or be absorbed by, a neighbour's
+        track (chosen on the tuning sequences: ``oracle bench tune-fusion --slot-ratio 5``
+        and ``10`` prefer A_th 18, ``--slot-ratio 1`` prefers 80). The sensor-to-sensor
+        grouping of leftovers uses the same gate. None: fixed gates.
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
         m^2/s^3.
@@ -197,6 +206,8 @@ class FusionConfig:
     slot_s: float | None = None
     association: str = "gnn"
     gate: float = 80.0
+    gate_slot_s: float | None = 0.1
+    gate_floor: float = 18.0
     t_th_slots: float = 1.3
     q_accel: float = 4.0
     rule: str = "decorrelation"
@@ -329,6 +340,12 @@ class FusionCenter:
         self.strike_n = min(
             c.consistency_slots, max(c.consistency_min_slots, round(c.consistency_s / self.T))
         )
+        # the gates against the central tracks' predictions, narrowed in long slots
+        f = 1.0
+        if c.gate_slot_s is not None and self.T > c.gate_slot_s:
+            f = max(min(1.0, c.gate_floor / c.gate), c.gate_slot_s / self.T)
+        self.gate = c.gate * f
+        self.absorb_gate = None if c.absorb_gate is None else c.absorb_gate * f
         self._FQ = cv_transition(self.T), cv_process_noise(self.T, self.config.q_accel)
         b = self.config.boundary  # validated by FusionConfig
         self._boundary = None if b is None else np.asarray(b, dtype=float)
@@ -576,7 +593,7 @@ class FusionCenter:
             kept_c = kept_s = np.zeros(0, dtype=np.int64)
             if len(js):
                 d = self._pair_mahalanobis(self.cx[ci[js]], self.cC[ci[js]], xs[js], Cs[js])
-                js = js[d <= cfg.gate]
+                js = js[d <= self.gate]
                 # one track of each radar per central track: keep the first
                 _, first = np.unique(ci[js] * 4096 + ridx[js], return_index=True)
                 kept_s, kept_c = js[first], ci[js[first]]
@@ -588,13 +605,13 @@ class FusionCenter:
             rs = np.flatnonzero(~used_s)
             new_c = new_s = np.zeros(0, dtype=np.int64)
             if len(rs):
-                D = self._gated_costs(ax, aC, xs[rs], Cs[rs], cfg.gate)
+                D = self._gated_costs(ax, aC, xs[rs], Cs[rs], self.gate)
                 if not gnn and cfg.rule == "decorrelation":
                     D = self._decorrelated_costs(D, rs, ci, recent, midx, xs, Cs)
                 bonus = cfg.id_bonus if gnn else 0.0
                 taken = np.zeros((M, len(self.poses)), dtype=bool)
                 taken[kept_c, ridx[kept_s]] = True
-                feas = (D <= cfg.gate) & ~taken[:, ridx[rs]]
+                feas = (D <= self.gate) & ~taken[:, ridx[rs]]
                 # a track with one feasible central track that no other track of its radar
                 # can take is assigned as is; the Hungarian only solves the contested rest
                 n_col = feas.sum(axis=0)
@@ -614,8 +631,8 @@ class FusionCenter:
                     sub = D[np.ix_(rows, cols)]
                     if bonus:
                         same = ci[rs[cols]][None, :] == rows[:, None]
-                        sub = np.where(sub <= cfg.gate, sub - bonus * same, np.inf) + bonus
-                    a, b = assign(sub, cfg.gate + bonus)
+                        sub = np.where(sub <= self.gate, sub - bonus * same, np.inf) + bonus
+                    a, b = assign(sub, self.gate + bonus)
                     lc.append(rows[a])
                     ls.append(rs[cols[b]])
                 if lc:
@@ -638,16 +655,16 @@ class FusionCenter:
 
         # 4. sensor-to-sensor association of the leftovers, radar after radar
         rest = np.flatnonzero(~used_s)
-        if len(rest) and cfg.absorb_gate is not None and self.cconf.any():
+        if len(rest) and self.absorb_gate is not None and self.cconf.any():
             # a leftover inside the gate of a confirmed central track is that person seen
             # twice (a radar's duplicate, or a track its radar already gave to another
             # central track): it starts nothing
             conf = np.flatnonzero(self.cconf)
-            D = self._gated_costs(ax[conf], aC[conf], xs[rest], Cs[rest], cfg.absorb_gate)
+            D = self._gated_costs(ax[conf], aC[conf], xs[rest], Cs[rest], self.absorb_gate)
             if cfg.second_person_gate is not None:
                 D = self._second_person(D, conf, rest, ridx, xs, Cs, m)
             # (one taken off a central track by the consistency check is another person)
-            near = (D.min(axis=0) <= cfg.absorb_gate) & ~ejected[rest]
+            near = (D.min(axis=0) <= self.absorb_gate) & ~ejected[rest]
             self.stats.absorbed += int(near.sum())
             rest = rest[~near]
         if len(rest):
@@ -738,7 +755,7 @@ class FusionCenter:
         M, G = len(ax), len(moved)
         if not (M and G):
             return empty, empty
-        D = self._gated_costs(ax, aC, xs[moved], Cs[moved], cfg.gate)
+        D = self._gated_costs(ax, aC, xs[moved], Cs[moved], self.gate)
         D[moved_c, np.arange(G)] = np.inf
         feeds = np.zeros((M, len(self.poses)), dtype=bool)
         feeds[pc, ridx[ps]] = True
@@ -750,7 +767,7 @@ class FusionCenter:
             veto = np.zeros((M, G), dtype=bool)
             np.logical_or.at(veto, (pc[k], g), d2 > cfg.consistency_gate)
             D[veto] = np.inf
-        a, b = assign(D, cfg.gate)
+        a, b = assign(D, self.gate)
         self.stats.rejoined += len(b)
         return a.astype(np.int64), moved[b]
 
@@ -763,7 +780,7 @@ class FusionCenter:
         side are one cluster for every radar, so one central track holds both; later the
         radars resolve them, and absorbing the second person's tracks would keep them
         under one track for good)."""
-        fed = (self.cfed[conf][:, ridx[rest]] == m) & (D <= self.config.absorb_gate)
+        fed = (self.cfed[conf][:, ridx[rest]] == m) & (D <= self.absorb_gate)
         cand = np.flatnonzero(fed.any(axis=0))
         if len(cand) < 2:
             return D
@@ -875,7 +892,7 @@ class FusionCenter:
             js = rest[ridx[rest] == r]
             take = np.zeros(len(js), dtype=bool)
             if len(gx):
-                a, b = assign(self._gated_costs(gx, gC, xs[js], Cs[js], cfg.gate), cfg.gate)
+                a, b = assign(self._gated_costs(gx, gC, xs[js], Cs[js], self.gate), self.gate)
                 if len(a):
                     gx[a], gC[a] = fuse_independent(
                         gx[a],
