@@ -497,16 +497,17 @@ def test_a_track_no_radar_feeds_is_not_reported_after_unfed_report_s() -> None:
     assert all(tuple(s.ids) == first for s in slots[1:])
 
 
-def test_the_gates_shrink_in_long_slots_but_not_below_the_papers() -> None:
+def test_the_gates_shrink_in_long_slots_down_to_a_floor() -> None:
     """T_c <= 0.1 s keeps A_th 80 and the absorb gate 50; longer slots scale both by
-    0.1 s / T_c, but never so far that A_th drops below 18 (at 10 T_s both by 18 / 80); the
-    paper's mode keeps its A_th 18 everywhere."""
+    0.1 s / T_c, but never so far that A_th drops below 12 (from 10 T_s on both by 12 / 80);
+    the paper's mode keeps its A_th 18 everywhere."""
     poses = {"a": Pose2D()}
     for slot_s, gate, absorb in [
         (1 / 15, 80, 50),
         (0.1, 80, 50),
         (0.2, 40, 25),
-        (2 / 3, 18, 11.25),
+        (2 / 3, 12, 7.5),
+        (5 / 3, 12, 7.5),
     ]:
         c = FusionCenter(poses, FusionConfig(slot_s=slot_s))
         assert (c.gate, c.absorb_gate) == pytest.approx((gate, absorb))

@@ -116,14 +116,15 @@ class FusionConfig:
     gate (80.0; paper: 18): the Mahalanobis acceptance threshold A_th (chosen on the tuning
         sequences of ``oracle bench tune-fusion``: 50 gives the same MOTA and 2 points less
         IDF1).
-    gate_slot_s (0.1 s; paper mode None), gate_floor (18.0): in slots longer than
+    gate_slot_s (0.1 s; paper mode None), gate_floor (12.0): in slots longer than
         gate_slot_s, ``gate`` and ``absorb_gate`` shrink by one factor, gate_slot_s / T_c,
-        but never so far that ``gate`` drops below gate_floor (the paper's A_th): at
+        but never so far that ``gate`` drops below gate_floor: at
         T_c = 10 T_s a central track predicted 0.67 s ahead has a position std of about
         0.6 m, and a wide gate lets a sensor track join, or be absorbed by, a neighbour's
         track (chosen on the tuning sequences: ``oracle bench tune-fusion --slot-ratio 5``
-        and ``10`` prefer A_th 18, ``--slot-ratio 1`` prefers 80). The sensor-to-sensor
-        grouping of leftovers uses the same gate. None: fixed gates.
+        and ``10`` prefer small gates, ``--slot-ratio 1`` prefers 80; the floor of 12, the
+        gate at 10 T_s, gains at 10 T_s and loses at 25 T_s against the paper's 18). The
+        sensor-to-sensor grouping of leftovers uses the same gate. None: fixed gates.
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
         m^2/s^3.
@@ -207,7 +208,7 @@ class FusionConfig:
     association: str = "gnn"
     gate: float = 80.0
     gate_slot_s: float | None = 0.1
-    gate_floor: float = 18.0
+    gate_floor: float = 12.0
     t_th_slots: float = 1.3
     q_accel: float = 4.0
     rule: str = "decorrelation"
