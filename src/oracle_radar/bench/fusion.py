@@ -328,9 +328,15 @@ FUSION_VARIANTS = {
     "paper's association, suppression instead of merging": lambda T, room: FusionConfig.paper(
         slot_s=T, merge_distance_m=0.0, suppress_distance_m=0.35
     ),
-    "GNN, A_th 18": lambda T, room: FusionConfig(slot_s=T, gate=18.0, absorb_gate=18.0),
-    "GNN, A_th 50": lambda T, room: FusionConfig(slot_s=T, gate=50.0),
-    "GNN, A_th 150": lambda T, room: FusionConfig(slot_s=T, gate=150.0),
+    "GNN, A_th 18 at every slot length": lambda T, room: FusionConfig(
+        slot_s=T, gate=18.0, absorb_gate=18.0, gate_slot_s=None
+    ),
+    "GNN, A_th 50 at every slot length": lambda T, room: FusionConfig(
+        slot_s=T, gate=50.0, gate_slot_s=None
+    ),
+    "GNN, A_th 150 at every slot length": lambda T, room: FusionConfig(
+        slot_s=T, gate=150.0, gate_slot_s=None
+    ),
     "GNN, merging instead of suppression": lambda T, room: FusionConfig(
         slot_s=T, merge_distance_m=0.35, suppress_distance_m=None
     ),
