@@ -497,6 +497,20 @@ def test_a_track_no_radar_feeds_is_not_reported_after_unfed_report_s() -> None:
     assert all(tuple(s.ids) == first for s in slots[1:])
 
 
+@pytest.mark.parametrize(
+    ("kw", "what"),
+    [
+        ({"gate_slot_s": 0.0}, "gate_slot_s"),
+        ({"gate_floor": -1.0}, "gate_floor"),
+        ({"unfed_report_s": -0.1}, "unfed_report_s"),
+        ({"confirm_m": 3, "confirm_n": 2}, "confirm_m"),
+    ],
+)
+def test_bad_settings_are_refused_by_name(kw, what) -> None:
+    with pytest.raises(ValueError, match=what):
+        FusionConfig(slot_s=T, **kw)
+
+
 def test_the_gates_shrink_in_long_slots_down_to_a_floor() -> None:
     """T_c <= 0.1 s keeps A_th 80 and the absorb gate 50; longer slots scale both by
     0.1 s / T_c, but never so far that A_th drops below 12 (from 10 T_s on both by 12 / 80);

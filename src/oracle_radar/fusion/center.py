@@ -113,18 +113,19 @@ class FusionConfig:
         the rest are assigned on costs against the estimate (decorrelated with the
         "decorrelation" rule; covariance intersection keeps no per-sensor information to
         remove).
-    gate (80.0; paper: 18): the Mahalanobis acceptance threshold A_th (chosen on the tuning
-        sequences of ``oracle bench tune-fusion``: 50 gives the same MOTA and 2 points less
-        IDF1).
+    gate (80.0; paper: 18): the Mahalanobis acceptance threshold A_th in slots up to
+        ``gate_slot_s`` (chosen on the tuning sequences of ``oracle bench tune-fusion``: 50
+        gives the same MOTA and 2 points less IDF1).
     gate_slot_s (0.1 s; paper mode None), gate_floor (12.0): in slots longer than
         gate_slot_s, ``gate`` and ``absorb_gate`` shrink by one factor, gate_slot_s / T_c,
-        but never so far that ``gate`` drops below gate_floor: at
-        T_c = 10 T_s a central track predicted 0.67 s ahead has a position std of about
-        0.6 m, and a wide gate lets a sensor track join, or be absorbed by, a neighbour's
-        track (chosen on the tuning sequences: ``oracle bench tune-fusion --slot-ratio 5``
-        and ``10`` prefer small gates, ``--slot-ratio 1`` prefers 80; the floor of 12, the
-        gate at 10 T_s, gains at 10 T_s and loses at 25 T_s against the paper's 18). The
-        sensor-to-sensor grouping of leftovers uses the same gate. None: fixed gates.
+        but never so far that ``gate`` drops below gate_floor (both gates are then 12 / 80
+        of theirs, from T_c = 10 T_s on). A central track predicted 0.67 s ahead has a
+        position std of about 0.6 m, and a wide gate lets a sensor track join, or be
+        absorbed by, a neighbour's track. Chosen on the tuning sequences: ``oracle bench
+        tune-fusion --slot-ratio 5`` and ``10`` prefer small gates, ``--slot-ratio 1``
+        prefers 80; a floor of 12 against the paper's 18 gains at 10 T_s and loses at
+        25 T_s. The sensor-to-sensor grouping of leftovers uses the same gate. None: fixed
+        gates.
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
         m^2/s^3.
@@ -254,6 +255,12 @@ class FusionConfig:
             raise ValueError("ridge must be 'correlation' or 'raw'")
         if self.slot_s is not None and not self.slot_s > 0:
             raise ValueError("slot_s must be > 0")
+        if self.gate_slot_s is not None and not self.gate_slot_s > 0:
+            raise ValueError("gate_slot_s must be > 0 (None: fixed gates)")
+        if not self.gate_floor > 0:
+            raise ValueError("gate_floor must be > 0")
+        if self.unfed_report_s is not None and not self.unfed_report_s >= 0:
+            raise ValueError("unfed_report_s must be >= 0 (None: report every track)")
         if self.boundary is not None:
             poly = as_polygon(self.boundary)
             object.__setattr__(self, "boundary", tuple((float(x), float(y)) for x, y in poly))
@@ -341,7 +348,7 @@ class FusionCenter:
         self.strike_n = min(
             c.consistency_slots, max(c.consistency_min_slots, round(c.consistency_s / self.T))
         )
-        # the gates against the central tracks' predictions, narrowed in long slots
+        # the gates, narrowed in long slots (gate_slot_s)
         f = 1.0
         if c.gate_slot_s is not None and self.T > c.gate_slot_s:
             f = max(min(1.0, c.gate_floor / c.gate), c.gate_slot_s / self.T)
@@ -787,7 +794,7 @@ class FusionCenter:
             return D
         host = np.where(fed[:, cand], D[:, cand], np.inf).argmin(axis=0)
         i, j = np.triu_indices(len(cand), 1)
-        j_s, i_s = rest[cand[j]], rest[cand[i]]
+        i_s, j_s = rest[cand[i]], rest[cand[j]]
         pair = (host[i] == host[j]) & (ridx[i_s] != ridx[j_s])
         if not pair.any():
             return D
