@@ -129,55 +129,6 @@ def test_is_psd_flags_nan_asymmetric_and_negative() -> None:
     assert is_psd(mats).tolist() == [True, False, False, False, True]
 
 
-@pytest.mark.parametrize("scale_free", [True, False])
-def test_gershgorin_shortcut_decides_as_the_eigenvalues_do(rng, scale_free) -> None:
-    """``is_psd`` and the repair check skip ``eigvalsh`` for matrices Gershgorin's discs
-    clear; their decisions must equal a plain eigen-decomposition's on matrices on both
-    sides of every threshold: PD and indefinite, condition numbers around c* = 50, scales
-    from 1e-6 to 1e3, raw and as correlations."""
-    from oracle_radar.filters.covariance import _needs_repair
-
-    n = 3000
-    C = _spd(rng, n, 4) * 10.0 ** rng.uniform(-6, 3, (n, 1, 1))
-    C[::4] -= 0.3 * np.eye(4) * np.abs(C[::4]).max(axis=(1, 2))[:, None, None]  # indefinite
-    D = np.diag(rng.uniform(0.5, 2.0, 4))
-    for k in range(1, n, 4):  # a controlled condition number around 50
-        w = np.array([1.0, 1.5, 2.0, rng.uniform(30, 70)])
-        Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
-        C[k] = D @ (Q * w) @ Q.T @ D
-    C[2::4] = np.eye(4) + 0.3 * rng.uniform(-1, 1, (len(C[2::4]), 4, 4))  # near-diagonal
-    # where the discs are tight: one correlated pair (2 x 2 discs are exact) with a
-    # correlation condition number (1 + rho) / (1 - rho) around 50, and near-diagonal
-    # matrices with a raw condition number around 50
-    for k in range(3, n, 8):
-        rho = rng.uniform(0.94, 0.98)
-        C[k] = (
-            D
-            @ np.block(
-                [[np.array([[1, rho], [rho, 1]]), np.zeros((2, 2))], [np.zeros((2, 2)), np.eye(2)]]
-            )
-            @ D
-        )
-    for k in range(7, n, 8):
-        C[k] = np.diag([1.0, 1.0, 1.0, rng.uniform(40, 60)]) + 1e-4 * rng.uniform(-1, 1, (4, 4))
-    C = 0.5 * (C + C.mT)
-    w = np.linalg.eigvalsh(C)
-    assert is_psd(C).tolist() == (w[:, 0] >= -1e-9 * np.maximum(1, np.abs(w[:, -1]))).tolist()
-    if scale_free:
-        sd = np.sqrt(np.maximum(np.diagonal(C, axis1=1, axis2=2), 1e-300))
-        M = C / (sd[:, :, None] * sd[:, None, :])
-    else:
-        M = C
-    w = np.linalg.eigvalsh(M)
-    lo, hi = w[:, 0], w[:, -1]
-    bad_pd = lo <= 1e-9 * np.maximum(np.maximum(np.abs(lo), np.abs(hi)), 1.0)
-    got_pd, got_cond = _needs_repair(C, 50.0, scale_free, 1e-9)
-    assert got_pd.tolist() == bad_pd.tolist()
-    assert got_cond.tolist() == (~bad_pd & (hi > 50.0 * lo)).tolist()
-    assert 0 < got_cond.sum() and 0 < got_pd.sum() < n  # both sides were exercised
-    assert _needs_repair(C, None, scale_free, 1e-9)[0].tolist() == bad_pd.tolist()
-
-
 @pytest.mark.parametrize("bad", [False, True])
 def test_segmented_repair_equals_one_repair_per_segment(rng, bad) -> None:
     """One batched check for several sites gives the same matrices and the same counters as

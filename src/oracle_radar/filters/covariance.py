@@ -37,11 +37,6 @@ class CovarianceRepairs:
         }
 
 
-#: Relative margin by which a Gershgorin bound must clear a repair threshold before the
-#: eigen-decomposition is skipped (rounding in ``eigvalsh`` is ~1e-15 relative).
-_MARGIN = 1e-6
-
-
 def symmetrize(P: np.ndarray) -> np.ndarray:
     return 0.5 * (P + P.mT)
 
@@ -138,19 +133,8 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
         np.abs(Ps - Ps.mT).max(axis=(-1, -2))
         <= tol * np.maximum(1.0, np.abs(Ps).max(axis=(-1, -2))) + 1e-12
     )
-    Ps = symmetrize(Ps)
-    # a positive diagonal and a correlation matrix that Gershgorin's discs keep off zero
-    # make a matrix positive definite: only the others are decomposed
-    d = np.diagonal(Ps, axis1=-2, axis2=-1)
-    pos = (d > 0).all(axis=-1)
-    sd = np.sqrt(np.where(pos[..., None], d, 1.0))
-    corr = Ps / (sd[..., :, None] * sd[..., None, :])
-    sure = pos & (np.abs(corr).sum(axis=-1).max(axis=-1) < 2 - _MARGIN)
-    ok = np.ones(sure.shape, dtype=bool)
-    if not sure.all():
-        k = ~sure
-        w = np.linalg.eigvalsh(Ps[k])
-        ok[k] = w[..., 0] >= -tol * np.maximum(1.0, np.abs(w[..., -1]))
+    w = np.linalg.eigvalsh(symmetrize(Ps))
+    ok = w[..., 0] >= -tol * np.maximum(1.0, np.abs(w[..., -1]))
     return finite & sym & ok
 
 
@@ -165,27 +149,13 @@ def _needs_repair(
         M = C / (sd[..., :, None] * sd[..., None, :])
     else:
         M = C
-    bad_pd = np.zeros(len(C), dtype=bool)
-    bad_cond = np.zeros(len(C), dtype=bool)
-    # Gershgorin: every eigenvalue lies within some row's diagonal +- the sum of the row's
-    # other absolute entries; the matrices these bounds clear (with a margin far above
-    # eigvalsh's rounding) need neither repair, and only the rest are decomposed
-    d = np.diagonal(M, axis1=-2, axis2=-1)
-    r = np.abs(M).sum(axis=-1) - np.abs(d)
-    lo_b, hi_b = (d - r).min(axis=-1), (d + r).max(axis=-1)
-    sure = lo_b > (1 + _MARGIN) * eps * np.maximum(hi_b, 1.0)
-    if c_max is not None:
-        sure &= hi_b < (1 - _MARGIN) * c_max * lo_b
-    if sure.all():
-        return bad_pd, bad_cond
-    k = np.flatnonzero(~sure)
-    w = np.linalg.eigvalsh(M[k])
+    w = np.linalg.eigvalsh(M)
     lo, hi = w[:, 0], w[:, -1]  # eigenvalues come in ascending order
     scale = np.maximum(np.maximum(np.abs(lo), np.abs(hi)), 1.0)
-    bad_pd[k] = lo <= eps * scale
-    if c_max is not None:
-        bad_cond[k] = ~bad_pd[k] & (hi > c_max * lo)
-    return bad_pd, bad_cond
+    bad_pd = lo <= eps * scale
+    if c_max is None:
+        return bad_pd, np.zeros(len(C), dtype=bool)
+    return bad_pd, ~bad_pd & (hi > c_max * lo)
 
 
 def repair(
