@@ -349,6 +349,7 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     )
     assert p.returncode == 0, p.stderr
     assert "covariance repairs" in p.stdout and "late" in p.stdout
+    assert "unfed for over 0.3 s" in p.stdout
     p = run(
         "evaluate",
         "--truth",
@@ -376,6 +377,12 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     assert p.returncode == 0, p.stderr
     assert "outside the shared area" not in p.stdout
     assert len((d / "all.csv").read_text().splitlines()) >= len(
+        (d / "fused.csv").read_text().splitlines()
+    )
+    p = run(*args, "-o", str(d / "unfed.csv"), "--report-unfed", "--fixed-gates")
+    assert p.returncode == 0, p.stderr
+    assert "unfed for over" not in p.stdout
+    assert len((d / "unfed.csv").read_text().splitlines()) >= len(
         (d / "fused.csv").read_text().splitlines()
     )
     p = run(

@@ -172,6 +172,10 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         kw = {"consistency_gate": None} if a.no_consistency_check else {}
         if a.no_shared_area:
             kw["shared_margin_m"] = None
+        if a.report_unfed:
+            kw["unfed_report_s"] = None
+        if a.fixed_gates:
+            kw["gate_slot_s"] = None
         cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary), **kw)
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
@@ -579,6 +583,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="also report tracks only one radar has ever fed far outside the area where "
         "two or more radars fed one track (by default they are not reported: "
         "FusionConfig.shared_margin_m)",
+    )
+    s.add_argument(
+        "--report-unfed",
+        action="store_true",
+        help="also report central tracks no radar has fed for over 0.3 s (their bare "
+        "predictions; by default they are kept but not reported: FusionConfig.unfed_report_s)",
+    )
+    s.add_argument(
+        "--fixed-gates",
+        action="store_true",
+        help="keep A_th and the absorb gate at every slot length (by default they shrink in "
+        "slots longer than 0.1 s: FusionConfig.gate_slot_s)",
     )
     s.set_defaults(func=cmd_fuse)
 
