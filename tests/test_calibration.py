@@ -387,6 +387,26 @@ def test_simulated_lab_calibrates_and_reports_quality() -> None:
         assert "clock_offset_s" in info
 
 
+def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
+    """Two people abreast on parallel lines, setup 1 (the benchmark's 2-person parallel
+    sequence of seed 1121). For r1-r4 the consensus finds a runner-up transform scoring 0.97
+    of the best, but refitted on its own inliers it lands within 0.3 m and 5 deg of the best:
+    the same answer from other samples, not a second explanation of the walk. Counted as an
+    ambiguity it left r4, and r3 behind it, not placed (only r1 and r2 fused)."""
+    from oracle_radar.calibration.pairwise import _same_pose
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="parallel", n_people=2, seed=1121))
+    cal = Calibrator(reference="r1").fit(sim.messages)
+    assert not cal.unreachable_
+    r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
+    assert r14.alternatives and all(_same_pose(a.pose, r14.pose) for a in r14.alternatives)
+    assert r14.info["ambiguity"] < CalibrationConfig().max_ambiguity
+    err = pose_errors(cal.poses_, sim.poses)
+    for name in ("r2", "r3", "r4"):
+        assert err[name]["position_m"] < 0.5 and err[name]["orientation_deg"] < 8.0
+
+
 def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:
     """Real radars (no ground truth): 'side' lands within 0.3 m and 8 deg of the authors'
     hand-configured pose, which is itself only approximate."""

@@ -58,7 +58,7 @@ from oracle_radar.calibration.rigid import (
     unit_vectors,
 )
 from oracle_radar.calibration.trajectories import Trajectory
-from oracle_radar.models.pose import Pose2D
+from oracle_radar.models.pose import Pose2D, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,8 @@ class CalibrationConfig:
         to choose among when the best is inconsistent with the other radars.
     max_ambiguity (0.8): consensus: a pair whose runner-up transform scores at least this
         fraction of its best places a radar only where another path through the network
-        confirms it (None: always).
+        confirms it (None: always). A runner-up whose own fit lands within 0.3 m and 5 deg
+        of the best's pose is the same answer, and does not count.
     match_margin (0.1): consensus: when a pair has runner-up transforms, each is also
         rated by :class:`SceneMatch`: how many of all both radars' samples it puts within
         ``match_gate_m`` of a sample of the other radar, with no trajectory association. A
@@ -542,15 +543,29 @@ def calibrate_pair(
         chosen = {id(c) for c in _select_paper(cands, ref, oth, cfg, slot_s)}
         mask = np.isin(S.c, [n for n, c in enumerate(cands) if id(c) in chosen])
     res = _finish(base, cands, S, mask, cfg, slot_s, ref, oth)
-    res.info["ambiguity"] = ambiguity
-    if scores:
-        res.info["matched_samples"] = scores[0]
     if res.ok and alternatives:
         alts = [_finish(base, cands, S, m, cfg, slot_s, ref, oth) for m in alternatives]
         for x, sc in zip(alts, scores[1:], strict=False):
             x.info["matched_samples"] = sc
+        # a runner-up whose own fit lands on the best's pose is the same answer from a
+        # slightly different set of samples, not a second explanation of the walk
+        same = [
+            f for f, x in zip(top[1:], alts, strict=True) if x.ok and _same_pose(x.pose, res.pose)
+        ]
+        if same:
+            rest = sorted((f[1] for f in found if not any(f is g for g in same)), reverse=True)
+            ambiguity = rest[1] / rest[0] if len(rest) > 1 and rest[0] > 0 else 0.0
         res = replace(res, alternatives=tuple(x for x in alts if x.ok))
+    res.info["ambiguity"] = ambiguity
+    if scores:
+        res.info["matched_samples"] = scores[0]
     return res
+
+
+def _same_pose(a: Pose2D, b: Pose2D, pos_m: float = 0.3, ang_deg: float = 5.0) -> bool:
+    """Whether two poses are one transform in the sense of :func:`_same_transform`."""
+    ang = abs(np.degrees(float(wrap_angle(a.theta_rad - b.theta_rad))))
+    return bool(np.hypot(a.x_m - b.x_m, a.y_m - b.y_m) < pos_m and ang < ang_deg)
 
 
 def _finish(
