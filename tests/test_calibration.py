@@ -393,18 +393,63 @@ def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     of the best, but refitted on its own inliers it lands within 0.3 m and 5 deg of the best:
     the same answer from other samples, not a second explanation of the walk. Counted as an
     ambiguity it left r4, and r3 behind it, not placed (only r1 and r2 fused)."""
-    from oracle_radar.calibration.pairwise import _same_pose
+    from oracle_radar.calibration.pairwise import _indistinct
     from oracle_radar.sim.simulate import Scenario, simulate
 
     sim = simulate(Scenario(setup=1, trajectory="parallel", n_people=2, seed=1121))
     cal = Calibrator(reference="r1").fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
-    assert r14.alternatives and all(_same_pose(a.pose, r14.pose) for a in r14.alternatives)
+    assert r14.alternatives and all(_indistinct(a, r14) for a in r14.alternatives)
     assert r14.info["ambiguity"] < CalibrationConfig().max_ambiguity
     err = pose_errors(cal.poses_, sim.poses)
     for name in ("r2", "r3", "r4"):
         assert err[name]["position_m"] < 0.5 and err[name]["orientation_deg"] < 8.0
+
+
+def test_runner_ups_the_cycle_check_cannot_tell_from_the_best_are_no_ambiguity() -> None:
+    """Three people abreast, setup 1, seed 3131: every pair of the walk is 2-3 deg off, so
+    r1-r2 and r1-r3 are dropped as inconsistent with the other radars' cycle, and r1-r4 is
+    r1's only link. Its runner-ups lie 0.15 m / 5.3 deg and 0.4 m / 9 deg from its best,
+    closer than the network's cycle check can tell poses apart (its gate with 0.15 m and
+    3 deg for systematic errors), so no cycle could confirm one over the other: refusing
+    them as an ambiguity left every radar but the reference not placed."""
+    from oracle_radar.calibration.pairwise import _indistinct
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="parallel", n_people=3, seed=3131))
+    cal = Calibrator(reference="r1").fit(sim.messages)
+    assert not cal.unreachable_
+    r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
+    assert len(r14.alternatives) == 2 and all(_indistinct(a, r14) for a in r14.alternatives)
+    err = pose_errors(cal.poses_, sim.poses)
+    for name in ("r2", "r3", "r4"):
+        assert err[name]["position_m"] < 0.4 and err[name]["orientation_deg"] < 9.0
+
+
+def test_indistinct_poses_are_those_the_cycle_check_cannot_tell_apart() -> None:
+    """Oracle: the chi-square of the pose difference on both covariances plus the floor,
+    against the 3-dof gate, recomputed by hand; a shift by one person (1.1 m) is distinct,
+    a half turn too, a few centimetres and a degree are not."""
+    from oracle_radar.calibration.network import EDGE_GATE, GROUP_FLOOR
+    from oracle_radar.calibration.pairwise import PairResult, _indistinct
+
+    cov = np.diag([0.02**2, 0.02**2, np.radians(0.6) ** 2])
+    best = PairResult("a", "b", "ok", pose=Pose2D(1.0, 2.0, 0.3), cov=cov)
+
+    def other(dx, dy, dth):
+        return PairResult("a", "b", "ok", pose=Pose2D(1.0 + dx, 2.0 + dy, 0.3 + dth), cov=cov)
+
+    assert _indistinct(other(0.05, 0.0, np.radians(1.0)), best)
+    assert not _indistinct(other(1.1, 0.0, 0.0), best)
+    assert not _indistinct(other(0.0, 0.0, np.pi), best)
+    # by hand, near the gate on both sides (the position covariances are isotropic, so the
+    # frame the difference is taken in does not matter)
+    for dx, dy, deg in ((0.45, -0.25, 5.0), (0.5, -0.3, 6.0)):
+        r = np.array([dx, dy, np.radians(deg)])
+        chi2 = r @ np.linalg.solve(2 * cov + GROUP_FLOOR, r)
+        assert abs(chi2 - EDGE_GATE) < 3.0
+        assert _indistinct(other(dx, dy, np.radians(deg)), best) == (chi2 <= EDGE_GATE)
 
 
 def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:

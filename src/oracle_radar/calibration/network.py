@@ -129,7 +129,8 @@ def _is_bridge(e: PairResult, edges: Sequence[PairResult]) -> bool:
 
 
 #: the uncertainty a group of already placed radars adds to a cycle check: 0.15 m, 3 deg
-_GROUP_FLOOR = np.diag([0.15**2, 0.15**2, np.radians(3.0) ** 2])
+#: (systematic track errors that a pair's own covariance does not count)
+GROUP_FLOOR = np.diag([0.15**2, 0.15**2, np.radians(3.0) ** 2])
 
 
 def _consensus(
@@ -159,7 +160,7 @@ def _consensus(
             if h.pose is None or h.cov is None:
                 continue
             r = _err(h.pose, pose[a], pose[b])
-            if r @ np.linalg.solve(h.cov + _GROUP_FLOOR, r) <= EDGE_GATE:
+            if r @ np.linalg.solve(h.cov + GROUP_FLOOR, r) <= EDGE_GATE:
                 kept.append(h)
                 break
         else:

@@ -97,8 +97,9 @@ class CalibrationConfig:
         to choose among when the best is inconsistent with the other radars.
     max_ambiguity (0.8): consensus: a pair whose runner-up transform scores at least this
         fraction of its best places a radar only where another path through the network
-        confirms it (None: always). A runner-up whose own fit lands within 0.3 m and 5 deg
-        of the best's pose is the same answer, and does not count.
+        confirms it (None: always). A runner-up whose own fit lands where the network's
+        cycle check could not tell it from the best (:func:`_indistinct`) is the same
+        answer, and does not count.
     match_margin (0.1): consensus: when a pair has runner-up transforms, each is also
         rated by :class:`SceneMatch`: how many of all both radars' samples it puts within
         ``match_gate_m`` of a sample of the other radar, with no trajectory association. A
@@ -549,9 +550,7 @@ def calibrate_pair(
             x.info["matched_samples"] = sc
         # a runner-up whose own fit lands on the best's pose is the same answer from a
         # slightly different set of samples, not a second explanation of the walk
-        same = [
-            f for f, x in zip(top[1:], alts, strict=True) if x.ok and _same_pose(x.pose, res.pose)
-        ]
+        same = [f for f, x in zip(top[1:], alts, strict=True) if x.ok and _indistinct(x, res)]
         if same:
             rest = sorted((f[1] for f in found if not any(f is g for g in same)), reverse=True)
             ambiguity = rest[1] / rest[0] if len(rest) > 1 and rest[0] > 0 else 0.0
@@ -562,10 +561,14 @@ def calibrate_pair(
     return res
 
 
-def _same_pose(a: Pose2D, b: Pose2D, pos_m: float = 0.3, ang_deg: float = 5.0) -> bool:
-    """Whether two poses are one transform in the sense of :func:`_same_transform`."""
-    ang = abs(np.degrees(float(wrap_angle(a.theta_rad - b.theta_rad))))
-    return bool(np.hypot(a.x_m - b.x_m, a.y_m - b.y_m) < pos_m and ang < ang_deg)
+def _indistinct(a: PairResult, b: PairResult) -> bool:
+    """Whether the network's cycle check could not tell pose ``a`` from pose ``b``: their
+    difference inside its gate on both covariances plus its floor for systematic errors."""
+    from oracle_radar.calibration.network import EDGE_GATE, GROUP_FLOOR
+
+    d = a.pose.inverse().compose(b.pose)
+    r = np.array([d.x_m, d.y_m, float(wrap_angle(d.theta_rad))])
+    return bool(r @ np.linalg.solve(a.cov + b.cov + GROUP_FLOOR, r) <= EDGE_GATE)
 
 
 def _finish(
