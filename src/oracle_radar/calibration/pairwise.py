@@ -58,7 +58,7 @@ from oracle_radar.calibration.rigid import (
     unit_vectors,
 )
 from oracle_radar.calibration.trajectories import Trajectory
-from oracle_radar.models.pose import Pose2D, wrap_angle
+from oracle_radar.models.pose import Pose2D
 
 
 @dataclass(frozen=True)
@@ -548,8 +548,8 @@ def calibrate_pair(
         alts = [_finish(base, cands, S, m, cfg, slot_s, ref, oth) for m in alternatives]
         for x, sc in zip(alts, scores[1:], strict=False):
             x.info["matched_samples"] = sc
-        # a runner-up whose own fit lands on the best's pose is the same answer from a
-        # slightly different set of samples, not a second explanation of the walk
+        # a runner-up whose own fit lands where no cycle could tell it from the best is the
+        # same answer from a slightly different set of samples, not a second explanation
         same = [f for f, x in zip(top[1:], alts, strict=True) if x.ok and _indistinct(x, res)]
         if same:
             rest = sorted((f[1] for f in found if not any(f is g for g in same)), reverse=True)
@@ -564,10 +564,9 @@ def calibrate_pair(
 def _indistinct(a: PairResult, b: PairResult) -> bool:
     """Whether the network's cycle check could not tell pose ``a`` from pose ``b``: their
     difference inside its gate on both covariances plus its floor for systematic errors."""
-    from oracle_radar.calibration.network import EDGE_GATE, GROUP_FLOOR
+    from oracle_radar.calibration.network import EDGE_GATE, GROUP_FLOOR, _err
 
-    d = a.pose.inverse().compose(b.pose)
-    r = np.array([d.x_m, d.y_m, float(wrap_angle(d.theta_rad))])
+    r = _err(a.pose, Pose2D(), b.pose)
     return bool(r @ np.linalg.solve(a.cov + b.cov + GROUP_FLOOR, r) <= EDGE_GATE)
 
 
