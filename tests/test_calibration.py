@@ -526,6 +526,27 @@ def test_network_trusts_the_stronger_cycle_over_two_agreeing_wrong_edges() -> No
     assert any(u is right_24 for u in used)
 
 
+def test_an_edge_that_disagreed_only_with_a_refused_ambiguous_edge_gets_another_chance() -> None:
+    """b-c is the strongest edge but ambiguous (runner-up 0.97 of its best) and wrong; a-c
+    is right and unambiguous, but weaker, so the consensus, taking b-c first, rejects it as
+    inconsistent. b-c then hangs c on itself alone and is refused, and without a second
+    solve c would be left not placed although a-c places it (the Bristol ceiling radar of
+    two-people-Jun-05 against the side radar)."""
+    from oracle_radar.calibration.network import solve_network
+
+    X = {"a": Pose2D(), "b": Pose2D(1.7, 1.65, np.pi / 2), "c": Pose2D(0.0, 1.9, 0.0)}
+    ab = _edge("a", "b", X["a"].inverse().compose(X["b"]), overlap_s=30.0)
+    bc = _edge("b", "c", Pose2D(1.3, 2.0, -2.2), overlap_s=31.0, rms_m=0.04)
+    bc.info["ambiguity"] = 0.97
+    ac = _edge("a", "c", X["a"].inverse().compose(X["c"]), overlap_s=16.0)
+    poses, _covs, unreachable, _dropped, used = solve_network(
+        ["a", "b", "c"], "a", [ab, bc, ac], max_ambiguity=0.8
+    )
+    assert not unreachable
+    assert np.hypot(poses["c"].x_m - 0.0, poses["c"].y_m - 1.9) < 0.02
+    assert any(u is ac for u in used) and not any(u is bc for u in used)
+
+
 def _file_shift_case(rng):
     """Radar a tracks three walkers; radar b tracks walker 1 whole and walker 2 only in 2 s
     pieces (too short to pair). Walker 3 walks walker 1's path 1.1 m to the side, as the

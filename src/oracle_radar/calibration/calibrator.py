@@ -126,6 +126,7 @@ class Calibrator:
         pairs = [next((a for a in p.alternatives if any(a is u for u in used)), p) for p in pairs]
         self.pairs_ = pairs
         self.dropped_pairs_ = dropped
+        self._used = used
         self.unreachable_ = unreachable
         self.covariances_ = covs
         self.clock_offsets_s_ = _clock_offsets(order, ref, pairs, poses)
@@ -144,11 +145,8 @@ class Calibrator:
     def _info(self, r: str, ref: str, pairs: list[PairResult], cov: np.ndarray) -> dict:
         if r == ref:
             return {"status": "reference"}
-        mine = [
-            p
-            for p in pairs
-            if p.ok and r in (p.reference, p.other) and not any(p is d for d in self.dropped_pairs_)
-        ]
+        # the pairs the poses rest on (not those dropped, nor an ambiguous one set aside)
+        mine = [p for p in pairs if r in (p.reference, p.other) and any(p is u for u in self._used)]
         direct = next((p for p in mine if ref in (p.reference, p.other)), None)
         std = np.sqrt(np.clip(np.diag(cov), 0, None))
         out = {

@@ -98,8 +98,17 @@ def solve_network(
             e for e in ok if e.info.get("ambiguity", 0.0) >= max_ambiguity and _is_bridge(e, ok)
         ]
         if weak:
-            ok = [e for e in ok if not any(e is w for w in weak)]
-            X, covs, unreachable, _cost = _solve(radars, reference, ok, edges)
+            # solved again without them: an edge that disagreed with one of them gets
+            # another chance
+            rest = [e for e in edges if not any(w is e or w in e.alternatives for w in weak)]
+            X, covs, unreachable, dropped, ok = solve_network(
+                radars,
+                reference,
+                rest,
+                robust=robust,
+                max_drops=max_drops,
+                max_ambiguity=max_ambiguity,
+            )
             for w in weak:
                 for r in (w.reference, w.other):
                     if r in unreachable:
