@@ -547,6 +547,20 @@ def test_an_edge_that_disagreed_only_with_a_refused_ambiguous_edge_gets_another_
     assert any(u is ac for u in used) and not any(u is bc for u in used)
 
 
+def test_an_unplaced_radar_says_why_of_each_of_its_pairs() -> None:
+    from oracle_radar.calibration.network import solve_network
+    from oracle_radar.calibration.pairwise import PairResult
+
+    ab = _edge("a", "b", Pose2D(1.0, 0.0, 0.0))
+    ac = PairResult("a", "c", "insufficient", reason="only 4.0 s of consistent overlap")
+    bc = PairResult("b", "c", "no-overlap", reason="no trajectory pair overlaps in time")
+    _poses, _covs, unreachable, _dropped, _used = solve_network(["a", "b", "c"], "a", [ab, ac, bc])
+    assert unreachable == {
+        "c": "against a: only 4.0 s of consistent overlap; "
+        "against b: no trajectory pair overlaps in time"
+    }
+
+
 def _file_shift_case(rng):
     """Radar a tracks three walkers; radar b tracks walker 1 whole and walker 2 only in 2 s
     pieces (too short to pair). Walker 3 walks walker 1's path 1.1 m to the side, as the

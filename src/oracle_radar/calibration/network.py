@@ -270,7 +270,14 @@ def _why(radar: str, edges: Sequence[PairResult]) -> str:
     mine = [e for e in edges if radar in (e.reference, e.other)]
     if not mine:
         return "no pair with this radar was evaluated"
-    reasons = sorted({e.reason for e in mine if e.reason})
     if any(e.ok for e in mine):
         return "calibrated only against radars that are themselves not connected to the reference"
+    if len(mine) == 1:
+        return mine[0].reason or "no usable trajectory pair"
+    # say which pair each reason is of
+    reasons = [
+        f"against {e.other if e.reference == radar else e.reference}: {e.reason}"
+        for e in mine
+        if e.reason
+    ]
     return "; ".join(reasons) or "no usable trajectory pair"
