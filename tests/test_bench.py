@@ -217,3 +217,27 @@ def test_tune_fusion_rejects_a_slot_ratio_that_is_not_positive() -> None:
 
     with pytest.raises(ValueError, match="slot_ratio"):
         tune_fusion(slot_ratio=0.0)
+
+
+def test_tuning_sequences_never_share_a_seed_with_the_benchmark() -> None:
+    """Every tuning sequence, for any number of people and seed repetition the CLI can ask
+    for, is disjoint from the benchmark's 55 (and from each other); the default set is
+    unchanged (3 people, seeds 5000+)."""
+    from oracle_radar.bench.accuracy import paper_dataset
+    from oracle_radar.bench.baselines import tuning_dataset
+
+    bench = {s.seed for s in paper_dataset()}
+    tune = [s for rep in range(5) for n in (1, 2, 3, 4) for s in tuning_dataset(n, rep=rep)]
+    assert len({s.seed for s in tune}) == len(tune) == 240
+    assert not bench & {s.seed for s in tune}
+    assert [s.seed for s in tuning_dataset(3)] == [
+        5000 + 100 * st + 30 + k for st in (1, 2) for k in range(6)
+    ]
+
+
+@pytest.mark.parametrize("kw", [{"people": ()}, {"people": (0,)}, {"seeds": 0}])
+def test_tune_fusion_rejects_an_empty_tuning_set(kw) -> None:
+    from oracle_radar.bench.fusion import tune_fusion
+
+    with pytest.raises(ValueError, match="people"):
+        tune_fusion(**kw)

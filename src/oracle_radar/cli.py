@@ -329,9 +329,13 @@ def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
     from oracle_radar.bench.fusion import tune_fusion
 
     try:
-        rows = tune_fusion(a.workers, a.slot_ratio)
+        people = tuple(int(n) for n in a.people.split(","))
+    except ValueError:
+        raise CliError(f"--people: not a comma-separated list of numbers: {a.people!r}") from None
+    try:
+        rows = tune_fusion(a.workers, a.slot_ratio, people, a.seeds)
     except ValueError as exc:
-        raise CliError(f"--slot-ratio: {exc}") from None
+        raise CliError(f"--slot-ratio / --people / --seeds: {exc}") from None
     print("| fusion center | MOTA % | MOTP m | IDF1 % | reported ids | started | runs |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
@@ -664,6 +668,17 @@ def build_parser() -> argparse.ArgumentParser:
                 type=float,
                 default=1.0,
                 help="slot length T_c in radar frame periods (default 1)",
+            )
+            s.add_argument(
+                "--people",
+                default="3",
+                help="numbers of people, comma-separated: 12 sequences each (default 3)",
+            )
+            s.add_argument(
+                "--seeds",
+                type=int,
+                default=1,
+                help="seeds of each: 5000+, 6000+, ... (default 1; the benchmark's are 0-1999)",
             )
         s.set_defaults(func=func)
     s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")

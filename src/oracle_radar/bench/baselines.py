@@ -270,8 +270,10 @@ TUNING_GRID = {
 }
 
 
-def tuning_dataset(people: int = 3, duration_s: float = 40.0):
-    """12 sequences (2 setups x 6 kinds) with seeds 5000+, disjoint from the benchmark's."""
+def tuning_dataset(people: int = 3, duration_s: float = 40.0, rep: int = 0):
+    """12 sequences (2 setups x 6 kinds) of ``people`` people with seeds ``(5 + rep) * 1000``
+    and up, disjoint from the benchmark's (which take their thousands from 0 up, one per
+    repetition of its cells: 0 and 1)."""
     import itertools
 
     from oracle_radar.sim.people import TRAJECTORY_KINDS
@@ -283,7 +285,7 @@ def tuning_dataset(people: int = 3, duration_s: float = 40.0):
             trajectory=k,
             n_people=people,
             duration_s=duration_s,
-            seed=5000 + 100 * s + 10 * people + TRAJECTORY_KINDS.index(k),
+            seed=1000 * (5 + rep) + 100 * s + 10 * people + TRAJECTORY_KINDS.index(k),
         )
         for s, k in itertools.product((1, 2), TRAJECTORY_KINDS)
     ]

@@ -384,18 +384,25 @@ def _tune_fusion_one(
     return out
 
 
-def tune_fusion(workers: int = 1, slot_ratio: float = 1.0) -> list[dict]:
-    """Every variant of :data:`FUSION_VARIANTS` on the baselines' tuning sequences (12, seeds
-    5000+, 3 people, radars r1-r3, true poses, T_c = ``slot_ratio`` T_s): mean MOTA, MOTP,
-    IDF1, reported central ids and central tracks started per sequence."""
+def tune_fusion(
+    workers: int = 1, slot_ratio: float = 1.0, people: tuple[int, ...] = (3,), seeds: int = 1
+) -> list[dict]:
+    """Every variant of :data:`FUSION_VARIANTS` on the baselines' tuning sequences (radars
+    r1-r3, true poses, T_c = ``slot_ratio`` T_s): 12 per number of ``people`` and seed
+    (:func:`~oracle_radar.bench.baselines.tuning_dataset`; by default the 12 of 3 people and
+    seeds 5000+). Mean MOTA, MOTP, IDF1, reported central ids and central tracks started per
+    sequence."""
     import functools
 
     from oracle_radar.bench.baselines import tuning_dataset
 
     if not slot_ratio > 0:
         raise ValueError("slot_ratio must be > 0")
+    if not people or any(n < 1 for n in people) or seeds < 1:
+        raise ValueError("need at least one number of people (each >= 1) and seeds >= 1")
     one = functools.partial(_tune_fusion_one, slot_ratio=slot_ratio)
-    rows = flat_map(one, tuning_dataset(3), workers, progress="sequences")
+    seqs = [sc for rep in range(seeds) for n in people for sc in tuning_dataset(n, rep=rep)]
+    rows = flat_map(one, seqs, workers, progress="sequences")
     out = []
     for name in FUSION_VARIANTS:
         sel = np.array([r[1:] for r in rows if r[0] == name], dtype=float)
