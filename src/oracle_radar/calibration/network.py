@@ -100,7 +100,7 @@ def solve_network(
         if weak:
             # solved again without them: an edge that disagreed with one of them gets
             # another chance
-            rest = [e for e in edges if not any(w is e or w in e.alternatives for w in weak)]
+            rest = [e for e in edges if not any(w is h for w in weak for h in (e, *e.alternatives))]
             X, covs, unreachable, dropped, ok = solve_network(
                 radars,
                 reference,
