@@ -126,13 +126,12 @@ class Calibrator:
         pairs = [next((a for a in p.alternatives if any(a is u for u in used)), p) for p in pairs]
         self.pairs_ = pairs
         self.dropped_pairs_ = dropped
-        self._used = used
         self.unreachable_ = unreachable
         self.covariances_ = covs
         self.clock_offsets_s_ = _clock_offsets(order, ref, pairs, poses)
         info = {}
         for r in poses:
-            info[r] = self._info(r, ref, pairs, covs[r])
+            info[r] = self._info(r, ref, used, covs[r])
         self.poses_ = PoseSet(
             dict(poses),
             reference=ref,
@@ -142,11 +141,11 @@ class Calibrator:
         )
         return self
 
-    def _info(self, r: str, ref: str, pairs: list[PairResult], cov: np.ndarray) -> dict:
+    def _info(self, r: str, ref: str, used: list[PairResult], cov: np.ndarray) -> dict:
         if r == ref:
             return {"status": "reference"}
         # the pairs the poses rest on (not those dropped, nor an ambiguous one set aside)
-        mine = [p for p in pairs if r in (p.reference, p.other) and any(p is u for u in self._used)]
+        mine = [p for p in used if r in (p.reference, p.other)]
         direct = next((p for p in mine if ref in (p.reference, p.other)), None)
         std = np.sqrt(np.clip(np.diag(cov), 0, None))
         out = {
