@@ -473,6 +473,45 @@ def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:
     assert got["reference"] == "ori" and got["radars"]["ori"]["x"] == 0.0
 
 
+BRISTOL_FILES = (
+    "two-people-Apr-13-18-40-14",
+    "two-people-Jun-05-16-07-02",
+    "one-person-fall-Jun-10-15-48-31",
+    "one-person-fall-Jun-09-14-04-03",
+)
+
+
+def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
+    shared_data, tmp_path
+) -> None:
+    """'side' and 'top' report walls and furniture every frame (their radars were run
+    without static-clutter removal). With the zero-doppler bin dropped before tracking,
+    both are placed from each of the four recordings (without it, from two of the four),
+    and the four placements agree: 'side' within 0.15 m and 4 deg, 'top' within 0.25 m and
+    10 deg (a ceiling radar's floor projection is the weaker view)."""
+    got = {}
+    for name in BRISTOL_FILES:
+        out = tmp_path / f"{name}.json"
+        p = run_oracle(
+            "calibrate",
+            str(shared_data / "bristol" / f"{name}.jsonl.gz"),
+            "-o",
+            str(out),
+            "--reference",
+            "ori",
+            "--static-doppler",
+            "0",
+        )
+        assert p.returncode == 0, p.stderr
+        assert "not calibrated" not in p.stderr and "zero doppler" not in p.stderr
+        got[name] = json.loads(out.read_text())["radars"]
+    for radar, max_m, max_deg in (("side", 0.15, 4.0), ("top", 0.25, 10.0)):
+        xy = np.array([[g[radar]["x"], g[radar]["y"]] for g in got.values()])
+        th = np.array([g[radar]["theta_deg"] for g in got.values()])
+        assert np.ptp(xy, axis=0).max() <= max_m, (radar, xy)
+        assert np.ptp(th) <= max_deg, (radar, th)
+
+
 def _edge(a, b, Z, overlap_s=20.0, rms_m=0.08, std=(0.03, 0.03, 0.005), alternatives=()):
     from oracle_radar.calibration.pairwise import PairResult
 

@@ -219,3 +219,72 @@ def test_tracks_real_bristol_points(shared_data) -> None:
         assert len(n) > 300
         assert n.max() <= 6
         assert np.mean((n >= 1) & (n <= 4)) > 0.5, radar
+
+
+def _static_and_walker(rng, n_frames: int = 60):
+    """Frames of a walker (moving points, doppler 0.8 m/s) and a static reflector at
+    (2, 4) that a radar without static-clutter removal reports every frame (doppler 0)."""
+    frames = []
+    for k in range(n_frames):
+        person = np.zeros((10, 5))
+        person[:, :2] = np.array([-1.5 + 0.05 * k, 3.0]) + rng.normal(0, 0.1, (10, 2))
+        person[:, 3] = 0.8 + rng.normal(0, 0.1, 10)
+        wall = np.zeros((8, 5))
+        wall[:, :2] = np.array([2.0, 4.0]) + rng.normal(0, 0.05, (8, 2))
+        frames.append(np.vstack([person, wall]))
+    return frames
+
+
+def test_static_points_are_dropped_on_request() -> None:
+    """Without static-clutter removal a static reflector is tracked like a person; with
+    ``static_doppler_mps=0`` only the walker is, and its track stays on the walker."""
+    frames = _static_and_walker(np.random.default_rng(5))
+    plain = RadarTracker("r")
+    removed = RadarTracker("r", TrackerConfig(static_doppler_mps=0.0))
+    for k, pts in enumerate(frames):
+        a, b = plain.step(k / 15, pts), removed.step(k / 15, pts)
+    near_wall = np.linalg.norm(a.states[:, :2] - [2.0, 4.0], axis=1) < 0.3
+    assert a.n_tracks == 2 and near_wall.sum() == 1
+    assert b.n_tracks == 1
+    walker = [-1.5 + 0.05 * (len(frames) - 1), 3.0]
+    assert np.linalg.norm(b.states[0, :2] - walker) < 0.3
+    with pytest.raises(ValueError, match="static_doppler_mps"):
+        TrackerConfig(static_doppler_mps=-0.1)
+
+
+def test_static_share_counts_zero_doppler_points() -> None:
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.sensor.tracker import static_share
+
+    pts = np.zeros((4, 5))
+    pts[1:3, 3] = [0.5, -0.2]  # points 0 and 3 are static
+    msgs = [
+        RadarMessage("a", 0.0, points=pts),
+        RadarMessage("a", 0.1, points=np.zeros((0, 5))),
+        RadarMessage("b", 0.0, points=pts[:2]),
+        RadarMessage("c", 0.0),  # no points: left out
+    ]
+    assert static_share(msgs) == {"a": 0.5, "b": 0.5}
+
+
+def test_static_clutter_removal_on_real_bristol_points(shared_data) -> None:
+    """Real radars configured without static-clutter removal ('side' and 'top' report walls
+    and furniture every frame): with the zero-doppler bin dropped, each radar holds at most
+    as many concurrent tracks as without for most frames, and 'side' at most 2 (two people)
+    in most frames where it has any, against 6 or more without."""
+    from oracle_radar.sensor.tracker import static_share
+
+    path = shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"
+    msgs = list(iter_recording(path))
+    share = static_share(msgs)
+    assert share["side"] > 0.5 and share["top"] > 0.5 and share["ori"] < 0.3
+    for cfg, expect_many in (
+        (TrackerConfig(), True),
+        (TrackerConfig(static_doppler_mps=0.0), False),
+    ):
+        out = [m for m in track_messages(msgs, cfg) if m.radar == "side"]
+        n = np.array([m.n_tracks for m in out])
+        if expect_many:
+            assert np.median(n) >= 5
+        else:
+            assert np.median(n[n > 0]) <= 2

@@ -36,6 +36,40 @@ def _write_json(path: str | None, obj: object) -> None:
 # --------------------------------------------------------------------------- commands
 
 
+def _add_tracker_options(s: argparse.ArgumentParser) -> None:
+    s.add_argument(
+        "--static-doppler",
+        type=float,
+        metavar="MPS",
+        help="drop points whose |doppler| is at most MPS m/s before tracking: static-clutter "
+        "removal for radars configured without it (0: the zero-doppler bin only)",
+    )
+
+
+def _tracker_config(a: argparse.Namespace):
+    from oracle_radar.sensor.tracker import TrackerConfig
+
+    try:
+        return TrackerConfig(static_doppler_mps=a.static_doppler)
+    except ValueError as exc:
+        raise CliError(f"--static-doppler: {exc}") from None
+
+
+def _warn_static(msgs, a: argparse.Namespace) -> None:
+    """A note per radar whose points are mostly static clutter (no removal on the radar)."""
+    from oracle_radar.sensor.tracker import static_share
+
+    if a.static_doppler is not None:
+        return
+    for r, share in static_share(msgs).items():
+        if share > 0.5:
+            print(
+                f"oracle: note: {100 * share:.0f} % of radar {r}'s points have zero doppler "
+                "(static clutter the radar did not remove); --static-doppler 0 drops them",
+                file=sys.stderr,
+            )
+
+
 def cmd_simulate(a: argparse.Namespace) -> int:
     from oracle_radar.sim.scenario import grid_hall
     from oracle_radar.sim.simulate import Scenario, simulate
@@ -66,8 +100,12 @@ def cmd_track(a: argparse.Namespace) -> int:
     from oracle_radar.io.recording import iter_recording, write_recording
     from oracle_radar.sensor.tracker import track_messages
 
-    msgs = iter_recording(a.recording, radars=_radars(a.radars))
-    n = write_recording(a.output, track_messages(msgs, keep_points=a.keep_points), point_decimals=4)
+    cfg = _tracker_config(a)
+    msgs = list(iter_recording(a.recording, radars=_radars(a.radars)))
+    _warn_static(msgs, a)
+    n = write_recording(
+        a.output, track_messages(msgs, cfg, keep_points=a.keep_points), point_decimals=4
+    )
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
 
@@ -105,9 +143,15 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     cfg = CalibrationConfig(
         method=a.method, masking=not a.no_masking, estimate_clock=a.estimate_clock, slot_s=a.slot
     )
+    from oracle_radar.io.recording import iter_recording
+
+    tracker = _tracker_config(a)
+    radars = _radars(a.radars)
+    msgs = list(iter_recording(a.recording, radars=radars))
+    _warn_static(msgs, a)
     try:
-        cal = Calibrator(reference=a.reference, radars=_radars(a.radars), config=cfg).fit(
-            a.recording
+        cal = Calibrator(reference=a.reference, radars=radars, config=cfg, tracker=tracker).fit(
+            msgs
         )
     except CalibrationError as exc:
         raise CliError(str(exc)) from None
@@ -156,7 +200,10 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         except KeyError as exc:
             raise CliError(str(exc.args[0])) from None
     radars = _radars(a.radars)
-    msgs = list(track_messages(iter_recording(a.recording, radars=radars)))
+    tracker = _tracker_config(a)
+    msgs = list(iter_recording(a.recording, radars=radars))
+    _warn_static(msgs, a)
+    msgs = list(track_messages(msgs, tracker))
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
     if absent:
@@ -422,6 +469,7 @@ def cmd_bench_realdata(a: argparse.Namespace) -> int:
         read_poses(a.poses),
         a.picture,
         title=f"{Path(a.recording).name}: each radar's own tracks",
+        tracker=_tracker_config(a),
     )
     print(json.dumps(res, indent=2))
     if a.picture:
@@ -493,6 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", required=True, help="output recording (.jsonl[.gz])")
     s.add_argument("--radars", help="comma-separated radar names to keep")
     s.add_argument("--keep-points", action="store_true", help="keep points beside tracks")
+    _add_tracker_options(s)
     s.set_defaults(func=cmd_track)
 
     s = sub.add_parser("evaluate", help="CLEAR-MOT of fused tracks against ground truth")
@@ -533,6 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="time-alignment tolerance T_c in s (default: the radars' median frame period)",
     )
+    _add_tracker_options(s)
     s.set_defaults(func=cmd_calibrate)
 
     s = sub.add_parser("fuse", help="fuse the radars' tracks into central tracks")
@@ -600,6 +650,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep A_th and the absorb gate at every slot length (by default they shrink in "
         "slots longer than 0.1 s: FusionConfig.gate_slot_s)",
     )
+    _add_tracker_options(s)
     s.set_defaults(func=cmd_fuse)
 
     s = sub.add_parser("demo", help="simulate the lab and run the pipeline (a few seconds)")
@@ -685,6 +736,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("recording")
     s.add_argument("--poses", required=True, help="poses of the recording's radars")
     s.add_argument("--picture", help="write a PNG of per-radar and fused tracks")
+    _add_tracker_options(s)
     s.set_defaults(func=cmd_bench_realdata)
     s = b.add_parser(
         "speed", help="tracker, calibration and fusion speed, 1 to 64 radars; vs Stone Soup"

@@ -16,7 +16,7 @@ from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.recording import iter_recording
 from oracle_radar.io.tables import TrackTable
 from oracle_radar.plot import plot_scene
-from oracle_radar.sensor.tracker import track_messages
+from oracle_radar.sensor.tracker import TrackerConfig, track_messages
 
 
 def describe_tracks(table: TrackTable, frame_s: float) -> dict[str, float]:
@@ -45,9 +45,16 @@ def describe_tracks(table: TrackTable, frame_s: float) -> dict[str, float]:
 
 
 def fuse_real(
-    recording: str | Path, poses: PoseSet, picture: str | Path | None = None, title: str = ""
+    recording: str | Path,
+    poses: PoseSet,
+    picture: str | Path | None = None,
+    title: str = "",
+    tracker: TrackerConfig | None = None,
 ) -> dict:
-    msgs = list(track_messages(iter_recording(recording)))
+    """Each radar's own tracks (our tracker with ``tracker`` settings on its points) and
+    the fused tracks of a recording with the given poses, summarised by
+    :func:`describe_tracks`, with the fusion center's counters."""
+    msgs = list(track_messages(iter_recording(recording), tracker))
     radars = [r for r in dict.fromkeys(m.radar for m in msgs) if r in poses.poses]
     frame_s = float(np.median(np.diff(sorted({m.t for m in msgs}))))
     out: dict = {"radars": {}}

@@ -51,6 +51,13 @@ class TrackerConfig:
             seconds (m per m/s); 0 clusters on (x, y) only.
         min_cluster_points (4): clusters with fewer points are not measurements.
         min_snr (None): points below this SNR are dropped first (None keeps all).
+        static_doppler_mps (None): points whose |doppler| is at most this (m/s) are
+            dropped first: static-clutter removal in software, for radars configured
+            without it, which report walls and furniture every frame (0 drops the
+            zero-doppler bin only, what the radar's own removal takes out). A person who
+            stands still is lost with them, as with the radar's removal. None keeps all
+            (radars that remove static clutter themselves, as TI's people-tracking chains
+            and the simulator do).
         max_height_m (None): points higher than this are dropped when z is meaningful.
         split_clusters (True): a cluster that holds the predicted positions of two or more
             confirmed tracks is split between them, each point to the nearest prediction
@@ -86,6 +93,7 @@ class TrackerConfig:
     doppler_weight_s: float = 0.0
     min_cluster_points: int = 4
     min_snr: float | None = None
+    static_doppler_mps: float | None = None
     max_height_m: float | None = None
     split_clusters: bool = True
     split_min_separation_m: float = 0.35
@@ -110,6 +118,8 @@ class TrackerConfig:
             raise ValueError("need 1 <= confirm_m <= confirm_n <= 62")
         if not 1 <= self.keep_m <= self.keep_n <= 62:
             raise ValueError("need 1 <= keep_m <= keep_n <= 62")
+        if self.static_doppler_mps is not None and not self.static_doppler_mps >= 0:
+            raise ValueError("static_doppler_mps must be >= 0 (None keeps every point)")
         if self.eps_m <= 0 or self.min_samples < 1:
             raise ValueError("eps_m must be > 0 and min_samples >= 1")
         if not self.split_sigma_m >= 0:
@@ -178,6 +188,8 @@ class RadarTracker:
         keep = np.ones(len(pts), dtype=bool)
         if cfg.min_snr is not None and pts.shape[1] > 4:
             keep &= pts[:, 4] >= cfg.min_snr
+        if cfg.static_doppler_mps is not None and pts.shape[1] > 3:
+            keep &= np.abs(pts[:, 3]) > cfg.static_doppler_mps
         if cfg.max_height_m is not None and pts.shape[1] > 2:
             keep &= pts[:, 2] <= cfg.max_height_m
         pts = pts[keep]
@@ -349,6 +361,21 @@ class RadarTracker:
         return RadarMessage.with_tracks(
             self.radar, t_s, self.ids_[c], self.x_[c], self.P_[c], frame=frame, **extra
         )
+
+
+def static_share(messages: Iterable[RadarMessage]) -> dict[str, float]:
+    """Per radar, the share of its points with exactly zero doppler: near 1 for a radar
+    configured without static-clutter removal (see ``static_doppler_mps``), near 0 for one
+    with it. Radars without points are left out."""
+    n: dict[str, int] = {}
+    zero: dict[str, int] = {}
+    for msg in messages:
+        pts = msg.points
+        if pts is None or not len(pts) or pts.shape[1] < 4:
+            continue
+        n[msg.radar] = n.get(msg.radar, 0) + len(pts)
+        zero[msg.radar] = zero.get(msg.radar, 0) + int(np.count_nonzero(pts[:, 3] == 0))
+    return {r: zero[r] / n[r] for r in n}
 
 
 def track_messages(
