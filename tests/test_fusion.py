@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 from scipy.stats import chi2
 
@@ -286,6 +288,120 @@ def test_offline_run_honours_arrival_times_like_a_live_center() -> None:
     out += live.flush()
     assert live.stats.late == off.stats.late
     assert _table_equal(slots_to_table(out), slots_to_table(slots))
+
+
+def _dict_track(radar, t, tid=1, x=1.0):
+    cov = np.diag([0.01, 0.01, 0.1, 0.1]).tolist()
+    return {"radar": radar, "t": t, "tracks": [{"id": tid, "state": [x, 2, 0, 0], "cov": cov}]}
+
+
+def test_timestamps_far_off_are_dropped_and_counted_never_stall_the_center() -> None:
+    """A timestamp beyond the slot arithmetic, or far ahead of the center's clock, is
+    dropped and counted; one far ahead of every other message (offline, no clock) makes the
+    center jump the silence instead of stepping through 20 million empty slots, and the
+    track before the silence ends (its id is not given to the radar seen after it)."""
+    poses = {"a": Pose2D(), "b": Pose2D(1, 0, 0)}
+    c = FusionCenter(poses, FusionConfig(slot_s=0.05), t0=0.0)
+    assert not c.push(_dict_track("a", 1e307))  # (t - t0) / T overflows
+    assert not c.push(_dict_track("a", 10**400))  # beyond float: malformed
+    assert not c.push(_dict_track("a", 1.0, tid=10**30))  # beyond int64: malformed
+    assert c.stats.future == 1 and c.stats.malformed == 2 and c.stats.accepted == 0
+    for k in range(20):
+        c.push(_dict_track("a", k * 0.05 + 0.01))
+        c.step(k * 0.05)
+    assert not c.push(_dict_track("b", 1e6)) and c.stats.future == 2  # the clock is at 0.95
+
+    c = FusionCenter(poses, FusionConfig(slot_s=0.05), t0=0.0)
+    for k in range(20):
+        c.push(_dict_track("a", k * 0.05 + 0.01))
+    for k in range(5):
+        assert c.push(_dict_track("b", 1e6 + k * 0.05))  # no clock yet: accepted
+    out = c.flush()
+    assert c.stats.slots < 200 and c.stats.gaps == 1
+    before = {int(i) for o in out if o.t < 10 for i in o.ids}
+    after = {int(i) for o in out if o.t > 1e5 for i in o.ids}
+    assert before and not before & after
+    assert c.stats.started == 2
+
+    # a silence shorter than max_gap_s is stepped through, and the track lives on
+    c = FusionCenter(poses, FusionConfig(slot_s=0.05), t0=0.0)
+    for k in range(20):
+        c.push(_dict_track("a", k * 0.05 + 0.01))
+    c.push(_dict_track("a", 4.0))
+    c.flush()
+    assert c.stats.gaps == 0 and c.stats.started == 1
+
+
+def test_track_ids_that_do_not_fit_the_memory_key_are_dropped_and_counted() -> None:
+    """A sensor track's memory key is ``radar << 32 | id``: an id outside [0, 2^32) would
+    alias another radar's track, so it is dropped and counted, never fused."""
+    c = FusionCenter({"a": Pose2D(), "b": Pose2D(1, 0, 0)}, FusionConfig(slot_s=0.05), t0=0.0)
+    C = np.diag([0.01, 0.01, 0.1, 0.1])
+    x = np.array([[1.0, 2.0, 0, 0], [3.0, 2.0, 0, 0]])
+    c.push(RadarMessage.with_tracks("a", 0.02, [2**32, 7], x, np.stack([C, C])))
+    c.push(RadarMessage.with_tracks("b", 0.02, [-1], x[:1], C[None]))
+    c.flush()
+    assert c.stats.bad_tracks == 2 and c.stats.started == 1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_any_stream_of_broken_messages_never_crashes_or_corrupts_the_center(data) -> None:
+    """Fuzzing the push API with valid messages mixed with broken ones (wrong types, NaN,
+    infinities, huge numbers, indefinite or asymmetric covariances, wrong shapes, unknown
+    radars, ids out of range, timestamps out of order, duplicated or far off): push never
+    raises, and every reported track and every central track stays finite with a
+    symmetric positive semi-definite covariance."""
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**31)))
+    poses = {"a": Pose2D(), "b": Pose2D(4.0, 0.0, 1.2)}
+    c = FusionCenter(poses, FusionConfig(slot_s=0.05), t0=0.0)
+    bad_value = st.sampled_from(
+        [float("nan"), float("inf"), -float("inf"), 1e308, -1e308, 10**400, "x", None, [], {}]
+    )
+    out = []
+    for k in range(data.draw(st.integers(5, 40))):
+        t = 0.05 * k + data.draw(st.floats(-0.2, 0.2))
+        x = [float(v) for v in rng.normal([1.0, 2.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.5])]
+        A = rng.normal(size=(4, 4))
+        cov = (A @ A.T * 0.05 + 0.01 * np.eye(4)).tolist()
+        msg = {"radar": data.draw(st.sampled_from(["a", "b"])), "t": t, "frame": k}
+        track = {"id": data.draw(st.integers(0, 5)), "state": x, "cov": cov}
+        kind = data.draw(st.integers(0, 12))
+        if kind == 1:
+            track["state"][data.draw(st.integers(0, 3))] = data.draw(bad_value)
+        elif kind == 2:
+            track["cov"][0][1] = data.draw(bad_value)
+        elif kind == 3:
+            track["cov"] = (-np.eye(4)).tolist()  # indefinite
+        elif kind == 4:
+            track["cov"][0][1] += 1.0  # asymmetric
+        elif kind == 5:
+            track["cov"] = track["cov"][:3]
+        elif kind == 6:
+            msg["t"] = data.draw(bad_value)
+        elif kind == 7:
+            msg["t"] = data.draw(st.sampled_from([1e300, -1e300, 1e9, -1e9, 1e6]))
+        elif kind == 8:
+            msg["radar"] = data.draw(st.sampled_from(["zz", "", 3, None]))
+        elif kind == 9:
+            track["id"] = data.draw(st.sampled_from([-1, 2**32, 2**63, 10**30, 1.5, True]))
+        elif kind == 10:
+            msg["tracks"] = data.draw(st.sampled_from([None, "x", [1], {}]))
+        elif kind == 11:
+            msg["frame"] = data.draw(st.sampled_from([-5, 10**30, "1", 0.5]))
+        msg.setdefault("tracks", [track])
+        c.push(msg)
+        if data.draw(st.booleans()):
+            c.push(msg)  # duplicate
+        if data.draw(st.booleans()):
+            out += c.step(t + data.draw(st.floats(-0.1, 0.3)))
+    out += c.flush()
+    for covs, states in [(o.covs, o.states) for o in out] + [(c.cC, c.cx)]:
+        assert np.isfinite(states).all() and np.isfinite(covs).all()
+        if len(covs):
+            assert np.allclose(covs, covs.mT, atol=1e-9)
+            assert (np.linalg.eigvalsh(covs)[:, 0] > -1e-9).all()
+    assert c.stats.messages >= c.stats.accepted
 
 
 def test_radar_restart_with_reused_ids_forgets_its_memory(rng) -> None:

@@ -172,6 +172,20 @@ ASYM_COV = [[1, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
         ),
         (_with(points=[[1, 2, 3], [1, 2]]), "points", "equal length"),
         (_with(points=[[1, float("inf"), 0, 0, 0]]), "points[0]", "NaN"),
+        # integers beyond the float range (JSON allows them) are errors, not crashes
+        (_with(t=10**400), "t", "not a finite number"),
+        (_with(rx=-(10**400)), "rx", "not a finite number"),
+        (_with(points=[[10**400, 0, 0, 0, 0]]), "points", "numeric"),
+        (
+            _with(tracks=[{"id": 1, "state": [10**400, 0, 0, 0], "cov": ASYM_COV}]),
+            "tracks[0].state",
+            "numeric",
+        ),
+        (
+            _with(tracks=[{"id": 2**64, "state": [0, 0, 0, 0], "cov": ASYM_COV}]),
+            "tracks[0].id",
+            "64-bit",
+        ),
     ],
 )
 def test_malformed_messages_name_line_and_field(obj, field, reason) -> None:

@@ -288,3 +288,20 @@ def test_static_clutter_removal_on_real_bristol_points(shared_data) -> None:
             assert np.median(n) >= 5
         else:
             assert np.median(n[n > 0]) <= 2
+
+
+def test_corrupt_far_points_are_dropped_and_counted(rng) -> None:
+    """Points beyond any radar's reach (here 1e308 m, finite) are corrupt: dropped and
+    counted before clustering (no overflow), and the person's track is the same as without
+    them."""
+    frames = [
+        _person_points(rng, np.array([0.0, 3.0 + 0.03 * k]), n=12, spread=0.1) for k in range(20)
+    ]
+    clean, dirty = RadarTracker("r"), RadarTracker("r")
+    for k, pts in enumerate(frames):
+        bad = np.zeros((3, pts.shape[1]))
+        bad[0, 0], bad[1, 1], bad[2, 2] = 1e308, -1e308, 5e3
+        a, b = clean.step(k / 15, pts), dirty.step(k / 15, np.vstack([pts, bad]))
+    assert dirty.stats_.bad_points == 3 * len(frames) and clean.stats_.bad_points == 0
+    np.testing.assert_array_equal(a.states, b.states)
+    assert a.n_tracks == 1

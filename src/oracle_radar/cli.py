@@ -237,8 +237,10 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"-> {a.output}"
     )
     print(
-        f"dropped: late {st.late}, duplicate {st.duplicate}, malformed {st.malformed}, "
-        f"bad tracks {st.bad_tracks}, unknown radar {st.unknown_radar}; restarts {st.restarts}"
+        f"dropped: late {st.late}, future {st.future}, duplicate {st.duplicate}, "
+        f"malformed {st.malformed}, bad tracks {st.bad_tracks}, unknown radar "
+        f"{st.unknown_radar}; restarts {st.restarts}; silences that ended every track "
+        f"{st.gaps}"
     )
     print(
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "

@@ -75,6 +75,11 @@ from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 #: message is coasting (its radar predicts it without detections).
 COAST_GROWTH = 1.1
 
+#: A sensor track whose state has a component beyond this (m, m/s) or a variance beyond its
+#: square is no person a radar sees: bad input, dropped and counted (the fusion arithmetic
+#: would overflow on it).
+MAX_STATE = 1e4
+
 #: The fusion rules and association methods of :class:`FusionConfig`.
 RULES = ("decorrelation", "ci")
 ASSOCIATIONS = ("gnn", "paper")
@@ -199,6 +204,16 @@ class FusionConfig:
         Eq. 17-18 on the covariance itself).
     max_latency_s (0.1): a slot is processed this long after its end (fusion-center clock).
     memory_s (5.0): sensor-track memories unseen for this long are forgotten.
+    max_ahead_s (10.0): a message stamped more than this ahead of the fusion center's clock
+        (the latest ``until_t`` given to :meth:`FusionCenter.step`) is dropped and counted
+        (``future``): a radar clock far off, or a corrupt timestamp, would otherwise hold
+        the buffer and, once due, make the center step through every slot up to it. None:
+        no bound (a timestamp too large for the slot arithmetic is still dropped).
+    max_gap_s (5.0): after this long without any message, every central track and sensor
+        memory ends (their estimates are bare predictions by then, with covariances that
+        would gate anyone) and the center jumps to the next message's slot instead of
+        stepping through the silence; the skipped slots produce no output. Counted in
+        ``gaps``. None: every slot is stepped through.
     boundary (None): vertices ``((x, y), ...)`` of a polygon in the central frame (m): a
         confirmed central track outside it is not reported (it is still tracked, so a person
         who steps back inside keeps the id). Set it to the room's walls to drop the ghosts
@@ -223,6 +238,8 @@ class FusionConfig:
     ridge: str = "correlation"
     max_latency_s: float = 0.1
     memory_s: float = 5.0
+    max_ahead_s: float | None = 10.0
+    max_gap_s: float | None = 5.0
     merge_veto: bool = True
     suppress_distance_m: float | None = 0.35
     absorb_gate: float | None = 50.0
@@ -283,6 +300,7 @@ class FusionStats:
     messages: int = 0
     accepted: int = 0
     late: int = 0
+    future: int = 0  # stamped more than max_ahead_s ahead of the center's clock
     duplicate: int = 0
     malformed: int = 0
     unknown_radar: int = 0
@@ -290,6 +308,7 @@ class FusionStats:
     bad_tracks: int = 0
     restarts: int = 0
     slots: int = 0
+    gaps: int = 0  # silences longer than max_gap_s: every track ended, slots skipped
     sc_kept: int = 0
     sc_assigned: int = 0
     ss_fused: int = 0
@@ -364,6 +383,11 @@ class FusionCenter:
         self._tb = np.array([[p.x_m, p.y_m, 0.0, 0.0] for p in self.poses.values()]).reshape(-1, 4)
         self.t0 = t0
         self.m = 0  # index of the next slot to process
+        self.clock: float | None = None  # the latest until_t given to step()
+        self.last_busy = 0  # the last slot with a message
+        self.max_gap_slots = (
+            None if self.config.max_gap_s is None else int(np.ceil(self.config.max_gap_s / self.T))
+        )
         self.buffer: dict[int, dict[str, RadarMessage]] = {}  # slot -> radar -> latest msg
         self.last_frame: dict[str, tuple[int, float]] = {}  # radar -> (frame, t) newest
         self.seen: set[tuple[str, float]] = set()
@@ -430,8 +454,23 @@ class FusionCenter:
         if key in self.seen:
             self.stats.duplicate += 1
             return False
+        cfg = self.config
+        if (
+            self.clock is not None
+            and cfg.max_ahead_s is not None
+            and message.t - self.clock > cfg.max_ahead_s
+        ):
+            self.stats.future += 1
+            return False
         if self.t0 is None:
             self.t0 = message.t - self.T
+        k = (message.t - self.t0) / self.T
+        if not abs(k) < 2.0**52:  # beyond the slot arithmetic (a timestamp far off)
+            if k > 0:
+                self.stats.future += 1
+            else:
+                self.stats.late += 1
+            return False
         m = self.slot_of(message.t)
         if m < self.m:
             self.stats.late += 1
@@ -471,12 +510,34 @@ class FusionCenter:
         """Process every slot whose deadline ``tau_m + max_latency_s`` is ``<= until_t``
         (fusion-center clock) and return their outputs."""
         out: list[SlotOutput] = []
+        if self.clock is None or until_t > self.clock:
+            self.clock = float(until_t)
         if self.t0 is None:
             return out
-        while self.tau(self.m) + self.config.max_latency_s <= until_t:
+        lat = self.config.max_latency_s
+        while self.tau(self.m) + lat <= until_t:
+            if self.m in self.buffer:
+                self.last_busy = self.m
+            elif self.max_gap_slots is not None and self.m - self.last_busy > self.max_gap_slots:
+                self._jump(until_t)
+                continue
             out.append(self._process_slot(self.m))
             self.m += 1
         return out
+
+    def _jump(self, until_t: float) -> None:
+        """A silence of more than ``max_gap_s``: end every central track and memory, then
+        move to the next buffered slot or the last slot due by ``until_t``, whichever
+        comes first, without processing the empty slots between."""
+        if len(self.cx) or len(self.mkey):
+            self.stats.gaps += 1
+            self.stats.deleted += len(self.cx)
+            self._keep_tracks(np.zeros(len(self.cx), dtype=bool))
+            self._mem_keep(np.zeros(len(self.mkey), dtype=bool))
+        due = int(np.floor((until_t - self.config.max_latency_s - self.t0) / self.T + 1e-9)) + 1
+        nxt = min(self.buffer) if self.buffer else due
+        self.m = max(self.m + 1, min(nxt, due))
+        self.last_busy = self.m
 
     def flush(self) -> list[SlotOutput]:
         """Process every slot up to the last buffered message."""
@@ -541,8 +602,11 @@ class FusionCenter:
         C = np.concatenate([msg.covs for msg in msgs])
         dt = np.repeat([tau - msg.t for msg in msgs], counts)
         tids = np.concatenate([msg.track_ids for msg in msgs]).astype(np.int64)
-        # bad input (NaN, infinite, not symmetric PSD) is dropped and counted, never fused
-        ok = np.isfinite(x).all(axis=1) & is_psd(C)
+        # bad input (NaN, infinite, not symmetric PSD, beyond MAX_STATE, an id that does not
+        # fit the 32 bits of the memory key) is dropped and counted, never fused
+        ok = np.isfinite(x).all(axis=1) & is_psd(C) & (tids >= 0) & (tids < 2**32)
+        ok &= (np.abs(x) <= MAX_STATE).all(axis=1)
+        ok &= (np.abs(C) <= MAX_STATE**2).all(axis=(1, 2))
         if not ok.all():
             self.stats.bad_tracks += int((~ok).sum())
             ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
@@ -1128,12 +1192,15 @@ class FusionCenter:
             self.stats.merged += 1
         if dead.any():
             self.stats.deleted += int(dead.sum())
-            k = ~dead
-            self.cx, self.cC, self.cid = self.cx[k], self.cC[k], self.cid[k]
-            if self.gnn:
-                self.ax, self.aC = self.ax[k], self.aC[k]
-            self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
-            self.cfed, self.cshared = self.cfed[k], self.cshared[k]
+            self._keep_tracks(~dead)
+
+    def _keep_tracks(self, k: np.ndarray) -> None:
+        """Keep the central tracks ``k`` (a mask), drop the rest."""
+        self.cx, self.cC, self.cid = self.cx[k], self.cC[k], self.cid[k]
+        if self.gnn:
+            self.ax, self.aC = self.ax[k], self.aC[k]
+        self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
+        self.cfed, self.cshared = self.cfed[k], self.cshared[k]
 
 
 #: The grid (m) on which the area the radars share is remembered.

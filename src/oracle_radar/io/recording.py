@@ -104,7 +104,10 @@ class RadarMessage:
 def _number(value: Any, fld: str, where: dict[str, Any]) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise FormatError(f"expected a number, got {type(value).__name__}", field=fld, **where)
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise FormatError(f"not a finite number: {value!r}", field=fld, **where) from None
     if not math.isfinite(v):
         raise FormatError(f"not a finite number: {value!r}", field=fld, **where)
     return v
@@ -113,7 +116,7 @@ def _number(value: Any, fld: str, where: dict[str, Any]) -> float:
 def _matrix(value: Any, shape: tuple[int, ...], fld: str, where: dict[str, Any]) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise FormatError(f"not a numeric array ({exc})", field=fld, **where) from None
     if a.shape != shape:
         raise FormatError(f"expected shape {list(shape)}, got {list(a.shape)}", field=fld, **where)
@@ -178,6 +181,8 @@ def parse_message(
             tid = tr.get("id")
             if isinstance(tid, bool) or not isinstance(tid, int):
                 raise FormatError("required, an integer", field=f"{f}.id", **where)
+            if not -(2**63) <= tid < 2**63:
+                raise FormatError("out of the 64-bit integer range", field=f"{f}.id", **where)
             try:
                 s = _matrix(tr.get("state"), (4,), f"{f}.state", where)
                 c = _matrix(tr.get("cov"), (4, 4), f"{f}.cov", where)
@@ -211,7 +216,7 @@ def parse_message(
         if pts:
             try:
                 points = np.asarray(pts, dtype=float)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise FormatError(
                     "rows must be numeric and of equal length", field="points", **where
                 ) from None

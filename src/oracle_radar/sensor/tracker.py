@@ -39,6 +39,10 @@ from oracle_radar.models.radar import polar_measurement_cov
 from oracle_radar.sensor.clustering import dbscan
 from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
+#: No radar reports a point further than this (m) in any coordinate: such a point is corrupt
+#: and dropped (counted in ``TrackerStats.bad_points``) before it can overflow the clustering.
+MAX_POINT_M = 1e3
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -143,6 +147,7 @@ def measurement_cov(xy_m: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
 class TrackerStats:
     frames: int = 0
     dropped_frames: int = 0
+    bad_points: int = 0  # points further than MAX_POINT_M in some coordinate (corrupt)
     clusters: int = 0
     tracks_started: int = 0
     tracks_confirmed: int = 0
@@ -185,7 +190,9 @@ class RadarTracker:
         empty = np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
         if pts.size == 0:
             return empty
-        keep = np.ones(len(pts), dtype=bool)
+        keep = (np.abs(pts[:, :3]) <= MAX_POINT_M).all(axis=1)
+        if not keep.all():
+            self.stats_.bad_points += int((~keep).sum())
         if cfg.min_snr is not None and pts.shape[1] > 4:
             keep &= pts[:, 4] >= cfg.min_snr
         if cfg.static_doppler_mps is not None and pts.shape[1] > 3:
