@@ -893,3 +893,19 @@ def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp
     assert len(notes) == 2 and any("side" in n for n in notes) and any("top" in n for n in notes)
     p = run_oracle(*args, "-o", str(tmp_path / "b.csv"), "--static-doppler", "0")
     assert p.returncode == 0 and "zero doppler" not in p.stderr
+
+
+def test_a_radar_that_never_fed_two_tracks_does_not_veto_their_suppression() -> None:
+    """Two radars see one person 0.2 m apart from the first slot; a third radar sees no
+    one. Only the older of the two central tracks is reported, from the first slots on: a
+    radar that never fed either (its last-fed slot is -1) is no radar that fed both."""
+    poses = {"a": Pose2D(), "b": Pose2D(3.0, 0.0, 0.5), "c": Pose2D(0.0, 4.0, 2.0)}
+    c = FusionCenter(poses, FusionConfig(slot_s=T), t0=0.0)
+    C = np.diag([1e-4, 1e-4, 0.01, 0.01])
+    for k in range(1, 30):
+        for name, dx in (("a", 0.0), ("b", 0.2)):
+            x = poses[name].inverse().apply_points(np.array([[1.0 + dx, 2.0]]))[0]
+            c.push(_track(name, k * T - 0.01, 1, np.array([*x, 0.0, 0.0]), C))
+    out = c.flush()
+    assert c.stats.started == 2 and c.stats.late == 0
+    assert all(len(o.ids) <= 1 for o in out) and sum(len(o.ids) for o in out) > 20

@@ -188,7 +188,8 @@ class FusionConfig:
     shared_margin_m (0.6; paper mode None): a confirmed central track that only one radar
         has ever fed is not reported further than this outside the area the radars share:
         the convex hull of the places (0.25 m cells) where two or more radars fed one
-        confirmed track, learned as the run goes. A wall reflection makes one radar see a
+        confirmed track, learned as the run goes (in its first deletion window, keep_s,
+        from every confirmed track: a warm-up). A wall reflection makes one radar see a
         person mirrored behind the wall, where no two radars ever agree on anyone; this
         drops such ghosts without being told where the walls are (``boundary``). The track
         is still tracked, and reported as soon as a second radar feeds it. None: off.
@@ -914,11 +915,16 @@ class FusionCenter:
         """Confirmed central tracks ``c`` that only one radar has ever fed (in the deletion
         window of every slot) and that lie further than ``margin_m`` outside the area the
         radars share (the convex hull of where two or more radars fed one confirmed track,
-        learned as the run goes).
+        learned as the run goes, from every confirmed track in the run's first deletion
+        window).
         One radar alone sees a wall reflection's ghost behind the wall, where no two radars
         ever agree on anyone."""
-        recent = (self.cfed >= self.m - self.keep_n).sum(axis=1)
-        shared = c & (recent >= 2)
+        # (cfed is -1 for a radar that never fed the track: not recent in the first slots)
+        recent = (self.cfed >= max(0, self.m - self.keep_n)).sum(axis=1)
+        # warm-up: in the first deletion window nothing is learned yet, and every confirmed
+        # track counts as shared (where people are at the start seeds the area)
+        warm = self.m < self.keep_n and len(self.poses) >= 2
+        shared = c & ((recent >= 2) | warm)
         if shared.any():
             self.cshared |= shared
             pts = _cell_corners(self.cx[shared, :2])  # a cell's corners always span an area
@@ -1026,7 +1032,7 @@ class FusionCenter:
         upper = ii < jj
         a, b = idx[ii[upper]], idx[jj[upper]]
         fa = self.cfed[a]
-        both = ((fa == self.cfed[b]) & (fa >= self.m - self.keep_n)).any(axis=1)
+        both = ((fa == self.cfed[b]) & (fa >= max(0, self.m - self.keep_n))).any(axis=1)
         return a, b, both & self.config.merge_veto
 
     def _gated_costs(self, xa, Ca, xb, Cb, gate: float) -> np.ndarray:
