@@ -55,13 +55,15 @@ def _tracker_config(a: argparse.Namespace):
         raise CliError(f"--static-doppler: {exc}") from None
 
 
-def _warn_static(msgs, a: argparse.Namespace) -> None:
-    """A note per radar whose points are mostly static clutter (no removal on the radar)."""
+def _warn_static(msgs, a: argparse.Namespace, tally: dict | None = None) -> None:
+    """A note per radar whose points are mostly static clutter (no removal on the radar),
+    from the messages or from a :func:`~oracle_radar.sensor.tracker.count_static` tally."""
     from oracle_radar.sensor.tracker import static_share
 
     if a.static_doppler is not None:
         return
-    for r, share in static_share(msgs).items():
+    shares = static_share(msgs) if tally is None else {r: z / n for r, (n, z) in tally.items()}
+    for r, share in shares.items():
         if share > 0.5:
             print(
                 f"oracle: note: {100 * share:.0f} % of radar {r}'s points have zero doppler "
@@ -98,14 +100,15 @@ def cmd_simulate(a: argparse.Namespace) -> int:
 
 def cmd_track(a: argparse.Namespace) -> int:
     from oracle_radar.io.recording import iter_recording, write_recording
-    from oracle_radar.sensor.tracker import track_messages
+    from oracle_radar.sensor.tracker import count_static, track_messages
 
     cfg = _tracker_config(a)
-    msgs = list(iter_recording(a.recording, radars=_radars(a.radars)))
-    _warn_static(msgs, a)
+    tally: dict = {}
+    msgs = count_static(iter_recording(a.recording, radars=_radars(a.radars)), tally)
     n = write_recording(
         a.output, track_messages(msgs, cfg, keep_points=a.keep_points), point_decimals=4
-    )
+    )  # streamed: the note on static clutter comes after
+    _warn_static(None, a, tally)
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
 
@@ -139,12 +142,11 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
 def cmd_calibrate(a: argparse.Namespace) -> int:
     from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator
     from oracle_radar.io.poses import write_poses
+    from oracle_radar.io.recording import iter_recording
 
     cfg = CalibrationConfig(
         method=a.method, masking=not a.no_masking, estimate_clock=a.estimate_clock, slot_s=a.slot
     )
-    from oracle_radar.io.recording import iter_recording
-
     tracker = _tracker_config(a)
     radars = _radars(a.radars)
     msgs = list(iter_recording(a.recording, radars=radars))

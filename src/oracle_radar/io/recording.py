@@ -107,7 +107,9 @@ def _number(value: Any, fld: str, where: dict[str, Any]) -> float:
     try:
         v = float(value)
     except OverflowError:  # an integer beyond the float range
-        raise FormatError(f"not a finite number: {value!r}", field=fld, **where) from None
+        raise FormatError(
+            "not a finite number: an integer beyond the float range", field=fld, **where
+        ) from None
     if not math.isfinite(v):
         raise FormatError(f"not a finite number: {value!r}", field=fld, **where)
     return v

@@ -370,19 +370,28 @@ class RadarTracker:
         )
 
 
+def count_static(
+    messages: Iterable[RadarMessage], tally: dict[str, list[int]]
+) -> Iterator[RadarMessage]:
+    """Pass ``messages`` through, adding per radar ``[points, zero-doppler points]`` to
+    ``tally`` on the way (for :func:`static_share` of a stream read once)."""
+    for msg in messages:
+        pts = msg.points
+        if pts is not None and len(pts) and pts.shape[1] >= 4:
+            t = tally.setdefault(msg.radar, [0, 0])
+            t[0] += len(pts)
+            t[1] += int(np.count_nonzero(pts[:, 3] == 0))
+        yield msg
+
+
 def static_share(messages: Iterable[RadarMessage]) -> dict[str, float]:
     """Per radar, the share of its points with exactly zero doppler: near 1 for a radar
     configured without static-clutter removal (see ``static_doppler_mps``), near 0 for one
     with it. Radars without points are left out."""
-    n: dict[str, int] = {}
-    zero: dict[str, int] = {}
-    for msg in messages:
-        pts = msg.points
-        if pts is None or not len(pts) or pts.shape[1] < 4:
-            continue
-        n[msg.radar] = n.get(msg.radar, 0) + len(pts)
-        zero[msg.radar] = zero.get(msg.radar, 0) + int(np.count_nonzero(pts[:, 3] == 0))
-    return {r: zero[r] / n[r] for r in n}
+    tally: dict[str, list[int]] = {}
+    for _ in count_static(messages, tally):
+        pass
+    return {r: zero / n for r, (n, zero) in tally.items()}
 
 
 def track_messages(
