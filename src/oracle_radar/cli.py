@@ -55,18 +55,15 @@ def _tracker_config(a: argparse.Namespace):
         raise CliError(f"--static-doppler: {exc}") from None
 
 
-def _warn_static(msgs, a: argparse.Namespace, tally: dict | None = None) -> None:
+def _warn_static(tally: dict[str, list[int]], a: argparse.Namespace) -> None:
     """A note per radar whose points are mostly static clutter (no removal on the radar),
-    from the messages or from a :func:`~oracle_radar.sensor.tracker.count_static` tally."""
-    from oracle_radar.sensor.tracker import static_share
-
+    from a :func:`~oracle_radar.sensor.tracker.count_static` tally."""
     if a.static_doppler is not None:
         return
-    shares = static_share(msgs) if tally is None else {r: z / n for r, (n, z) in tally.items()}
-    for r, share in shares.items():
-        if share > 0.5:
+    for r, (n, zero) in tally.items():
+        if zero > 0.5 * n:
             print(
-                f"oracle: note: {100 * share:.0f} % of radar {r}'s points have zero doppler "
+                f"oracle: note: {100 * zero / n:.0f} % of radar {r}'s points have zero doppler "
                 "(static clutter the radar did not remove); --static-doppler 0 drops them",
                 file=sys.stderr,
             )
@@ -108,7 +105,7 @@ def cmd_track(a: argparse.Namespace) -> int:
     n = write_recording(
         a.output, track_messages(msgs, cfg, keep_points=a.keep_points), point_decimals=4
     )  # streamed: the note on static clutter comes after
-    _warn_static(None, a, tally)
+    _warn_static(tally, a)
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
 
@@ -143,14 +140,16 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator
     from oracle_radar.io.poses import write_poses
     from oracle_radar.io.recording import iter_recording
+    from oracle_radar.sensor.tracker import count_static
 
     cfg = CalibrationConfig(
         method=a.method, masking=not a.no_masking, estimate_clock=a.estimate_clock, slot_s=a.slot
     )
     tracker = _tracker_config(a)
     radars = _radars(a.radars)
-    msgs = list(iter_recording(a.recording, radars=radars))
-    _warn_static(msgs, a)
+    tally: dict = {}
+    msgs = list(count_static(iter_recording(a.recording, radars=radars), tally))
+    _warn_static(tally, a)
     try:
         cal = Calibrator(reference=a.reference, radars=radars, config=cfg, tracker=tracker).fit(
             msgs
@@ -193,7 +192,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     from oracle_radar.io.poses import read_poses
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.tables import write_fused
-    from oracle_radar.sensor.tracker import track_messages
+    from oracle_radar.sensor.tracker import count_static, track_messages
 
     poses = read_poses(a.poses)
     if a.frame:
@@ -203,9 +202,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             raise CliError(str(exc.args[0])) from None
     radars = _radars(a.radars)
     tracker = _tracker_config(a)
-    msgs = list(iter_recording(a.recording, radars=radars))
-    _warn_static(msgs, a)
-    msgs = list(track_messages(msgs, tracker))
+    tally: dict = {}
+    msgs = list(
+        track_messages(count_static(iter_recording(a.recording, radars=radars), tally), tracker)
+    )
+    _warn_static(tally, a)
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
     if absent:
