@@ -143,3 +143,33 @@ def test_help_lists_the_contract_commands() -> None:
     out = oracle("--help").stdout
     for cmd in ("simulate", "evaluate", "demo", "track", "bench"):
         assert cmd in out
+
+
+def test_import_ti_capture_then_fuse_it(shared_data, tmp_path) -> None:
+    """A real TI People Tracking capture, as a user would bring one: imported (TI's own
+    tracks, and points for oracle's tracker), then fused like any recording."""
+    cap = shared_data / "ti" / "iwr6843-people-tracking-3d.bin"
+    cfg = shared_data / "ti" / "iwr6843-people-tracking-3d.cfg"
+    rec, pts = tmp_path / "ti.jsonl.gz", tmp_path / "points.jsonl"
+    p = oracle("import-ti", str(cap), "--radar", "ti", "--cfg", str(cfg), "-o", str(rec))
+    assert "391 of 391 frames kept, truncated 2" in p.stdout
+    msgs = read_recording(rec)
+    assert len(msgs) > 150 and all(m.has_tracks and m.radar == "ti" for m in msgs)
+    assert all(m.points is not None for m in msgs)
+    assert np.diff([m.t for m in msgs]).min() >= 0.055 - 1e-9  # frame numbers x 55 ms
+    oracle(
+        "import-ti", str(cap), "--radar", "ti", "--cfg", str(cfg), "--points-only", "-o", str(pts)
+    )
+    only = read_recording(pts)
+    assert len(only) == 391 and not any(m.has_tracks for m in only)
+    poses = tmp_path / "poses.json"
+    poses.write_text('{"reference": "ti", "radars": {"ti": {"x": 0, "y": 0, "theta_deg": 0}}}')
+    # TI's tracks, and oracle's tracker on the points (one track too many at times)
+    for src, most in ((rec, 3), (pts, 4)):
+        out = tmp_path / f"{src.name}.csv"
+        oracle("fuse", str(src), "--poses", str(poses), "-o", str(out))
+        rows = np.genfromtxt(out, delimiter=",", names=True)
+        per_slot = np.unique(rows["t"], return_counts=True)[1]
+        assert len(rows) > 100 and per_slot.max() <= most  # 1-3 people in the room
+    bad = oracle("import-ti", str(cap), "--radar", "ti", "-o", str(rec), check=False)
+    assert bad.returncode == 2 and "frame period is unknown" in bad.stderr

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import gzip
 import json
+import math
+import struct
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from oracle_radar.io import (
     FormatError,
@@ -19,6 +23,7 @@ from oracle_radar.io import (
     read_poses,
     read_recording,
     read_truth,
+    ti,
     write_fused,
     write_poses,
     write_recording,
@@ -310,3 +315,287 @@ def test_real_bristol_recording_streams(shared_data) -> None:
     assert all(m.points is not None and m.points.shape[1] == 5 and not m.has_tracks for m in first)
     poses = read_poses(shared_data / "bristol" / "poses-configured.json")
     assert {"side", "top"} <= set(poses.names)
+
+
+# --------------------------------------------------------------------------- TI UART frames
+# A test-side encoder of TI's 3D People Tracking frames, written from the layout in
+# shared/data/README.md and TI's TLV definitions (struct formats, not the parser's code).
+
+TI_UNITS = (0.01, 0.01, 0.00028, 0.00025, 0.04)  # elevation, azimuth, doppler, range, snr
+
+
+def _tlv(kind: int, body: bytes) -> bytes:
+    return struct.pack("<2I", kind, len(body)) + body
+
+
+def _ti_frame(number: int, points=(), targets=(), presence: bool = True) -> bytes:
+    """points: raw (el int8, az int8, doppler int16, range uint16, snr uint16);
+    targets: (tid, (x, y, z), (vx, vy, vz))."""
+    tlvs = []
+    if points:
+        body = struct.pack("<5f", *TI_UNITS) + b"".join(struct.pack("<2bh2H", *p) for p in points)
+        tlvs.append(_tlv(1020, body))
+    if targets:
+        recs = [
+            struct.pack("<I27f", tid, *pos, *vel, 0, 0, 0, *([0.0] * 16), 2.5, 0.9)
+            for tid, pos, vel in targets
+        ]
+        tlvs.append(_tlv(1010, b"".join(recs)))
+        tlvs.append(_tlv(1011, bytes(len(points))))
+    if presence:
+        tlvs.append(_tlv(1021, struct.pack("<I", 1)))
+    payload = b"".join(tlvs)
+    total = 40 + len(payload)
+    total += -total % 32  # the demo pads frames to 32 bytes
+    head = ti.MAGIC + struct.pack(
+        "<8I", 0x03050004, total, 0xA6843, number, 0, len(points), len(tlvs), 0
+    )
+    return (head + payload).ljust(total, b"\0")
+
+
+def _ti_stream(n: int = 6) -> tuple[bytes, list[tuple[int, int]]]:
+    """n frames of one or two people, and each frame's byte span."""
+    out, spans = b"", []
+    for k in range(1, n + 1):
+        pts = [(-5, 10 * k % 60, 100 - 7 * k, 8000 + 40 * k, 250), (3, -20, -50, 12000, 120)]
+        tg = [(0, (0.5, 2.0 + 0.05 * k, -0.4), (0.1, 0.9, 0.0))]
+        if k % 2:
+            tg.append((1, (-1.0, 3.0, -0.5), (0.0, -0.3, 0.0)))
+        f = _ti_frame(k, pts, tg)
+        spans.append((len(out), len(out) + len(f)))
+        out += f
+    return out, spans
+
+
+def _same_frame(a: ti.TIFrame, b: ti.TIFrame) -> bool:
+    return (
+        a.frame == b.frame
+        and np.array_equal(a.points, b.points)
+        and np.array_equal(a.target_ids, b.target_ids)
+        and np.array_equal(a.targets, b.targets)
+    )
+
+
+def test_ti_frame_decodes_points_and_targets_as_encoded() -> None:
+    """Textbook recomputation: each point is range x unit etc., then x = r cos(el) sin(az),
+    y = r cos(el) cos(az), z = r sin(el); targets are read back as packed (float32)."""
+    pts = [(-10, 52, -100, 8000, 250), (0, 0, 3, 4000, 25)]
+    tg = [(7, (1.0, 2.5, -0.25), (0.5, -0.75, 0.0)), (3, (-2.0, 4.0, 0.5), (0.0, 0.25, 0.125))]
+    f = ti.parse_frame(_ti_frame(42, pts, tg))
+    assert f is not None and f.frame == 42 and f.n_detected == 2 and not f.damaged
+    for (el_i, az_i, dop_i, r_i, snr_i), row in zip(pts, f.points, strict=True):
+        u = [float(np.float32(v)) for v in TI_UNITS]  # the units as sent (float32)
+        el, az, r = el_i * u[0], az_i * u[1], r_i * u[3]
+        want = [
+            r * math.cos(el) * math.sin(az),
+            r * math.cos(el) * math.cos(az),
+            r * math.sin(el),
+            dop_i * u[2],
+            snr_i * u[4],
+        ]
+        np.testing.assert_allclose(row, want, rtol=1e-12, atol=1e-12)
+    assert f.target_ids.tolist() == [7, 3]
+    np.testing.assert_array_equal(f.targets[:, :6], [[*p, *v] for _, p, v in tg])
+
+
+def test_ti_messages_level_a_tilted_radar_and_give_fresh_ids_to_reused_ones() -> None:
+    tilt = math.radians(15.0)
+    r = 3.0
+    # a point and a target level with the antenna, straight ahead, seen by a radar tilted
+    # down by 15 deg: antenna frame (0, r cos, r sin) (above boresight), levelled (0, r, 0)
+    el_i = round(15.0 / math.degrees(0.01))  # 26 units of 0.01 rad
+    frames = [
+        _ti_frame(
+            1,
+            [(el_i, 0, 0, 12000, 100)],
+            [
+                (
+                    0,
+                    (0.0, r * math.cos(tilt), r * math.sin(tilt)),
+                    (0.0, math.cos(tilt), math.sin(tilt)),
+                )
+            ],
+        ),
+        _ti_frame(2, [(el_i, 0, 0, 12000, 100)], [(0, (0.0, 2.9, -0.8), (0, 1, 0))]),
+        _ti_frame(3, [], []),  # nobody tracked: TI's id 0 is free again
+        _ti_frame(4, [(el_i, 0, 0, 12000, 100)], [(0, (1.0, 2.0, -0.5), (0, 0, 0))]),
+    ]
+    parsed = [ti.parse_frame(b) for b in frames]
+    msgs = list(ti.ti_messages(parsed, "r9", frame_period_s=0.05, t0=10.0, elevation_tilt_deg=15.0))
+    assert [m.t for m in msgs] == pytest.approx([10.0, 10.05, 10.1, 10.15])
+    assert [m.track_ids.tolist() for m in msgs] == [[0], [0], [], [1]]
+    np.testing.assert_allclose(msgs[0].states[0], [0.0, r, 0.0, 1.0], atol=1e-6)
+    el = el_i * float(np.float32(0.01))
+    p = msgs[0].points[0]  # the point: range 3 m at elevation 0.26 rad, levelled
+    np.testing.assert_allclose(
+        p[1:3], [3 * math.cos(el - tilt), 3 * math.sin(el - tilt)], atol=1e-9
+    )
+    assert msgs[0].covs[0] == pytest.approx(np.diag([0.01, 0.01, 0.25, 0.25]))
+    assert all(m.radar == "r9" and m.frame == k + 1 for k, m in enumerate(msgs))
+
+
+def test_ti_parser_keeps_every_intact_frame_around_damage() -> None:
+    """Damage as real captures have it: a zeroed target list, a zeroed presence TLV, a
+    frame cut short, junk between frames, a garbled magic word."""
+    pts = [(0, 10, 5, 8000, 200)]
+    one = [(0, (0.5, 2.0, -0.4), (0.1, 0.9, 0.0))]
+    f2 = bytearray(_ti_frame(2, pts, one))
+    at = 40 + 8 + 20 + 8  # the target list's TLV header, after the point cloud
+    f2[at:] = bytes(len(f2) - at)
+    f3 = bytearray(_ti_frame(3, pts, []))
+    f3[40 + 8 + 28 :] = bytes(len(f3) - 40 - 8 - 28)  # only the presence TLV zeroed
+    f4 = _ti_frame(4, pts, one)[:100]
+    f6 = bytearray(_ti_frame(6, pts, one))
+    f6[3] ^= 0xFF
+    f8 = bytearray(_ti_frame(8, [*pts, (1, 2, 3, 9000, 90), (2, 3, 4, 9500, 80)], one))
+    f8[40 + 8 + 20 + 8 + 3 :] = bytes(len(f8) - 79)  # zeroed from inside the second point
+    data = (
+        _ti_frame(1, pts, one)
+        + bytes(f2)
+        + bytes(f3)
+        + f4
+        + _ti_frame(5, pts, one)
+        + b"\x07junk"
+        + bytes(f6)
+        + _ti_frame(7, pts, one)
+        + bytes(f8)
+    )
+    stats = ti.TIStats()
+    parser = ti.TIParser(stats=stats)
+    frames = parser.feed(data) + parser.close()
+    assert [f.frame for f in frames] == [1, 2, 3, 5, 7, 8]
+    by = {f.frame: f for f in frames}
+    # a point cloud zeroed from its second point on keeps its first; the target list is gone
+    assert by[8].damaged and len(by[8].points) == 1 and by[8].target_ids is None
+    np.testing.assert_array_equal(by[8].points, by[7].points)
+    assert by[2].damaged and by[2].target_ids is None and len(by[2].points) == 1
+    assert by[3].damaged and by[3].target_ids.tolist() == []  # no room left for a target
+    assert not by[5].damaged and by[5].target_ids.tolist() == [0]
+    assert stats.truncated == 1 and stats.damaged == 3 and stats.targets_unknown == 2
+    assert stats.points_cut == 1 and stats.points_unknown == 0
+    assert stats.skipped_bytes == 5 + len(f6) and stats.kept == 6
+    msgs = list(ti.ti_messages(frames, "r1", frame_period_s=0.05))
+    assert [m.frame for m in msgs] == [1, 3, 5, 7]  # frames 2 and 8: target list unknown
+    assert [m.frame for m in ti.ti_messages(frames, "r1", frame_period_s=0.05, tracks=False)] == [
+        1,
+        2,
+        3,
+        5,
+        7,
+        8,
+    ]
+
+
+def test_ti_parser_drops_garbled_frame_numbers_and_follows_a_restart() -> None:
+    nums = [1, 2, 3, 900_000, 4, 5, 2, 6, 1, 2, 3, 4]
+    frames = [ti.parse_frame(_ti_frame(n, [], [])) for n in nums]
+    parser = ti.TIParser()
+    kept = parser.feed(b"".join(_ti_frame(n, [], []) for n in nums))
+    assert len(frames) == len(nums)
+    # 900000 is far ahead and 2 is behind: dropped; 1, 2, 3 in a row are a restart
+    assert [f.frame for f in kept] == [1, 2, 3, 4, 5, 6, 3, 4]
+    assert parser.stats.bad_number == 4 and parser.stats.restarts == 1
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    ops=st.lists(
+        st.tuples(
+            st.sampled_from(["zero", "junk", "delete"]),
+            st.integers(0, 10_000),
+            st.integers(1, 200),
+            st.binary(min_size=1, max_size=8),
+        ),
+        max_size=3,
+    ),
+    chunk=st.integers(1, 4096),
+)
+def test_ti_parser_never_raises_and_keeps_untouched_frames(ops, chunk) -> None:
+    """Any zeroed, overwritten or deleted runs of bytes, fed in any chunking: the parser
+    never raises, returns every frame no damage touched exactly as it was (but for up to
+    two frames after each damage, which a garbled frame number may cost), and anything
+    else it returns is a frame it can read."""
+    data, spans = _ti_stream(8)
+    clean = {f.frame: f for f in ti.TIParser().feed(data)}
+    buf = bytearray(data)
+    origin = np.arange(len(data))  # each byte's offset in the clean stream
+    hit = np.zeros(len(data), dtype=bool)  # clean bytes overwritten or deleted
+    for kind, at, n, junk in ops:
+        at %= len(buf)
+        end = min(len(buf), at + n)
+        hit[origin[at:end]] = True
+        if kind == "zero":
+            buf[at:end] = bytes(end - at)
+        elif kind == "junk":
+            buf[at:end] = (junk * n)[: end - at]
+        else:
+            del buf[at:end]
+            origin = np.delete(origin, np.s_[at:end])
+    touched = {k + 1 for k, (a, b) in enumerate(spans) if hit[a:b].any()}
+    parser = ti.TIParser()
+    out = []
+    for i in range(0, len(buf), chunk):
+        out += parser.feed(bytes(buf[i : i + chunk]))
+    out += parser.close()
+    got = {f.frame: f for f in out}
+    intact = [k for k in clean if k not in touched]
+    kept = [k for k in intact if k in got and _same_frame(got[k], clean[k])]
+    assert len(kept) >= len(intact) - 2 * len(touched)
+    for f in out:
+        assert f.points is None or f.points.shape[1] == 5
+        assert f.target_ids is None or len(f.target_ids) == len(f.targets)
+
+
+def test_ti_config_reads_period_and_tilt(tmp_path, shared_data) -> None:
+    cfg = ti.read_ti_config(shared_data / "ti" / "iwr6843-people-tracking-3d.cfg")
+    assert (cfg.frame_period_s, cfg.height_m, cfg.elevation_tilt_deg) == (0.055, 2.0, 15.0)
+    p = tmp_path / "new.cfg"
+    p.write_text(
+        "% newer demos\nsensorPosition 0 0 1.6 0 10 % x y h az el\nframeCfg 0 2 64 0 100 1 0\n"
+    )
+    cfg = ti.read_ti_config(p)
+    assert (cfg.frame_period_s, cfg.height_m, cfg.elevation_tilt_deg) == (0.1, 1.6, 10.0)
+    p.write_text("frameCfg 0 2 64 0 x 1 0\n")
+    with pytest.raises(FormatError) as ei:
+        ti.read_ti_config(p)
+    assert ei.value.line == 1 and ei.value.field == "frameCfg"
+
+
+def test_real_ti_capture(shared_data) -> None:
+    """The real IWR6843 capture (392 frames, numbers 1-394, partly zeroed or garbled): every
+    intact frame is kept, and what comes out is physically plausible."""
+    path = shared_data / "ti" / "iwr6843-people-tracking-3d.bin"
+    cfg = ti.read_ti_config(shared_data / "ti" / "iwr6843-people-tracking-3d.cfg")
+    stats = ti.TIStats()
+    frames = list(ti.read_ti(path, stats=stats))
+    nums = [f.frame for f in frames]
+    assert nums == sorted(set(nums))
+    # 266 and 283 are not in the capture; 282 is cut short by what is left of 283
+    assert sorted(set(range(1, 395)) - set(nums)) == [266, 282, 283]
+    assert stats.truncated == 2 and stats.bad_header == 0 and stats.bad_number == 0
+    assert all(f.points is not None for f in frames)
+    # the same frames from any chunking (a serial port delivers whatever it has)
+    parser, again = ti.TIParser(), []
+    data = path.read_bytes()
+    for i in range(0, len(data), 97):
+        again += parser.feed(data[i : i + 97])
+    assert [f.frame for f in again + parser.close()] == nums
+    kw = {"frame_period_s": cfg.frame_period_s, "elevation_tilt_deg": cfg.elevation_tilt_deg}
+    msgs = list(ti.ti_messages(frames, "ti", **kw))
+    counts = [m.n_tracks for m in msgs]
+    assert 150 < len(msgs) < len(frames) and max(counts) == 3 and min(counts) == 0  # 1-3 people
+    xy = np.concatenate([m.states[:, :2] for m in msgs])
+    # TI's tracker keeps its targets inside the cfg's boundaryBox (x -3..3, y 0..8)
+    assert (np.abs(xy[:, 0]) <= 3.05).all() and ((xy[:, 1] >= -0.05) & (xy[:, 1] <= 8.05)).all()
+    pts = np.concatenate([m.points for m in msgs])
+    # no point at the antenna: the zeroed runs inside point clouds are cut off
+    assert np.linalg.norm(pts[:, :3], axis=1).min() > 0.1 and stats.points_cut > 100
+    height = pts[:, 2] + cfg.height_m  # levelled: above the floor
+    lo, hi = np.percentile(height, [5, 95])
+    assert 0.0 < lo < hi < 2.2 and np.abs(pts[:, 3]).max() < 10.0
+    # TI reuses an id once its target is gone; the messages' ids are fresh each time
+    lives = {}
+    for m in msgs:
+        for i in m.track_ids.tolist():
+            lives.setdefault(i, []).append(m.frame)
+    assert len(lives) > 3 and all(v == sorted(v) for v in lives.values())

@@ -110,6 +110,52 @@ def cmd_track(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import_ti(a: argparse.Namespace) -> int:
+    from oracle_radar.io.recording import write_recording
+    from oracle_radar.io.ti import TIStats, read_ti, read_ti_config, ti_messages
+    from oracle_radar.sensor.tracker import count_static
+
+    cfg = read_ti_config(a.cfg) if a.cfg else None
+    period = a.frame_period if a.frame_period is not None else cfg and cfg.frame_period_s
+    if not period or period <= 0:
+        raise CliError("the frame period is unknown: give --frame-period or a --cfg with frameCfg")
+    tilt = a.elevation_tilt
+    if tilt is None:
+        tilt = cfg.elevation_tilt_deg if cfg and cfg.elevation_tilt_deg is not None else 0.0
+    for name in ("pos_std", "vel_std"):
+        if not getattr(a, name) > 0:
+            raise CliError(f"--{name.replace('_', '-')} must be positive")
+    stats, skipped = TIStats(), [0]
+    msgs = ti_messages(
+        read_ti(a.capture, stats=stats),
+        a.radar,
+        frame_period_s=period,
+        t0=a.t0,
+        elevation_tilt_deg=tilt,
+        tracks=not a.points_only,
+        points=not a.no_points,
+        pos_std_m=a.pos_std,
+        vel_std_mps=a.vel_std,
+        skipped=skipped,
+    )
+    tally: dict = {}
+    n = write_recording(a.output, count_static(msgs, tally), point_decimals=4)
+    what = "points" if a.points_only else "TI's tracks"
+    print(f"{a.capture}: {stats.summary()}")
+    if tally:
+        total, zero = tally[a.radar]
+        print(
+            f"{100 * zero / total:.0f} % of the {total} points written have zero doppler "
+            "(static; --static-doppler 0 drops them before oracle's tracker)"
+        )
+    print(
+        f"wrote {n} messages with {what} to {a.output} (frame period {period:g} s, "
+        f"elevation tilt {tilt:g} deg; {skipped[0]} frames left out: "
+        f"{'points' if a.points_only else 'target list'} lost)"
+    )
+    return 0
+
+
 def cmd_evaluate(a: argparse.Namespace) -> int:
     from oracle_radar.io.poses import read_poses
     from oracle_radar.io.tables import read_fused, read_truth
@@ -548,6 +594,36 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--keep-points", action="store_true", help="keep points beside tracks")
     _add_tracker_options(s)
     s.set_defaults(func=cmd_track)
+
+    s = sub.add_parser(
+        "import-ti",
+        help="a capture of a TI People Tracking radar's data port as a recording",
+        description="Read the UART frames of TI's 3D People Tracking demo (TLVs 1020 points, "
+        "1010 targets), skip what is damaged, write radar messages: TI's targets as tracks "
+        "(with points), or points only for oracle's own tracker (--points-only).",
+    )
+    s.add_argument("capture", help="bytes as they came off the data port (.bin)")
+    s.add_argument("-o", "--output", required=True, help="output recording (.jsonl[.gz])")
+    s.add_argument("--radar", required=True, help="the radar's name in the recording")
+    s.add_argument("--cfg", help="the chirp configuration (.cfg): frame period, elevation tilt")
+    s.add_argument("--frame-period", type=float, metavar="S", help="seconds between frames")
+    s.add_argument("--t0", type=float, default=0.0, help="time of the first frame (default 0)")
+    s.add_argument(
+        "--elevation-tilt",
+        type=float,
+        metavar="DEG",
+        help="downward tilt of the radar, levelled out of points and tracks (default: the "
+        "cfg's sensorPosition, else 0)",
+    )
+    s.add_argument("--points-only", action="store_true", help="write points, not TI's tracks")
+    s.add_argument("--no-points", action="store_true", help="write TI's tracks without points")
+    s.add_argument(
+        "--pos-std", type=float, default=0.1, metavar="M", help="position std of TI's tracks"
+    )
+    s.add_argument(
+        "--vel-std", type=float, default=0.5, metavar="MPS", help="velocity std of TI's tracks"
+    )
+    s.set_defaults(func=cmd_import_ti)
 
     s = sub.add_parser("evaluate", help="CLEAR-MOT of fused tracks against ground truth")
     s.add_argument("--truth", required=True, help="truth CSV (t,person,x,y), world frame")
