@@ -110,18 +110,26 @@ def cmd_track(a: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_import_ti(a: argparse.Namespace) -> int:
-    from oracle_radar.io.recording import write_recording
-    from oracle_radar.io.ti import TIStats, read_ti, read_ti_config, ti_messages
-    from oracle_radar.sensor.tracker import count_static
+def _ti_settings(a: argparse.Namespace, need_period: bool) -> tuple[float | None, float]:
+    """(frame period s, downward tilt deg) of a TI radar: the options, else its --cfg."""
+    from oracle_radar.io.ti import read_ti_config
 
     cfg = read_ti_config(a.cfg) if a.cfg else None
     period = a.frame_period if a.frame_period is not None else cfg and cfg.frame_period_s
-    if not period or period <= 0:
+    if need_period and (not period or period <= 0):
         raise CliError("the frame period is unknown: give --frame-period or a --cfg with frameCfg")
     tilt = a.elevation_tilt
     if tilt is None:
         tilt = cfg.elevation_tilt_deg if cfg and cfg.elevation_tilt_deg is not None else 0.0
+    return period, tilt
+
+
+def cmd_import_ti(a: argparse.Namespace) -> int:
+    from oracle_radar.io.recording import write_recording
+    from oracle_radar.io.ti import TIStats, read_ti, ti_messages
+    from oracle_radar.sensor.tracker import count_static
+
+    period, tilt = _ti_settings(a, need_period=True)
     for name in ("pos_std", "vel_std"):
         if not getattr(a, name) > 0:
             raise CliError(f"--{name.replace('_', '-')} must be positive")
@@ -153,6 +161,157 @@ def cmd_import_ti(a: argparse.Namespace) -> int:
         f"elevation tilt {tilt:g} deg; {skipped[0]} frames left out: "
         f"{'points' if a.points_only else 'target list'} lost)"
     )
+    return 0
+
+
+def _live():
+    """The service modules, or a clear reason why they cannot run."""
+    try:
+        import paho.mqtt.client  # noqa: F401
+    except ImportError:
+        raise CliError(
+            "the live service needs paho-mqtt: pip install 'oracle-radar[live]'"
+        ) from None
+    from oracle_radar.service import bus
+
+    return bus
+
+
+def cmd_serve(a: argparse.Namespace) -> int:
+    import signal
+    import time
+
+    bus = _live()
+    from oracle_radar.fusion import FusionConfig, slots_to_table
+    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.tables import write_fused
+    from oracle_radar.service.fusion import FusionService, slot_json
+
+    poses = read_poses(a.poses)
+    if not a.slot > 0:
+        raise CliError("--slot must be a positive number of seconds")
+    host, port = bus.parse_address(a.broker)
+    try:
+        client = bus.MqttBus(host, port)
+    except bus.BusError as exc:
+        raise CliError(str(exc)) from None
+    view = None
+    if a.web is not None:
+        from oracle_radar.service.web import LiveView
+
+        view = LiveView(a.web_host, a.web, lambda: service.center.stats.as_dict())
+        print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
+
+    def on_slot(slot) -> None:
+        body = slot_json(slot)
+        client.publish(bus.FUSED_TOPIC, body)
+        if view is not None:
+            view.publish(body)
+
+    service = FusionService(
+        poses.poses, FusionConfig(slot_s=a.slot), record=a.record, on_slot=on_slot
+    )
+    client.subscribe(bus.RADAR_TOPIC + "#", lambda topic, payload: service.receive(payload, topic))
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+    print(
+        f"fusing radars {', '.join(poses.names)} from {host}:{port}, slots of {a.slot:g} s",
+        flush=True,
+    )
+    start = time.time()
+    while not stop:
+        time.sleep(min(a.slot / 2, 0.05))
+        service.tick()
+        now = time.time()
+        if a.duration is not None and now - start >= a.duration:
+            break
+        if a.idle_exit is not None and service.last_rx is not None:
+            if now - service.last_rx >= a.idle_exit:
+                break
+    service.close()
+    client.close()
+    if view is not None:
+        view.close()
+    st = service.center.stats
+    if a.output:
+        write_fused(a.output, slots_to_table(service.slots))
+    print(
+        f"received {service.received} messages, accepted {st.accepted}; late {st.late}, "
+        f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
+        f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
+    )
+    if a.record and service.t0 is not None:
+        print(
+            f"oracle fuse {a.record} --poses {a.poses} --slot {a.slot!r} --t0 {service.t0!r} "
+            f"--until {service.center.clock!r} gives the same fused tracks"
+        )
+    return 0
+
+
+def cmd_node(a: argparse.Namespace) -> int:
+    import time
+
+    bus = _live()
+    from oracle_radar.io.recording import iter_recording
+    from oracle_radar.io.ti import TIStats, read_ti, ti_messages
+    from oracle_radar.service.node import paced, run_node, serial_ti_messages
+
+    sources = [x for x in (a.replay, a.ti_capture, a.ti_serial) if x]
+    if len(sources) != 1:
+        raise CliError("give one source: --replay, --ti-capture or --ti-serial")
+    stats = TIStats()
+    if a.replay:
+        msgs = paced(iter_recording(a.replay, radars=_radars(a.radars)))
+    else:
+        if not a.radar:
+            raise CliError("a TI source needs --radar NAME")
+        period, tilt = _ti_settings(a, need_period=bool(a.ti_capture))
+        kw = {"elevation_tilt_deg": tilt, "tracks": not a.points_only}
+        if a.ti_capture:
+            frames = read_ti(a.ti_capture, stats=stats)
+            msgs = paced(ti_messages(frames, a.radar, frame_period_s=period, **kw))
+        else:
+            try:
+                import serial
+            except ImportError:
+                raise CliError(
+                    "--ti-serial needs pyserial: pip install 'oracle-radar[live]'"
+                ) from None
+            try:
+                port = serial.Serial(a.ti_serial, a.baud, timeout=0.1)
+            except (serial.SerialException, OSError) as exc:
+                raise CliError(f"{a.ti_serial}: {exc}") from None
+
+            last = [None]  # when bytes last came
+
+            def read() -> bytes:
+                try:
+                    data = port.read(max(1, port.in_waiting))
+                except (serial.SerialException, OSError):
+                    raise EOFError from None  # the device went away
+                now = time.monotonic()
+                if data:
+                    last[0] = now
+                elif a.eof_idle is not None and last[0] is not None:
+                    if now - last[0] >= a.eof_idle:
+                        raise EOFError
+                return data
+
+            msgs = serial_ti_messages(read, a.radar, stats=stats, **kw)
+    host, port_ = bus.parse_address(a.broker)
+    try:
+        client = bus.MqttBus(host, port_)
+    except bus.BusError as exc:
+        raise CliError(str(exc)) from None
+    try:
+        n = run_node(msgs, client.publish, tracker=_tracker_config(a))
+    except KeyboardInterrupt:
+        n = None
+    client.close()
+    if not a.replay:
+        print(f"{a.ti_capture or a.ti_serial}: {stats.summary()}")
+    print(f"published {n if n is not None else 'some'} track sets to {host}:{port_}")
     return 0
 
 
@@ -275,7 +434,9 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary), **kw)
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
-    slots, center = fuse_messages(msgs, {r: poses.poses[r] for r in names}, cfg)
+    slots, center = fuse_messages(
+        msgs, {r: poses.poses[r] for r in names}, cfg, t0=a.t0, until=a.until
+    )
     table = slots_to_table(slots)
     write_fused(a.output, table)
     st = center.stats
@@ -625,6 +786,55 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.set_defaults(func=cmd_import_ti)
 
+    s = sub.add_parser(
+        "serve",
+        help="the fusion service: radar messages from an MQTT broker, fused tracks back",
+        description="Subscribe to oracle/radar/# on the broker, fuse with the fusion center "
+        "(slots of --slot s on this machine's clock), publish every slot on oracle/fused, "
+        "and optionally record what arrived (with rx) and serve a live web view.",
+    )
+    s.add_argument("--poses", required=True, help="poses file of the radars")
+    s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
+    s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
+    s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")
+    s.add_argument("-o", "--output", help="fused tracks CSV written at the end")
+    s.add_argument("--web", type=int, metavar="PORT", help="serve the live view on PORT (0: any)")
+    s.add_argument("--web-host", default="127.0.0.1", help="address of the live view")
+    s.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    s.add_argument(
+        "--idle-exit", type=float, metavar="S", help="stop S seconds after the last message"
+    )
+    s.set_defaults(func=cmd_serve)
+
+    s = sub.add_parser(
+        "node",
+        help="a radar node: publish a radar's track sets on an MQTT broker",
+        description="Publish radar messages on oracle/radar/NAME: a recording replayed at "
+        "its pace (timestamps moved to now), a TI capture replayed likewise, or a TI radar's "
+        "data port read live. Points are tracked first (oracle's per-radar tracker).",
+    )
+    s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
+    s.add_argument("--replay", metavar="RECORDING", help="replay a recording in real time")
+    s.add_argument("--radars", help="with --replay: only these radars")
+    s.add_argument("--ti-capture", metavar="BIN", help="replay a TI data-port capture")
+    s.add_argument("--ti-serial", metavar="DEVICE", help="read a TI radar's data port")
+    s.add_argument("--baud", type=int, default=921600, help="data port baud rate")
+    s.add_argument(
+        "--eof-idle",
+        type=float,
+        metavar="S",
+        help="with --ti-serial: stop once bytes have come and then none for S seconds",
+    )
+    s.add_argument("--radar", help="the TI radar's name")
+    s.add_argument("--cfg", help="the TI chirp configuration (.cfg)")
+    s.add_argument("--frame-period", type=float, metavar="S", help="TI frame period (s)")
+    s.add_argument("--elevation-tilt", type=float, metavar="DEG", help="TI downward tilt")
+    s.add_argument(
+        "--points-only", action="store_true", help="TI: track the points, not TI's targets"
+    )
+    _add_tracker_options(s)
+    s.set_defaults(func=cmd_node)
+
     s = sub.add_parser("evaluate", help="CLEAR-MOT of fused tracks against ground truth")
     s.add_argument("--truth", required=True, help="truth CSV (t,person,x,y), world frame")
     s.add_argument("--truth-poses", required=True, help="true radar poses (world frame)")
@@ -671,6 +881,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--poses", required=True, help="poses file (true or from oracle calibrate)")
     s.add_argument("-o", "--output", required=True, help="fused tracks CSV to write")
     s.add_argument("--radars", help="comma-separated radars to fuse (default: all)")
+    s.add_argument(
+        "--t0",
+        type=float,
+        metavar="S",
+        help="origin of the slot grid, tau_0 (default: one slot before the first timestamp; "
+        "give the one oracle serve printed to reproduce its output from its recording)",
+    )
+    s.add_argument(
+        "--until",
+        type=float,
+        metavar="S",
+        help="after the last message, process the slots due by this fusion-center clock "
+        "(as oracle serve does until it stops; it prints its own)",
+    )
     s.add_argument(
         "--slot", type=float, help="slot length T_c in s (default: the radars' median frame period)"
     )

@@ -1232,13 +1232,20 @@ def fuse_messages(
     messages: Iterable[RadarMessage],
     poses: PoseSet | Mapping[str, Pose2D],
     config: FusionConfig | None = None,
+    *,
+    t0: float | None = None,
+    until: float | None = None,
 ) -> tuple[list[SlotOutput], FusionCenter]:
     """Offline fusion of a recording, exactly as the live center would see it.
 
     With arrival times (``rx``) the messages are pushed in arrival order and the center's
     clock is ``rx``: before each message every slot whose deadline has passed is processed,
     so a message arriving after its slot closed is late, as it would be live. Without
-    ``rx`` the messages are taken in timestamp order with no latency.
+    ``rx`` the messages are taken in timestamp order with no latency. ``t0`` (tau_0, the
+    slot grid's origin) defaults to one slot before the earliest timestamp; ``until``
+    (a fusion-center clock) processes the slots due by then after the last message, as a
+    live center does until it stops. A live service's tau_0 and last clock reproduce its
+    output exactly from its recording.
     """
     msgs = [m for m in messages if m.has_tracks]
     cfg = config or FusionConfig()
@@ -1249,13 +1256,16 @@ def fuse_messages(
     live = bool(msgs) and all(m.rx is not None for m in msgs)
     order = sorted(msgs, key=(lambda m: m.rx) if live else (lambda m: m.t))
     # tau_0: one slot before the earliest timestamp, whatever order the messages come in
-    t0 = min(m.t for m in msgs) - cfg.slot_s if msgs else None
+    if t0 is None and msgs:
+        t0 = min(m.t for m in msgs) - cfg.slot_s
     center = FusionCenter(poses, cfg, t0=t0)
     out: list[SlotOutput] = []
     for msg in order:
         if live:
             out += center.step(msg.rx)
         center.push(msg)
+    if until is not None:
+        out += center.step(until)
     out += center.flush()
     return out, center
 

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -372,7 +372,8 @@ def ti_messages(
     frames: Iterable[TIFrame],
     radar: str,
     *,
-    frame_period_s: float,
+    frame_period_s: float | None = None,
+    clock: Callable[[], float] | None = None,
     t0: float = 0.0,
     elevation_tilt_deg: float = 0.0,
     tracks: bool = True,
@@ -381,7 +382,8 @@ def ti_messages(
     vel_std_mps: float = 0.5,
     skipped: list[int] | None = None,
 ) -> Iterator[RadarMessage]:
-    """Radar messages of TI frames: ``t = t0 + (frame - first frame) * frame_period_s``.
+    """Radar messages of TI frames: ``t = t0 + (frame - first frame) * frame_period_s``, or
+    with ``clock`` (live, frames taken as they complete) ``t = clock()`` for each frame.
 
     With ``tracks``, a message per frame whose target list is known, with the targets as
     tracks (state ``[x, y, vx, vy]``, covariance ``diag(pos_std_m^2, pos_std_m^2,
@@ -391,8 +393,10 @@ def ti_messages(
     tilted down by that much): y along the boresight's ground projection, z up, origin at
     the antenna. Frames left out are counted in ``skipped[0]``.
     """
-    if not (math.isfinite(frame_period_s) and frame_period_s > 0):
-        raise ValueError("frame_period_s must be a positive number of seconds")
+    if clock is None and not (
+        frame_period_s is not None and math.isfinite(frame_period_s) and frame_period_s > 0
+    ):
+        raise ValueError("frame_period_s must be a positive number of seconds (or give clock)")
     if not (tracks or points):
         raise ValueError("nothing to write: neither tracks nor points")
     a = math.radians(elevation_tilt_deg)
@@ -404,7 +408,7 @@ def ti_messages(
     for f in frames:
         if first is None:
             first = f.frame
-        t = t0 + (f.frame - first) * frame_period_s
+        t = clock() if clock is not None else t0 + (f.frame - first) * frame_period_s
         pts = None
         if points and f.points is not None:
             p = f.points.copy()

@@ -1,0 +1,84 @@
+"""A radar node: what runs beside each radar, publishing its messages on the bus.
+
+Sources: a recording replayed at its recorded pace (timestamps moved to now, as if the
+radars were live), a TI capture replayed the same way, or a TI radar's data port read
+live (a serial device; each frame stamped with the node's clock when it is complete).
+Messages with points and no tracks go through the per-radar tracker first, so the bus
+carries track sets.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable, Iterator
+
+from oracle_radar.io.recording import RadarMessage, message_to_dict
+from oracle_radar.io.ti import TIParser, TIStats, ti_messages
+from oracle_radar.sensor.tracker import TrackerConfig, track_messages
+from oracle_radar.service.bus import RADAR_TOPIC
+
+
+def encode(msg: RadarMessage) -> bytes:
+    """A radar message as the bytes of one MQTT message (the recording format's JSON)."""
+    return json.dumps(message_to_dict(msg, point_decimals=4), separators=(",", ":")).encode()
+
+
+def paced(
+    messages: Iterable[RadarMessage],
+    *,
+    clock: Callable[[], float] = time.time,
+    sleep: Callable[[float], None] = time.sleep,
+) -> Iterator[RadarMessage]:
+    """Messages at their recorded pace (by ``rx`` where a message has it, else ``t``), each
+    restamped ``t + (start - first)`` so that it looks live; ``rx`` is dropped (the fusion
+    service stamps its own)."""
+    start = first = None
+    for msg in messages:
+        when = msg.rx if msg.rx is not None else msg.t
+        if first is None:
+            start, first = clock(), when
+        wait = start + (when - first) - clock()
+        if wait > 0:
+            sleep(wait)
+        yield msg.replace(t=msg.t + (start - first), rx=None)
+
+
+def serial_ti_messages(
+    read: Callable[[], bytes],
+    radar: str,
+    *,
+    clock: Callable[[], float] = time.time,
+    stats: TIStats | None = None,
+    **kw,
+) -> Iterator[RadarMessage]:
+    """Radar messages from a TI data port: ``read()`` returns the bytes available (b""
+    when none came in its timeout); the stream ends when it raises EOFError. Each frame is
+    stamped with ``clock()`` once it is complete; ``kw`` as :func:`ti_messages`."""
+    parser = TIParser(stats=stats if stats is not None else TIStats())
+
+    def frames() -> Iterator:
+        while True:
+            try:
+                data = read()
+            except EOFError:
+                return
+            yield from parser.feed(data)
+
+    return ti_messages(frames(), radar, clock=clock, **kw)
+
+
+def run_node(
+    messages: Iterable[RadarMessage],
+    publish: Callable[[str, bytes], None],
+    *,
+    tracker: TrackerConfig | None = None,
+) -> int:
+    """Publish each message (tracked first when it has only points) on
+    ``oracle/radar/<name>``; returns how many were published."""
+    n = 0
+    for msg in track_messages(messages, tracker):
+        if msg.has_tracks:
+            publish(RADAR_TOPIC + msg.radar, encode(msg))
+            n += 1
+    return n

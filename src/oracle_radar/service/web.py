@@ -1,0 +1,141 @@
+"""The live web view of the fusion service (standard library HTTP, loopback by default).
+
+- ``/``: a page that draws the fused tracks (top-down, the central frame) and lists them,
+  updated from ``/events``;
+- ``/events``: server-sent events, one ``data: {slot JSON}`` per fused slot (the
+  ``oracle/fused`` payload);
+- ``/tracks``: the latest slot's JSON; ``/stats``: the fusion center's counters.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+PAGE = """<!doctype html>
+<html><head><meta charset="utf-8"><title>oracle-radar: live tracks</title>
+<style>body{font-family:sans-serif;margin:1em}canvas{border:1px solid #999}
+#status{color:#555}</style></head>
+<body><h1>Fused tracks</h1>
+<p id="status">waiting for the first slot</p>
+<canvas id="view" width="640" height="480"></canvas>
+<ul id="tracks"></ul>
+<script>
+const cv = document.getElementById("view"), g = cv.getContext("2d");
+const list = document.getElementById("tracks"), status = document.getElementById("status");
+const trail = new Map();  // id -> recent positions
+let slots = 0;
+function draw(slot) {
+  slots += 1;
+  for (const t of slot.tracks) {
+    const p = trail.get(t.id) || []; p.push([t.x, t.y]); trail.set(t.id, p.slice(-60));
+  }
+  const live = new Set(slot.tracks.map(t => t.id));
+  for (const id of [...trail.keys()]) if (!live.has(id)) trail.delete(id);
+  let pts = [...trail.values()].flat();
+  if (!pts.length) pts = [[0, 0]];
+  const xs = pts.map(p => p[0]), ys = pts.map(p => p[1]);
+  const x0 = Math.min(...xs, 0) - 1, x1 = Math.max(...xs, 0) + 1;
+  const y0 = Math.min(...ys, 0) - 1, y1 = Math.max(...ys, 0) + 1;
+  const s = Math.min(cv.width / (x1 - x0), cv.height / (y1 - y0));
+  const X = x => (x - x0) * s, Y = y => cv.height - (y - y0) * s;
+  g.clearRect(0, 0, cv.width, cv.height);
+  g.fillStyle = "#000"; g.fillRect(X(0) - 4, Y(0) - 4, 8, 8);  // the reference radar
+  for (const [id, p] of trail) {
+    g.strokeStyle = g.fillStyle = `hsl(${(id * 67) % 360},70%,40%)`;
+    g.beginPath(); p.forEach(([x, y], k) => k ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y)));
+    g.stroke(); const [x, y] = p[p.length - 1];
+    g.beginPath(); g.arc(X(x), Y(y), 6, 0, 2 * Math.PI); g.fill();
+    g.fillText(String(id), X(x) + 8, Y(y) - 8);
+  }
+  list.replaceChildren(...slot.tracks.map(t => {
+    const li = document.createElement("li"); li.className = "track"; li.dataset.id = t.id;
+    li.textContent = `track ${t.id}: x ${t.x.toFixed(2)} m, y ${t.y.toFixed(2)} m`;
+    return li;
+  }));
+  status.textContent = `t = ${slot.t.toFixed(2)} s, ${slot.tracks.length} tracks, ${slots} slots`;
+  status.dataset.slots = slots;
+}
+new EventSource("events").onmessage = e => draw(JSON.parse(e.data));
+</script></body></html>
+"""
+
+
+class LiveView:
+    """Serves the page and streams slots to every connected browser. :meth:`publish`
+    (thread-safe) hands it each slot's JSON; ``stats()`` gives ``/stats``."""
+
+    def __init__(self, host: str, port: int, stats: Callable[[], dict]) -> None:
+        self._cond = threading.Condition()
+        self._latest: bytes = b'{"t": null, "tracks": []}'
+        self._seq = 0
+        self._closed = False
+        view = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args) -> None:  # quiet
+                pass
+
+            def _send(self, code: int, kind: str, body: bytes) -> None:
+                self.send_response(code)
+                self.send_header("Content-Type", kind)
+                self.send_header("Content-Length", str(len(body)))
+                self.send_header("Cache-Control", "no-store")
+                self.end_headers()
+                self.wfile.write(body)
+
+            def do_GET(self) -> None:
+                path = self.path.split("?", 1)[0]
+                if path == "/":
+                    self._send(200, "text/html; charset=utf-8", PAGE.encode())
+                elif path == "/tracks":
+                    with view._cond:
+                        body = view._latest
+                    self._send(200, "application/json", body)
+                elif path == "/stats":
+                    self._send(200, "application/json", json.dumps(stats()).encode())
+                elif path == "/events":
+                    view._stream(self)
+                else:
+                    self._send(404, "text/plain", b"not found\n")
+
+        self.server = ThreadingHTTPServer((host, port), Handler)
+        self.server.daemon_threads = True
+        self.port = self.server.server_address[1]
+        self._thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self._thread.start()
+
+    def _stream(self, h: BaseHTTPRequestHandler) -> None:
+        h.send_response(200)
+        h.send_header("Content-Type", "text/event-stream")
+        h.send_header("Cache-Control", "no-store")
+        h.end_headers()
+        with self._cond:
+            seq = self._seq
+        try:
+            while True:
+                with self._cond:
+                    self._cond.wait_for(lambda s=seq: self._seq > s or self._closed, timeout=15)
+                    if self._closed:
+                        return
+                    fresh, seq, body = self._seq > seq, self._seq, self._latest
+                # a comment line keeps idle connections open through proxies
+                h.wfile.write(b"data: " + body + b"\n\n" if fresh else b": idle\n\n")
+                h.wfile.flush()
+        except (BrokenPipeError, ConnectionResetError):
+            return  # the browser went away
+
+    def publish(self, slot_json: bytes) -> None:
+        with self._cond:
+            self._latest = slot_json
+            self._seq += 1
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        self.server.shutdown()
+        self.server.server_close()

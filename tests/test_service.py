@@ -1,0 +1,237 @@
+"""The live deployment: nodes and the fusion service over a real MQTT broker (mosquitto or
+amqtt on loopback, the ``broker`` fixture), the web view over real HTTP, a TI radar on a
+real pseudo-terminal. Oracles: the offline fusion of the service's own recording (exactly
+equal), the truth of the simulated walk, the offline import of the same TI bytes."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+
+from conftest import run_oracle
+from oracle_radar.fusion import FusionConfig
+from oracle_radar.io import read_fused, read_poses, read_recording, read_truth, write_poses
+from oracle_radar.io.ti import read_ti, read_ti_config, ti_messages
+from oracle_radar.metrics.evaluate import evaluate_fused
+from oracle_radar.service.bus import RADAR_TOPIC, MqttBus, parse_address
+from oracle_radar.service.fusion import FusionService
+from oracle_radar.service.web import LiveView
+
+
+def _oracle_bg(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "oracle_radar.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _get(url: str, timeout: float = 5.0) -> bytes:
+    with urllib.request.urlopen(url, timeout=timeout) as r:
+        return r.read()
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    d = tmp_path_factory.mktemp("walk")
+    p = run_oracle(
+        "simulate", "--setup", "1", "--people", "2", "--duration", "5", "--seed", "21",
+        "-o", str(d),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    # fused tracks in r1's frame, as oracle evaluate expects them
+    write_poses(d / "poses-r1.json", read_poses(d / "poses.json").relative_to("r1"))
+    return d
+
+
+def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> None:
+    """Four radars replayed in real time through the broker into ``oracle serve``: what it
+    fuses live equals, byte for byte, ``oracle fuse`` of its recording with the slot grid
+    and last clock it prints; it tracks the people as well as fusing the simulated
+    recording offline; the live view streams the slots meanwhile."""
+    rec, live = tmp_path / "received.jsonl", tmp_path / "live.csv"
+    serve = _oracle_bg(
+        "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", broker,
+        "--record", str(rec), "-o", str(live), "--idle-exit", "1.5", "--web", "0",
+    )  # fmt: skip
+    url = re.search(r"live view on (\S+)", serve.stdout.readline()).group(1)
+    assert "fusing radars r1, r2, r3, r4" in serve.stdout.readline()
+    assert b"Fused tracks" in _get(url)
+    events: list[dict] = []
+
+    def listen() -> None:  # a browser's EventSource, in short
+        with urllib.request.urlopen(url + "events", timeout=10) as r:
+            for line in r:
+                if line.startswith(b"data: "):
+                    events.append(json.loads(line[6:]))
+                    if len(events) >= 20:
+                        return
+
+    t = threading.Thread(target=listen, daemon=True)
+    t.start()
+    n = sum(m.has_tracks for m in read_recording(walk / "recording.jsonl"))
+    node = run_oracle("node", "--broker", broker, "--replay", str(walk / "recording.jsonl"))
+    assert node.returncode == 0, node.stderr
+    assert f"published {n} track sets" in node.stdout
+    snapshot = json.loads(_get(url + "tracks"))
+    stats = json.loads(_get(url + "stats"))
+    out, err = serve.communicate(timeout=30)
+    t.join(5)
+    assert serve.returncode == 0, err
+    assert f"received {n} messages, accepted {n}; late 0" in out
+    assert stats["accepted"] > 200 and snapshot["t"] is not None
+    assert len(events) >= 20 and all({"t", "tracks"} <= set(e) for e in events)
+    assert [e["t"] for e in events] == sorted(e["t"] for e in events)
+
+    cmd = re.search(r"(oracle fuse .*) gives the same fused tracks", out).group(1).split()
+    off = tmp_path / "offline.csv"
+    p = run_oracle(*cmd[1:], "-o", str(off))
+    assert p.returncode == 0, p.stderr
+    assert live.read_bytes() == off.read_bytes() and len(read_fused(live)) > 100
+
+    # as good as offline: the node moved every timestamp by one offset; undo it
+    sent = read_recording(walk / "recording.jsonl")
+    got = read_recording(rec)
+    first = {(m.radar, m.frame): m.t for m in sent}
+    shift = np.array([m.t - first[(m.radar, m.frame)] for m in got])
+    assert np.ptp(shift) < 1e-6  # one offset for every message
+    tab = read_fused(live)
+    tab = type(tab)(tab.t - shift.mean(), tab.ids, tab.xy, tab.v)
+    truth, poses = read_truth(walk / "truth.csv"), read_poses(walk / "poses.json")
+    r_live = evaluate_fused(truth, poses, tab, reference="r1")
+    ref = tmp_path / "ref.csv"
+    p = run_oracle(
+        "fuse", str(walk / "recording.jsonl"), "--poses", str(walk / "poses-r1.json"),
+        "--slot", "0.0667", "-o", str(ref),
+    )  # fmt: skip
+    r_off = evaluate_fused(truth, poses, read_fused(ref), reference="r1")
+    assert r_live.mota > 0.9 and r_live.mota >= r_off.mota - 0.03
+
+
+def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path) -> None:
+    """A TI radar's data port on a real pseudo-terminal, fed the real capture at ten times
+    its pace: the node publishes what ``oracle import-ti`` makes of the same bytes, each
+    frame stamped by the node's clock."""
+    import pty
+
+    cap = shared_data / "ti" / "iwr6843-people-tracking-3d.bin"
+    cfg = shared_data / "ti" / "iwr6843-people-tracking-3d.cfg"
+    got: list[dict] = []
+    host, port = parse_address(broker)
+    sub = MqttBus(host, port)
+    sub.subscribe(RADAR_TOPIC + "ti", lambda topic, payload: got.append(json.loads(payload)))
+    master, slave = pty.openpty()
+    node = _oracle_bg(
+        "node", "--broker", broker, "--ti-serial", os.ttyname(slave), "--radar", "ti",
+        "--cfg", str(cfg), "--eof-idle", "1.0",
+    )  # fmt: skip
+    time.sleep(1.0)  # the node opens the device
+    data = cap.read_bytes()
+    frames = [m.start() for m in re.finditer(re.escape(bytes.fromhex("0201040306050807")), data)]
+    os.set_blocking(master, False)  # a node that died must fail the test, not hang it
+    deadline = time.time() + 60
+    for a, b in itertools.pairwise([*frames, len(data)]):
+        chunk = data[a:b]
+        while chunk:
+            assert node.poll() is None and time.time() < deadline, node.stderr.read()
+            try:
+                chunk = chunk[os.write(master, chunk) :]
+            except BlockingIOError:
+                time.sleep(0.001)
+        time.sleep(0.0055)
+    out, err = node.communicate(timeout=30)
+    os.close(master)
+    os.close(slave)
+    time.sleep(0.5)
+    sub.close()
+    assert node.returncode == 0, err
+    want = list(
+        ti_messages(
+            read_ti(cap),
+            "ti",
+            frame_period_s=0.055,
+            elevation_tilt_deg=read_ti_config(cfg).elevation_tilt_deg,
+        )
+    )
+    assert f"published {len(want)} track sets" in out
+    assert [m["frame"] for m in got] == [m.frame for m in want]
+    assert all(
+        [t["id"] for t in m["tracks"]] == w.track_ids.tolist()
+        for m, w in zip(got, want, strict=True)
+    )
+    np.testing.assert_allclose(
+        [t["state"] for m in got for t in m["tracks"]],
+        np.concatenate([w.states for w in want]),
+        atol=1e-4,
+    )
+    t = np.array([m["t"] for m in got])
+    assert (np.diff(t) > 0).all() and abs(t[0] - time.time()) < 60  # the node's clock
+
+
+def test_service_drops_and_counts_what_it_cannot_read() -> None:
+    """Bytes off the bus that are not a radar message are counted, never raised."""
+    clock = iter(np.arange(100.0, 200.0, 0.01)).__next__
+    svc = FusionService({"r1": read_poses_identity()}, FusionConfig(slot_s=0.1), clock=clock)
+    bad = [b"", b"\xff\xfe", b"[1, 2]", b'{"radar": "r1"}', b'{"t": 1}', b"{" * 5000, b"null"]
+    assert not any(svc.receive(b) for b in bad)
+    ok = {"radar": "r1", "t": 100.0, "tracks": [{"id": 1, "state": [0, 1, 0, 0],
+          "cov": np.eye(4).tolist()}]}  # fmt: skip
+    assert svc.receive(json.dumps(ok).encode())
+    assert svc.center.stats.malformed == len(bad) and svc.center.stats.accepted == 1
+    svc.close()
+    assert svc.slots and all(np.isfinite(s.states).all() for s in svc.slots)
+
+
+def read_poses_identity():
+    from oracle_radar.models.pose import Pose2D
+
+    return Pose2D(0.0, 0.0, 0.0)
+
+
+def test_serve_without_a_broker_says_so(tmp_path) -> None:
+    poses = tmp_path / "p.json"
+    poses.write_text('{"reference": "r1", "radars": {"r1": {"x": 0, "y": 0, "theta_deg": 0}}}')
+    p = run_oracle("serve", "--poses", str(poses), "--slot", "0.1", "--broker", "127.0.0.1:1")
+    assert p.returncode == 2 and "cannot reach the broker at 127.0.0.1:1" in p.stderr
+
+
+def test_live_view_serves_page_snapshot_stats_and_events() -> None:
+    view = LiveView("127.0.0.1", 0, lambda: {"accepted": 7})
+    base = f"http://127.0.0.1:{view.port}/"
+    try:
+        assert b"EventSource" in _get(base)
+        assert json.loads(_get(base + "stats")) == {"accepted": 7}
+        got: list[bytes] = []
+        ready = threading.Event()
+
+        def listen() -> None:
+            with urllib.request.urlopen(base + "events", timeout=10) as r:
+                ready.set()
+                for line in r:
+                    if line.startswith(b"data: "):
+                        got.append(line[6:].strip())
+                        return
+
+        t = threading.Thread(target=listen, daemon=True)
+        t.start()
+        ready.wait(5)
+        time.sleep(0.2)
+        body = b'{"t":1.5,"tracks":[{"id":3,"x":1.0,"y":2.0,"vx":0.0,"vy":0.0}]}'
+        view.publish(body)
+        t.join(5)
+        assert got == [body] and _get(base + "tracks") == body
+        with pytest.raises(urllib.error.HTTPError):
+            _get(base + "nope")
+    finally:
+        view.close()
