@@ -235,3 +235,58 @@ def test_live_view_serves_page_snapshot_stats_and_events() -> None:
             _get(base + "nope")
     finally:
         view.close()
+
+
+def _browser():
+    """Headless Chromium under Selenium, or the reason there is none here."""
+    import shutil
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if not (chromium and driver):
+        why = "no Chromium and ChromeDriver here (apt-get install chromium chromium-driver)"
+        if os.environ.get("ORACLE_REQUIRE_BROWSER"):
+            pytest.fail(why)
+        pytest.skip(why)
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        opts.add_argument(arg)
+    opts.binary_location = chromium
+    return webdriver.Chrome(service=Service(driver), options=opts)
+
+
+def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
+    """The page, in headless Chromium: it waits, then each slot from the event stream
+    lists the tracks and paints them (and the reference radar) on the canvas."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    view = LiveView("127.0.0.1", 0, dict)
+    browser = _browser()
+    try:
+        browser.get(f"http://127.0.0.1:{view.port}/")
+        status = browser.find_element(By.ID, "status")
+        assert status.text == "waiting for the first slot"
+        painted = "return [...document.getElementById('view').getContext('2d').getImageData(0, 0, 640, 480).data].filter((v, i) => i % 4 == 3 && v).length"  # noqa: E501
+        assert browser.execute_script(painted) == 0
+        time.sleep(0.5)  # the page opens its event stream
+        for k in range(3):
+            tracks = [{"id": 3, "x": 1.0 + 0.2 * k, "y": 2.0, "vx": 2.0, "vy": 0.0}]
+            if k < 2:
+                tracks.append({"id": 8, "x": -1.0, "y": 3.5, "vx": 0.0, "vy": 0.0})
+            view.publish(json.dumps({"t": 10.0 + 0.1 * k, "tracks": tracks}).encode())
+            WebDriverWait(browser, 10).until(
+                lambda b, n=k + 1: (
+                    b.find_element(By.ID, "status").get_attribute("data-slots") == str(n)
+                )
+            )
+        items = browser.find_elements(By.CSS_SELECTOR, "li.track")
+        assert [i.text for i in items] == ["track 3: x 1.40 m, y 2.00 m"]  # 8 has left
+        assert status.text == "t = 10.20 s, 1 tracks, 3 slots"
+        assert browser.execute_script(painted) > 100
+    finally:
+        browser.quit()
+        view.close()
