@@ -606,6 +606,22 @@ def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_live(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    _live()
+    from oracle_radar.bench.live import format_live, live_latency
+    from oracle_radar.sim.simulate import Scenario
+
+    if not a.duration > 0:
+        raise CliError("--duration must be positive")
+    lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=a.duration, seed=2)
+    r = live_latency(lab)
+    print(format_live(r))
+    _write_json(a.json, dataclasses.asdict(r))
+    return 0 if r.same_output else 1
+
+
 def cmd_bench_speed(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -1061,6 +1077,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-stonesoup", action="store_true", help="skip the Stone Soup comparison")
     s.add_argument("-o", "--output", help="also write speed.md, speed.json, speed.png here")
     s.set_defaults(func=cmd_bench_speed)
+    s = b.add_parser(
+        "live", help="latency of nodes -> MQTT broker -> fusion service, lab replayed live"
+    )
+    s.add_argument(
+        "--duration", type=float, default=20.0, help="seconds of the lab replayed (default 20)"
+    )
+    s.add_argument("--json", help="also write the figures as JSON here")
+    s.set_defaults(func=cmd_bench_live)
     return p
 
 
