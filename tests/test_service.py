@@ -17,6 +17,8 @@ import urllib.request
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import run_oracle
 from oracle_radar.fusion import FusionConfig
@@ -290,3 +292,41 @@ def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
     finally:
         browser.quit()
         view.close()
+
+
+_json = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+    lambda kids: (
+        st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=6), kids, max_size=4)
+    ),
+    max_leaves=12,
+)
+_field = st.sampled_from(["radar", "t", "frame", "tracks", "points", "rx", "id", "state", "cov"])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    payloads=st.lists(
+        st.one_of(
+            st.binary(max_size=64),
+            _json.map(lambda v: json.dumps(v).encode()),
+            st.dictionaries(_field, _json, max_size=5).map(lambda v: json.dumps(v).encode()),
+        ),
+        max_size=12,
+    )
+)
+def test_any_bytes_off_the_bus_never_crash_the_service(payloads) -> None:
+    """Whatever arrives on a radar topic, the service counts it and goes on: no exception,
+    and a valid message after the garbage is still fused."""
+    clock = iter(np.arange(100.0, 200.0, 0.01)).__next__
+    svc = FusionService({"r1": read_poses_identity()}, FusionConfig(slot_s=0.1), clock=clock)
+    for p in payloads:
+        svc.receive(p)
+    ok = {"radar": "r1", "t": 150.0, "tracks": [{"id": 1, "state": [0, 1, 0, 0],
+          "cov": np.eye(4).tolist()}]}  # fmt: skip
+    accepted = svc.receive(json.dumps(ok).encode())
+    svc.close()
+    st_ = svc.center.stats
+    assert st_.messages == len(payloads) + 1
+    assert accepted or st_.late or st_.duplicate or st_.future
+    assert all(np.isfinite(s.states).all() for s in svc.slots)
