@@ -330,3 +330,42 @@ def test_any_bytes_off_the_bus_never_crash_the_service(payloads) -> None:
     assert st_.messages == len(payloads) + 1
     assert accepted or st_.late or st_.duplicate or st_.future
     assert all(np.isfinite(s.states).all() for s in svc.slots)
+
+
+def test_service_calibrates_itself_from_the_people_then_fuses(broker, tmp_path) -> None:
+    """No poses given: the service calibrates from the first 12 s of a 16 s walk as it
+    arrives over the broker (oracle: the simulator's true poses), fuses everything with
+    the poses it found, and its recording and poses file reproduce its output exactly."""
+    sim = tmp_path / "sim"
+    p = run_oracle(
+        "simulate", "--setup", "1", "--people", "2", "--duration", "16", "--seed", "21",
+        "-o", str(sim),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    rec, live, found = tmp_path / "rec.jsonl", tmp_path / "live.csv", tmp_path / "found.json"
+    serve = _oracle_bg(
+        "serve", "--calibrate", "12", "--reference", "r1", "--poses-out", str(found),
+        "--slot", "0.0667", "--broker", broker, "--record", str(rec), "-o", str(live),
+        "--idle-exit", "1.5",
+    )  # fmt: skip
+    assert "calibrating from the first 12 s" in serve.stdout.readline()
+    node = run_oracle("node", "--broker", broker, "--replay", str(sim / "recording.jsonl"))
+    assert node.returncode == 0, node.stderr
+    out, err = serve.communicate(timeout=60)
+    assert serve.returncode == 0, err
+    assert "calibrated: radars r1, r2, r4, r3 in the frame of r1" in out
+    # the calibration shares the service's process: it may delay a message or two past
+    # its slot's deadline (late, in the live run and in its offline replay alike)
+    late = int(re.search(r"late (\d+)", out).group(1))
+    assert late <= 10
+    truth = read_poses(sim / "poses.json").relative_to("r1")
+    got = read_poses(found)
+    for r in ("r2", "r3", "r4"):
+        a, b = got.poses[r], truth.poses[r]
+        assert np.hypot(a.x_m - b.x_m, a.y_m - b.y_m) < 0.15, r
+        assert abs((a.theta_deg - b.theta_deg + 180) % 360 - 180) < 2.0, r
+    cmd = re.search(r"(oracle fuse .*) gives the same fused tracks", out).group(1).split()
+    off = tmp_path / "offline.csv"
+    p = run_oracle(*cmd[1:], "-o", str(off))
+    assert p.returncode == 0, p.stderr
+    assert live.read_bytes() == off.read_bytes() and len(read_fused(live)) > 300

@@ -183,13 +183,15 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig, slots_to_table
-    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.poses import read_poses, write_poses
     from oracle_radar.io.tables import write_fused
-    from oracle_radar.service.fusion import FusionService, slot_json
+    from oracle_radar.service.fusion import CalibratingService, FusionService, slot_json
 
-    poses = read_poses(a.poses)
+    if (a.poses is None) == (a.calibrate is None):
+        raise CliError("give --poses POSES.json, or --calibrate SECONDS to calibrate live")
     if not a.slot > 0:
         raise CliError("--slot must be a positive number of seconds")
+    poses = read_poses(a.poses) if a.poses else None
     host, port = bus.parse_address(a.broker)
     try:
         client = bus.MqttBus(host, port)
@@ -199,7 +201,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if a.web is not None:
         from oracle_radar.service.web import LiveView
 
-        view = LiveView(a.web_host, a.web, lambda: service.center.stats.as_dict())
+        view = LiveView(a.web_host, a.web, lambda: service.stats.as_dict())
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
 
     def on_slot(slot) -> None:
@@ -208,17 +210,39 @@ def cmd_serve(a: argparse.Namespace) -> int:
         if view is not None:
             view.publish(body)
 
-    service = FusionService(
-        poses.poses, FusionConfig(slot_s=a.slot), record=a.record, on_slot=on_slot
-    )
+    def on_poses(found, cal) -> None:
+        if a.poses_out:
+            write_poses(a.poses_out, found)
+        lost = "; ".join(f"{r} not placed: {why}" for r, why in cal.unreachable_.items())
+        print(
+            f"calibrated: radars {', '.join(found.names)} in the frame of {found.reference}"
+            + (f"; {lost}" if lost else ""),
+            flush=True,
+        )
+
+    cfg = FusionConfig(slot_s=a.slot)
+    if poses is not None:
+        service = FusionService(poses.poses, cfg, record=a.record, on_slot=on_slot)
+        what = f"fusing radars {', '.join(poses.names)}"
+    else:
+        try:
+            service = CalibratingService(
+                cfg,
+                reference=a.reference,
+                radars=_radars(a.radars),
+                every_s=a.calibrate,
+                record=a.record,
+                on_slot=on_slot,
+                on_poses=on_poses,
+            )
+        except ValueError as exc:
+            raise CliError(f"--calibrate: {exc}") from None
+        what = f"calibrating from the first {a.calibrate:g} s of messages, then fusing"
     client.subscribe(bus.RADAR_TOPIC + "#", lambda topic, payload: service.receive(payload, topic))
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
-    print(
-        f"fusing radars {', '.join(poses.names)} from {host}:{port}, slots of {a.slot:g} s",
-        flush=True,
-    )
+    print(f"{what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
     start = time.time()
     while not stop:
         time.sleep(min(a.slot / 2, 0.05))
@@ -233,7 +257,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
     client.close()
     if view is not None:
         view.close()
-    st = service.center.stats
+    st = service.stats
     if a.output:
         write_fused(a.output, slots_to_table(service.slots))
     print(
@@ -241,10 +265,17 @@ def cmd_serve(a: argparse.Namespace) -> int:
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
         f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
     )
-    if a.record and service.t0 is not None:
+    if poses is None and service.fusion is None:
         print(
-            f"oracle fuse {a.record} --poses {a.poses} --slot {a.slot!r} --t0 {service.t0!r} "
-            f"--until {service.center.clock!r} gives the same fused tracks"
+            f"oracle: warning: no radar could be calibrated in {service.tries} tries",
+            file=sys.stderr,
+        )
+    used = a.poses or a.poses_out
+    if a.record and used and service.t0 is not None:
+        radars = "" if poses is not None else f" --radars {','.join(service.poses_.names)}"
+        print(
+            f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
+            f"--t0 {service.t0!r} --until {service.until!r} gives the same fused tracks"
         )
     return 0
 
@@ -809,7 +840,17 @@ def build_parser() -> argparse.ArgumentParser:
         "(slots of --slot s on this machine's clock), publish every slot on oracle/fused, "
         "and optionally record what arrived (with rx) and serve a live web view.",
     )
-    s.add_argument("--poses", required=True, help="poses file of the radars")
+    s.add_argument("--poses", help="poses file of the radars (or --calibrate)")
+    s.add_argument(
+        "--calibrate",
+        type=float,
+        metavar="S",
+        help="no poses: calibrate from the first S seconds of messages (again every S s until "
+        "a radar is placed), then fuse them and what follows",
+    )
+    s.add_argument("--reference", help="with --calibrate: the reference radar")
+    s.add_argument("--radars", help="with --calibrate: only these radars")
+    s.add_argument("--poses-out", help="with --calibrate: write the poses found here")
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
     s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")

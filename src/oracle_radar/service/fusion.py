@@ -19,7 +19,7 @@ from pathlib import Path
 
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput
 from oracle_radar.io.errors import FormatError
-from oracle_radar.io.recording import _open_text, message_to_dict, parse_message
+from oracle_radar.io.recording import RadarMessage, _open_text, message_to_dict, parse_message
 from oracle_radar.models.pose import Pose2D
 
 
@@ -30,6 +30,31 @@ def slot_json(slot: SlotOutput) -> bytes:
         for i, x in zip(slot.ids, slot.states, strict=True)
     ]
     return json.dumps({"t": slot.t, "tracks": tracks}, separators=(",", ":")).encode()
+
+
+def _parsed(payload: bytes, rx: float, source: str, stats) -> RadarMessage | None:
+    """A radar message stamped ``rx``, or None (counted malformed in ``stats``)."""
+    try:
+        obj = json.loads(payload)
+        if not isinstance(obj, dict):
+            raise ValueError("not a JSON object")
+        obj["rx"] = rx
+        return parse_message(obj, source=source, drop_bad_tracks=True)
+    except (ValueError, FormatError, RecursionError):
+        stats.messages += 1
+        stats.malformed += 1
+        return None
+
+
+def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
+    """A message's arrival at a service (under its lock): stamped, counted, recorded."""
+    msg = _parsed(payload, svc.clock(), source, stats)
+    svc.received += 1
+    svc.last_rx = svc.clock() if msg is None else msg.rx
+    if msg is not None and svc._record is not None:
+        svc._record.write(json.dumps(message_to_dict(msg), separators=(",", ":")))
+        svc._record.write("\n")
+    return msg
 
 
 class FusionService:
@@ -66,24 +91,13 @@ class FusionService:
         """One message off the bus; whether the center accepted it (every rejection is
         counted in ``center.stats``)."""
         with self._lock:
-            rx = self.clock()
-            self.received += 1
-            self.last_rx = rx
-            try:
-                obj = json.loads(payload)
-                if not isinstance(obj, dict):
-                    raise ValueError("not a JSON object")
-                obj["rx"] = rx
-                msg = parse_message(obj, source=source, drop_bad_tracks=True)
-            except (ValueError, FormatError, RecursionError):
-                self.center.stats.messages += 1
-                self.center.stats.malformed += 1
-                return False
-            if self._record is not None:
-                self._record.write(json.dumps(message_to_dict(msg), separators=(",", ":")))
-                self._record.write("\n")
-            self._emit(self.center.step(rx))
-            return self.center.push(msg)
+            msg = _arrive(self, payload, source, self.center.stats)
+            return msg is not None and self._feed(msg)
+
+    def _feed(self, msg: RadarMessage) -> bool:
+        """Slots due by the message's arrival first, then the message (as offline)."""
+        self._emit(self.center.step(msg.rx))
+        return self.center.push(msg)
 
     def tick(self) -> None:
         """Process every slot whose deadline has passed on the service's clock."""
@@ -102,3 +116,140 @@ class FusionService:
     def t0(self) -> float | None:
         """tau_0 of the slot grid (set by the first message)."""
         return self.center.t0
+
+    @property
+    def stats(self):
+        """The fusion center's counters."""
+        return self.center.stats
+
+    @property
+    def until(self) -> float | None:
+        """The latest clock the center was stepped to (``oracle fuse --until``)."""
+        return self.center.clock
+
+
+class CalibratingService:
+    """A fusion service that first calibrates itself from the people walking by: it keeps
+    the messages that arrive, tries :class:`~oracle_radar.calibration.Calibrator` on them
+    after ``every_s`` seconds of arrivals (and again every ``every_s`` until a radar is
+    placed), then fuses with the poses found: the kept messages first, in arrival order,
+    then the live ones. Radars not placed are left out (counted as unknown radars).
+    ``on_poses(poses, calibrator)`` hears of the poses. Same interface as
+    :class:`FusionService` (``receive``, ``tick``, ``close``, ``slots``, ``t0``)."""
+
+    def __init__(
+        self,
+        config: FusionConfig,
+        *,
+        reference: str | None = None,
+        radars: list[str] | None = None,
+        every_s: float = 20.0,
+        clock: Callable[[], float] = time.time,
+        record: str | Path | None = None,
+        on_slot: Callable[[SlotOutput], None] | None = None,
+        on_poses: Callable | None = None,
+    ) -> None:
+        from oracle_radar.fusion.center import FusionStats
+
+        if not every_s > 0:
+            raise ValueError("every_s must be positive")
+        self.config, self.reference, self.radars = config, reference, radars
+        self.every_s, self.clock, self.on_slot, self.on_poses = every_s, clock, on_slot, on_poses
+        self.fusion: FusionService | None = None
+        self.kept: list[RadarMessage] = []
+        self.tries = 0
+        self.received = 0
+        self.last_rx: float | None = None
+        self._stats = FusionStats()  # malformed messages before the fusion center exists
+        self._next: float | None = None
+        self._busy: threading.Thread | None = None  # a calibration running
+        self._lock = threading.Lock()
+        self._record = _open_text(Path(record), "w") if record else None
+
+    def receive(self, payload: bytes, source: str = "mqtt") -> bool:
+        with self._lock:
+            msg = _arrive(self, payload, source, self.stats)
+            if msg is None:
+                return False
+            if self.fusion is not None:
+                with self.fusion._lock:
+                    return self.fusion._feed(msg)
+            self.kept.append(msg)
+            if self._next is None:
+                self._next = msg.rx + self.every_s
+            if msg.rx >= self._next and not (self._busy and self._busy.is_alive()):
+                self._calibrate()
+            return True
+
+    def _calibrate(self) -> None:
+        """Start a calibration of the messages kept so far, on a thread of its own: messages
+        go on being kept (stamped as they arrive) while it runs."""
+        self.tries += 1
+        self._next += self.every_s
+        self._busy = threading.Thread(target=self._fit, args=(list(self.kept),), daemon=True)
+        self._busy.start()
+
+    def _fit(self, msgs: list[RadarMessage]) -> None:
+        from oracle_radar.calibration import CalibrationError, Calibrator
+        from oracle_radar.io.poses import poses_from_dict, poses_to_dict
+
+        try:
+            cal = Calibrator(reference=self.reference, radars=self.radars).fit(msgs)
+        except CalibrationError:
+            return
+        if len(cal.poses_.names) < 2:
+            return  # nobody placed yet: keep waiting
+        # the poses as a poses file holds them, so that the file reproduces the fusion
+        poses = poses_from_dict(poses_to_dict(cal.poses_))
+        self.calibrator_, self.poses_ = cal, poses
+        if self.on_poses is not None:
+            self.on_poses(poses, cal)
+        fusion = FusionService(poses.poses, self.config, clock=self.clock, on_slot=self.on_slot)
+        fused = 0
+        while True:  # catch up with the kept messages, new ones still being kept meanwhile
+            with self._lock:
+                batch = self.kept[fused:]
+                last = len(batch) <= 8
+                if last:  # the few left, then live
+                    fusion.center.stats.messages += self._stats.messages
+                    fusion.center.stats.malformed += self._stats.malformed
+                    with fusion._lock:
+                        for msg in batch:
+                            fusion._feed(msg)
+                    self.kept = []
+                    self.fusion = fusion
+                    return
+            with fusion._lock:
+                for msg in batch:
+                    fusion._feed(msg)
+            fused += len(batch)
+
+    def tick(self) -> None:
+        if self.fusion is not None:
+            self.fusion.tick()
+
+    def close(self) -> None:
+        if self._busy is not None:
+            self._busy.join()  # a calibration still running gets to finish
+        with self._lock:
+            if self.fusion is not None:
+                self.fusion.close()
+            if self._record is not None:
+                self._record.close()
+                self._record = None
+
+    @property
+    def slots(self) -> list[SlotOutput]:
+        return self.fusion.slots if self.fusion is not None else []
+
+    @property
+    def t0(self) -> float | None:
+        return self.fusion.t0 if self.fusion is not None else None
+
+    @property
+    def stats(self):
+        return self.fusion.center.stats if self.fusion is not None else self._stats
+
+    @property
+    def until(self) -> float | None:
+        return self.fusion.until if self.fusion is not None else None
