@@ -369,3 +369,25 @@ def test_service_calibrates_itself_from_the_people_then_fuses(broker, tmp_path) 
     p = run_oracle(*cmd[1:], "-o", str(off))
     assert p.returncode == 0, p.stderr
     assert live.read_bytes() == off.read_bytes() and len(read_fused(live)) > 300
+
+
+def test_a_failing_handler_does_not_stop_the_bus(broker) -> None:
+    host, port = parse_address(broker)
+    got: list[bytes] = []
+
+    def handler(topic: str, payload: bytes) -> None:
+        if payload == b"boom":
+            raise RuntimeError("a bug")
+        got.append(payload)
+
+    sub, pub = MqttBus(host, port), MqttBus(host, port)
+    sub.subscribe("oracle/test", handler)
+    time.sleep(0.3)
+    for p in (b"boom", b"after"):
+        pub.publish("oracle/test", p)
+    pub.close()
+    deadline = time.time() + 5
+    while not got and time.time() < deadline:
+        time.sleep(0.02)
+    sub.close()
+    assert got == [b"after"] and sub.errors == 1 and "RuntimeError: a bug" in sub.last_error

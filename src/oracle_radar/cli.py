@@ -265,6 +265,12 @@ def cmd_serve(a: argparse.Namespace) -> int:
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
         f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
     )
+    if client.errors:
+        print(
+            f"oracle: warning: {client.errors} messages failed in the service "
+            f"(last: {client.last_error})",
+            file=sys.stderr,
+        )
     if poses is None and service.fusion is None:
         print(
             f"oracle: warning: no radar could be calibrated in {service.tries} tries",

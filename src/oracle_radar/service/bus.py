@@ -39,6 +39,8 @@ class MqttBus:
         self._handlers: list[tuple[str, Callable[[str, bytes], None]]] = []
         self._ready = threading.Event()
         self._refused: str | None = None
+        self.errors = 0  # messages whose handler raised (counted; the client goes on)
+        self.last_error: str | None = None
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
@@ -63,7 +65,11 @@ class MqttBus:
     def _on_message(self, client, userdata, msg) -> None:
         for topic, handler in self._handlers:
             if self._mqtt.topic_matches_sub(topic, msg.topic):
-                handler(msg.topic, msg.payload)
+                try:
+                    handler(msg.topic, msg.payload)
+                except Exception as exc:  # a handler's bug must not stop the network thread
+                    self.errors += 1
+                    self.last_error = f"{msg.topic}: {type(exc).__name__}: {exc}"
 
     def subscribe(self, topic: str, handler: Callable[[str, bytes], None]) -> None:
         self._handlers.append((topic, handler))
