@@ -12,6 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import run_oracle
 from oracle_radar.io import (
     FormatError,
     PoseSet,
@@ -599,3 +600,44 @@ def test_real_ti_capture(shared_data) -> None:
         for i in m.track_ids.tolist():
             lives.setdefault(i, []).append(m.frame)
     assert len(lives) > 3 and all(v == sorted(v) for v in lives.values())
+
+
+def _sdk_frame(number: int, xyzv, snr_db) -> bytes:
+    """An mmWave SDK out-of-box demo frame: TLV 1 (float32 x, y, z, v), TLV 7 (int16 snr,
+    noise in 0.1 dB), TLV 6 (statistics, skipped)."""
+    tlvs = [
+        _tlv(1, b"".join(struct.pack("<4f", *p) for p in xyzv)),
+        _tlv(7, b"".join(struct.pack("<2h", round(s * 10), 300) for s in snr_db)),
+        _tlv(6, bytes(24)),
+    ]
+    payload = b"".join(tlvs)
+    total = 40 + len(payload)
+    total += -total % 32
+    head = ti.MAGIC + struct.pack("<8I", 0x03050004, total, 0xA1843, number, 0, len(xyzv), 3, 0)
+    return (head + payload).ljust(total, b"\0")
+
+
+def test_ti_out_of_box_demo_points(tmp_path) -> None:
+    """The SDK's out-of-box demo (an IWR1843 without tracking firmware): points as sent,
+    snr from the side info; a zeroed tail cut; no target list, so no tracks are claimed."""
+    pts = [(0.5, 2.0, -0.25, 0.75), (-1.0, 3.5, 0.5, -0.5)]
+    f1 = _sdk_frame(1, pts, [12.5, 20.0])
+    f2 = bytearray(_sdk_frame(2, pts, [12.5, 20.0]))
+    f2[40 + 8 + 16 :] = bytes(len(f2) - 64)  # zeroed from the second point on
+    stats = ti.TIStats()
+    parser = ti.TIParser(stats=stats)
+    a, b = parser.feed(f1 + bytes(f2))
+    np.testing.assert_array_equal(
+        a.points, [[*p, s] for p, s in zip(pts, [12.5, 20.0], strict=True)]
+    )
+    assert not a.damaged and a.target_ids is None
+    assert b.damaged and len(b.points) == 1 and stats.points_cut == 1 and stats.untracked == 2
+    assert stats.targets_unknown == 0  # nothing lost: this firmware has no tracker
+    assert list(ti.ti_messages([a, b], "r1", frame_period_s=0.05)) == []
+    msgs = list(ti.ti_messages([a, b], "r1", frame_period_s=0.05, tracks=False))
+    assert [len(m.points) for m in msgs] == [2, 1]
+    cap = tmp_path / "oob.bin"
+    cap.write_bytes(f1 + bytes(f2))
+    p = run_oracle("import-ti", str(cap), "--radar", "r1", "--frame-period", "0.05", "-o",
+                   str(tmp_path / "r.jsonl"))  # fmt: skip
+    assert p.returncode == 2 and "out-of-box demo" in p.stderr and "--points-only" in p.stderr

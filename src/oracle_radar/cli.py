@@ -150,6 +150,11 @@ def cmd_import_ti(a: argparse.Namespace) -> int:
     n = write_recording(a.output, count_static(msgs, tally), point_decimals=4)
     what = "points" if a.points_only else "TI's tracks"
     print(f"{a.capture}: {stats.summary()}")
+    if not a.points_only and stats.untracked and not n:
+        raise CliError(
+            f"{a.capture}: the radar runs the out-of-box demo (points, no tracker): "
+            "give --points-only"
+        )
     if tally:
         total, zero = tally[a.radar]
         print(

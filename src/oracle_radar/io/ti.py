@@ -19,7 +19,9 @@ read here:
   gating covariance in (range, azimuth, elevation, doppler), not a state covariance, so
   the messages carry a covariance of their own (``pos_std_m``, ``vel_std_mps``);
 - 1011 (target index), 1012 (target height), 1021 (presence) are recognised and skipped,
-  other types with a length inside the frame too (counted).
+  other types with a length inside the frame too (counted);
+- the mmWave SDK's out-of-box demo (the same frame header): TLV 1, detected points
+  (float32 x, y, z, radial velocity), with TLV 7's snr (int16, 0.1 dB); no targets.
 
 Real captures are damaged (bytes lost on the UART, zeroed or garbled runs). The parser
 (:class:`TIParser`, fed bytes as they come, from a file or a serial port) resynchronises on
@@ -71,7 +73,23 @@ TLV_TARGETS = 1010
 TLV_TARGET_INDEX = 1011
 TLV_TARGET_HEIGHT = 1012
 TLV_PRESENCE = 1021
-_KNOWN = (TLV_POINTS, TLV_TARGETS, TLV_TARGET_INDEX, TLV_TARGET_HEIGHT, TLV_PRESENCE)
+#: The mmWave SDK's out-of-box demo (IWR1843, IWR6843 without tracking firmware): detected
+#: points as float32 x, y, z, radial velocity, and their side info, int16 snr and noise in
+#: 0.1 dB. Its other TLVs (profiles, heat maps, statistics: types 2-6, 8, 9) are skipped.
+TLV_SDK_POINTS = 1
+TLV_SDK_SIDE_INFO = 7
+_KNOWN = (
+    TLV_POINTS,
+    TLV_TARGETS,
+    TLV_TARGET_INDEX,
+    TLV_TARGET_HEIGHT,
+    TLV_PRESENCE,
+    TLV_SDK_POINTS,
+    TLV_SDK_SIDE_INFO,
+    *range(2, 7),
+    8,
+    9,
+)
 
 _POINT_UNITS = struct.Struct("<5f")
 _POINT = np.dtype(
@@ -98,6 +116,7 @@ class TIStats:
     unknown_tlvs: int = 0  # TLVs of other types, skipped
     skipped_bytes: int = 0  # bytes outside any frame
     restarts: int = 0  # new numberings followed
+    untracked: int = 0  # frames of the out-of-box demo (points, no tracker)
 
     def summary(self) -> str:
         parts = [f"{self.kept} of {self.frames} frames kept"]
@@ -113,6 +132,8 @@ class TIStats:
             parts.append(f"{self.skipped_bytes} bytes outside frames")
         if self.restarts:
             parts.append(f"restarts {self.restarts}")
+        if self.untracked:
+            parts.append(f"{self.untracked} frames without a tracker (out-of-box demo)")
         return ", ".join(parts)
 
 
@@ -164,6 +185,24 @@ def _points(payload: bytes, n_detected: int) -> tuple[np.ndarray | None, bool]:
     return out, whole
 
 
+def _sdk_points(
+    payload: bytes, side: bytes | None, n_detected: int
+) -> tuple[np.ndarray | None, bool]:
+    """The out-of-box demo's points (TLV 1, with the snr of TLV 7 in dB when it came, else
+    0), and whether the cloud is whole: a point at the antenna (0, 0, 0) starts a zeroed run."""
+    n, rest = divmod(len(payload), 16)
+    if rest or n != n_detected:
+        return None, False
+    p = np.frombuffer(payload, dtype="<f4").reshape(n, 4).astype(float)
+    snr = np.zeros(n)
+    if side is not None and len(side) == 4 * n:
+        snr = np.frombuffer(side, dtype="<i2").reshape(n, 2)[:, 0] * 0.1
+    bad = np.flatnonzero(~np.isfinite(p).all(axis=1) | ~p[:, :3].any(axis=1))
+    whole = len(bad) == 0
+    k = n if whole else int(bad[0])
+    return np.column_stack([p[:k], snr[:k]]), whole
+
+
 def _targets(payload: bytes):
     """``(tid, targets (n, 9), ec (n, 4, 4), confidence)`` of a 1010 TLV, or None."""
     if len(payload) % TARGET_BYTES:
@@ -211,8 +250,11 @@ def parse_frame(packet: bytes, stats: TIStats | None = None) -> TIFrame | None:
     left = total - o  # bytes after the last TLV read (padding, or the damaged rest)
 
     points = None
-    if TLV_POINTS in tlvs:
-        points, whole = _points(tlvs[TLV_POINTS], n_det)
+    if TLV_POINTS in tlvs or TLV_SDK_POINTS in tlvs:
+        if TLV_POINTS in tlvs:
+            points, whole = _points(tlvs[TLV_POINTS], n_det)
+        else:
+            points, whole = _sdk_points(tlvs[TLV_SDK_POINTS], tlvs.get(TLV_SDK_SIDE_INFO), n_det)
         damaged |= not whole
         stats.points_cut += points is not None and not whole
     elif n_det == 0:
@@ -220,7 +262,10 @@ def parse_frame(packet: bytes, stats: TIStats | None = None) -> TIFrame | None:
     else:
         damaged = True  # the header counts points that no point cloud carries
     tgt = None
-    if TLV_TARGETS in tlvs:
+    untracked = TLV_SDK_POINTS in tlvs and TLV_TARGETS not in tlvs
+    if untracked:
+        stats.untracked += 1  # firmware without a tracker: no target list to speak of
+    elif TLV_TARGETS in tlvs:
         tgt = _targets(tlvs[TLV_TARGETS])
         damaged |= tgt is None
     elif not damaged or left < _TLV.size + TARGET_BYTES:
@@ -228,7 +273,7 @@ def parse_frame(packet: bytes, stats: TIStats | None = None) -> TIFrame | None:
         tgt = (np.zeros(0, dtype=np.int64), np.zeros((0, 9)), np.zeros((0, 4, 4)), np.zeros(0))
     if damaged:
         stats.damaged += 1
-        stats.targets_unknown += tgt is None
+        stats.targets_unknown += tgt is None and not untracked
         stats.points_unknown += points is None
     ids, targets, ec, conf = tgt if tgt is not None else (None, None, None, None)
     return TIFrame(number, n_det, points, ids, targets, ec, conf, damaged)
