@@ -70,6 +70,7 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     url = re.search(r"live view on (\S+)", serve.stdout.readline()).group(1)
     assert "fusing radars r1, r2, r3, r4" in serve.stdout.readline()
     assert b"Fused tracks" in _get(url)
+    assert set(json.loads(_get(url + "poses"))) == {"r1", "r2", "r3", "r4"}
     events: list[dict] = []
 
     def listen() -> None:  # a browser's EventSource, in short
@@ -214,6 +215,7 @@ def test_live_view_serves_page_snapshot_stats_and_events() -> None:
     try:
         assert b"EventSource" in _get(base)
         assert json.loads(_get(base + "stats")) == {"accepted": 7}
+        assert json.loads(_get(base + "poses")) == {}
         got: list[bytes] = []
         ready = threading.Event()
 
@@ -261,19 +263,26 @@ def _browser():
 
 
 def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
-    """The page, in headless Chromium: it waits, then each slot from the event stream
-    lists the tracks and paints them (and the reference radar) on the canvas."""
+    """The page, in headless Chromium: it draws the radars from ``/poses``, waits, then
+    each slot from the event stream lists the tracks and paints them on the canvas."""
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait
 
-    view = LiveView("127.0.0.1", 0, dict)
+    radars = {
+        "r1": {"x": 0.0, "y": 0.0, "theta_deg": 0.0},
+        "r2": {"x": 4, "y": 3, "theta_deg": 180},
+    }
+    view = LiveView("127.0.0.1", 0, dict, lambda: radars)
     browser = _browser()
     try:
         browser.get(f"http://127.0.0.1:{view.port}/")
         status = browser.find_element(By.ID, "status")
         assert status.text == "waiting for the first slot"
         painted = "return [...document.getElementById('view').getContext('2d').getImageData(0, 0, 640, 480).data].filter((v, i) => i % 4 == 3 && v).length"  # noqa: E501
-        assert browser.execute_script(painted) == 0
+        WebDriverWait(browser, 10).until(lambda b: b.execute_script("return Object.keys(radars)"))
+        assert sorted(browser.execute_script("return Object.keys(radars)")) == ["r1", "r2"]
+        before = browser.execute_script(painted)  # the two radars and their boresights
+        assert before > 0
         time.sleep(0.5)  # the page opens its event stream
         for k in range(3):
             tracks = [{"id": 3, "x": 1.0 + 0.2 * k, "y": 2.0, "vx": 2.0, "vy": 0.0}]
@@ -288,7 +297,7 @@ def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
         items = browser.find_elements(By.CSS_SELECTOR, "li.track")
         assert [i.text for i in items] == ["track 3: x 1.40 m, y 2.00 m"]  # 8 has left
         assert status.text == "t = 10.20 s, 1 tracks, 3 slots"
-        assert browser.execute_script(painted) > 100
+        assert browser.execute_script(painted) > before + 100
     finally:
         browser.quit()
         view.close()

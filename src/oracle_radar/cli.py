@@ -206,7 +206,15 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if a.web is not None:
         from oracle_radar.service.web import LiveView
 
-        view = LiveView(a.web_host, a.web, lambda: service.stats.as_dict())
+        def known_poses() -> dict:
+            ps = poses if poses is not None else getattr(service, "poses_", None)
+            if ps is None:
+                return {}
+            return {
+                r: {"x": p.x_m, "y": p.y_m, "theta_deg": p.theta_deg} for r, p in ps.poses.items()
+            }
+
+        view = LiveView(a.web_host, a.web, lambda: service.stats.as_dict(), known_poses)
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
 
     def on_slot(slot) -> None:

@@ -4,7 +4,8 @@
   updated from ``/events``;
 - ``/events``: server-sent events, one ``data: {slot JSON}`` per fused slot (the
   ``oracle/fused`` payload);
-- ``/tracks``: the latest slot's JSON; ``/stats``: the fusion center's counters.
+- ``/tracks``: the latest slot's JSON; ``/stats``: the fusion center's counters;
+  ``/poses``: the radars' poses, ``{name: {"x", "y", "theta_deg"}}`` (empty until known).
 """
 
 from __future__ import annotations
@@ -26,15 +27,21 @@ PAGE = """<!doctype html>
 const cv = document.getElementById("view"), g = cv.getContext("2d");
 const list = document.getElementById("tracks"), status = document.getElementById("status");
 const trail = new Map();  // id -> recent positions
-let slots = 0;
-function draw(slot) {
-  slots += 1;
-  for (const t of slot.tracks) {
+let slots = 0, radars = {}, last = {t: 0, tracks: []};
+async function poses() {  // the radars (once calibrated, when the service calibrates)
+  try { radars = await (await fetch("poses")).json(); } catch (e) {}
+  draw(last, false);
+}
+poses(); setInterval(poses, 2000);
+function draw(slot, fresh = true) {
+  if (fresh) { slots += 1; last = slot; }
+  for (const t of fresh ? slot.tracks : []) {
     const p = trail.get(t.id) || []; p.push([t.x, t.y]); trail.set(t.id, p.slice(-60));
   }
   const live = new Set(slot.tracks.map(t => t.id));
   for (const id of [...trail.keys()]) if (!live.has(id)) trail.delete(id);
-  let pts = [...trail.values()].flat();
+  const rs = Object.entries(radars);
+  let pts = [...trail.values()].flat().concat(rs.map(([, r]) => [r.x, r.y]));
   if (!pts.length) pts = [[0, 0]];
   const xs = pts.map(p => p[0]), ys = pts.map(p => p[1]);
   const x0 = Math.min(...xs, 0) - 1, x1 = Math.max(...xs, 0) + 1;
@@ -42,7 +49,14 @@ function draw(slot) {
   const s = Math.min(cv.width / (x1 - x0), cv.height / (y1 - y0));
   const X = x => (x - x0) * s, Y = y => cv.height - (y - y0) * s;
   g.clearRect(0, 0, cv.width, cv.height);
-  g.fillStyle = "#000"; g.fillRect(X(0) - 4, Y(0) - 4, 8, 8);  // the reference radar
+  g.fillStyle = g.strokeStyle = "#000";
+  if (!rs.length) g.fillRect(X(0) - 4, Y(0) - 4, 8, 8);  // the frame's origin
+  for (const [name, r] of rs) {  // each radar, its boresight (+y of its frame) drawn
+    const a = r.theta_deg * Math.PI / 180, bx = -Math.sin(a), by = Math.cos(a);
+    g.fillRect(X(r.x) - 4, Y(r.y) - 4, 8, 8);
+    g.beginPath(); g.moveTo(X(r.x), Y(r.y)); g.lineTo(X(r.x + 0.6 * bx), Y(r.y + 0.6 * by));
+    g.stroke(); g.fillText(name, X(r.x) + 6, Y(r.y) + 12);
+  }
   for (const [id, p] of trail) {
     g.strokeStyle = g.fillStyle = `hsl(${(id * 67) % 360},70%,40%)`;
     g.beginPath(); p.forEach(([x, y], k) => k ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y)));
@@ -55,6 +69,7 @@ function draw(slot) {
     li.textContent = `track ${t.id}: x ${t.x.toFixed(2)} m, y ${t.y.toFixed(2)} m`;
     return li;
   }));
+  if (!fresh) return;
   status.textContent = `t = ${slot.t.toFixed(2)} s, ${slot.tracks.length} tracks, ${slots} slots`;
   status.dataset.slots = slots;
 }
@@ -67,7 +82,13 @@ class LiveView:
     """Serves the page and streams slots to every connected browser. :meth:`publish`
     (thread-safe) hands it each slot's JSON; ``stats()`` gives ``/stats``."""
 
-    def __init__(self, host: str, port: int, stats: Callable[[], dict]) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        stats: Callable[[], dict],
+        poses: Callable[[], dict] = dict,
+    ) -> None:
         self._cond = threading.Condition()
         self._latest: bytes = b'{"t": null, "tracks": []}'
         self._seq = 0
@@ -96,6 +117,8 @@ class LiveView:
                     self._send(200, "application/json", body)
                 elif path == "/stats":
                     self._send(200, "application/json", json.dumps(stats()).encode())
+                elif path == "/poses":
+                    self._send(200, "application/json", json.dumps(poses()).encode())
                 elif path == "/events":
                     view._stream(self)
                 else:
