@@ -400,3 +400,27 @@ def test_a_failing_handler_does_not_stop_the_bus(broker) -> None:
         time.sleep(0.02)
     sub.close()
     assert got == [b"after"] and sub.errors == 1 and "RuntimeError: a bug" in sub.last_error
+
+
+def test_paced_replay_keeps_the_recorded_spacing_and_moves_time_to_now() -> None:
+    """A fake clock: each message is sent when the recording says it arrived (``rx``, else
+    ``t``), stamped ``t`` plus one offset that makes it look live."""
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.service.node import paced
+
+    now = [1000.0]
+    slept: list[float] = []
+
+    def sleep(dt: float) -> None:
+        slept.append(dt)
+        now[0] += dt
+
+    msgs = [
+        RadarMessage("r1", 5.0, frame=1, points=np.zeros((0, 5)), rx=5.02),
+        RadarMessage("r2", 5.01, frame=1, points=np.zeros((0, 5)), rx=5.05),
+        RadarMessage("r1", 5.07, frame=2, points=np.zeros((0, 5))),  # no rx: by t
+    ]
+    out = list(paced(msgs, clock=lambda: now[0], sleep=sleep))
+    assert [m.t for m in out] == pytest.approx([999.98, 999.99, 1000.05])
+    assert all(m.rx is None for m in out) and [m.frame for m in out] == [1, 1, 2]
+    assert slept == pytest.approx([0.03, 0.02]) and now[0] == pytest.approx(1000.05)

@@ -41,6 +41,7 @@ class MqttBus:
         self._refused: str | None = None
         self.errors = 0  # messages whose handler raised (counted; the client goes on)
         self.last_error: str | None = None
+        self._last = None  # the last publish's handle, for close()
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
@@ -81,7 +82,7 @@ class MqttBus:
     def close(self, timeout_s: float = 5.0) -> None:
         """Disconnect once the broker has acknowledged what was published (in order, so
         the last acknowledgement stands for all)."""
-        last = getattr(self, "_last", None)
+        last = self._last
         if last is not None:
             try:
                 last.wait_for_publish(timeout_s)
