@@ -184,13 +184,17 @@ def _live():
 
 def cmd_serve(a: argparse.Namespace) -> int:
     import signal
-    import time
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig, slots_to_table
     from oracle_radar.io.poses import read_poses, write_poses
     from oracle_radar.io.tables import write_fused
-    from oracle_radar.service.fusion import CalibratingService, FusionService, slot_json
+    from oracle_radar.service.fusion import (
+        CalibratingService,
+        FusionService,
+        run_service,
+        slot_json,
+    )
 
     if (a.poses is None) == (a.calibrate is None):
         raise CliError("give --poses POSES.json, or --calibrate SECONDS to calibrate live")
@@ -256,16 +260,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
     print(f"{what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
-    start = time.time()
-    while not stop:
-        time.sleep(min(a.slot / 2, 0.05))
-        service.tick()
-        now = time.time()
-        if a.duration is not None and now - start >= a.duration:
-            break
-        if a.idle_exit is not None and service.last_rx is not None:
-            if now - service.last_rx >= a.idle_exit:
-                break
+    run_service(
+        service, tick_s=min(a.slot / 2, 0.05), duration_s=a.duration, idle_exit_s=a.idle_exit,
+        stop=lambda: bool(stop),
+    )  # fmt: skip
     service.close()
     client.close()
     if view is not None:
@@ -300,12 +298,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
 
 def cmd_node(a: argparse.Namespace) -> int:
-    import time
-
     bus = _live()
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.ti import TIStats, read_ti, ti_messages
-    from oracle_radar.service.node import paced, run_node, serial_ti_messages
+    from oracle_radar.service.node import paced, run_node, serial_reader, serial_ti_messages
 
     sources = [x for x in (a.replay, a.ti_capture, a.ti_serial) if x]
     if len(sources) != 1:
@@ -323,31 +319,13 @@ def cmd_node(a: argparse.Namespace) -> int:
             msgs = paced(ti_messages(frames, a.radar, frame_period_s=period, **kw))
         else:
             try:
-                import serial
+                read = serial_reader(a.ti_serial, a.baud, eof_idle_s=a.eof_idle)
             except ImportError:
                 raise CliError(
                     "--ti-serial needs pyserial: pip install 'oracle-radar[live]'"
                 ) from None
-            try:
-                port = serial.Serial(a.ti_serial, a.baud, timeout=0.1)
-            except (serial.SerialException, OSError) as exc:
-                raise CliError(f"{a.ti_serial}: {exc}") from None
-
-            last = [None]  # when bytes last came
-
-            def read() -> bytes:
-                try:
-                    data = port.read(max(1, port.in_waiting))
-                except (serial.SerialException, OSError):
-                    raise EOFError from None  # the device went away
-                now = time.monotonic()
-                if data:
-                    last[0] = now
-                elif a.eof_idle is not None and last[0] is not None:
-                    if now - last[0] >= a.eof_idle:
-                        raise EOFError
-                return data
-
+            except OSError as exc:
+                raise CliError(str(exc)) from None
             msgs = serial_ti_messages(read, a.radar, stats=stats, **kw)
     host, port_ = bus.parse_address(a.broker)
     try:

@@ -253,3 +253,25 @@ class CalibratingService:
     @property
     def until(self) -> float | None:
         return self.fusion.until if self.fusion is not None else None
+
+
+def run_service(
+    service: FusionService | CalibratingService,
+    *,
+    tick_s: float,
+    duration_s: float | None = None,
+    idle_exit_s: float | None = None,
+    stop: Callable[[], bool] = lambda: False,
+) -> None:
+    """Tick the service every ``tick_s`` until ``stop()``, ``duration_s`` has passed, or
+    (with ``idle_exit_s``) that long after the last message (once one came)."""
+    start = time.time()
+    while not stop():
+        time.sleep(tick_s)
+        service.tick()
+        now = time.time()
+        if duration_s is not None and now - start >= duration_s:
+            return
+        if idle_exit_s is not None and service.last_rx is not None:
+            if now - service.last_rx >= idle_exit_s:
+                return

@@ -68,6 +68,36 @@ def serial_ti_messages(
     return ti_messages(frames(), radar, clock=clock, **kw)
 
 
+def serial_reader(
+    device: str, baud: int = 921600, *, eof_idle_s: float | None = None
+) -> Callable[[], bytes]:
+    """A ``read()`` for :func:`serial_ti_messages` on a serial device (pyserial): the
+    bytes waiting (b"" after 0.1 s without any); EOFError when the device goes away or,
+    with ``eof_idle_s``, once bytes have come and then none for that long. OSError when
+    the device cannot be opened."""
+    import serial
+
+    try:
+        port = serial.Serial(device, baud, timeout=0.1)
+    except serial.SerialException as exc:
+        raise OSError(f"{device}: {exc}") from None
+    last: list[float | None] = [None]  # when bytes last came
+
+    def read() -> bytes:
+        try:
+            data = port.read(max(1, port.in_waiting))
+        except (serial.SerialException, OSError):
+            raise EOFError from None
+        now = time.monotonic()
+        if data:
+            last[0] = now
+        elif eof_idle_s is not None and last[0] is not None and now - last[0] >= eof_idle_s:
+            raise EOFError
+        return data
+
+    return read
+
+
 def run_node(
     messages: Iterable[RadarMessage],
     publish: Callable[[str, bytes], None],
