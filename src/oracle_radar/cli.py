@@ -644,7 +644,9 @@ def cmd_bench_live(a: argparse.Namespace) -> int:
     if not a.duration > 0:
         raise CliError("--duration must be positive")
     lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=a.duration, seed=2)
-    r = live_latency(lab)
+    if a.calibrate is not None and not 0 < a.calibrate < a.duration:
+        raise CliError("--calibrate must be positive and shorter than --duration")
+    r = live_latency(lab, calibrate_s=a.calibrate)
     print(format_live(r))
     _write_json(a.json, dataclasses.asdict(r))
     return 0 if r.same_output else 1
@@ -1120,6 +1122,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--duration", type=float, default=20.0, help="seconds of the lab replayed (default 20)"
+    )
+    s.add_argument(
+        "--calibrate",
+        type=float,
+        metavar="S",
+        help="give the service no poses: it calibrates itself from the first S seconds",
     )
     s.add_argument("--json", help="also write the figures as JSON here")
     s.set_defaults(func=cmd_bench_live)

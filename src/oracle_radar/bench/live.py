@@ -1,13 +1,16 @@
-"""Latency of the live deployment: the lab's four radars replayed in real time through a
-local MQTT broker into the fusion service, in one process (a node's client, the broker
-process, the service's client).
+"""Latency and accuracy of the live deployment: the lab's four radars replayed in real time
+through a local MQTT broker into the fusion service, in one process (a node's client, the
+broker process, the service's client).
 
 Measured: each message's transit from the node's publish to the service's receive (the
 node sends a message when the recording says it arrived, stamped with the time it was
-recorded, the service stamps ``rx``, on one clock; the recording's own delay is taken off), how late
-each fused slot comes out after its deadline ``tau_m + max_latency_s``, and the service's
-busy time (inside ``receive`` and ``tick``) against the offline fusion of the recording it
-made, timed in the same process (the baseline), whose output must equal the live output.
+recorded; the service stamps ``rx`` on the same clock; the recording's own network delay
+is taken off); how late each fused slot comes out after its deadline ``tau_m +
+max_latency_s``; the service's busy time (inside ``receive`` and ``tick``) against the
+offline fusion of the recording it made, timed in the same process (the baseline), whose
+output must equal the live output; the live output's MOTA against the truth, beside the
+offline fusion of the simulated recording with true poses; with ``calibrate_s``, the
+errors of the poses the service found itself.
 """
 
 from __future__ import annotations
@@ -20,11 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from oracle_radar.fusion import FusionConfig, fuse_messages
+from oracle_radar.bench.speed import score_in_world
+from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.io.recording import read_recording
 from oracle_radar.service.broker import LocalBroker
 from oracle_radar.service.bus import RADAR_TOPIC, MqttBus, parse_address
-from oracle_radar.service.fusion import FusionService
+from oracle_radar.service.fusion import CalibratingService, FusionService
 from oracle_radar.service.node import paced, run_node
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.simulate import Scenario
@@ -46,12 +50,21 @@ class LiveLatency:
     busy_s: float  # the service's time in receive() and tick()
     offline_s: float  # fuse_messages of the service's recording, same process
     same_output: bool
+    mota: float = float("nan")  # of the live output against the truth
+    offline_mota: float = float("nan")  # of oracle fuse of the recording, true poses
+    calibrate_s: float | None = None  # the service calibrated itself from this much
+    placed: int = 0  # radars placed (reference included)
+    pos_err_max_m: float = float("nan")  # of the poses it found, against the truth
+    theta_err_max_deg: float = float("nan")
 
 
-def live_latency(scenario: Scenario) -> LiveLatency:
+def live_latency(scenario: Scenario, calibrate_s: float | None = None) -> LiveLatency:
+    """The figures of the module docstring; with ``calibrate_s`` the service is given no
+    poses and calibrates itself from that many seconds of arrivals first."""
     sim = cached_simulate(scenario)
     ref = sim.sites[0].name
-    poses = sim.poses.relative_to(ref).poses
+    truth_poses = sim.poses.relative_to(ref)
+    poses = truth_poses.poses
     msgs = [m for m in sim.messages if m.has_tracks]
     T = 1.0 / scenario.radar.frame_rate_hz
     cfg = FusionConfig(slot_s=T)
@@ -59,9 +72,16 @@ def live_latency(scenario: Scenario) -> LiveLatency:
     busy = [0.0]
     with tempfile.TemporaryDirectory() as tmp, LocalBroker(Path(tmp) / "broker") as broker:
         record = Path(tmp) / "received.jsonl"
-        service = FusionService(
-            poses, cfg, record=record, on_slot=lambda s: emitted.append((s.t, time.time()))
-        )
+
+        def on_slot(s) -> None:
+            emitted.append((s.t, time.time()))
+
+        if calibrate_s is None:
+            service = FusionService(poses, cfg, record=record, on_slot=on_slot)
+        else:
+            service = CalibratingService(
+                cfg, reference=ref, every_s=calibrate_s, record=record, on_slot=on_slot
+            )
 
         def timed(f, *args):
             t = time.perf_counter()
@@ -89,11 +109,14 @@ def live_latency(scenario: Scenario) -> LiveLatency:
         done.set()
         th.join()
         sub.close()
-        until = service.center.clock
+        until = service.until
         service.close()
         got = read_recording(record)
+        used = poses if calibrate_s is None else service.poses_.poses
         t = time.perf_counter()
-        offline, _ = fuse_messages(got, poses, cfg, t0=service.t0, until=until)
+        offline, _ = fuse_messages(
+            [m for m in got if m.radar in used], used, cfg, t0=service.t0, until=until
+        )
         offline_s = time.perf_counter() - t
         same = len(offline) == len(service.slots) and all(
             a.t == b.t and np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
@@ -102,14 +125,41 @@ def live_latency(scenario: Scenario) -> LiveLatency:
         # the replay keeps the recording's own network delay (rx - t, simulated): take it off
         sim_delay = {(m.radar, m.frame): m.rx - m.t for m in msgs}
         transit = np.array([m.rx - m.t - sim_delay[(m.radar, m.frame)] for m in got]) * 1e3
-        delay = np.array([w - (s + cfg.max_latency_s) for s, w in emitted]) * 1e3
+        # how late slots come out once the service fuses (a self-calibrating service first
+        # catches up with the slots of its calibration time, in a burst: left out here)
+        start, lat = emitted[0][1], cfg.max_latency_s
+        delay = np.array([w - (s + lat) for s, w in emitted if s + lat >= start]) * 1e3
+        # accuracy: the node moved every timestamp by one offset (undone here)
+        sent = {(m.radar, m.frame): m.t for m in msgs}
+        shift = float(np.median([m.t - sent[(m.radar, m.frame)] for m in got]))
+        tab = slots_to_table(service.slots)
+        tab = type(tab)(tab.t - shift, tab.ids, tab.xy, tab.v)
+        mota = score_in_world(sim, tab, ref).mota
+        base, _ = fuse_messages(msgs, poses, cfg)
+        offline_mota = score_in_world(sim, slots_to_table(base), ref).mota
+        extra = {"mota": mota, "offline_mota": offline_mota}
+        if calibrate_s is not None:
+            found = service.poses_.poses
+            err = [
+                (
+                    np.hypot(p.x_m - poses[r].x_m, p.y_m - poses[r].y_m),
+                    abs((p.theta_deg - poses[r].theta_deg + 180) % 360 - 180),
+                )
+                for r, p in found.items()
+            ]
+            extra.update(
+                calibrate_s=calibrate_s,
+                placed=len(found),
+                pos_err_max_m=float(max(e[0] for e in err)),
+                theta_err_max_deg=float(max(e[1] for e in err)),
+            )
         return LiveLatency(
             broker.kind,
             len(sim.sites),
             scenario.n_people,
             scenario.duration_s,
             service.received,
-            service.center.stats.late,
+            service.stats.late,
             len(service.slots),
             float(np.percentile(transit, 50)),
             float(np.percentile(transit, 99)),
@@ -118,22 +168,33 @@ def live_latency(scenario: Scenario) -> LiveLatency:
             busy[0],
             offline_s,
             same,
+            **extra,
         )
 
 
 def format_live(r: LiveLatency) -> str:
-    return "\n".join(
-        [
-            f"{r.radars} radars x {r.people} people, {r.data_s:g} s replayed in real time "
-            f"through {r.broker} on loopback:",
-            "",
-            "| messages | late | slots | transit p50 ms | transit p99 ms | slot out p50 ms "
-            "| slot out p99 ms | service busy s | offline fusion s | busy / offline "
-            "| live = offline |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
-            f"| {r.messages} | {r.late} | {r.slots} | {r.transit_p50_ms:.2f} | "
-            f"{r.transit_p99_ms:.2f} | {r.slot_delay_p50_ms:.1f} | {r.slot_delay_p99_ms:.1f} | "
-            f"{r.busy_s:.3f} | {r.offline_s:.3f} | {r.busy_s / r.offline_s:.2f} | "
-            f"{'yes' if r.same_output else 'NO'} |",
-        ]
+    how = (
+        "with true poses"
+        if r.calibrate_s is None
+        else f"calibrating itself from the first {r.calibrate_s:g} s"
     )
+    lines = [
+        f"{r.radars} radars x {r.people} people, {r.data_s:g} s replayed in real time "
+        f"through {r.broker} on loopback, the service {how}:",
+        "",
+        "| messages | late | slots | transit p50 ms | transit p99 ms | slot out p50 ms "
+        "| slot out p99 ms | service busy s | offline fusion s | busy / offline "
+        "| live = offline | MOTA % live | MOTA % offline, true poses |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| {r.messages} | {r.late} | {r.slots} | {r.transit_p50_ms:.2f} | "
+        f"{r.transit_p99_ms:.2f} | {r.slot_delay_p50_ms:.1f} | {r.slot_delay_p99_ms:.1f} | "
+        f"{r.busy_s:.3f} | {r.offline_s:.3f} | {r.busy_s / r.offline_s:.2f} | "
+        f"{'yes' if r.same_output else 'NO'} | {100 * r.mota:.1f} | {100 * r.offline_mota:.1f} |",
+    ]
+    if r.calibrate_s is not None:
+        lines += [
+            "",
+            f"Calibrated live: {r.placed} of {r.radars} radars placed, worst error "
+            f"{r.pos_err_max_m:.3f} m / {r.theta_err_max_deg:.2f} deg against the truth.",
+        ]
+    return "\n".join(lines)
