@@ -46,6 +46,25 @@ def _add_tracker_options(s: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_ti_options(s: argparse.ArgumentParser, radar_required: bool) -> None:
+    """A TI radar's name, configuration and mounting (``import-ti``, ``node``)."""
+    s.add_argument("--radar", required=radar_required, help="the TI radar's name")
+    s.add_argument("--cfg", help="the chirp configuration (.cfg): frame period, elevation tilt")
+    s.add_argument("--frame-period", type=float, metavar="S", help="seconds between frames")
+    s.add_argument(
+        "--elevation-tilt",
+        type=float,
+        metavar="DEG",
+        help="downward tilt of the radar, levelled out of points and tracks (default: the "
+        "cfg's sensorPosition, else 0)",
+    )
+    s.add_argument(
+        "--points-only",
+        action="store_true",
+        help="the points, for oracle's tracker, not TI's tracks",
+    )
+
+
 def _tracker_config(a: argparse.Namespace):
     from oracle_radar.sensor.tracker import TrackerConfig
 
@@ -811,18 +830,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("capture", help="bytes as they came off the data port (.bin)")
     s.add_argument("-o", "--output", required=True, help="output recording (.jsonl[.gz])")
-    s.add_argument("--radar", required=True, help="the radar's name in the recording")
-    s.add_argument("--cfg", help="the chirp configuration (.cfg): frame period, elevation tilt")
-    s.add_argument("--frame-period", type=float, metavar="S", help="seconds between frames")
+    _add_ti_options(s, radar_required=True)
     s.add_argument("--t0", type=float, default=0.0, help="time of the first frame (default 0)")
-    s.add_argument(
-        "--elevation-tilt",
-        type=float,
-        metavar="DEG",
-        help="downward tilt of the radar, levelled out of points and tracks (default: the "
-        "cfg's sensorPosition, else 0)",
-    )
-    s.add_argument("--points-only", action="store_true", help="write points, not TI's tracks")
     s.add_argument("--no-points", action="store_true", help="write TI's tracks without points")
     s.add_argument(
         "--pos-std", type=float, default=0.1, metavar="M", help="position std of TI's tracks"
@@ -881,13 +890,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="with --ti-serial: stop once bytes have come and then none for S seconds",
     )
-    s.add_argument("--radar", help="the TI radar's name")
-    s.add_argument("--cfg", help="the TI chirp configuration (.cfg)")
-    s.add_argument("--frame-period", type=float, metavar="S", help="TI frame period (s)")
-    s.add_argument("--elevation-tilt", type=float, metavar="DEG", help="TI downward tilt")
-    s.add_argument(
-        "--points-only", action="store_true", help="TI: track the points, not TI's targets"
-    )
+    _add_ti_options(s, radar_required=False)
     _add_tracker_options(s)
     s.set_defaults(func=cmd_node)
 
