@@ -5,8 +5,9 @@ recording (when asked), and pushed after the center has processed every slot who
 has passed, all under one lock, exactly as :func:`~oracle_radar.fusion.fuse_messages`
 replays a recording that has ``rx``. A timer calls :meth:`FusionService.tick` between
 messages so that slots are output on time; it cannot change what they contain. Hence
-``oracle fuse RECORDING --slot T_c --t0 TAU0`` with the service's slot and tau_0 gives the
-service's output exactly (``test_live_service_output_is_reproduced_offline``).
+``oracle fuse RECORDING --slot T_c --t0 TAU0 --until CLOCK`` with the service's slot, tau_0
+and last clock (``oracle serve`` prints them) gives the service's output exactly
+(``test_live_service_output_is_reproduced_offline``).
 """
 
 from __future__ import annotations
