@@ -424,3 +424,37 @@ def test_paced_replay_keeps_the_recorded_spacing_and_moves_time_to_now() -> None
     assert [m.t for m in out] == pytest.approx([999.98, 999.99, 1000.05])
     assert all(m.rx is None for m in out) and [m.frame for m in out] == [1, 1, 2]
     assert slept == pytest.approx([0.03, 0.02]) and now[0] == pytest.approx(1000.05)
+
+
+def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path) -> None:
+    """The broker stops for a second in the middle of a replay and comes back on its
+    port: node and service reconnect (and resubscribe) by themselves; what the outage
+    delayed is counted late, never fused out of turn, and fusing goes on after it."""
+    from oracle_radar.service.broker import LocalBroker
+
+    first = LocalBroker(tmp_path / "b1")
+    addr, port = first.address, parse_address(first.address)[1]
+    live = tmp_path / "live.csv"
+    serve = _oracle_bg(
+        "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", addr,
+        "-o", str(live), "--idle-exit", "3",
+    )  # fmt: skip
+    assert "fusing radars" in serve.stdout.readline()
+    node = _oracle_bg("node", "--broker", addr, "--replay", str(walk / "recording.jsonl"))
+    time.sleep(1.5)
+    first.close()
+    time.sleep(1.0)
+    second = LocalBroker(tmp_path / "b2", port=port)
+    try:
+        n_out, n_err = node.communicate(timeout=60)
+        out, err = serve.communicate(timeout=60)
+    finally:
+        second.close()
+    assert node.returncode == 0 and serve.returncode == 0, n_err + err
+    n = sum(m.has_tracks for m in read_recording(walk / "recording.jsonl"))
+    assert f"published {n} track sets" in n_out
+    got = re.search(r"received (\d+) messages, accepted (\d+); late (\d+)", out)
+    received, accepted, late = map(int, got.groups())
+    assert received > 0.6 * n and accepted + late <= received
+    tab = read_fused(live)
+    assert tab.t.max() > tab.t.min() + 4.0  # fused to the end of the 5 s walk

@@ -18,13 +18,13 @@ def free_port() -> int:
 
 
 class LocalBroker:
-    """``with LocalBroker(folder) as b: b.address`` (``"127.0.0.1:PORT"``); ``b.kind`` is
-    ``"mosquitto"`` or ``"amqtt"``."""
+    """``with LocalBroker(folder) as b: b.address`` (``"127.0.0.1:PORT"``, a free port unless
+    ``port`` is given); ``b.kind`` is ``"mosquitto"`` or ``"amqtt"``."""
 
-    def __init__(self, folder: str | Path, timeout_s: float = 20.0) -> None:
+    def __init__(self, folder: str | Path, timeout_s: float = 20.0, port: int | None = None):
         d = Path(folder)
         d.mkdir(parents=True, exist_ok=True)
-        port = free_port()
+        port = port or free_port()
         if shutil.which("mosquitto"):
             self.kind = "mosquitto"
             conf = d / "mosquitto.conf"

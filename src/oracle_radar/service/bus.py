@@ -45,6 +45,8 @@ class MqttBus:
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
+        # a broker that restarts is reconnected to within a fraction of a second to 5 s
+        self.client.reconnect_delay_set(min_delay=0.2, max_delay=5)
         try:
             self.client.connect(host, port)
         except OSError as exc:
