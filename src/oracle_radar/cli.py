@@ -206,7 +206,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig, slots_to_table
-    from oracle_radar.io.poses import read_poses, write_poses
+    from oracle_radar.io.poses import poses_to_dict, read_poses, write_poses
     from oracle_radar.io.tables import write_fused
     from oracle_radar.service.fusion import (
         CalibratingService,
@@ -230,12 +230,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
         from oracle_radar.service.web import LiveView
 
         def known_poses() -> dict:
-            ps = poses if poses is not None else getattr(service, "poses_", None)
-            if ps is None:
-                return {}
-            return {
-                r: {"x": p.x_m, "y": p.y_m, "theta_deg": p.theta_deg} for r, p in ps.poses.items()
-            }
+            ps = poses if poses is not None else service.poses_
+            return {} if ps is None else poses_to_dict(ps)["radars"]
 
         view = LiveView(a.web_host, a.web, lambda: service.stats.as_dict(), known_poses)
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)

@@ -7,7 +7,9 @@
 - :mod:`~oracle_radar.service.fusion`: the fusion service, the fusion center's push API
   on the bus, recording every message it receives with its arrival time ``rx``, so that
   ``oracle fuse`` of that recording gives exactly the service's output;
-- :mod:`~oracle_radar.service.web`: the live web view (a page, JSON, server-sent events).
+- :mod:`~oracle_radar.service.web`: the live web view (a page, JSON, server-sent events);
+- :mod:`~oracle_radar.service.broker`: a local broker (mosquitto or amqtt) for tests and
+  benchmarks.
 
 Needs the ``live`` extra (``pip install 'oracle-radar[live]'``).
 """

@@ -157,6 +157,7 @@ class CalibratingService:
         self.config, self.reference, self.radars = config, reference, radars
         self.every_s, self.clock, self.on_slot, self.on_poses = every_s, clock, on_slot, on_poses
         self.fusion: FusionService | None = None
+        self.poses_ = None  # the poses found (a PoseSet), once calibrated
         self.kept: list[RadarMessage] = []
         self.tries = 0
         self.received = 0
