@@ -139,7 +139,8 @@ def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path)
         "node", "--broker", broker, "--ti-serial", os.ttyname(slave), "--radar", "ti",
         "--cfg", str(cfg), "--eof-idle", "1.0",
     )  # fmt: skip
-    time.sleep(1.0)  # the node opens the device
+    # the node's open flushes what came before (pyserial), so start once it says it reads
+    assert node.stdout.readline().startswith(f"reading {os.ttyname(slave)}")
     data = cap.read_bytes()
     frames = [m.start() for m in re.finditer(re.escape(bytes.fromhex("0201040306050807")), data)]
     os.set_blocking(master, False)  # a node that died must fail the test, not hang it

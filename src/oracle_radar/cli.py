@@ -341,6 +341,7 @@ def cmd_node(a: argparse.Namespace) -> int:
                 ) from None
             except OSError as exc:
                 raise CliError(str(exc)) from None
+            print(f"reading {a.ti_serial} at {a.baud} baud", flush=True)  # open: bytes count now
             msgs = serial_ti_messages(read, a.radar, stats=stats, **kw)
     host, port_ = bus.parse_address(a.broker)
     try:
