@@ -122,6 +122,26 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     assert r_live.mota > 0.9 and r_live.mota >= r_off.mota - 0.03
 
 
+def _feed_serial(node, master: int, slave: int, chunks: list[bytes], gap_s: float):
+    """Write ``chunks`` to a pseudo-terminal's master, ``gap_s`` apart, while the node reads
+    its slave; then wait for the node to end (its --eof-idle) and return (stdout, stderr)."""
+    os.set_blocking(master, False)  # a node that died must fail the test, not hang it
+    deadline = time.time() + 60
+    for chunk in chunks:
+        while chunk:
+            assert node.poll() is None and time.time() < deadline, node.stderr.read()
+            try:
+                chunk = chunk[os.write(master, chunk) :]
+            except BlockingIOError:
+                time.sleep(0.001)
+        time.sleep(gap_s)
+    out, err = node.communicate(timeout=30)
+    os.close(master)
+    os.close(slave)
+    time.sleep(0.5)  # the last messages reach the subscriber
+    return out, err
+
+
 def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path) -> None:
     """A TI radar's data port on a real pseudo-terminal, fed the real capture at ten times
     its pace: the node publishes what ``oracle import-ti`` makes of the same bytes, each
@@ -143,21 +163,8 @@ def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path)
     assert node.stdout.readline().startswith(f"reading {os.ttyname(slave)}")
     data = cap.read_bytes()
     frames = [m.start() for m in re.finditer(re.escape(bytes.fromhex("0201040306050807")), data)]
-    os.set_blocking(master, False)  # a node that died must fail the test, not hang it
-    deadline = time.time() + 60
-    for a, b in itertools.pairwise([*frames, len(data)]):
-        chunk = data[a:b]
-        while chunk:
-            assert node.poll() is None and time.time() < deadline, node.stderr.read()
-            try:
-                chunk = chunk[os.write(master, chunk) :]
-            except BlockingIOError:
-                time.sleep(0.001)
-        time.sleep(0.0055)
-    out, err = node.communicate(timeout=30)
-    os.close(master)
-    os.close(slave)
-    time.sleep(0.5)
+    chunks = [data[a:b] for a, b in itertools.pairwise([*frames, len(data)])]
+    out, err = _feed_serial(node, master, slave, chunks, 0.0055)
     sub.close()
     assert node.returncode == 0, err
     want = list(
@@ -181,6 +188,58 @@ def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path)
     )
     t = np.array([m["t"] for m in got])
     assert (np.diff(t) > 0).all() and abs(t[0] - time.time()) < 60  # the node's clock
+
+
+def test_node_reads_an_ld2450_on_a_serial_device(broker, tmp_path) -> None:
+    """A simulated HLK-LD2450's UART bytes on a real pseudo-terminal at ten times the
+    module's pace: the node publishes a track set per frame, stamped by its clock, and
+    the tracks are what the per-radar tracker makes of the same frames at those times."""
+    import pty
+
+    from oracle_radar.io.ld2450 import FRAME_LEN, TRACKER, LD2450Parser, ld2450_messages
+    from oracle_radar.sensor.tracker import track_messages
+    from oracle_radar.sim.ld2450 import LD2450_RADAR, ld2450_captures
+    from oracle_radar.sim.simulate import Scenario, simulate
+    from oracle_radar.sim.timing import TimingModel
+
+    sc = Scenario(
+        n_people=2, duration_s=8.0, seed=5, radar=LD2450_RADAR,
+        timing=TimingModel(loss_probability=0.0),
+    )  # fmt: skip
+    data = ld2450_captures(simulate(sc, run_tracker=False))["r2"]
+    got: list[dict] = []
+    host, port = parse_address(broker)
+    sub = MqttBus(host, port)
+    sub.subscribe(RADAR_TOPIC + "m2", lambda topic, payload: got.append(json.loads(payload)))
+    master, slave = pty.openpty()
+    node = _oracle_bg(
+        "node", "--broker", broker, "--ld2450-serial", os.ttyname(slave), "--radar", "m2",
+        "--eof-idle", "1.0",
+    )  # fmt: skip
+    assert node.stdout.readline().startswith(f"reading {os.ttyname(slave)} at 256000 baud")
+    chunks = [data[a : a + FRAME_LEN] for a in range(0, len(data), FRAME_LEN)]
+    out, err = _feed_serial(node, master, slave, chunks, 0.01)
+    sub.close()
+    assert node.returncode == 0, err
+    n = len(data) // FRAME_LEN
+    assert f"published {n} track sets" in out and f"{n} of {n} frames kept" in out
+    assert [m["frame"] for m in got] == list(range(n))
+    t = np.array([m["t"] for m in got])
+    assert (np.diff(t) > 0).all() and abs(t[0] - time.time()) < 60  # the node's clock
+    frames = LD2450Parser().feed(data)
+    want = list(
+        track_messages(
+            (m.replace(t=tk) for m, tk in zip(ld2450_messages(frames, "m2"), t, strict=True)),
+            TRACKER,
+        )
+    )
+    assert [[k["id"] for k in m["tracks"]] for m in got] == [w.track_ids.tolist() for w in want]
+    assert sum(len(w.track_ids) for w in want) > n  # people were tracked
+    np.testing.assert_allclose(
+        [k["state"] for m in got for k in m["tracks"]],
+        np.concatenate([w.states for w in want]),
+        atol=1e-4,
+    )
 
 
 def test_service_drops_and_counts_what_it_cannot_read() -> None:

@@ -38,6 +38,13 @@ def _write_json(path: str | None, obj: object) -> None:
 
 def _add_tracker_options(s: argparse.ArgumentParser) -> None:
     s.add_argument(
+        "--tracker",
+        choices=("cloud", "ld2450"),
+        help="what the points are: a radar's point cloud, several points per person, "
+        "clustered (cloud, the default), or an HLK-LD2450's targets, one point per person "
+        "(ld2450, the default for an LD2450 source)",
+    )
+    s.add_argument(
         "--static-doppler",
         type=float,
         metavar="MPS",
@@ -48,7 +55,7 @@ def _add_tracker_options(s: argparse.ArgumentParser) -> None:
 
 def _add_ti_options(s: argparse.ArgumentParser, radar_required: bool) -> None:
     """A TI radar's name, configuration and mounting (``import-ti``, ``node``)."""
-    s.add_argument("--radar", required=radar_required, help="the TI radar's name")
+    s.add_argument("--radar", required=radar_required, help="the radar's name")
     s.add_argument("--cfg", help="the chirp configuration (.cfg): frame period, elevation tilt")
     s.add_argument("--frame-period", type=float, metavar="S", help="seconds between frames")
     s.add_argument(
@@ -65,11 +72,23 @@ def _add_ti_options(s: argparse.ArgumentParser, radar_required: bool) -> None:
     )
 
 
-def _tracker_config(a: argparse.Namespace):
+def _add_mirror_option(s: argparse.ArgumentParser) -> None:
+    s.add_argument(
+        "--mirror-x",
+        action="store_true",
+        help="an HLK-LD2450 whose x points left when looking along its boresight",
+    )
+
+
+def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
+    import dataclasses
+
+    from oracle_radar.io.ld2450 import TRACKER as LD2450_TRACKER
     from oracle_radar.sensor.tracker import TrackerConfig
 
+    base = LD2450_TRACKER if (a.tracker or default) == "ld2450" else TrackerConfig()
     try:
-        return TrackerConfig(static_doppler_mps=a.static_doppler)
+        return dataclasses.replace(base, static_doppler_mps=a.static_doppler)
     except ValueError as exc:
         raise CliError(f"--static-doppler: {exc}") from None
 
@@ -96,6 +115,13 @@ def cmd_simulate(a: argparse.Namespace) -> int:
     if a.hall:
         room, sites = grid_hall(a.hall, a.hall_spacing)
         kw = {"room": room, "sites": tuple(sites)}
+    if a.ld2450:
+        from oracle_radar.sim.ld2450 import LD2450_RADAR
+        from oracle_radar.sim.timing import TimingModel
+
+        kw |= {"radar": LD2450_RADAR, "timing": TimingModel(loss_probability=0.0)}
+    elif a.byte_errors:
+        raise CliError("--byte-errors is for --ld2450")
     sc = Scenario(
         setup=a.setup,
         trajectory=a.trajectory,
@@ -104,10 +130,24 @@ def cmd_simulate(a: argparse.Namespace) -> int:
         seed=a.seed,
         **kw,
     )
-    sim = simulate(sc, run_tracker=not a.points_only)
-    paths = sim.write(a.output)
+    if a.ld2450:
+        from oracle_radar.sim.ld2450 import write_ld2450
+
+        sim = simulate(sc, run_tracker=False)
+        paths = write_ld2450(
+            sim,
+            a.output,
+            byte_error_rate=a.byte_errors,
+            points_only=a.points_only,
+            seed=a.seed,
+        )
+        what = "HLK-LD2450 captures"
+    else:
+        sim = simulate(sc, run_tracker=not a.points_only)
+        paths = sim.write(a.output)
+        what = f"{len(sim.messages)} messages"
     print(
-        f"wrote {len(sim.messages)} messages of {len(sim.sites)} radars, "
+        f"wrote {what} of {len(sim.sites)} radars, "
         f"{sim.motion.n_people} people, {a.duration:g} s: "
         + ", ".join(str(p) for p in paths.values())
     )
@@ -185,6 +225,35 @@ def cmd_import_ti(a: argparse.Namespace) -> int:
         f"elevation tilt {tilt:g} deg; {skipped[0]} frames left out: "
         f"{'points' if a.points_only else 'target list'} lost)"
     )
+    return 0
+
+
+def cmd_import_ld2450(a: argparse.Namespace) -> int:
+    from oracle_radar.io.ld2450 import LD2450Stats, ld2450_messages, read_ld2450
+    from oracle_radar.io.recording import write_recording
+    from oracle_radar.sensor.tracker import track_messages
+
+    if not a.frame_period > 0:
+        raise CliError("--frame-period must be positive")
+    stats = LD2450Stats()
+    msgs = ld2450_messages(
+        read_ld2450(a.capture, stats=stats),
+        a.radar,
+        frame_period_s=a.frame_period,
+        t0=a.t0,
+        mirror_x=a.mirror_x,
+    )
+    if not a.points_only:
+        msgs = track_messages(msgs, _tracker_config(a, "ld2450"), keep_points=True)
+    n = write_recording(a.output, msgs, point_decimals=4)
+    print(f"{a.capture}: {stats.summary()}")
+    if not stats.frames:
+        raise CliError(
+            f"{a.capture}: no HLK-LD2450 frame found (the module's UART, 256000 baud, "
+            "frames AA FF 03 00 ... 55 CC)"
+        )
+    what = "targets as points" if a.points_only else "tracks (oracle's tracker) and targets"
+    print(f"wrote {n} messages with {what} to {a.output} (frame period {a.frame_period:g} s)")
     return 0
 
 
@@ -314,47 +383,70 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
 def cmd_node(a: argparse.Namespace) -> int:
     bus = _live()
+    from oracle_radar.io import ld2450
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.ti import TIStats, read_ti, ti_messages
-    from oracle_radar.service.node import paced, run_node, serial_reader, serial_ti_messages
+    from oracle_radar.service.node import (
+        paced,
+        run_node,
+        serial_ld2450_messages,
+        serial_reader,
+        serial_ti_messages,
+    )
 
-    sources = [x for x in (a.replay, a.ti_capture, a.ti_serial) if x]
+    kinds = ("replay", "ti_capture", "ti_serial", "ld2450_capture", "ld2450_serial")
+    sources = [k for k in kinds if getattr(a, k)]
     if len(sources) != 1:
-        raise CliError("give one source: --replay, --ti-capture or --ti-serial")
-    stats = TIStats()
-    if a.replay:
+        raise CliError(
+            "give one source: --replay, --ti-capture, --ti-serial, --ld2450-capture or "
+            "--ld2450-serial"
+        )
+    (kind,) = sources
+    is_ld = kind.startswith("ld2450")
+    stats = ld2450.LD2450Stats() if is_ld else TIStats()
+    if kind == "replay":
         msgs = paced(iter_recording(a.replay, radars=_radars(a.radars)))
-    else:
-        if not a.radar:
-            raise CliError("a TI source needs --radar NAME")
-        period, tilt = _ti_settings(a, need_period=bool(a.ti_capture))
+    elif not a.radar:
+        raise CliError(f"--{kind.replace('_', '-')} needs --radar NAME")
+    elif kind == "ld2450_capture":
+        frames = ld2450.read_ld2450(a.ld2450_capture, stats=stats)
+        msgs = paced(ld2450.ld2450_messages(frames, a.radar, mirror_x=a.mirror_x))
+    elif kind == "ti_capture":
+        period, tilt = _ti_settings(a, need_period=True)
+        frames = read_ti(a.ti_capture, stats=stats)
         kw = {"elevation_tilt_deg": tilt, "tracks": not a.points_only}
-        if a.ti_capture:
-            frames = read_ti(a.ti_capture, stats=stats)
-            msgs = paced(ti_messages(frames, a.radar, frame_period_s=period, **kw))
+        msgs = paced(ti_messages(frames, a.radar, frame_period_s=period, **kw))
+    else:
+        device = getattr(a, kind)
+        baud = a.baud or (ld2450.BAUD if is_ld else 921600)
+        try:
+            read = serial_reader(device, baud, eof_idle_s=a.eof_idle)
+        except ImportError:
+            raise CliError(
+                f"--{kind.replace('_', '-')} needs pyserial: pip install 'oracle-radar[live]'"
+            ) from None
+        except OSError as exc:
+            raise CliError(str(exc)) from None
+        print(f"reading {device} at {baud} baud", flush=True)  # open: bytes count from now
+        if is_ld:
+            msgs = serial_ld2450_messages(read, a.radar, stats=stats, mirror_x=a.mirror_x)
         else:
-            try:
-                read = serial_reader(a.ti_serial, a.baud, eof_idle_s=a.eof_idle)
-            except ImportError:
-                raise CliError(
-                    "--ti-serial needs pyserial: pip install 'oracle-radar[live]'"
-                ) from None
-            except OSError as exc:
-                raise CliError(str(exc)) from None
-            print(f"reading {a.ti_serial} at {a.baud} baud", flush=True)  # open: bytes count now
+            _, tilt = _ti_settings(a, need_period=False)
+            kw = {"elevation_tilt_deg": tilt, "tracks": not a.points_only}
             msgs = serial_ti_messages(read, a.radar, stats=stats, **kw)
     host, port_ = bus.parse_address(a.broker)
     try:
         client = bus.MqttBus(host, port_)
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
+    tracker = _tracker_config(a, "ld2450" if is_ld else "cloud")
     try:
-        n = run_node(msgs, client.publish, tracker=_tracker_config(a))
+        n = run_node(msgs, client.publish, tracker=tracker)
     except KeyboardInterrupt:
         n = None
     client.close()
-    if not a.replay:
-        print(f"{a.ti_capture or a.ti_serial}: {stats.summary()}")
+    if kind != "replay":
+        print(f"{getattr(a, kind)}: {stats.summary()}")
     print(f"published {n if n is not None else 'some'} track sets to {host}:{port_}")
     return 0
 
@@ -779,6 +871,19 @@ def cmd_bench_realism(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_modules(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.modules import format_modules, module_scenarios, run_modules
+
+    people = [int(v) for v in a.people.split(",")]
+    scen = module_scenarios(seeds=range(a.seeds), people=people, duration_s=a.duration)
+    scores = run_modules(scen, workers=a.workers, byte_error_rate=a.byte_errors)
+    print(format_modules(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 
 
@@ -807,6 +912,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--hall-spacing", type=float, default=5.0, help="grid spacing of --hall (m)")
     s.add_argument(
         "--points-only", action="store_true", help="write points only (no per-radar tracks)"
+    )
+    s.add_argument(
+        "--ld2450",
+        action="store_true",
+        help="the radars are HLK-LD2450 modules: also write each one's UART bytes "
+        "(NAME.ld2450.bin, first-frame times in ld2450.json); the recording is what "
+        "oracle import-ld2450 makes of them",
+    )
+    s.add_argument(
+        "--byte-errors",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="with --ld2450: replace each UART byte by a random one with probability P",
     )
     s.set_defaults(func=cmd_simulate)
 
@@ -837,6 +956,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--vel-std", type=float, default=0.5, metavar="MPS", help="velocity std of TI's tracks"
     )
     s.set_defaults(func=cmd_import_ti)
+
+    s = sub.add_parser(
+        "import-ld2450",
+        help="a capture of an HLK-LD2450's UART as a recording",
+        description="Read the 30-byte target frames of an HLK-LD2450 (a 24 GHz module that "
+        "tracks up to three people), skip what is damaged, and write radar messages: each "
+        "target as a point, tracked by oracle's per-radar tracker (the module's targets "
+        "carry no velocity or covariance), or the points only (--points-only).",
+    )
+    s.add_argument("capture", help="bytes as they came off the UART (.bin)")
+    s.add_argument("-o", "--output", required=True, help="output recording (.jsonl[.gz])")
+    s.add_argument("--radar", required=True, help="the radar's name")
+    s.add_argument(
+        "--frame-period", type=float, default=0.1, metavar="S", help="seconds between frames"
+    )
+    s.add_argument("--t0", type=float, default=0.0, help="time of the first frame (default 0)")
+    s.add_argument("--points-only", action="store_true", help="the targets as points, untracked")
+    _add_mirror_option(s)
+    _add_tracker_options(s)
+    s.set_defaults(func=cmd_import_ld2450)
 
     s = sub.add_parser(
         "serve",
@@ -872,21 +1011,27 @@ def build_parser() -> argparse.ArgumentParser:
         "node",
         help="a radar node: publish a radar's track sets on an MQTT broker",
         description="Publish radar messages on oracle/radar/NAME: a recording replayed at "
-        "its pace (timestamps moved to now), a TI capture replayed likewise, or a TI radar's "
-        "data port read live. Points are tracked first (oracle's per-radar tracker).",
+        "its pace (timestamps moved to now), a TI or HLK-LD2450 capture replayed likewise, or "
+        "a TI radar's data port or an HLK-LD2450's UART read live. Points are tracked first "
+        "(oracle's per-radar tracker).",
     )
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
     s.add_argument("--replay", metavar="RECORDING", help="replay a recording in real time")
     s.add_argument("--radars", help="with --replay: only these radars")
     s.add_argument("--ti-capture", metavar="BIN", help="replay a TI data-port capture")
     s.add_argument("--ti-serial", metavar="DEVICE", help="read a TI radar's data port")
-    s.add_argument("--baud", type=int, default=921600, help="data port baud rate")
+    s.add_argument("--ld2450-capture", metavar="BIN", help="replay an HLK-LD2450 UART capture")
+    s.add_argument("--ld2450-serial", metavar="DEVICE", help="read an HLK-LD2450's UART")
+    s.add_argument(
+        "--baud", type=int, help="serial baud rate (default: TI 921600, HLK-LD2450 256000)"
+    )
     s.add_argument(
         "--eof-idle",
         type=float,
         metavar="S",
-        help="with --ti-serial: stop once bytes have come and then none for S seconds",
+        help="with a serial source: stop once bytes have come and then none for S seconds",
     )
+    _add_mirror_option(s)
     _add_ti_options(s, radar_required=False)
     _add_tracker_options(s)
     s.set_defaults(func=cmd_node)
@@ -1023,6 +1168,22 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks").add_subparsers(
         dest="bench", required=True, metavar="BENCH"
     )
+    s = b.add_parser(
+        "modules",
+        help="the pipeline on simulated HLK-LD2450 modules: UART bytes to fused tracks",
+        description="Setups 1 and 2, free and parallel walks: each radar is a simulated "
+        "HLK-LD2450 (three targets a frame, 10 Hz) whose UART bytes are parsed, tracked, "
+        "self-calibrated and fused; MOTA of each module against the fused tracks.",
+    )
+    s.add_argument("--seeds", type=int, default=2, help="seeds per setup x walk x people")
+    s.add_argument("--people", default="1,2,3", help="comma-separated numbers of people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument(
+        "--byte-errors", type=float, default=1e-4, metavar="P", help="UART byte error rate"
+    )
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every sequence's scores as JSON to this file")
+    s.set_defaults(func=cmd_bench_modules)
     s = b.add_parser("realism", help="per-radar tracker on the simulator vs the paper's 1R column")
     s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
     s.add_argument("--duration", type=float, default=40.0)

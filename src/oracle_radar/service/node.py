@@ -1,8 +1,9 @@
 """A radar node: what runs beside each radar, publishing its messages on the bus.
 
 Sources: a recording replayed at its recorded pace (timestamps moved to now, as if the
-radars were live), a TI capture replayed the same way, or a TI radar's data port read
-live (a serial device; each frame stamped with the node's clock when it is complete).
+radars were live), a TI or HLK-LD2450 capture replayed the same way, or the UART of a TI
+radar or an HLK-LD2450 read live (a serial device; each frame stamped with the node's clock
+when it is complete).
 Messages with points and no tracks go through the per-radar tracker first, so the bus
 carries track sets.
 """
@@ -13,6 +14,7 @@ import json
 import time
 from collections.abc import Callable, Iterable, Iterator
 
+from oracle_radar.io.ld2450 import LD2450Parser, LD2450Stats, ld2450_messages
 from oracle_radar.io.recording import RadarMessage, message_to_dict
 from oracle_radar.io.ti import TIParser, TIStats, ti_messages
 from oracle_radar.sensor.tracker import TrackerConfig, track_messages
@@ -44,6 +46,20 @@ def paced(
         yield msg.replace(t=msg.t + (start - first), rx=None)
 
 
+def serial_frames(read: Callable[[], bytes], parser) -> Iterator:
+    """The frames of a radar's UART: ``read()`` returns the bytes available (b"" when none
+    came in its timeout) and raises EOFError at the end of the stream; ``parser`` (a
+    :class:`~oracle_radar.io.ti.TIParser` or :class:`~oracle_radar.io.ld2450.LD2450Parser`)
+    turns them into frames as they complete."""
+    while True:
+        try:
+            data = read()
+        except EOFError:
+            break
+        yield from parser.feed(data)
+    yield from parser.close()
+
+
 def serial_ti_messages(
     read: Callable[[], bytes],
     radar: str,
@@ -52,26 +68,30 @@ def serial_ti_messages(
     stats: TIStats | None = None,
     **kw,
 ) -> Iterator[RadarMessage]:
-    """Radar messages from a TI data port: ``read()`` returns the bytes available (b""
-    when none came in its timeout); the stream ends when it raises EOFError. Each frame is
-    stamped with ``clock()`` once it is complete; ``kw`` as :func:`ti_messages`."""
+    """Radar messages from a TI data port (:func:`serial_frames`), each frame stamped with
+    ``clock()`` once it is complete; ``kw`` as :func:`ti_messages`."""
     parser = TIParser(stats=stats if stats is not None else TIStats())
+    return ti_messages(serial_frames(read, parser), radar, clock=clock, **kw)
 
-    def frames() -> Iterator:
-        while True:
-            try:
-                data = read()
-            except EOFError:
-                return
-            yield from parser.feed(data)
 
-    return ti_messages(frames(), radar, clock=clock, **kw)
+def serial_ld2450_messages(
+    read: Callable[[], bytes],
+    radar: str,
+    *,
+    clock: Callable[[], float] = time.time,
+    stats: LD2450Stats | None = None,
+    mirror_x: bool = False,
+) -> Iterator[RadarMessage]:
+    """Radar messages (the targets as points) from an HLK-LD2450's UART
+    (:func:`serial_frames`), each frame stamped with ``clock()`` once it is complete."""
+    parser = LD2450Parser(stats=stats if stats is not None else LD2450Stats())
+    return ld2450_messages(serial_frames(read, parser), radar, clock=clock, mirror_x=mirror_x)
 
 
 def serial_reader(
     device: str, baud: int = 921600, *, eof_idle_s: float | None = None
 ) -> Callable[[], bytes]:
-    """A ``read()`` for :func:`serial_ti_messages` on a serial device (pyserial): the
+    """A ``read()`` for :func:`serial_frames` on a serial device (pyserial): the
     bytes waiting (b"" after 0.1 s without any); EOFError when the device goes away or,
     with ``eof_idle_s``, once bytes have come and then none for that long. OSError when
     the device cannot be opened."""
