@@ -218,3 +218,21 @@ def test_read_ld2450_reads_a_capture_file(tmp_path, rng) -> None:
     got = list(read_ld2450(cap, chunk=7))
     assert len(got) == 12
     np.testing.assert_allclose(np.concatenate([f.targets for f in got]), np.concatenate(want))
+
+
+def test_the_modules_table_counts_ties_and_uncalibrated_runs() -> None:
+    from oracle_radar.bench.modules import ModuleScore, format_modules
+
+    def score(single, sf, placed=4):
+        return ModuleScore(
+            1, "free", 2, 0, 4, 400, 399, 1, single, 0.9, 0.1, sf, 0.1, placed, 0.1, 1.0
+        )
+
+    text = format_modules(
+        [score((0.5, 0.9), 0.9), score((0.5, 0.8), 0.7), score((0.6, 0.7), float("nan"), 1)]
+    )
+    row = next(line for line in text.splitlines() if line.startswith("| 2 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "3" and cells[5] == "80.0 (2 calibrated)"
+    assert cells[7] == "1/2" and cells[8] == "9/12"  # a tie counts; 4 + 4 + 1 placed
+    assert "1197 of 1200 kept; 3 garbled targets" in text

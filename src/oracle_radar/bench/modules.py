@@ -144,7 +144,7 @@ def run_modules(
     return flat_map(fn, scenarios, workers, progress="sequences")
 
 
-def ok_(s: ModuleScore) -> bool:
+def _calibrated(s: ModuleScore) -> bool:
     return bool(np.isfinite(s.fused_sf_mota))
 
 
@@ -164,9 +164,7 @@ def format_modules(scores: list[ModuleScore]) -> str:
         gt = 100 * np.mean([s.fused_gt_mota for s in sel])
         sf = np.array([s.fused_sf_mota for s in sel])
         ok = np.isfinite(sf)
-        beats = sum(
-            s.fused_sf_mota > max(s.single_mota) for s in sel if np.isfinite(s.fused_sf_mota)
-        )
+        beats = sum(s.fused_sf_mota >= max(s.single_mota) for s in sel if _calibrated(s))
         lines.append(
             f"| {n} | {len(sel)} | {one:.1f} | {best:.1f} | {gt:.1f} | "
             f"{100 * sf[ok].mean():.1f} ({ok.sum()} calibrated) | "
