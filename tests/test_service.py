@@ -142,11 +142,55 @@ def _feed_serial(node, master: int, slave: int, chunks: list[bytes], gap_s: floa
     return out, err
 
 
-def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path) -> None:
-    """A TI radar's data port on a real pseudo-terminal, fed the real capture at ten times
-    its pace: the node publishes what ``oracle import-ti`` makes of the same bytes, each
-    frame stamped by the node's clock."""
+class _TICliFirmware(threading.Thread):
+    """What a TI radar's CLI does on its UART, on the master side of a pseudo-terminal: the
+    prompt, each command echoed, then ``Done`` (or ``Error -1`` for the command named
+    ``refuse``). The radar's firmware cannot run here, so this stands in for it; the
+    serial devices are real. ``started`` is set on ``sensorStart``."""
+
+    def __init__(self, fd: int, slave: int, refuse: str | None = None) -> None:
+        import tty
+
+        tty.setraw(slave)  # a UART, not a terminal: no echo of what the radar writes
+        super().__init__(daemon=True)
+        self.fd, self.refuse = fd, refuse
+        self.commands: list[str] = []
+        self.started = threading.Event()
+
+    def run(self) -> None:
+        buf = b""
+        os.write(self.fd, b"\r\nmmwDemo:/>")
+        while True:
+            try:
+                data = os.read(self.fd, 1024)
+            except OSError:
+                return  # the node closed the port
+            if not data:
+                return
+            buf += data
+            while b"\n" in buf:
+                line, buf = buf.split(b"\n", 1)
+                cmd = line.decode().strip()
+                if not cmd:
+                    continue  # TI's CLI skips empty lines too
+                self.commands.append(cmd)
+                answer = "Error -1" if cmd.split()[0] == self.refuse else "Done"
+                os.write(self.fd, f"{cmd}\r\n{answer}\r\nmmwDemo:/>".encode())
+                if cmd == "sensorStart":
+                    self.started.set()
+
+
+def test_node_configures_a_ti_radar_and_reads_it_on_serial_devices(
+    shared_data, broker, tmp_path
+) -> None:
+    """A TI radar on two real pseudo-terminals: the node sends the cfg to the CLI port
+    (answered by a stand-in of TI's CLI), then reads the data port, fed the real capture at
+    ten times its pace once the radar was started: it publishes what ``oracle import-ti``
+    makes of the same bytes, each frame stamped by the node's clock, and stops the radar
+    when it ends."""
     import pty
+
+    from oracle_radar.service.node import ti_commands
 
     cap = shared_data / "ti" / "iwr6843-people-tracking-3d.bin"
     cfg = shared_data / "ti" / "iwr6843-people-tracking-3d.cfg"
@@ -155,18 +199,30 @@ def test_node_reads_a_ti_radar_on_a_serial_device(shared_data, broker, tmp_path)
     sub = MqttBus(host, port)
     sub.subscribe(RADAR_TOPIC + "ti", lambda topic, payload: got.append(json.loads(payload)))
     master, slave = pty.openpty()
+    cli_master, cli_slave = pty.openpty()
+    radar = _TICliFirmware(cli_master, cli_slave)
+    radar.start()
     node = _oracle_bg(
         "node", "--broker", broker, "--ti-serial", os.ttyname(slave), "--radar", "ti",
-        "--cfg", str(cfg), "--eof-idle", "1.0",
+        "--cfg", str(cfg), "--ti-cli", os.ttyname(cli_slave), "--eof-idle", "1.0",
     )  # fmt: skip
     # the node's open flushes what came before (pyserial), so start once it says it reads
     assert node.stdout.readline().startswith(f"reading {os.ttyname(slave)}")
+    assert radar.started.wait(30), node.stderr.read()
+    assert node.stdout.readline().startswith(f"configured the radar on {os.ttyname(cli_slave)}")
     data = cap.read_bytes()
     frames = [m.start() for m in re.finditer(re.escape(bytes.fromhex("0201040306050807")), data)]
     chunks = [data[a:b] for a, b in itertools.pairwise([*frames, len(data)])]
     out, err = _feed_serial(node, master, slave, chunks, 0.0055)
     sub.close()
     assert node.returncode == 0, err
+    time.sleep(0.2)
+    sent = [c for _, c in ti_commands(cfg)]
+    assert radar.commands == [*sent, "sensorStop"] and sent[0] == "sensorStop"
+    lines = [t for t in cfg.read_text().splitlines() if t.strip() and not t.startswith("%")]
+    assert sent[-1] == "sensorStart" and len(sent) == len(lines) == 34
+    os.close(cli_master)
+    os.close(cli_slave)
     want = list(
         ti_messages(
             read_ti(cap),
@@ -240,6 +296,66 @@ def test_node_reads_an_ld2450_on_a_serial_device(broker, tmp_path) -> None:
         np.concatenate([w.states for w in want]),
         atol=1e-4,
     )
+
+
+def test_node_says_which_cfg_line_a_ti_radar_refused(shared_data, tmp_path) -> None:
+    """The radar (the stand-in of TI's CLI on a real pseudo-terminal) refuses trackingCfg:
+    the node stops there, names the cfg's line and the answer, and reads no data."""
+    import pty
+
+    cfg = shared_data / "ti" / "iwr6843-people-tracking-3d.cfg"
+    line = next(
+        k for k, t in enumerate(cfg.read_text().splitlines(), 1) if t.startswith("trackingCfg")
+    )
+    master, slave = pty.openpty()
+    cli_master, cli_slave = pty.openpty()
+    radar = _TICliFirmware(cli_master, cli_slave, refuse="trackingCfg")
+    radar.start()
+    p = run_oracle(
+        "node", "--broker", "127.0.0.1:9", "--ti-serial", os.ttyname(slave), "--radar", "ti",
+        "--cfg", str(cfg), "--ti-cli", os.ttyname(cli_slave),
+    )  # fmt: skip
+    assert p.returncode != 0
+    assert (
+        f"{cfg}:{line}: the radar answered 'Error -1' to 'trackingCfg 1 2 800 30 46 20 20'"
+        in p.stderr
+    )
+    assert radar.commands[-1].startswith("trackingCfg") and "sensorStart" not in radar.commands
+    for fd in (master, slave, cli_master, cli_slave):
+        os.close(fd)
+
+
+def test_ti_configuration_answers_refusals_and_silence() -> None:
+    """configure_ti against scripted answers: extra lines and the prompt are read past, an
+    unknown command and a radar that stays silent are named with their cfg lines."""
+    from oracle_radar.service.node import RadarConfigError, configure_ti
+
+    def radar(answers):
+        sent, lines = [], []
+
+        def write(b):
+            sent.append(b)
+            lines.extend(
+                answers.get(b.decode().strip(), ["mmwDemo:/>" + b.decode().strip(), "Done"])
+            )
+
+        return sent, write, lambda: lines.pop(0).encode() + b"\n" if lines else b""
+
+    sent, write, readline = radar({"sensorStop": ["Ignored: Sensor is already stopped", "Done"]})
+    assert configure_ti(write, readline, [(1, "sensorStop"), (3, "flushCfg")]) == 2
+    assert sent == [b"sensorStop\n", b"flushCfg\n"]
+    _, write, readline = radar({"fooCfg 1": ["'fooCfg' is not recognized as a CLI command"]})
+    with pytest.raises(RadarConfigError, match=r"r1.cfg:7: the radar answered .*not recognized"):
+        configure_ti(write, readline, [(2, "flushCfg"), (7, "fooCfg 1")], source="r1.cfg")
+    now = [0.0]
+
+    def clock():
+        now[0] += 0.5
+        return now[0]
+
+    _, write, readline = radar({"sensorStart": []})
+    with pytest.raises(RadarConfigError, match=r"cfg:9: no answer to 'sensorStart' in 3 s"):
+        configure_ti(write, readline, [(9, "sensorStart")], clock=clock)
 
 
 def test_service_drops_and_counts_what_it_cannot_read() -> None:

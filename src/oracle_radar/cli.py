@@ -387,6 +387,8 @@ def cmd_node(a: argparse.Namespace) -> int:
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.ti import TIStats, read_ti, ti_messages
     from oracle_radar.service.node import (
+        RadarConfigError,
+        configure_ti_radar,
         paced,
         run_node,
         serial_ld2450_messages,
@@ -403,6 +405,9 @@ def cmd_node(a: argparse.Namespace) -> int:
         )
     (kind,) = sources
     is_ld = kind.startswith("ld2450")
+    if a.ti_cli and kind != "ti_serial":
+        raise CliError("--ti-cli configures a radar read with --ti-serial")
+    stop_radar = None
     stats = ld2450.LD2450Stats() if is_ld else TIStats()
     if kind == "replay":
         msgs = paced(iter_recording(a.replay, radars=_radars(a.radars)))
@@ -428,6 +433,18 @@ def cmd_node(a: argparse.Namespace) -> int:
         except OSError as exc:
             raise CliError(str(exc)) from None
         print(f"reading {device} at {baud} baud", flush=True)  # open: bytes count from now
+        if a.ti_cli:
+            if not a.cfg:
+                raise CliError("--ti-cli needs --cfg, the configuration to send")
+            try:
+                stop_radar = configure_ti_radar(a.ti_cli, a.cfg, a.cli_baud)
+            except ImportError:
+                raise CliError(
+                    "--ti-cli needs pyserial: pip install 'oracle-radar[live]'"
+                ) from None
+            except (OSError, RadarConfigError) as exc:
+                raise CliError(str(exc)) from None
+            print(f"configured the radar on {a.ti_cli} from {a.cfg}", flush=True)
         if is_ld:
             msgs = serial_ld2450_messages(read, a.radar, stats=stats, mirror_x=a.mirror_x)
         else:
@@ -444,6 +461,9 @@ def cmd_node(a: argparse.Namespace) -> int:
         n = run_node(msgs, client.publish, tracker=tracker)
     except KeyboardInterrupt:
         n = None
+    finally:
+        if stop_radar is not None:
+            stop_radar()
     client.close()
     if kind != "replay":
         print(f"{getattr(a, kind)}: {stats.summary()}")
@@ -1020,6 +1040,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--radars", help="with --replay: only these radars")
     s.add_argument("--ti-capture", metavar="BIN", help="replay a TI data-port capture")
     s.add_argument("--ti-serial", metavar="DEVICE", help="read a TI radar's data port")
+    s.add_argument(
+        "--ti-cli",
+        metavar="DEVICE",
+        help="with --ti-serial: the TI radar's CLI port; the node sends it --cfg (and "
+        "sensorStop when it ends) before reading the data port",
+    )
+    s.add_argument("--cli-baud", type=int, default=115200, help="CLI port baud rate")
     s.add_argument("--ld2450-capture", metavar="BIN", help="replay an HLK-LD2450 UART capture")
     s.add_argument("--ld2450-serial", metavar="DEVICE", help="read an HLK-LD2450's UART")
     s.add_argument(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 
 from oracle_radar.io.ld2450 import LD2450Parser, LD2450Stats, ld2450_messages
 from oracle_radar.io.recording import RadarMessage, message_to_dict
@@ -116,6 +117,86 @@ def serial_reader(
         return data
 
     return read
+
+
+class RadarConfigError(RuntimeError):
+    """A radar refused its configuration, or did not answer."""
+
+
+def ti_commands(path: str | Path) -> list[tuple[int, str]]:
+    """The CLI commands of a TI ``.cfg`` file with their line numbers (blank lines and
+    ``%`` comments left out)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise RadarConfigError(f"{path}: cannot open: {exc.strerror or exc}") from None
+    out = []
+    for k, line in enumerate(text.splitlines(), 1):
+        cmd = " ".join(line.split("%", 1)[0].split())
+        if cmd:
+            out.append((k, cmd))
+    return out
+
+
+def configure_ti(
+    write: Callable[[bytes], object],
+    readline: Callable[[], bytes],
+    commands: list[tuple[int, str]],
+    *,
+    source: str = "cfg",
+    timeout_s: float = 3.0,
+    clock: Callable[[], float] = time.monotonic,
+) -> int:
+    """Send a chirp configuration to a TI radar's CLI port, one command at a time, each
+    answered before the next: TI's CLI echoes the command after its prompt
+    (``mmwDemo:/>``) and answers ``Done``, ``Error <code>`` or ``'<cmd>' is not recognized
+    as a CLI command``. ``readline()`` returns a line, or b"" when none came in its own
+    timeout. Returns how many commands were sent; RadarConfigError names the cfg line of
+    a command refused or not answered within ``timeout_s``."""
+    for k, cmd in commands:
+        write((cmd + "\n").encode())
+        deadline = clock() + timeout_s
+        while True:
+            answer = readline().decode("ascii", errors="replace").strip()
+            answer = answer.rsplit("/>", 1)[-1].strip()  # after the prompt
+            if answer == "Done":
+                break
+            if answer.startswith("Error") or "not recognized" in answer:
+                raise RadarConfigError(f"{source}:{k}: the radar answered {answer!r} to {cmd!r}")
+            if clock() > deadline:
+                raise RadarConfigError(f"{source}:{k}: no answer to {cmd!r} in {timeout_s:g} s")
+    return len(commands)
+
+
+def configure_ti_radar(
+    device: str, cfg: str | Path, baud: int = 115200, timeout_s: float = 3.0
+) -> Callable[[], None]:
+    """Configure a TI radar over its CLI port (a serial device, pyserial) from a ``.cfg``
+    file (:func:`configure_ti`); returns a ``stop()`` that sends ``sensorStop`` and closes
+    the port. OSError when the device cannot be opened."""
+    import serial
+
+    commands = ti_commands(cfg)
+    try:
+        port = serial.Serial(device, baud, timeout=0.1)
+    except serial.SerialException as exc:
+        raise OSError(f"{device}: {exc}") from None
+    port.reset_input_buffer()  # a boot banner or an old prompt
+    try:
+        configure_ti(port.write, port.readline, commands, source=str(cfg), timeout_s=timeout_s)
+    except BaseException:
+        port.close()
+        raise
+
+    def stop() -> None:
+        try:
+            port.write(b"sensorStop\n")
+            port.flush()
+        except (serial.SerialException, OSError):
+            pass  # the radar is gone: nothing to stop
+        port.close()
+
+    return stop
 
 
 def run_node(
