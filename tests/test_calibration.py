@@ -387,6 +387,24 @@ def test_simulated_lab_calibrates_and_reports_quality() -> None:
         assert "clock_offset_s" in info
 
 
+def test_a_mirrored_radar_is_reported_not_silently_misplaced() -> None:
+    """A radar whose x axis points the other way (its tracks mirror images) is placed far
+    off with a fit as tight as the others' (so nothing else shows it), and the mirror
+    check names it; with no radar mirrored it names none. (Oracle: the simulator's poses.)"""
+    from oracle_radar.bench.mirror import x_flipped
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=3, duration_s=30.0, seed=2))
+    assert Calibrator(check_mirror=True).fit(sim.messages).mirrored_ == {}
+    cal = Calibrator(check_mirror=True).fit(x_flipped(sim.messages, "r3"))
+    assert set(cal.mirrored_) == {"r3"}
+    as_is, flipped = cal.mirrored_["r3"]
+    assert flipped >= 2 * as_is and flipped >= 100
+    if "r3" in cal.poses_.poses:  # placed anyway: wrong, and only the check says so
+        err = pose_errors(cal.poses_, sim.poses)["r3"]
+        assert err["position_m"] > 0.5 or err["orientation_deg"] > 5.0
+
+
 def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     """Two people abreast on parallel lines, setup 1 (the benchmark's 2-person parallel
     sequence of seed 1121). For r1-r4 the consensus finds a runner-up transform scoring 0.97

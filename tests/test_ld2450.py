@@ -192,6 +192,21 @@ def test_cli_simulated_captures_import_calibrate_fuse(tmp_path) -> None:
     sf = tmp_path / "sf.json"
     p = run_oracle("calibrate", str(d / "recording.jsonl"), "-o", str(sf))
     assert p.returncode == 0, p.stderr
+    assert "mirrored" not in p.stderr
+    # one module imported as if its x pointed left: the calibration says so
+    c = index["captures"]["r3"]
+    flipped = tmp_path / "r3-mirrored.jsonl"
+    p = run_oracle(
+        "import-ld2450", str(d / c["file"]), "--radar", "r3", "--t0", repr(c["t0"]),
+        "--mirror-x", "-o", str(flipped),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    mixed = tmp_path / "mixed.jsonl"
+    mixed.write_text(
+        "".join(f.read_text() for f in (parts[0], parts[1], flipped, parts[3])), encoding="utf-8"
+    )
+    p = run_oracle("calibrate", str(mixed), "-o", str(tmp_path / "mixed-poses.json"))
+    assert "r3's x axis looks mirrored against the other radars" in p.stderr, p.stderr
     fused = tmp_path / "fused.csv"
     p = run_oracle("fuse", str(d / "recording.jsonl"), "--poses", str(sf), "-o", str(fused))
     assert p.returncode == 0, p.stderr

@@ -320,6 +320,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
             + (f"; {lost}" if lost else ""),
             flush=True,
         )
+        for line in _mirror_warnings(cal):
+            print(f"oracle: warning: {line}", file=sys.stderr, flush=True)
 
     cfg = FusionConfig(slot_s=a.slot)
     if poses is not None:
@@ -512,9 +514,13 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     msgs = list(count_static(iter_recording(a.recording, radars=radars), tally))
     _warn_static(tally, a)
     try:
-        cal = Calibrator(reference=a.reference, radars=radars, config=cfg, tracker=tracker).fit(
-            msgs
-        )
+        cal = Calibrator(
+            reference=a.reference,
+            radars=radars,
+            config=cfg,
+            tracker=tracker,
+            check_mirror=not a.no_mirror_check,
+        ).fit(msgs)
     except CalibrationError as exc:
         raise CliError(str(exc)) from None
     placed = [r for r in cal.poses_.names if r != cal.poses_.reference]
@@ -532,8 +538,20 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
         )
     for r, why in cal.unreachable_.items():
         print(f"oracle: warning: {r} not calibrated: {why}", file=sys.stderr)
+    for line in _mirror_warnings(cal):
+        print(f"oracle: warning: {line}", file=sys.stderr)
     print(f"wrote {a.output} (frame of {cal.poses_.reference})")
     return 0
+
+
+def _mirror_warnings(cal) -> list[str]:
+    """One line per radar the calibration found mirrored (``Calibrator.check_mirror``)."""
+    return [
+        f"{r}'s x axis looks mirrored against the other radars: its tracks with x flipped "
+        f"match {flipped} points of theirs, as they are {as_is}; its pose is not to be "
+        "trusted: check how the radar reports x (--mirror-x for an HLK-LD2450)"
+        for r, (as_is, flipped) in cal.mirrored_.items()
+    ]
 
 
 def _polygon(text: str | None) -> tuple[tuple[float, float], ...] | None:
@@ -891,6 +909,18 @@ def cmd_bench_realism(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_mirror(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.calibration import calibration_scenarios
+    from oracle_radar.bench.mirror import format_mirror, run_mirror
+
+    scores = run_mirror(calibration_scenarios(seeds=range(a.seeds)), workers=a.workers)
+    print(format_mirror(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
 def cmd_bench_modules(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -1101,6 +1131,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         help="time-alignment tolerance T_c in s (default: the radars' median frame period)",
     )
+    s.add_argument(
+        "--no-mirror-check",
+        action="store_true",
+        help="skip the check for radars whose x axis is mirrored (it calibrates every radar "
+        "a second time with x flipped)",
+    )
     _add_tracker_options(s)
     s.set_defaults(func=cmd_calibrate)
 
@@ -1195,6 +1231,14 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks").add_subparsers(
         dest="bench", required=True, metavar="BENCH"
     )
+    s = b.add_parser(
+        "mirror",
+        help="self-calibration's check for a radar whose x axis is mirrored, on the simulator",
+    )
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x walk x people")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every calibration's result as JSON to this file")
+    s.set_defaults(func=cmd_bench_mirror)
     s = b.add_parser(
         "modules",
         help="the pipeline on simulated HLK-LD2450 modules: UART bytes to fused tracks",

@@ -42,6 +42,20 @@ class CalibrationError(ValueError):
     """The data cannot support a calibration (says why)."""
 
 
+#: A radar is reported as mirrored when its trajectories with x flipped are matched by at
+#: least this many times the points its trajectories are matched by as they are...
+MIRROR_RATIO = 2.0
+#: ...and by at least this many points.
+MIRROR_MIN_POINTS = 100
+
+
+def mirror_x(t: Trajectory) -> Trajectory:
+    """A trajectory as a radar whose x axis points the other way would report it."""
+    flip = np.array([-1.0, 1.0])
+    v = None if t.v_mps is None else t.v_mps * flip
+    return replace(t, xy_m=t.xy_m * flip, v_mps=v)
+
+
 @dataclass
 class Calibrator:
     """Self-calibrate a radar network from people's trajectories.
@@ -56,6 +70,13 @@ class Calibrator:
     all_pairs : calibrate every radar pair, not only pairs with the reference, and solve the
         network jointly (True), or place each radar only against the reference (False, the
         paper's procedure).
+    check_mirror : also calibrate each radar's trajectories with x flipped against the
+        others, and report the radars that those match far better (:data:`MIRROR_RATIO`,
+        :data:`MIRROR_MIN_POINTS`): a radar whose x axis points the other way (a module's
+        convention, a board mounted upside down) has trajectories that are mirror images,
+        which a rigid fit cannot map, yet straight stretches of walk fit either way, so such
+        a radar is otherwise placed wrong without any sign (2.3 m and 25 deg off with an RMS
+        of 0.09 m in the simulated test). It costs a second round of pair calibrations.
 
     Learned attributes
     ------------------
@@ -64,6 +85,8 @@ class Calibrator:
     pairs_ : every pairwise result.
     dropped_pairs_ : pairwise results the network solve found inconsistent and dropped.
     unreachable_ : radar -> reason, for radars that could not be placed.
+    mirrored_ : with ``check_mirror``, radar -> (points matched as it is, points matched
+        with x flipped), for the radars that look mirrored.
     slot_s_ : the time-alignment tolerance used (T_c).
     trajectories_ : radar -> its trajectory pieces.
     """
@@ -73,6 +96,7 @@ class Calibrator:
     config: CalibrationConfig = field(default_factory=CalibrationConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     all_pairs: bool = True
+    check_mirror: bool = False
 
     def fit(
         self, data: str | Path | Iterable[RadarMessage] | dict[str, list[Trajectory]]
@@ -124,6 +148,7 @@ class Calibrator:
         )
         # where the network chose a pair's runner-up pose, report that one
         pairs = [next((a for a in p.alternatives if any(a is u for u in used)), p) for p in pairs]
+        self.mirrored_ = self._mirrored(order, trajs, pairs, cfg, slot) if self.check_mirror else {}
         self.pairs_ = pairs
         self.dropped_pairs_ = dropped
         self.unreachable_ = unreachable
@@ -140,6 +165,25 @@ class Calibrator:
             | {"method": cfg.method, "masking": cfg.masking, "slot_s": round(slot, 6)},
         )
         return self
+
+    def _mirrored(self, order, trajs, pairs, cfg, slot) -> dict[str, tuple[int, int]]:
+        """The radars whose x-flipped trajectories the other radars match far better (see
+        ``check_mirror``): radar -> (points as it is, points flipped), over its pairs."""
+        out = {}
+        for r in order:
+            if not trajs.get(r):
+                continue
+            as_is = sum(p.n_points for p in pairs if p.ok and r in (p.reference, p.other))
+            flipped = {**trajs, r: [mirror_x(t) for t in trajs[r]]}
+            match = SceneMatch(flipped, slot, cfg.match_gate_m)
+            mirrored = 0
+            for o in order:
+                if o != r and trajs.get(o):
+                    p = calibrate_pair(o, r, flipped[o], flipped[r], cfg, slot, match)
+                    mirrored += p.n_points if p.ok else 0
+            if mirrored >= max(MIRROR_MIN_POINTS, MIRROR_RATIO * as_is):
+                out[r] = (int(as_is), int(mirrored))
+        return out
 
     def _info(self, r: str, ref: str, used: list[PairResult], cov: np.ndarray) -> dict:
         if r == ref:

@@ -196,7 +196,8 @@ class CalibratingService:
         from oracle_radar.io.poses import poses_from_dict, poses_to_dict
 
         try:
-            cal = Calibrator(reference=self.reference, radars=self.radars).fit(msgs)
+            cal = Calibrator(reference=self.reference, radars=self.radars, check_mirror=True)
+            cal = cal.fit(msgs)
         except CalibrationError:
             return
         if len(cal.poses_.names) < 2:

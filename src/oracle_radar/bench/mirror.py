@@ -1,0 +1,94 @@
+"""The mirror check of self-calibration (``Calibrator(check_mirror=True)``) on the
+simulator: how often it names a radar whose x axis was flipped, and how often it names a
+radar when none was.
+
+For every sequence of :func:`~oracle_radar.bench.calibration.calibration_scenarios`, the
+radars are calibrated (reference r1) as simulated, and again with each non-reference radar's
+tracks in turn mirrored (x and vx negated, the covariance flipped likewise): a radar that
+reports x the other way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oracle_radar.bench.parallel import flat_map
+from oracle_radar.calibration import Calibrator
+from oracle_radar.calibration.calibrator import CalibrationError
+from oracle_radar.io.recording import RadarMessage
+from oracle_radar.metrics.calibration import pose_errors
+from oracle_radar.sim.cache import cached_simulate
+from oracle_radar.sim.simulate import Scenario
+
+_FLIP = np.diag([-1.0, 1.0, -1.0, 1.0])
+
+
+def x_flipped(messages: list[RadarMessage], radar: str) -> list[RadarMessage]:
+    """The messages as if ``radar``'s x axis pointed the other way."""
+    return [
+        RadarMessage.with_tracks(
+            m.radar, m.t, m.track_ids, m.states @ _FLIP, _FLIP @ m.covs @ _FLIP, frame=m.frame,
+            rx=m.rx,
+        )
+        if m.radar == radar and m.has_tracks
+        else m
+        for m in messages
+    ]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MirrorScore:
+    setup: int
+    trajectory: str
+    n_people: int
+    seed: int
+    flipped: str | None  # the radar mirrored (None: the sequence as simulated)
+    named: tuple[str, ...]  # radars the check named
+    placed_error_m: float  # the flipped radar's position error when placed (nan otherwise)
+
+
+def score_sequence(scenario: Scenario) -> list[MirrorScore]:
+    sim = cached_simulate(scenario)
+    out = []
+    for radar in [None, *(s.name for s in sim.sites[1:])]:
+        msgs = sim.messages if radar is None else x_flipped(sim.messages, radar)
+        try:
+            cal = Calibrator(reference=sim.sites[0].name, check_mirror=True).fit(msgs)
+        except CalibrationError:
+            continue
+        err = float("nan")
+        if radar is not None and radar in cal.poses_.poses:
+            err = pose_errors(cal.poses_, sim.poses)[radar]["position_m"]
+        k = scenario
+        out.append(
+            MirrorScore(k.setup, k.trajectory, k.n_people, k.seed, radar, tuple(cal.mirrored_), err)
+        )
+    return out
+
+
+def run_mirror(scenarios: list[Scenario], workers: int = 1) -> list[MirrorScore]:
+    return flat_map(score_sequence, scenarios, workers, progress="sequences")
+
+
+def format_mirror(scores: list[MirrorScore]) -> str:
+    """Per walk: calibrations as simulated naming any radar (false alarms), and of the
+    calibrations with one radar flipped, those naming exactly that radar."""
+    lines = [
+        "| walk | as simulated: a radar named | one radar flipped: it alone named "
+        "| flipped and placed: median position error m |",
+        "|---|---|---|---|",
+    ]
+    kinds = list(dict.fromkeys(s.trajectory for s in scores))
+    for kind in [*kinds, "all"]:
+        sel = [s for s in scores if kind in ("all", s.trajectory)]
+        clean = [s for s in sel if s.flipped is None]
+        flip = [s for s in sel if s.flipped is not None]
+        found = sum(s.named == (s.flipped,) for s in flip)
+        errs = [s.placed_error_m for s in flip if np.isfinite(s.placed_error_m)]
+        lines.append(
+            f"| {kind} | {sum(bool(s.named) for s in clean)}/{len(clean)} | "
+            f"{found}/{len(flip)} | {np.median(errs) if errs else float('nan'):.2f} |"
+        )
+    return "\n".join(lines)
