@@ -270,13 +270,14 @@ def test_node_reads_an_ld2450_on_a_serial_device(broker, tmp_path) -> None:
     master, slave = pty.openpty()
     node = _oracle_bg(
         "node", "--broker", broker, "--ld2450-serial", os.ttyname(slave), "--radar", "m2",
-        "--eof-idle", "1.0",
+        "--eof-idle", "1.0", "--save-bytes", str(tmp_path / "m2.bin"),
     )  # fmt: skip
     assert node.stdout.readline().startswith(f"reading {os.ttyname(slave)} at 256000 baud")
     chunks = [data[a : a + FRAME_LEN] for a in range(0, len(data), FRAME_LEN)]
     out, err = _feed_serial(node, master, slave, chunks, 0.01)
     sub.close()
     assert node.returncode == 0, err
+    assert (tmp_path / "m2.bin").read_bytes() == data  # the capture, byte for byte
     n = len(data) // FRAME_LEN
     assert f"published {n} track sets" in out and f"{n} of {n} frames kept" in out
     assert [m["frame"] for m in got] == list(range(n))

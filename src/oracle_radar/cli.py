@@ -396,6 +396,7 @@ def cmd_node(a: argparse.Namespace) -> int:
         serial_ld2450_messages,
         serial_reader,
         serial_ti_messages,
+        teed,
     )
 
     kinds = ("replay", "ti_capture", "ti_serial", "ld2450_capture", "ld2450_serial")
@@ -409,7 +410,9 @@ def cmd_node(a: argparse.Namespace) -> int:
     is_ld = kind.startswith("ld2450")
     if a.ti_cli and kind != "ti_serial":
         raise CliError("--ti-cli configures a radar read with --ti-serial")
-    stop_radar = None
+    if a.save_bytes and not kind.endswith("serial"):
+        raise CliError("--save-bytes saves what a serial source reads")
+    stop_radar = capture = None
     stats = ld2450.LD2450Stats() if is_ld else TIStats()
     if kind == "replay":
         msgs = paced(iter_recording(a.replay, radars=_radars(a.radars)))
@@ -434,6 +437,12 @@ def cmd_node(a: argparse.Namespace) -> int:
             ) from None
         except OSError as exc:
             raise CliError(str(exc)) from None
+        if a.save_bytes:
+            try:
+                capture = open(a.save_bytes, "wb")  # open while the node runs
+            except OSError as exc:
+                raise CliError(f"--save-bytes: {exc}") from None
+            read = teed(read, capture)
         print(f"reading {device} at {baud} baud", flush=True)  # open: bytes count from now
         if a.ti_cli:
             if not a.cfg:
@@ -466,6 +475,8 @@ def cmd_node(a: argparse.Namespace) -> int:
     finally:
         if stop_radar is not None:
             stop_radar()
+        if capture is not None:
+            capture.close()
     client.close()
     if kind != "replay":
         print(f"{getattr(a, kind)}: {stats.summary()}")
@@ -1077,6 +1088,12 @@ def build_parser() -> argparse.ArgumentParser:
         "sensorStop when it ends) before reading the data port",
     )
     s.add_argument("--cli-baud", type=int, default=115200, help="CLI port baud rate")
+    s.add_argument(
+        "--save-bytes",
+        metavar="FILE",
+        help="with a serial source: also write every byte read to FILE (a capture for "
+        "oracle import-ti / import-ld2450)",
+    )
     s.add_argument("--ld2450-capture", metavar="BIN", help="replay an HLK-LD2450 UART capture")
     s.add_argument("--ld2450-serial", metavar="DEVICE", help="read an HLK-LD2450's UART")
     s.add_argument(

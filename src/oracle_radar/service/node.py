@@ -119,6 +119,20 @@ def serial_reader(
     return read
 
 
+def teed(read: Callable[[], bytes], fh) -> Callable[[], bytes]:
+    """``read`` that also writes every byte it returns to the binary file ``fh`` (a capture
+    for ``oracle import-ti`` / ``import-ld2450``), flushed as it comes."""
+
+    def read_and_save() -> bytes:
+        data = read()
+        if data:
+            fh.write(data)
+            fh.flush()
+        return data
+
+    return read_and_save
+
+
 class RadarConfigError(RuntimeError):
     """A radar refused its configuration, or did not answer."""
 
