@@ -89,11 +89,15 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     assert f"published {n} track sets" in node.stdout
     snapshot = json.loads(_get(url + "tracks"))
     stats = json.loads(_get(url + "stats"))
+    seen = json.loads(_get(url + "radars"))
     out, err = serve.communicate(timeout=30)
     t.join(5)
     assert serve.returncode == 0, err
     assert f"received {n} messages, accepted {n}; late 0" in out
     assert stats["accepted"] > 200 and snapshot["t"] is not None
+    per_radar = [m.radar for m in read_recording(walk / "recording.jsonl") if m.has_tracks]
+    assert {r: v["messages"] for r, v in seen.items()} == {r: per_radar.count(r) for r in seen}
+    assert set(seen) == {"r1", "r2", "r3", "r4"} and all(v["rate_hz"] > 5 for v in seen.values())
     assert len(events) >= 20 and all({"t", "tracks"} <= set(e) for e in events)
     assert [e["t"] for e in events] == sorted(e["t"] for e in events)
 
@@ -386,13 +390,33 @@ def test_serve_without_a_broker_says_so(tmp_path) -> None:
     assert p.returncode == 2 and "cannot reach the broker at 127.0.0.1:1" in p.stderr
 
 
+def test_radar_status_counts_rates_ages_and_latest_tracks() -> None:
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.service.fusion import RadarStatus
+
+    st_ = RadarStatus(window_s=5.0)
+    cov = np.eye(4)[None]
+    for k in range(20):  # r1 at 2 Hz for 10 s, then silent; r2 once, with two tracks
+        st_.saw(RadarMessage.with_tracks("r1", k * 0.5, [1], [[k, 1, 0, 0]], cov, rx=k * 0.5))
+    st_.saw(
+        RadarMessage.with_tracks(
+            "r2", 9.0, [4, 5], [[1, 2, 0, 0], [3, 4, 0, 0]], cov.repeat(2, 0), rx=9.0
+        )
+    )
+    got = st_.as_dict(now=12.0)
+    # arrivals at 7.0-9.5 s are inside the last 5 s: 6 of them, 1.2 per second
+    assert got["r1"] == {"messages": 20, "rate_hz": 1.2, "age_s": 2.5, "tracks": [[19.0, 1.0]]}
+    assert got["r2"] == {"messages": 1, "rate_hz": 0.2, "age_s": 3.0, "tracks": [[1, 2], [3, 4]]}
+
+
 def test_live_view_serves_page_snapshot_stats_and_events() -> None:
-    view = LiveView("127.0.0.1", 0, lambda: {"accepted": 7})
+    view = LiveView("127.0.0.1", 0, lambda: {"accepted": 7}, radars=lambda: {"r1": {"messages": 3}})
     base = f"http://127.0.0.1:{view.port}/"
     try:
         assert b"EventSource" in _get(base)
         assert json.loads(_get(base + "stats")) == {"accepted": 7}
         assert json.loads(_get(base + "poses")) == {}
+        assert json.loads(_get(base + "radars")) == {"r1": {"messages": 3}}
         got: list[bytes] = []
         ready = threading.Event()
 
@@ -440,8 +464,9 @@ def _browser():
 
 
 def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
-    """The page, in headless Chromium: it draws the radars from ``/poses``, waits, then
-    each slot from the event stream lists the tracks and paints them on the canvas."""
+    """The page, in headless Chromium: it lists what each radar sent (``/radars``; a radar
+    silent for seconds marked), draws the radars from ``/poses``, waits, then each slot
+    from the event stream lists the tracks and paints them on the canvas."""
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait
 
@@ -449,12 +474,23 @@ def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
         "r1": {"x": 0.0, "y": 0.0, "theta_deg": 0.0},
         "r2": {"x": 4, "y": 3, "theta_deg": 180},
     }
-    view = LiveView("127.0.0.1", 0, dict, lambda: radars)
+    seen = {
+        "r1": {"messages": 40, "rate_hz": 15.0, "age_s": 0.05, "tracks": [[0.5, 2.0]]},
+        "r2": {"messages": 3, "rate_hz": 0.0, "age_s": 9.5, "tracks": []},
+    }
+    view = LiveView("127.0.0.1", 0, dict, lambda: radars, lambda: seen)
     browser = _browser()
     try:
         browser.get(f"http://127.0.0.1:{view.port}/")
         status = browser.find_element(By.ID, "status")
         assert status.text == "waiting for the first slot"
+        WebDriverWait(browser, 10).until(lambda b: b.find_elements(By.CSS_SELECTOR, "tr.radar"))
+        rows = browser.find_elements(By.CSS_SELECTOR, "tr.radar")
+        assert [r.text.split() for r in rows] == [
+            ["r1", "15.0", "0.1", "1"],
+            ["r2", "0.0", "9.5", "0"],
+        ]
+        assert [r.get_attribute("class") for r in rows] == ["radar", "radar quiet"]  # silent 9.5 s
         painted = "return [...document.getElementById('view').getContext('2d').getImageData(0, 0, 640, 480).data].filter((v, i) => i % 4 == 3 && v).length"  # noqa: E501
         WebDriverWait(browser, 10).until(lambda b: b.execute_script("return Object.keys(radars)"))
         assert sorted(browser.execute_script("return Object.keys(radars)")) == ["r1", "r2"]

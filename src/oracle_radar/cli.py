@@ -272,6 +272,7 @@ def _live():
 
 def cmd_serve(a: argparse.Namespace) -> int:
     import signal
+    import time
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig, slots_to_table
@@ -302,7 +303,13 @@ def cmd_serve(a: argparse.Namespace) -> int:
             ps = poses if poses is not None else service.poses_
             return {} if ps is None else poses_to_dict(ps)["radars"]
 
-        view = LiveView(a.web_host, a.web, lambda: service.stats.as_dict(), known_poses)
+        view = LiveView(
+            a.web_host,
+            a.web,
+            lambda: service.stats.as_dict(),
+            known_poses,
+            lambda: service.radar_status.as_dict(time.time()),
+        )
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
 
     def on_slot(slot) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -47,11 +48,55 @@ def _parsed(payload: bytes, rx: float, source: str, stats) -> RadarMessage | Non
         return None
 
 
+class RadarStatus:
+    """What each radar has sent (thread-safe), for the live view: its messages, how many
+    arrived in the last ``window_s``, when the last one did, and its latest tracks'
+    positions in its own frame. Radars the service does not fuse (no pose) are listed
+    too: a radar that sends but is not placed shows up."""
+
+    def __init__(self, window_s: float = 5.0) -> None:
+        self.window_s = window_s
+        self._lock = threading.Lock()
+        self._radars: dict[str, dict] = {}
+
+    def saw(self, msg: RadarMessage) -> None:
+        with self._lock:
+            r = self._radars.setdefault(
+                msg.radar, {"messages": 0, "arrivals": deque(), "last_rx": None, "tracks": []}
+            )
+            r["messages"] += 1
+            r["arrivals"].append(msg.rx)
+            r["last_rx"] = msg.rx
+            if msg.has_tracks:
+                r["tracks"] = [
+                    [round(float(x), 3), round(float(y), 3)] for x, y in msg.states[:, :2]
+                ]
+
+    def as_dict(self, now: float) -> dict[str, dict]:
+        """``{radar: {"messages", "rate_hz", "age_s", "tracks"}}``: the rate over the last
+        ``window_s`` (messages per second), the time since its last message."""
+        out = {}
+        with self._lock:
+            for name, r in sorted(self._radars.items()):
+                arr = r["arrivals"]
+                while arr and arr[0] < now - self.window_s:
+                    arr.popleft()
+                out[name] = {
+                    "messages": r["messages"],
+                    "rate_hz": round(len(arr) / self.window_s, 2),
+                    "age_s": round(max(0.0, now - r["last_rx"]), 3),
+                    "tracks": [list(p) for p in r["tracks"]],
+                }
+        return out
+
+
 def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
     """A message's arrival at a service (under its lock): stamped, counted, recorded."""
     msg = _parsed(payload, svc.clock(), source, stats)
     svc.received += 1
     svc.last_rx = svc.clock() if msg is None else msg.rx
+    if msg is not None:
+        svc.radar_status.saw(msg)
     if msg is not None and svc._record is not None:
         svc._record.write(json.dumps(message_to_dict(msg), separators=(",", ":")))
         svc._record.write("\n")
@@ -79,6 +124,7 @@ class FusionService:
         self.slots: list[SlotOutput] = []
         self.received = 0
         self.last_rx: float | None = None
+        self.radar_status = RadarStatus()
         self._lock = threading.Lock()
         self._record = _open_text(Path(record), "w") if record else None
 
@@ -162,6 +208,7 @@ class CalibratingService:
         self.tries = 0
         self.received = 0
         self.last_rx: float | None = None
+        self.radar_status = RadarStatus()
         self._stats = FusionStats()  # malformed messages before the fusion center exists
         self._next: float | None = None
         self._busy: threading.Thread | None = None  # a calibration running

@@ -5,7 +5,11 @@
 - ``/events``: server-sent events, one ``data: {slot JSON}`` per fused slot (the
   ``oracle/fused`` payload);
 - ``/tracks``: the latest slot's JSON; ``/stats``: the fusion center's counters;
-  ``/poses``: the radars' poses, ``{name: {"x", "y", "theta_deg"}}`` (empty until known).
+  ``/poses``: the radars' poses, ``{name: {"x", "y", "theta_deg"}}`` (empty until known);
+  ``/radars``: what each radar has sent (:class:`~oracle_radar.service.fusion.RadarStatus`:
+  messages, rate, time since its last message, its latest tracks in its own frame), which
+  the page lists in a table and draws, each radar's tracks as rings in the central frame
+  once its pose is known: a radar that went quiet, or sees what no other does, shows.
 """
 
 from __future__ import annotations
@@ -18,21 +22,47 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 PAGE = """<!doctype html>
 <html><head><meta charset="utf-8"><title>oracle-radar: live tracks</title>
 <style>body{font-family:sans-serif;margin:1em}canvas{border:1px solid #999}
-#status{color:#555}</style></head>
+#status{color:#555}td,th{padding:0 .6em;text-align:right}.quiet{color:#b00}</style>
+</head>
 <body><h1>Fused tracks</h1>
 <p id="status">waiting for the first slot</p>
 <canvas id="view" width="640" height="480"></canvas>
 <ul id="tracks"></ul>
+<table id="radars"><thead><tr><th>radar</th><th>messages/s</th><th>last message s ago</th>
+<th>tracks</th></tr></thead><tbody></tbody></table>
 <script>
 const cv = document.getElementById("view"), g = cv.getContext("2d");
 const list = document.getElementById("tracks"), status = document.getElementById("status");
 const trail = new Map();  // id -> recent positions
-let slots = 0, radars = {}, last = {t: 0, tracks: []};
+let slots = 0, radars = {}, seen = {}, last = {t: 0, tracks: []};
 async function poses() {  // the radars (once calibrated, when the service calibrates)
   try { radars = await (await fetch("poses")).json(); } catch (e) {}
   draw(last, false);
 }
 poses(); setInterval(poses, 2000);
+async function status_of_radars() {  // what each radar sent lately
+  try { seen = await (await fetch("radars")).json(); } catch (e) { return; }
+  const rows = Object.entries(seen).map(([name, r]) => {
+    const tr = document.createElement("tr"); tr.className = "radar"; tr.dataset.name = name;
+    if (r.age_s > 2) tr.classList.add("quiet");
+    for (const v of [name, r.rate_hz.toFixed(1), r.age_s.toFixed(1), r.tracks.length]) {
+      const td = document.createElement("td"); td.textContent = v; tr.append(td);
+    }
+    return tr;
+  });
+  document.querySelector("#radars tbody").replaceChildren(...rows);
+  draw(last, false);
+}
+status_of_radars(); setInterval(status_of_radars, 1000);
+function own_tracks() {  // each radar's latest tracks, mapped with its pose
+  const out = [];
+  for (const [name, r] of Object.entries(seen)) {
+    const p = radars[name]; if (!p) continue;
+    const a = p.theta_deg * Math.PI / 180, c = Math.cos(a), s = Math.sin(a);
+    for (const [x, y] of r.tracks) out.push([c * x - s * y + p.x, s * x + c * y + p.y]);
+  }
+  return out;
+}
 function draw(slot, fresh = true) {
   if (fresh) { slots += 1; last = slot; }
   for (const t of fresh ? slot.tracks : []) {
@@ -40,8 +70,8 @@ function draw(slot, fresh = true) {
   }
   const live = new Set(slot.tracks.map(t => t.id));
   for (const id of [...trail.keys()]) if (!live.has(id)) trail.delete(id);
-  const rs = Object.entries(radars);
-  let pts = [...trail.values()].flat().concat(rs.map(([, r]) => [r.x, r.y]));
+  const rs = Object.entries(radars), own = own_tracks();
+  let pts = [...trail.values()].flat().concat(rs.map(([, r]) => [r.x, r.y]), own);
   if (!pts.length) pts = [[0, 0]];
   const xs = pts.map(p => p[0]), ys = pts.map(p => p[1]);
   const x0 = Math.min(...xs, 0) - 1, x1 = Math.max(...xs, 0) + 1;
@@ -57,6 +87,8 @@ function draw(slot, fresh = true) {
     g.beginPath(); g.moveTo(X(r.x), Y(r.y)); g.lineTo(X(r.x + 0.6 * bx), Y(r.y + 0.6 * by));
     g.stroke(); g.fillText(name, X(r.x) + 6, Y(r.y) + 12);
   }
+  g.strokeStyle = "#888";
+  for (const [x, y] of own) { g.beginPath(); g.arc(X(x), Y(y), 9, 0, 2 * Math.PI); g.stroke(); }
   for (const [id, p] of trail) {
     g.strokeStyle = g.fillStyle = `hsl(${(id * 67) % 360},70%,40%)`;
     g.beginPath(); p.forEach(([x, y], k) => k ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y)));
@@ -88,6 +120,7 @@ class LiveView:
         port: int,
         stats: Callable[[], dict],
         poses: Callable[[], dict] = dict,
+        radars: Callable[[], dict] = dict,
     ) -> None:
         self._cond = threading.Condition()
         self._latest: bytes = b'{"t": null, "tracks": []}'
@@ -119,6 +152,8 @@ class LiveView:
                     self._send(200, "application/json", json.dumps(stats()).encode())
                 elif path == "/poses":
                     self._send(200, "application/json", json.dumps(poses()).encode())
+                elif path == "/radars":
+                    self._send(200, "application/json", json.dumps(radars()).encode())
                 elif path == "/events":
                     view._stream(self)
                 else:
