@@ -11,9 +11,11 @@ value (the manual: "highest bit 1 corresponds to positive"; so ``0x030E`` is -78
 ``0x86B1`` is +1713 mm), then the size of a distance gate (uint16, mm). A target slot of
 all zeros holds nobody. ``y`` runs along the boresight and ``x`` across it; the module's
 ``x`` is taken as pointing to the right when looking along the boresight, the project's
-radar frame (``mirror_x`` flips it for a module mounted or documented the other way:
-self-calibration fits rotations, not reflections, so radars of two handednesses cannot be
-calibrated together).
+radar frame. (ESPHome's documentation of the module says x is negative on the sensor's
+left and positive on its right, without saying from which side one looks.) ``mirror_x``
+flips it for a module that reports it the other way: self-calibration fits rotations, not
+reflections, and names a radar whose trajectories look mirrored against the others'
+(``Calibrator(check_mirror=True)``).
 
 The module's targets are one per person (it clusters and tracks on its own), but they carry
 no velocity and no covariance, so they are the *measurements* of the project's per-radar
