@@ -671,3 +671,44 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path) -> None:
     assert received > 0.6 * n and accepted + late <= received
     tab = read_fused(live)
     assert tab.t.max() > tab.t.min() + 4.0  # fused to the end of the 5 s walk
+
+
+def test_pose_watch_reports_a_radar_turned_mid_run_and_no_other() -> None:
+    """A radar turned by 15 deg and shifted 0.3 m 20 s into a walk (its tracks rotated
+    and shifted the other way from then on): the watch, calibrating each 20 s of arrivals,
+    reports it once two windows after the move agree, with the pose it has now, and never
+    reports the radars that stayed. (Oracle: the move applied.)"""
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.models.pose import Pose2D
+    from oracle_radar.service.watch import PoseWatch
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=81, seed=8))
+    poses = sim.poses.relative_to("r1")
+    move = Pose2D(0.3, 0.0, np.radians(15.0))  # r3's new pose: old pose, then this
+    inv = move.inverse()
+    R4 = np.kron(np.eye(2), inv.R)
+
+    def moved(m):
+        if m.radar != "r3" or m.t < 20 or not m.has_tracks:
+            return m
+        st_ = np.hstack([inv.apply_points(m.states[:, :2]), m.states[:, 2:] @ inv.R.T])
+        return RadarMessage.with_tracks(
+            m.radar, m.t, m.track_ids, st_, R4 @ m.covs @ R4.T, frame=m.frame, rx=m.rx
+        )
+
+    heard = []
+    watch = PoseWatch(poses, every_s=20.0, on_drift=heard.append)
+    found = {}
+    for m in sim.messages:
+        watch.saw(moved(m))
+        if watch.poll(m.rx):
+            watch.join()
+            found[round(m.rx)] = sorted(watch.moved)
+    assert watch.checks == 4 and found[20] == [] and found[80] == ["r3"]
+    assert len(heard) == 1 and heard[0].radar == "r3" and heard[0].checks >= 2
+    want = poses.poses["r3"].compose(move)
+    d = heard[0]
+    assert abs(d.x_m - want.x_m) < 0.15 and abs(d.y_m - want.y_m) < 0.15
+    assert abs((d.theta_deg - want.theta_deg + 180) % 360 - 180) < 2.0
+    assert "r3 looks moved" in str(d) and d.orientation_deg > 10

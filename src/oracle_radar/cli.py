@@ -331,8 +331,28 @@ def cmd_serve(a: argparse.Namespace) -> int:
             print(f"oracle: warning: {line}", file=sys.stderr, flush=True)
 
     cfg = FusionConfig(slot_s=a.slot)
+    watch = None
+    if a.watch_poses is not None:
+        if poses is None:
+            raise CliError("--watch-poses watches the poses given with --poses")
+        from oracle_radar.service.watch import PoseWatch
+
+        try:
+            watch = PoseWatch(
+                poses,
+                every_s=a.watch_poses,
+                on_drift=lambda d: print(f"oracle: warning: {d}", file=sys.stderr, flush=True),
+            )
+        except ValueError as exc:
+            raise CliError(f"--watch-poses: {exc}") from None
     if poses is not None:
-        service = FusionService(poses.poses, cfg, record=a.record, on_slot=on_slot)
+        service = FusionService(
+            poses.poses,
+            cfg,
+            record=a.record,
+            on_slot=on_slot,
+            on_message=watch.saw if watch is not None else None,
+        )
         what = f"fusing radars {', '.join(poses.names)}"
     else:
         try:
@@ -355,8 +375,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
     print(f"{what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
     run_service(
         service, tick_s=min(a.slot / 2, 0.05), duration_s=a.duration, idle_exit_s=a.idle_exit,
-        stop=lambda: bool(stop),
+        stop=lambda: bool(stop), on_tick=watch.poll if watch is not None else None,
     )  # fmt: skip
+    if watch is not None:
+        watch.join()
     service.close()
     client.close()
     if view is not None:
@@ -369,6 +391,9 @@ def cmd_serve(a: argparse.Namespace) -> int:
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
         f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
     )
+    if watch is not None:
+        moved = ", ".join(sorted(watch.moved)) or "none"
+        print(f"poses watched: {watch.checks} checks; radars that look moved: {moved}")
     if client.errors:
         print(
             f"oracle: warning: {client.errors} messages failed in the service "
@@ -1063,6 +1088,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", help="with --calibrate: the reference radar")
     s.add_argument("--radars", help="with --calibrate: only these radars")
     s.add_argument("--poses-out", help="with --calibrate: write the poses found here")
+    s.add_argument(
+        "--watch-poses",
+        type=float,
+        metavar="S",
+        help="with --poses: every S seconds, calibrate the last S seconds of messages and "
+        "warn of a radar that looks moved (twice in a row); the poses in use stay",
+    )
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
     s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")

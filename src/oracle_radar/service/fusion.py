@@ -97,6 +97,8 @@ def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
     svc.last_rx = svc.clock() if msg is None else msg.rx
     if msg is not None:
         svc.radar_status.saw(msg)
+        if svc.on_message is not None:
+            svc.on_message(msg)
     if msg is not None and svc._record is not None:
         svc._record.write(json.dumps(message_to_dict(msg), separators=(",", ":")))
         svc._record.write("\n")
@@ -105,7 +107,9 @@ def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
 
 class FusionService:
     """The fusion center fed from the bus (thread-safe: :meth:`receive` from the network
-    thread, :meth:`tick` from a timer). ``on_slot`` gets every slot output, in order."""
+    thread, :meth:`tick` from a timer). ``on_slot`` gets every slot output, in order;
+    ``on_message`` every message read, stamped (e.g. :meth:`PoseWatch.saw
+    <oracle_radar.service.watch.PoseWatch.saw>`)."""
 
     def __init__(
         self,
@@ -115,12 +119,13 @@ class FusionService:
         clock: Callable[[], float] = time.time,
         record: str | Path | None = None,
         on_slot: Callable[[SlotOutput], None] | None = None,
+        on_message: Callable[[RadarMessage], None] | None = None,
     ) -> None:
         if config.slot_s is None:
             raise ValueError("a live service needs its slot length (config.slot_s)")
         self.center = FusionCenter(poses, config)
         self.clock = clock
-        self.on_slot = on_slot
+        self.on_slot, self.on_message = on_slot, on_message
         self.slots: list[SlotOutput] = []
         self.received = 0
         self.last_rx: float | None = None
@@ -209,6 +214,7 @@ class CalibratingService:
         self.received = 0
         self.last_rx: float | None = None
         self.radar_status = RadarStatus()
+        self.on_message = None
         self._stats = FusionStats()  # malformed messages before the fusion center exists
         self._next: float | None = None
         self._busy: threading.Thread | None = None  # a calibration running
@@ -312,13 +318,18 @@ def run_service(
     duration_s: float | None = None,
     idle_exit_s: float | None = None,
     stop: Callable[[], bool] = lambda: False,
+    on_tick: Callable[[float], object] | None = None,
 ) -> None:
     """Tick the service every ``tick_s`` until ``stop()``, ``duration_s`` has passed, or
-    (with ``idle_exit_s``) that long after the last message (once one came)."""
+    (with ``idle_exit_s``) that long after the last message (once one came); ``on_tick``
+    hears the clock after each tick (e.g. :meth:`PoseWatch.poll
+    <oracle_radar.service.watch.PoseWatch.poll>`)."""
     start = time.time()
     while not stop():
         time.sleep(tick_s)
         service.tick()
+        if on_tick is not None:
+            on_tick(time.time())
         now = time.time()
         if duration_s is not None and now - start >= duration_s:
             return

@@ -1,0 +1,145 @@
+"""Watching the radars' poses while the service fuses: a radar that is bumped, turned or
+moved keeps sending tracks, and fusing them with its old pose degrades every track it
+feeds without any error. :class:`PoseWatch` calibrates the last ``window_s`` seconds of
+messages every ``every_s`` seconds (as the people walk by, like the first calibration) and
+reports a radar whose pose differs from the one in use by more than ``position_m`` /
+``orientation_deg`` and by more than ``k_sigma`` of the new calibration's own standard
+deviation, in ``consecutive`` checks in a row (one wrong calibration from an ambiguous walk
+raises no alarm). It only reports: the service goes on with the poses it was given, so its
+output stays reproducible from its recording; recalibrate (``oracle serve --calibrate``, or
+``oracle calibrate`` of the recording) to adopt the new pose.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from oracle_radar.io.poses import PoseSet
+from oracle_radar.io.recording import RadarMessage
+from oracle_radar.models.pose import wrap_angle
+
+
+@dataclass(frozen=True)
+class PoseDrift:
+    """A radar whose calibration from recent walks disagrees with its pose in use."""
+
+    radar: str
+    position_m: float
+    orientation_deg: float
+    x_m: float  # the pose found, in the reference radar's frame
+    y_m: float
+    theta_deg: float
+    checks: int  # checks in a row that found it moved
+
+    def __str__(self) -> str:
+        return (
+            f"{self.radar} looks moved: {self.position_m:.2f} m and {self.orientation_deg:.1f} "
+            f"deg from its pose in use, in {self.checks} calibrations in a row from the people "
+            f"walking by (now x {self.x_m:+.2f} m, y {self.y_m:+.2f} m, theta "
+            f"{self.theta_deg:+.1f} deg); recalibrate to use it"
+        )
+
+
+class PoseWatch:
+    """See the module docstring. :meth:`saw` each message (with ``rx``); :meth:`poll`
+    starts a check on a thread of its own when one is due (``on_drift`` hears of each
+    radar found moved, once per move); :meth:`check` runs one now (tests, offline)."""
+
+    def __init__(
+        self,
+        poses: PoseSet,
+        *,
+        every_s: float = 30.0,
+        window_s: float | None = None,
+        position_m: float = 0.25,
+        orientation_deg: float = 3.0,
+        k_sigma: float = 4.0,
+        consecutive: int = 2,
+        on_drift: Callable[[PoseDrift], None] | None = None,
+    ) -> None:
+        if not every_s > 0:
+            raise ValueError("every_s must be positive")
+        self.poses = poses.relative_to(poses.reference) if poses.reference else poses
+        self.reference = self.poses.reference or self.poses.names[0]
+        self.every_s, self.window_s = every_s, window_s or every_s
+        self.position_m, self.orientation_deg = position_m, orientation_deg
+        self.k_sigma, self.consecutive = k_sigma, consecutive
+        self.on_drift = on_drift
+        self.checks = 0
+        self.moved: dict[str, PoseDrift] = {}  # reported (the latest of each radar)
+        self._streak: dict[str, int] = {}
+        self._msgs: deque[RadarMessage] = deque()
+        self._next: float | None = None
+        self._lock = threading.Lock()
+        self._busy: threading.Thread | None = None
+
+    def saw(self, msg: RadarMessage) -> None:
+        if not msg.has_tracks or msg.rx is None or msg.radar not in self.poses.poses:
+            return
+        with self._lock:
+            self._msgs.append(msg)
+            while self._msgs and self._msgs[0].rx < msg.rx - self.window_s:
+                self._msgs.popleft()
+            if self._next is None:
+                self._next = msg.rx + self.every_s
+
+    def poll(self, now: float) -> bool:
+        """Start a check if one is due and none is running; whether one started."""
+        with self._lock:
+            if self._next is None or now < self._next:
+                return False
+            if self._busy is not None and self._busy.is_alive():
+                return False
+            self._next = now + self.every_s
+            msgs = list(self._msgs)
+        self._busy = threading.Thread(target=self._check, args=(msgs,), daemon=True)
+        self._busy.start()
+        return True
+
+    def check(self) -> list[PoseDrift]:
+        """Check the messages of the last window now; the radars found moved."""
+        with self._lock:
+            msgs = list(self._msgs)
+        return self._check(msgs)
+
+    def join(self) -> None:
+        if self._busy is not None:
+            self._busy.join()
+
+    def _check(self, msgs: list[RadarMessage]) -> list[PoseDrift]:
+        from oracle_radar.calibration import CalibrationError, Calibrator
+
+        self.checks += 1
+        try:
+            cal = Calibrator(reference=self.reference, radars=self.poses.names).fit(msgs)
+        except CalibrationError:
+            return []  # too few people in the window: no evidence either way
+        found = cal.poses_
+        out = []
+        for r, p in found.poses.items():
+            if r == self.reference or r not in self.poses.poses:
+                continue
+            q = self.poses.poses[r]
+            d = float(math.hypot(p.x_m - q.x_m, p.y_m - q.y_m))
+            a = float(abs(np.degrees(wrap_angle(p.theta_rad - q.theta_rad))))
+            info = found.info.get(r, {})
+            sd = math.hypot(info.get("std_x_m", 0.0), info.get("std_y_m", 0.0))
+            sa = info.get("std_theta_deg", 0.0)
+            far = (d > max(self.position_m, self.k_sigma * sd)) or (
+                a > max(self.orientation_deg, self.k_sigma * sa)
+            )
+            self._streak[r] = self._streak.get(r, 0) + 1 if far else 0
+            if far and self._streak[r] >= self.consecutive:
+                drift = PoseDrift(r, d, a, p.x_m, p.y_m, p.theta_deg, self._streak[r])
+                first = r not in self.moved
+                self.moved[r] = drift
+                out.append(drift)
+                if first and self.on_drift is not None:
+                    self.on_drift(drift)
+        return out
