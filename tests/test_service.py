@@ -678,7 +678,7 @@ def test_pose_watch_reports_a_radar_turned_mid_run_and_no_other() -> None:
     and shifted the other way from then on): the watch, calibrating each 20 s of arrivals,
     reports it once two windows after the move agree, with the pose it has now, and never
     reports the radars that stayed. (Oracle: the move applied.)"""
-    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.bench.watch import moved_after
     from oracle_radar.models.pose import Pose2D
     from oracle_radar.service.watch import PoseWatch
     from oracle_radar.sim.simulate import Scenario, simulate
@@ -686,22 +686,11 @@ def test_pose_watch_reports_a_radar_turned_mid_run_and_no_other() -> None:
     sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=81, seed=8))
     poses = sim.poses.relative_to("r1")
     move = Pose2D(0.3, 0.0, np.radians(15.0))  # r3's new pose: old pose, then this
-    inv = move.inverse()
-    R4 = np.kron(np.eye(2), inv.R)
-
-    def moved(m):
-        if m.radar != "r3" or m.t < 20 or not m.has_tracks:
-            return m
-        st_ = np.hstack([inv.apply_points(m.states[:, :2]), m.states[:, 2:] @ inv.R.T])
-        return RadarMessage.with_tracks(
-            m.radar, m.t, m.track_ids, st_, R4 @ m.covs @ R4.T, frame=m.frame, rx=m.rx
-        )
-
     heard = []
     watch = PoseWatch(poses, every_s=20.0, on_drift=heard.append)
     found = {}
-    for m in sim.messages:
-        watch.saw(moved(m))
+    for m in moved_after(sim.messages, "r3", move, 20.0):
+        watch.saw(m)
         if watch.poll(m.rx):
             watch.join()
             found[round(m.rx)] = sorted(watch.moved)

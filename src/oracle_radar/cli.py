@@ -952,6 +952,19 @@ def cmd_bench_realism(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_watch(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.watch import format_watch, run_watch, watch_scenarios
+
+    scores = run_watch(
+        watch_scenarios(seeds=range(a.seeds)), workers=a.workers, turn_deg=a.turn, shift_m=a.shift
+    )
+    print(format_watch(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
 def cmd_bench_mirror(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -1287,6 +1300,15 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks").add_subparsers(
         dest="bench", required=True, metavar="BENCH"
     )
+    s = b.add_parser(
+        "watch", help="the live service's pose watch on the simulator: false alarms, a moved radar"
+    )
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x walk x people")
+    s.add_argument("--turn", type=float, default=10.0, metavar="DEG", help="r3's turn")
+    s.add_argument("--shift", type=float, default=0.2, metavar="M", help="r3's shift")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every sequence's result as JSON to this file")
+    s.set_defaults(func=cmd_bench_watch)
     s = b.add_parser(
         "mirror",
         help="self-calibration's check for a radar whose x axis is mirrored, on the simulator",
