@@ -701,3 +701,33 @@ def test_pose_watch_reports_a_radar_turned_mid_run_and_no_other() -> None:
     assert abs(d.x_m - want.x_m) < 0.15 and abs(d.y_m - want.y_m) < 0.15
     assert abs((d.theta_deg - want.theta_deg + 180) % 360 - 180) < 2.0
     assert "r3 looks moved" in str(d) and d.orientation_deg > 10
+
+
+def test_node_replays_an_ld2450_capture_at_its_pace(broker, tmp_path) -> None:
+    """``oracle node --ld2450-capture``: 2 s of a simulated module's bytes are published
+    at the module's 10 Hz, a track set per frame, timestamps moved to now."""
+    from oracle_radar.io.ld2450 import FRAME_LEN
+    from oracle_radar.sim.ld2450 import LD2450_RADAR, ld2450_captures
+    from oracle_radar.sim.simulate import Scenario, simulate
+    from oracle_radar.sim.timing import TimingModel
+
+    sc = Scenario(
+        n_people=1, duration_s=2.0, seed=6, radar=LD2450_RADAR,
+        timing=TimingModel(loss_probability=0.0),
+    )  # fmt: skip
+    cap = tmp_path / "m1.bin"
+    cap.write_bytes(ld2450_captures(simulate(sc, run_tracker=False))["r1"])
+    got: list[dict] = []
+    host, port = parse_address(broker)
+    sub = MqttBus(host, port)
+    sub.subscribe(RADAR_TOPIC + "m1", lambda topic, payload: got.append(json.loads(payload)))
+    start = time.time()
+    p = run_oracle("node", "--broker", broker, "--ld2450-capture", str(cap), "--radar", "m1")
+    time.sleep(0.5)
+    sub.close()
+    assert p.returncode == 0, p.stderr
+    n = len(cap.read_bytes()) // FRAME_LEN
+    assert f"published {n} track sets" in p.stdout and len(got) == n == 20
+    t = np.array([m["t"] for m in got])
+    np.testing.assert_allclose(np.diff(t), 0.1, atol=1e-6)  # the frames' spacing, kept
+    assert start - 1 < t[0] < start + 10  # moved to now
