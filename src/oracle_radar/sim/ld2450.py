@@ -151,7 +151,9 @@ def module_recording(
         out = ld2450_messages(frames, radar, t0=capture_t0(sim, radar))
         if tracker is not None:
             out = track_messages(out, tracker, keep_points=True)
-        msgs += [m.replace(rx=rx[m.frame]) for m in out]
+        # (a frame the parser numbered past the capture, after a false header, has no
+        # simulated arrival: it is left out)
+        msgs += [m.replace(rx=rx[m.frame]) for m in out if m.frame in rx]
     msgs.sort(key=lambda m: (m.rx, m.radar))
     return msgs, stats
 
