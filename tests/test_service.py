@@ -66,6 +66,7 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     serve = _oracle_bg(
         "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", broker,
         "--record", str(rec), "-o", str(live), "--idle-exit", "1.5", "--web", "0",
+        "--watch-poses", "2",
     )  # fmt: skip
     url = re.search(r"live view on (\S+)", serve.stdout.readline()).group(1)
     assert "fusing radars r1, r2, r3, r4" in serve.stdout.readline()
@@ -94,6 +95,9 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     t.join(5)
     assert serve.returncode == 0, err
     assert f"received {n} messages, accepted {n}; late 0" in out
+    # the watch calibrated the last 2 s every 2 s (on its own thread: nothing was late)
+    checks = int(re.search(r"poses watched: (\d+) checks; radars that look moved: none", out)[1])
+    assert checks >= 1
     assert stats["accepted"] > 200 and snapshot["t"] is not None
     per_radar = [m.radar for m in read_recording(walk / "recording.jsonl") if m.has_tracks]
     assert {r: v["messages"] for r, v in seen.items()} == {r: per_radar.count(r) for r in seen}

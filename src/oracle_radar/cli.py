@@ -329,29 +329,32 @@ def cmd_serve(a: argparse.Namespace) -> int:
         )
         for line in _mirror_warnings(cal):
             print(f"oracle: warning: {line}", file=sys.stderr, flush=True)
+        if a.watch_poses is not None:  # from now on, watch the poses found
+            start_watch(found)
+            service.on_message = watching[0].saw
 
     cfg = FusionConfig(slot_s=a.slot)
-    watch = None
-    if a.watch_poses is not None:
-        if poses is None:
-            raise CliError("--watch-poses watches the poses given with --poses")
+    watching: list = []  # the pose watch, once there are poses to watch
+    if a.watch_poses is not None and not a.watch_poses > 0:
+        raise CliError("--watch-poses must be a positive number of seconds")
+
+    def start_watch(p) -> None:
         from oracle_radar.service.watch import PoseWatch
 
-        try:
-            watch = PoseWatch(
-                poses,
-                every_s=a.watch_poses,
-                on_drift=lambda d: print(f"oracle: warning: {d}", file=sys.stderr, flush=True),
-            )
-        except ValueError as exc:
-            raise CliError(f"--watch-poses: {exc}") from None
+        def said(drift) -> None:
+            print(f"oracle: warning: {drift}", file=sys.stderr, flush=True)
+
+        watching.append(PoseWatch(p, every_s=a.watch_poses, on_drift=said, in_process=False))
+
+    if a.watch_poses is not None and poses is not None:
+        start_watch(poses)
     if poses is not None:
         service = FusionService(
             poses.poses,
             cfg,
             record=a.record,
             on_slot=on_slot,
-            on_message=watch.saw if watch is not None else None,
+            on_message=watching[0].saw if watching else None,
         )
         what = f"fusing radars {', '.join(poses.names)}"
     else:
@@ -375,10 +378,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
     print(f"{what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
     run_service(
         service, tick_s=min(a.slot / 2, 0.05), duration_s=a.duration, idle_exit_s=a.idle_exit,
-        stop=lambda: bool(stop), on_tick=watch.poll if watch is not None else None,
+        stop=lambda: bool(stop), on_tick=lambda now: watching and watching[0].poll(now),
     )  # fmt: skip
-    if watch is not None:
-        watch.join()
+    if watching:
+        watching[0].join()
     service.close()
     client.close()
     if view is not None:
@@ -391,9 +394,9 @@ def cmd_serve(a: argparse.Namespace) -> int:
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
         f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
     )
-    if watch is not None:
-        moved = ", ".join(sorted(watch.moved)) or "none"
-        print(f"poses watched: {watch.checks} checks; radars that look moved: {moved}")
+    if watching:
+        moved = ", ".join(sorted(watching[0].moved)) or "none"
+        print(f"poses watched: {watching[0].checks} checks; radars that look moved: {moved}")
     if client.errors:
         print(
             f"oracle: warning: {client.errors} messages failed in the service "
@@ -1105,8 +1108,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--watch-poses",
         type=float,
         metavar="S",
-        help="with --poses: every S seconds, calibrate the last S seconds of messages and "
-        "warn of a radar that looks moved (twice in a row); the poses in use stay",
+        help="every S seconds, calibrate the last S seconds of messages and warn of a radar "
+        "that looks moved from its pose (--poses, or those --calibrate found) twice in a "
+        "row; the poses in use stay",
     )
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")

@@ -8,6 +8,11 @@ deviation, in ``consecutive`` checks in a row (one wrong calibration from an amb
 raises no alarm). It only reports: the service goes on with the poses it was given, so its
 output stays reproducible from its recording; recalibrate (``oracle serve --calibrate``, or
 ``oracle calibrate`` of the recording) to adopt the new pose.
+
+With ``in_process=False`` (the service's choice) each calibration runs in a worker process:
+a calibration on a thread of the service's own interpreter holds it for a few hundred
+milliseconds, long enough to delay messages past their slot's deadline (late, and lost to
+the fusion); the window's tracks go to the worker as a few arrays.
 """
 
 from __future__ import annotations
@@ -20,9 +25,56 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from oracle_radar.io.poses import PoseSet
+from oracle_radar.io.poses import PoseSet, poses_from_dict, poses_to_dict
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.pose import wrap_angle
+
+
+def pack_tracks(msgs: list[RadarMessage]) -> dict:
+    """Messages' tracks as a few arrays (cheap to send to another process)."""
+    names = sorted({m.radar for m in msgs})
+    index = {r: k for k, r in enumerate(names)}
+    counts = np.array([len(m.track_ids) for m in msgs], dtype=np.int64)
+
+    def cat(xs, shape):
+        return np.concatenate(xs) if xs else np.zeros(shape)
+
+    return {
+        "names": names,
+        "radar": np.array([index[m.radar] for m in msgs], dtype=np.int64),
+        "t": np.array([m.t for m in msgs]),
+        "rx": np.array([m.rx for m in msgs]),
+        "counts": counts,
+        "ids": cat([m.track_ids for m in msgs], (0,)).astype(np.int64),
+        "states": cat([m.states for m in msgs], (0, 4)),
+        "covs": cat([m.covs for m in msgs], (0, 4, 4)),
+    }
+
+
+def unpack_tracks(p: dict) -> list[RadarMessage]:
+    """The inverse of :func:`pack_tracks`."""
+    out, a = [], 0
+    for r, t, rx, n in zip(p["radar"], p["t"], p["rx"], p["counts"], strict=True):
+        sl = slice(a, a + int(n))
+        out.append(
+            RadarMessage.with_tracks(
+                p["names"][r], float(t), p["ids"][sl], p["states"][sl], p["covs"][sl], rx=float(rx)
+            )
+        )
+        a += int(n)
+    return out
+
+
+def calibrate_packed(packed: dict, reference: str, radars: list[str]) -> dict | None:
+    """A calibration of packed tracks (in a worker process): the poses as a poses file
+    holds them, or None when the tracks cannot support one."""
+    from oracle_radar.calibration import CalibrationError, Calibrator
+
+    try:
+        cal = Calibrator(reference=reference, radars=radars).fit(unpack_tracks(packed))
+    except CalibrationError:
+        return None
+    return poses_to_dict(cal.poses_)
 
 
 @dataclass(frozen=True)
@@ -62,6 +114,7 @@ class PoseWatch:
         k_sigma: float = 4.0,
         consecutive: int = 2,
         on_drift: Callable[[PoseDrift], None] | None = None,
+        in_process: bool = True,
     ) -> None:
         if not every_s > 0:
             raise ValueError("every_s must be positive")
@@ -71,6 +124,8 @@ class PoseWatch:
         self.position_m, self.orientation_deg = position_m, orientation_deg
         self.k_sigma, self.consecutive = k_sigma, consecutive
         self.on_drift = on_drift
+        self.in_process = in_process
+        self._pool = None  # the worker process (in_process=False), started at the first check
         self.checks = 0
         self.moved: dict[str, PoseDrift] = {}  # reported (the latest of each radar)
         self._streak: dict[str, int] = {}
@@ -109,18 +164,34 @@ class PoseWatch:
         return self._check(msgs)
 
     def join(self) -> None:
+        """Wait for a check still running; stop the worker process."""
         if self._busy is not None:
             self._busy.join()
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def _calibrate(self, msgs: list[RadarMessage]) -> PoseSet | None:
+        packed = pack_tracks(msgs)
+        args = (packed, self.reference, self.poses.names)
+        if self.in_process:
+            d = calibrate_packed(*args)
+        else:
+            if self._pool is None:
+                import multiprocessing
+                from concurrent.futures import ProcessPoolExecutor
+
+                # spawn: the service's threads (network, timer) are not forked
+                ctx = multiprocessing.get_context("spawn")
+                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+            d = self._pool.submit(calibrate_packed, *args).result()
+        return None if d is None else poses_from_dict(d)
 
     def _check(self, msgs: list[RadarMessage]) -> list[PoseDrift]:
-        from oracle_radar.calibration import CalibrationError, Calibrator
-
         self.checks += 1
-        try:
-            cal = Calibrator(reference=self.reference, radars=self.poses.names).fit(msgs)
-        except CalibrationError:
+        found = self._calibrate(msgs)
+        if found is None:
             return []  # too few people in the window: no evidence either way
-        found = cal.poses_
         out = []
         for r, p in found.poses.items():
             if r == self.reference or r not in self.poses.poses:
