@@ -251,3 +251,16 @@ def test_the_modules_table_counts_ties_and_uncalibrated_runs() -> None:
     assert cells[1] == "3" and cells[5] == "80.0 (2 calibrated)"
     assert cells[7] == "1/2" and cells[8] == "9/12"  # a tie counts; 4 + 4 + 1 placed
     assert "1197 of 1200 kept; 3 garbled targets" in text
+
+
+def test_a_mixed_deployment_of_boards_and_modules_calibrates_and_fuses() -> None:
+    """Two TI-class boards (15 Hz point clouds, the per-radar tracker) and two simulated
+    HLK-LD2450s (10 Hz, their UART bytes parsed) see the same three people: the four
+    calibrate together and the fused tracks beat every radar's own."""
+    from oracle_radar.bench.modules import module_scenario, score_sequence
+
+    sc = module_scenario(1, "free", 3, seed=7130, duration_s=30.0)
+    (s,) = score_sequence(sc, 1e-4, mixed=2)
+    assert s.frames == 2 * 300  # the two modules' frames; the boards send no UART bytes
+    assert s.placed == 4 and s.worst_position_m < 0.15 and s.worst_orientation_deg < 2.0
+    assert s.fused_sf_mota > max(s.single_mota) + 0.05 and s.fused_sf_mota > 0.85

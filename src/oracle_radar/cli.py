@@ -987,7 +987,9 @@ def cmd_bench_modules(a: argparse.Namespace) -> int:
 
     people = [int(v) for v in a.people.split(",")]
     scen = module_scenarios(seeds=range(a.seeds), people=people, duration_s=a.duration)
-    scores = run_modules(scen, workers=a.workers, byte_error_rate=a.byte_errors)
+    if not 0 <= a.mixed <= 4:
+        raise CliError("--mixed: 0 to 4 of the setups' four radars")
+    scores = run_modules(scen, workers=a.workers, byte_error_rate=a.byte_errors, mixed=a.mixed)
     print(format_modules(scores))
     _write_json(a.json, [dataclasses.asdict(s) for s in scores])
     return 0
@@ -1333,6 +1335,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, default=40.0)
     s.add_argument(
         "--byte-errors", type=float, default=1e-4, metavar="P", help="UART byte error rate"
+    )
+    s.add_argument(
+        "--mixed",
+        type=int,
+        default=0,
+        metavar="K",
+        help="the first K radars of each setup are TI-class boards (15 Hz point clouds) "
+        "among the modules",
     )
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write every sequence's scores as JSON to this file")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 import itertools
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from oracle_radar.metrics.calibration import pose_errors
 from oracle_radar.metrics.clear import clear_mot, frames_from_messages
 from oracle_radar.metrics.evaluate import evaluate_in_world
 from oracle_radar.sim.ld2450 import LD2450_RADAR, ld2450_captures, module_recording
+from oracle_radar.sim.radar import RadarModel
 from oracle_radar.sim.simulate import Scenario, simulate
 from oracle_radar.sim.timing import TimingModel
 
@@ -64,11 +65,26 @@ def module_scenario(setup: int, trajectory: str, n_people: int, seed: int, durat
     )
 
 
-def score_sequence(scenario: Scenario, byte_error_rate: float = 1e-4) -> list[ModuleScore]:
+def score_sequence(
+    scenario: Scenario, byte_error_rate: float = 1e-4, mixed: int = 0
+) -> list[ModuleScore]:
+    """One sequence; with ``mixed``, its first ``mixed`` radars are TI-class radars (the
+    simulator's default point-cloud model at 15 Hz and the per-radar tracker, the same
+    people walking the same walk) and the rest modules."""
     sim = simulate(scenario, run_tracker=False)
     rng = np.random.default_rng(scenario.seed)
     caps = ld2450_captures(sim, byte_error_rate=byte_error_rate, rng=rng)
     msgs, stats = module_recording(sim, caps)
+    slot = FRAME_PERIOD_S
+    if mixed:
+        ti = simulate(replace(scenario, radar=RadarModel(), timing=TimingModel()))
+        assert np.array_equal(ti.truth.xy, sim.truth.xy)  # the same people, the same walk
+        boards = {s.name for s in sim.sites[:mixed]}
+        msgs = [m for m in msgs if m.radar not in boards]
+        msgs += [m.replace(points=None) for m in ti.messages if m.radar in boards]
+        msgs.sort(key=lambda m: (m.rx, m.radar))
+        stats = {r: st for r, st in stats.items() if r not in boards}
+        slot = 1.0 / ti.scenario.radar.frame_rate_hz
     single = [
         clear_mot(
             frames_from_messages(sim.truth, [m for m in msgs if m.radar == s.name], s.pose)
@@ -79,7 +95,7 @@ def score_sequence(scenario: Scenario, byte_error_rate: float = 1e-4) -> list[Mo
     kept = sum(st.kept for st in stats.values())
     bad = sum(st.bad_targets for st in stats.values())
     ref = sim.sites[0].name
-    cfg = FusionConfig(slot_s=FRAME_PERIOD_S)
+    cfg = FusionConfig(slot_s=slot)
     gt_poses = sim.poses.relative_to(ref)
     gt = evaluate_in_world(
         sim.truth, sim.poses.poses[ref], slots_to_table(fuse_messages(msgs, gt_poses, cfg)[0])
@@ -138,9 +154,9 @@ def module_scenarios(
 
 
 def run_modules(
-    scenarios: list[Scenario], workers: int = 1, byte_error_rate: float = 1e-4
+    scenarios: list[Scenario], workers: int = 1, byte_error_rate: float = 1e-4, mixed: int = 0
 ) -> list[ModuleScore]:
-    fn = functools.partial(score_sequence, byte_error_rate=byte_error_rate)
+    fn = functools.partial(score_sequence, byte_error_rate=byte_error_rate, mixed=mixed)
     return flat_map(fn, scenarios, workers, progress="sequences")
 
 
@@ -149,11 +165,11 @@ def _calibrated(s: ModuleScore) -> bool:
 
 
 def format_modules(scores: list[ModuleScore]) -> str:
-    """Per number of people: MOTA of one module (mean over modules and sequences; the best
-    module's mean), fused with true and with self-calibrated poses, and calibration."""
+    """Per number of people: MOTA of one radar (mean over radars and sequences; the best
+    radar's mean), fused with true and with self-calibrated poses, and calibration."""
     lines = [
-        "| people | sequences | one module MOTA % | best module MOTA % | fused GT MOTA % "
-        "| fused SF MOTA % | fused SF MOTP m | fused SF >= best module | radars placed "
+        "| people | sequences | one radar MOTA % | best radar MOTA % | fused GT MOTA % "
+        "| fused SF MOTA % | fused SF MOTP m | fused SF >= best radar | radars placed "
         "| worst position m (median) | worst orientation deg (median) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
