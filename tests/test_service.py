@@ -407,6 +407,7 @@ def test_radar_status_counts_rates_ages_and_latest_tracks() -> None:
             "r2", 9.0, [4, 5], [[1, 2, 0, 0], [3, 4, 0, 0]], cov.repeat(2, 0), rx=9.0
         )
     )
+    assert len(st_._radars["r1"]["arrivals"]) == 11  # 4.5-9.5 s kept as they came, no more
     got = st_.as_dict(now=12.0)
     # arrivals at 7.0-9.5 s are inside the last 5 s: 6 of them, 1.2 per second
     assert got["r1"] == {"messages": 20, "rate_hz": 1.2, "age_s": 2.5, "tracks": [[19.0, 1.0]]}

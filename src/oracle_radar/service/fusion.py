@@ -65,7 +65,10 @@ class RadarStatus:
                 msg.radar, {"messages": 0, "arrivals": deque(), "last_rx": None, "tracks": []}
             )
             r["messages"] += 1
-            r["arrivals"].append(msg.rx)
+            arr = r["arrivals"]
+            arr.append(msg.rx)
+            while arr[0] < msg.rx - self.window_s:  # bounded, whether or not anyone asks
+                arr.popleft()
             r["last_rx"] = msg.rx
             if msg.has_tracks:
                 r["tracks"] = [
