@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oracle_radar.bench.parallel import flat_map
+from oracle_radar.bench.remount import remounted
 from oracle_radar.calibration import Calibrator
 from oracle_radar.calibration.calibrator import CalibrationError
 from oracle_radar.io.recording import RadarMessage
@@ -22,20 +23,10 @@ from oracle_radar.metrics.calibration import pose_errors
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.simulate import Scenario
 
-_FLIP = np.diag([-1.0, 1.0, -1.0, 1.0])
-
 
 def x_flipped(messages: list[RadarMessage], radar: str) -> list[RadarMessage]:
     """The messages as if ``radar``'s x axis pointed the other way."""
-    return [
-        RadarMessage.with_tracks(
-            m.radar, m.t, m.track_ids, m.states @ _FLIP, _FLIP @ m.covs @ _FLIP, frame=m.frame,
-            rx=m.rx,
-        )
-        if m.radar == radar and m.has_tracks
-        else m
-        for m in messages
-    ]  # fmt: skip
+    return remounted(messages, radar, np.diag([-1.0, 1.0]))
 
 
 @dataclass(frozen=True)

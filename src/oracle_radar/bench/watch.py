@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oracle_radar.bench.parallel import flat_map
+from oracle_radar.bench.remount import remounted
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.pose import Pose2D
 from oracle_radar.service.watch import PoseWatch
@@ -29,16 +30,7 @@ EVERY_S = 20.0
 def moved_after(messages, radar: str, move: Pose2D, t_s: float) -> list[RadarMessage]:
     """The messages as if ``radar`` had moved to ``pose.compose(move)`` at ``t_s``."""
     inv = move.inverse()
-    R4 = np.kron(np.eye(2), inv.R)
-    out = []
-    for m in messages:
-        if m.radar == radar and m.t >= t_s and m.has_tracks:
-            st = np.hstack([inv.apply_points(m.states[:, :2]), m.states[:, 2:] @ inv.R.T])
-            m = RadarMessage.with_tracks(
-                m.radar, m.t, m.track_ids, st, R4 @ m.covs @ R4.T, frame=m.frame, rx=m.rx
-            )
-        out.append(m)
-    return out
+    return remounted(messages, radar, inv.R, inv.t, from_t=t_s)
 
 
 @dataclass(frozen=True)
