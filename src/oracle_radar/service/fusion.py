@@ -19,6 +19,8 @@ from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
+import numpy as np
+
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.recording import RadarMessage, _open_text, message_to_dict, parse_message
@@ -71,9 +73,7 @@ class RadarStatus:
                 arr.popleft()
             r["last_rx"] = msg.rx
             if msg.has_tracks:
-                r["tracks"] = [
-                    [round(float(x), 3), round(float(y), 3)] for x, y in msg.states[:, :2]
-                ]
+                r["tracks"] = msg.states[:, :2]  # (read-only: lists only when asked)
 
     def as_dict(self, now: float) -> dict[str, dict]:
         """``{radar: {"messages", "rate_hz", "age_s", "tracks"}}``: the rate over the last
@@ -88,7 +88,7 @@ class RadarStatus:
                     "messages": r["messages"],
                     "rate_hz": round(len(arr) / self.window_s, 2),
                     "age_s": round(max(0.0, now - r["last_rx"]), 3),
-                    "tracks": [list(p) for p in r["tracks"]],
+                    "tracks": np.round(r["tracks"], 3).tolist() if len(r["tracks"]) else [],
                 }
         return out
 
