@@ -736,3 +736,42 @@ def test_node_replays_an_ld2450_capture_at_its_pace(broker, tmp_path) -> None:
     t = np.array([m["t"] for m in got])
     np.testing.assert_allclose(np.diff(t), 0.1, atol=1e-6)  # the frames' spacing, kept
     assert start - 1 < t[0] < start + 10  # moved to now
+
+
+def test_a_calibrating_service_keeps_a_bounded_window_while_it_waits(tmp_path) -> None:
+    """Only r1 sends for the first 12 s (no calibration possible): the service keeps the
+    last 6 s of arrivals, not everything; once the others send, it calibrates and fuses
+    what it kept; the offline fusion of its recording with the printed tau_0, last clock
+    and --since-rx gives the same tracks. (Driven on a clock of its own, without a broker.)"""
+    from oracle_radar.fusion import fuse_messages, slots_to_table
+    from oracle_radar.io.recording import message_to_dict
+    from oracle_radar.service.fusion import CalibratingService
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=30, seed=21))
+    msgs = [m for m in sim.messages if m.radar == "r1" or m.rx >= 12.0]
+    now = [0.0]
+    rec = tmp_path / "rec.jsonl"
+    cfg = FusionConfig(slot_s=1 / 15)
+    svc = CalibratingService(
+        cfg, reference="r1", every_s=4.0, keep_s=6.0, clock=lambda: now[0], record=rec
+    )
+    most = 0.0  # the longest stretch of arrivals kept
+    for m in msgs:
+        now[0] = m.rx
+        svc.receive(json.dumps(message_to_dict(m.replace(rx=None))).encode())
+        if svc.kept:
+            most = max(most, svc.kept[-1].rx - svc.kept[0].rx)
+        if svc.fusion is None and svc._busy is not None:
+            svc._busy.join()  # (each calibration done before the next message: repeatable)
+    svc.close()
+    assert svc.fusion is not None and svc.dropped > 0 and svc.since_rx is not None
+    assert 5.0 < most <= 6.0  # the last keep_s of arrivals at most, not all of them
+    got = slots_to_table(svc.slots)
+    off, _ = fuse_messages(
+        [m for m in read_recording(rec) if m.radar in svc.poses_.names],
+        svc.poses_.poses, cfg, t0=svc.t0, until=svc.until, since_rx=svc.since_rx,
+    )  # fmt: skip
+    want = slots_to_table(off)
+    assert len(got) > 100 and np.array_equal(got.t, want.t) and np.array_equal(got.ids, want.ids)
+    np.testing.assert_array_equal(got.xy, want.xy)

@@ -364,6 +364,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
                 reference=a.reference,
                 radars=_radars(a.radars),
                 every_s=a.calibrate,
+                keep_s=a.keep,
                 record=a.record,
                 on_slot=on_slot,
                 on_poses=on_poses,
@@ -408,12 +409,19 @@ def cmd_serve(a: argparse.Namespace) -> int:
             f"oracle: warning: no radar could be calibrated in {service.tries} tries",
             file=sys.stderr,
         )
+    dropped = service.dropped if poses is None else 0
+    if dropped:
+        print(
+            f"kept the last {service.keep_s:g} s of messages while waiting for a calibration: "
+            f"{dropped} older ones not fused"
+        )
     used = a.poses or a.poses_out
     if a.record and used and service.t0 is not None:
         radars = "" if poses is not None else f" --radars {','.join(service.poses_.names)}"
+        since = f" --since-rx {service.since_rx!r}" if dropped else ""
         print(
             f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
-            f"--t0 {service.t0!r} --until {service.until!r} gives the same fused tracks"
+            f"--t0 {service.t0!r} --until {service.until!r}{since} gives the same fused tracks"
         )
     return 0
 
@@ -655,7 +663,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
     slots, center = fuse_messages(
-        msgs, {r: poses.poses[r] for r in names}, cfg, t0=a.t0, until=a.until
+        msgs, {r: poses.poses[r] for r in names}, cfg, t0=a.t0, until=a.until, since_rx=a.since_rx
     )
     table = slots_to_table(slots)
     write_fused(a.output, table)
@@ -1103,6 +1111,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="no poses: calibrate from the first S seconds of messages (again every S s until "
         "a radar is placed), then fuse them and what follows",
     )
+    s.add_argument(
+        "--keep",
+        type=float,
+        default=600.0,
+        metavar="S",
+        help="with --calibrate: keep the last S seconds of messages while waiting for a "
+        "calibration (default 600); older ones are let go and not fused",
+    )
     s.add_argument("--reference", help="with --calibrate: the reference radar")
     s.add_argument("--radars", help="with --calibrate: only these radars")
     s.add_argument("--poses-out", help="with --calibrate: write the poses found here")
@@ -1233,6 +1249,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="after the last message, process the slots due by this fusion-center clock "
         "(as oracle serve does until it stops; it prints its own)",
+    )
+    s.add_argument(
+        "--since-rx",
+        type=float,
+        metavar="S",
+        help="leave out the messages that arrived before this fusion-center clock (those "
+        "oracle serve --calibrate let go while it waited; it prints the value)",
     )
     s.add_argument(
         "--slot", type=float, help="slot length T_c in s (default: the radars' median frame period)"

@@ -1235,6 +1235,7 @@ def fuse_messages(
     *,
     t0: float | None = None,
     until: float | None = None,
+    since_rx: float | None = None,
 ) -> tuple[list[SlotOutput], FusionCenter]:
     """Offline fusion of a recording, exactly as the live center would see it.
 
@@ -1245,9 +1246,14 @@ def fuse_messages(
     slot grid's origin) defaults to one slot before the earliest timestamp; ``until``
     (a fusion-center clock) processes the slots due by then after the last message, as a
     live center does until it stops. A live service's tau_0 and last clock reproduce its
-    output exactly from its recording.
+    output exactly from its recording. ``since_rx`` leaves out the messages that arrived
+    before it (those a self-calibrating service let go while it waited).
     """
-    msgs = [m for m in messages if m.has_tracks]
+    msgs = [
+        m
+        for m in messages
+        if m.has_tracks and (since_rx is None or (m.rx is not None and m.rx >= since_rx))
+    ]
     cfg = config or FusionConfig()
     if cfg.slot_s is None:
         from oracle_radar.calibration.calibrator import median_frame_period

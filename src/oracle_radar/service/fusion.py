@@ -190,7 +190,13 @@ class CalibratingService:
     placed), then fuses with the poses found: the kept messages first, in arrival order,
     then the live ones. Radars not placed are left out (counted as unknown radars).
     ``on_poses(poses, calibrator)`` hears of the poses. Same interface as
-    :class:`FusionService` (``receive``, ``tick``, ``close``, ``slots``, ``t0``)."""
+    :class:`FusionService` (``receive``, ``tick``, ``close``, ``slots``, ``t0``).
+
+    While it waits (nobody walks by, one radar alone), it keeps only the last ``keep_s``
+    seconds of arrivals, so that a service left running in an empty room does not grow
+    without bound; ``dropped`` counts those let go, and ``since_rx`` is the arrival time
+    from which it kept every message (``oracle fuse --since-rx``: the offline replay of its
+    recording leaves out what it let go)."""
 
     def __init__(
         self,
@@ -199,6 +205,7 @@ class CalibratingService:
         reference: str | None = None,
         radars: list[str] | None = None,
         every_s: float = 20.0,
+        keep_s: float = 600.0,
         clock: Callable[[], float] = time.time,
         record: str | Path | None = None,
         on_slot: Callable[[SlotOutput], None] | None = None,
@@ -208,11 +215,16 @@ class CalibratingService:
 
         if not every_s > 0:
             raise ValueError("every_s must be positive")
+        if not keep_s >= every_s:
+            raise ValueError("keep_s must be at least every_s")
         self.config, self.reference, self.radars = config, reference, radars
         self.every_s, self.clock, self.on_slot, self.on_poses = every_s, clock, on_slot, on_poses
         self.fusion: FusionService | None = None
         self.poses_ = None  # the poses found (a PoseSet), once calibrated
         self.kept: list[RadarMessage] = []
+        self.keep_s = keep_s
+        self.dropped = 0  # messages let go while waiting (older than keep_s)
+        self.since_rx: float | None = None  # every message from this arrival on is kept
         self.tries = 0
         self.received = 0
         self.last_rx: float | None = None
@@ -235,7 +247,14 @@ class CalibratingService:
             self.kept.append(msg)
             if self._next is None:
                 self._next = msg.rx + self.every_s
-            if msg.rx >= self._next and not (self._busy and self._busy.is_alive()):
+            idle = not (self._busy and self._busy.is_alive())
+            if idle and self.kept[0].rx < msg.rx - self.keep_s:
+                # (never while a calibration runs: its catch-up indexes the kept list)
+                k = next(i for i, m in enumerate(self.kept) if m.rx >= msg.rx - self.keep_s)
+                del self.kept[:k]
+                self.dropped += k
+                self.since_rx = self.kept[0].rx
+            if msg.rx >= self._next and idle:
                 self._calibrate()
             return True
 
