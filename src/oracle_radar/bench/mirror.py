@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from oracle_radar.bench.parallel import flat_map
+from oracle_radar.bench.parallel import by_walk, flat_map
 from oracle_radar.bench.remount import remounted
 from oracle_radar.calibration import Calibrator
 from oracle_radar.calibration.calibrator import CalibrationError
@@ -71,9 +71,7 @@ def format_mirror(scores: list[MirrorScore]) -> str:
         "| flipped and placed: median position error m |",
         "|---|---|---|---|",
     ]
-    kinds = list(dict.fromkeys(s.trajectory for s in scores))
-    for kind in [*kinds, "all"]:
-        sel = [s for s in scores if kind in ("all", s.trajectory)]
+    for kind, sel in by_walk(scores):
         clean = [s for s in sel if s.flipped is None]
         flip = [s for s in sel if s.flipped is not None]
         found = sum(s.named == (s.flipped,) for s in flip)

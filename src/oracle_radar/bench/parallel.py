@@ -1,10 +1,10 @@
-"""One way to spread benchmark sequences over worker processes."""
+"""Benchmark helpers: sequences spread over worker processes, scores grouped by walk."""
 
 from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import TypeVar
 
@@ -56,3 +56,12 @@ def flat_map(
             parts[i] = fn(x)
             bar.tick()
     return [r for p in parts for r in p]
+
+
+def by_walk(scores: list[R]) -> Iterator[tuple[str, list[R]]]:
+    """``(walk, its scores)`` for each walk (``trajectory``) in order of appearance, then
+    ``("all", every score)``: the rows of a per-walk table."""
+    kinds = list(dict.fromkeys(s.trajectory for s in scores))
+    for kind in kinds:
+        yield kind, [s for s in scores if s.trajectory == kind]
+    yield "all", list(scores)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from oracle_radar.bench.parallel import flat_map
+from oracle_radar.bench.parallel import by_walk, flat_map
 from oracle_radar.bench.remount import remounted
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.pose import Pose2D
@@ -94,9 +94,7 @@ def format_watch(scores: list[WatchScore]) -> str:
         "| reported after the move, s (median) |",
         "|---|---|---|---|",
     ]
-    kinds = list(dict.fromkeys(s.trajectory for s in scores))
-    for kind in [*kinds, "all"]:
-        sel = [s for s in scores if kind in ("all", s.trajectory)]
+    for kind, sel in by_walk(scores):
         still = [s for s in sel if not s.moved]
         moved = [s for s in sel if s.moved]
         hit = [s for s in moved if "r3" in s.reported]
