@@ -457,6 +457,9 @@ def cmd_node(a: argparse.Namespace) -> int:
         raise CliError("--save-bytes saves what a serial source reads")
     stop_radar = capture = None
     stats = ld2450.LD2450Stats() if is_ld else TIStats()
+    if kind.startswith("ti_"):  # the frame period (a capture's time base) and the tilt
+        period, tilt = _ti_settings(a, need_period=kind == "ti_capture")
+        ti_kw = {"elevation_tilt_deg": tilt, "tracks": not a.points_only}
     if kind == "replay":
         msgs = paced(iter_recording(a.replay, radars=_radars(a.radars)))
     elif not a.radar:
@@ -465,10 +468,8 @@ def cmd_node(a: argparse.Namespace) -> int:
         frames = ld2450.read_ld2450(a.ld2450_capture, stats=stats)
         msgs = paced(ld2450.ld2450_messages(frames, a.radar, mirror_x=a.mirror_x))
     elif kind == "ti_capture":
-        period, tilt = _ti_settings(a, need_period=True)
         frames = read_ti(a.ti_capture, stats=stats)
-        kw = {"elevation_tilt_deg": tilt, "tracks": not a.points_only}
-        msgs = paced(ti_messages(frames, a.radar, frame_period_s=period, **kw))
+        msgs = paced(ti_messages(frames, a.radar, frame_period_s=period, **ti_kw))
     else:
         device = getattr(a, kind)
         baud = a.baud or (ld2450.BAUD if is_ld else 921600)
@@ -502,9 +503,7 @@ def cmd_node(a: argparse.Namespace) -> int:
         if is_ld:
             msgs = serial_ld2450_messages(read, a.radar, stats=stats, mirror_x=a.mirror_x)
         else:
-            _, tilt = _ti_settings(a, need_period=False)
-            kw = {"elevation_tilt_deg": tilt, "tracks": not a.points_only}
-            msgs = serial_ti_messages(read, a.radar, stats=stats, **kw)
+            msgs = serial_ti_messages(read, a.radar, stats=stats, **ti_kw)
     host, port_ = bus.parse_address(a.broker)
     try:
         client = bus.MqttBus(host, port_)
