@@ -38,6 +38,8 @@ class MirrorScore:
     flipped: str | None  # the radar mirrored (None: the sequence as simulated)
     named: tuple[str, ...]  # radars the check named
     placed_error_m: float  # the flipped radar's position error when placed (nan otherwise)
+    placed_rms_m: float = float("nan")  # ... and its fit residual (the pose file's rms_m)
+    others_rms_m: float = float("nan")  # the other placed radars' fit residual (mean)
 
 
 def score_sequence(scenario: Scenario) -> list[MirrorScore]:
@@ -49,13 +51,20 @@ def score_sequence(scenario: Scenario) -> list[MirrorScore]:
             cal = Calibrator(reference=sim.sites[0].name, check_mirror=True).fit(msgs)
         except CalibrationError:
             continue
-        err = float("nan")
+        err = rms = others = float("nan")
         if radar is not None and radar in cal.poses_.poses:
             err = pose_errors(cal.poses_, sim.poses)[radar]["position_m"]
+            info = cal.poses_.info
+            rms = info[radar]["rms_m"]
+            rest = [info[r]["rms_m"] for r in cal.poses_.names if "rms_m" in info[r] and r != radar]
+            others = float(np.mean(rest)) if rest else float("nan")
         k = scenario
         out.append(
-            MirrorScore(k.setup, k.trajectory, k.n_people, k.seed, radar, tuple(cal.mirrored_), err)
-        )
+            MirrorScore(
+                k.setup, k.trajectory, k.n_people, k.seed, radar, tuple(cal.mirrored_), err,
+                rms, others,
+            )
+        )  # fmt: skip
     return out
 
 
@@ -68,16 +77,23 @@ def format_mirror(scores: list[MirrorScore]) -> str:
     calibrations with one radar flipped, those naming exactly that radar."""
     lines = [
         "| walk | as simulated: a radar named | one radar flipped: it alone named "
-        "| flipped and placed: median position error m |",
-        "|---|---|---|---|",
+        "| flipped and placed: median position error m | its fit RMS m (median) "
+        "| the other radars' fit RMS m (median) |",
+        "|---|---|---|---|---|---|",
     ]
     for kind, sel in by_walk(scores):
         clean = [s for s in sel if s.flipped is None]
         flip = [s for s in sel if s.flipped is not None]
         found = sum(s.named == (s.flipped,) for s in flip)
-        errs = [s.placed_error_m for s in flip if np.isfinite(s.placed_error_m)]
+        placed = [s for s in flip if np.isfinite(s.placed_error_m)]
+
+        def med(field: str, ss=placed) -> float:
+            v = [getattr(s, field) for s in ss if np.isfinite(getattr(s, field))]
+            return float(np.median(v)) if v else float("nan")
+
         lines.append(
             f"| {kind} | {sum(bool(s.named) for s in clean)}/{len(clean)} | "
-            f"{found}/{len(flip)} | {np.median(errs) if errs else float('nan'):.2f} |"
+            f"{found}/{len(flip)} | {med('placed_error_m'):.2f} | {med('placed_rms_m'):.3f} | "
+            f"{med('others_rms_m'):.3f} |"
         )
     return "\n".join(lines)
