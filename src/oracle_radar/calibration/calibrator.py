@@ -75,8 +75,9 @@ class Calibrator:
         :data:`MIRROR_MIN_POINTS`): a radar whose x axis points the other way (a module's
         convention, a board mounted upside down) has trajectories that are mirror images,
         which a rigid fit cannot map, yet straight stretches of walk fit either way, so such
-        a radar is otherwise placed wrong without any sign (2.3 m and 25 deg off with an RMS
-        of 0.09 m in the simulated test). It costs a second round of pair calibrations.
+        a radar is otherwise placed wrong without any sign (``oracle bench mirror``: 3.4 m
+        off in the median, with a fit residual about that of the other radars). It costs a
+        second round of pair calibrations.
 
     Learned attributes
     ------------------
