@@ -6,6 +6,7 @@ import argparse
 import json
 import shlex
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -272,7 +273,6 @@ def _live():
 
 def cmd_serve(a: argparse.Namespace) -> int:
     import signal
-    import time
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig, slots_to_table
@@ -865,8 +865,14 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
         plot_speed,
         tracker_speed,
     )
+    from oracle_radar.filters import kernels
     from oracle_radar.sim.simulate import Scenario
 
+    # the compiled kernels load (or, in a fresh environment, compile) once per process,
+    # when the first fusion center is made: timed here, never inside a fusion run
+    t = time.perf_counter()
+    kernels.warm_up()
+    warm_s = time.perf_counter() - t
     lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=40.0, seed=2)
     rows = [fusion_speed(lab, a.repeats)]
     for n_radars, n_people in () if a.quick else HALL_GRID:
@@ -880,6 +886,10 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
         "## Fusion center",
         "",
         format_fusion_speed(rows),
+        "",
+        f"Compiled kernels ({kernels.__name__}) made ready in {warm_s:.2f} s, once per "
+        "process, before any run is timed (loaded from the disk cache; the first run in a "
+        "fresh environment compiles them).",
         "",
         "## Per-radar tracker and calibration (the lab: 4 radars, 3 people, 40 s)",
         "",

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from oracle_radar.filters import kernels
+
 
 @dataclass
 class CovarianceRepairs:
@@ -127,35 +129,18 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     """Whether each symmetric matrix of ``(..., d, d)`` is positive semi-definite
     (smallest eigenvalue >= ``-tol * max(1, |largest eigenvalue|)``) and finite."""
     P = np.asarray(P, dtype=float)
-    finite = np.isfinite(P).all(axis=(-1, -2))
-    Ps = P if finite.all() else np.where(finite[..., None, None], P, 0.0)
-    sym = (
-        np.abs(Ps - Ps.mT).max(axis=(-1, -2))
-        <= tol * np.maximum(1.0, np.abs(Ps).max(axis=(-1, -2))) + 1e-12
-    )
-    w = np.linalg.eigvalsh(symmetrize(Ps))
-    ok = w[..., 0] >= -tol * np.maximum(1.0, np.abs(w[..., -1]))
-    return finite & sym & ok
+    flat = np.ascontiguousarray(P.reshape(-1, *P.shape[-2:]))
+    return kernels.psd_mask(flat, float(tol)).reshape(P.shape[:-2])
 
 
 def _needs_repair(
     C: np.ndarray, c_max: float | None, scale_free: bool, eps: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Of a batch of symmetric matrices, which are not positive definite (Eq. 16) and which
-    are PD but worse conditioned than ``c_max`` (Eq. 17-18): one ``eigvalsh`` of the batch
-    (of the correlation matrices when ``scale_free``)."""
-    if scale_free:
-        sd = np.sqrt(np.maximum(np.diagonal(C, axis1=-2, axis2=-1), 1e-300))
-        M = C / (sd[..., :, None] * sd[..., None, :])
-    else:
-        M = C
-    w = np.linalg.eigvalsh(M)
-    lo, hi = w[:, 0], w[:, -1]  # eigenvalues come in ascending order
-    scale = np.maximum(np.maximum(np.abs(lo), np.abs(hi)), 1.0)
-    bad_pd = lo <= eps * scale
-    if c_max is None:
-        return bad_pd, np.zeros(len(C), dtype=bool)
-    return bad_pd, ~bad_pd & (hi > c_max * lo)
+    are PD but worse conditioned than ``c_max`` (Eq. 17-18): one ``eigvalsh`` per matrix
+    (of the correlation matrix when ``scale_free``), in :func:`kernels.needs_repair`."""
+    c = -1.0 if c_max is None else float(c_max)
+    return kernels.needs_repair(np.ascontiguousarray(C, dtype=float), c, scale_free, eps)
 
 
 def repair(

@@ -60,14 +60,13 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from oracle_radar.association.assignment import assign
+from oracle_radar.filters import kernels
 from oracle_radar.filters.covariance import CovarianceRepairs, is_psd, repair_segments
-from oracle_radar.filters.kalman import kf_predict
 from oracle_radar.fusion.region import as_polygon, inside
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.recording import RadarMessage, parse_message
-from oracle_radar.models.motion import cv_process_noise, cv_transition
 from oracle_radar.models.pose import Pose2D
 from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
@@ -354,6 +353,7 @@ class FusionCenter:
         t0: float | None = None,
     ) -> None:
         self.config = config or FusionConfig(slot_s=1 / 15)
+        kernels.warm_up()
         if self.config.slot_s is None:
             raise ValueError("FusionCenter needs config.slot_s (T_c)")
         self.poses = dict(poses.poses if isinstance(poses, PoseSet) else poses)
@@ -374,7 +374,6 @@ class FusionCenter:
             f = max(min(1.0, c.gate_floor / c.gate), c.gate_slot_s / self.T)
         self.gate = c.gate * f
         self.absorb_gate = None if c.absorb_gate is None else c.absorb_gate * f
-        self._FQ = cv_transition(self.T), cv_process_noise(self.T, self.config.q_accel)
         b = self.config.boundary  # validated by FusionConfig
         self._boundary = None if b is None else np.asarray(b, dtype=float)
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
@@ -612,10 +611,11 @@ class FusionCenter:
             self.stats.bad_tracks += int((~ok).sum())
             ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
         var = C[:, 0, 0] + C[:, 1, 1]  # invariant to the rotation below
-        Rb = self._Rb[ridx]  # blkdiag(R, R) per track
-        x = (Rb @ x[..., None])[..., 0] + self._tb[ridx]
-        C = Rb @ C @ Rb.mT
-        x, C = kf_predict(x, C, cv_transition(dt), cv_process_noise(dt, cfg.q_accel))
+        # blkdiag(R, R) and [t, 0, 0] of each track's radar, then propagation to tau
+        c = np.ascontiguousarray
+        x, C = kernels.to_frame_and_predict(
+            c(x, dtype=float), c(C, dtype=float), self._Rb, self._tb, ridx, dt, float(cfg.q_accel)
+        )
         C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
         keys = (ridx << 32) | tids
         return keys, ridx, x, C, var
@@ -634,16 +634,14 @@ class FusionCenter:
 
         # 2. predict central tracks (Eq. 8-9) and sensor memories to tau
         if len(self.cx):
-            F, Q = self._FQ
-            self.cx, self.cC = kf_predict(self.cx, self.cC, F, Q)
+            q = cfg.q_accel
+            self.cx, self.cC = _cv_predict(self.cx, self.cC, np.full(len(self.cx), T), q)
             if gnn:
-                self.ax, self.aC = kf_predict(self.ax, self.aC, F, Q)
+                self.ax, self.aC = _cv_predict(self.ax, self.aC, np.full(len(self.ax), T), q)
         ax, aC = (self.ax, self.aC) if gnn else (self.cx, self.cC)  # what associates
         if len(self.mkey):
             dtm = tau - self.mt
-            self.mx, self.mC = kf_predict(
-                self.mx, self.mC, cv_transition(dtm), cv_process_noise(dtm, cfg.q_accel)
-            )
+            self.mx, self.mC = _cv_predict(self.mx, self.mC, dtm, cfg.q_accel)
             self.mt = np.full(len(self.mkey), tau)
         M, N = len(self.cx), len(keys)
         hit = np.zeros(M, dtype=bool)
@@ -1053,8 +1051,8 @@ class FusionCenter:
         return D
 
     def _pair_mahalanobis(self, xa, Ca, xb, Cb) -> np.ndarray:
-        d = xa - xb
-        return np.einsum("ni,ni->n", d, np.linalg.solve(Ca + Cb, d[..., None])[..., 0])
+        c = np.ascontiguousarray
+        return kernels.pair_mahalanobis(c(xa), c(Ca), c(xb), c(Cb))
 
     def _decorrelated_costs(self, D, rs, ci, recent, midx, xs, Cs) -> np.ndarray:
         """Replace the cost of pairs fused within T_th by the distance between the central
@@ -1093,18 +1091,18 @@ class FusionCenter:
             same[fm] = self.mcentral[midx[ps[fm]]] == self.cid[pc[fm]]
             Ps = precision(Cs_)
             dP = Ps.copy()
-            dy = (Ps @ xs_[..., None])[..., 0]
+            dy = kernels.matvec(Ps, xs_)
             if same.any():
                 mi = midx[ps[same]]
                 Pbar = precision(self.mC[mi])
                 dP[same] -= Pbar
-                dy[same] -= (Pbar @ self.mx[mi][..., None])[..., 0]
+                dy[same] -= kernels.matvec(Pbar, self.mx[mi])
             self.stats.decorrelated_fusions += int(same.sum())
             self.stats.independent_fusions += int((~same).sum())
             jobs.append((self.cx, self.cC, dP, dy, "sc"))
         if self.gnn:
             # the association filters: every pair fused as if independent
-            jobs.append((self.ax, self.aC, Ps, (Ps @ xs_[..., None])[..., 0], None))
+            jobs.append((self.ax, self.aC, Ps, kernels.matvec(Ps, xs_), None))
         if jobs:
             self._add_information(pc, jobs)
         self._mem_store(
@@ -1122,11 +1120,10 @@ class FusionCenter:
         n = len(u)
         Pu = precision(np.concatenate([C[u] for _x, C, *_ in jobs]))
         P = Pu.copy()
-        y = (Pu @ np.concatenate([x[u] for x, *_ in jobs])[..., None])[..., 0]
+        y = kernels.matvec(Pu, np.concatenate([x[u] for x, *_ in jobs]))
         pos = np.searchsorted(u, pc)
         for k, (_x, _C, dP, dy, _site) in enumerate(jobs):
-            np.add.at(P, pos + k * n, dP)
-            np.add.at(y, pos + k * n, dy)
+            kernels.scatter_add(P, y, pos + k * n, np.ascontiguousarray(dP), dy)
         for k, (*_, site) in enumerate(jobs):
             if site is not None:
                 seg = slice(k * n, (k + 1) * n)
@@ -1140,7 +1137,7 @@ class FusionCenter:
         )
         for k, (x, C, *_) in enumerate(jobs):
             Ck = Cn[k * n : (k + 1) * n]
-            x[u] = (Ck @ y[k * n : (k + 1) * n, :, None])[..., 0]
+            x[u] = kernels.matvec(Ck, y[k * n : (k + 1) * n])
             C[u] = Ck
 
     def _fuse_ci_rounds(self, pc, xs_, Cs_) -> None:
@@ -1207,6 +1204,12 @@ class FusionCenter:
             self.ax, self.aC = self.ax[k], self.aC[k]
         self.chits, self.cage, self.cconf = self.chits[k], self.cage[k], self.cconf[k]
         self.cfed, self.cshared = self.cfed[k], self.cshared[k]
+
+
+def _cv_predict(x, C, dt, q: float):
+    """:func:`kernels.cv_predict` of states, covariances and per-track steps ``dt``."""
+    c = np.ascontiguousarray
+    return kernels.cv_predict(c(x, dtype=float), c(C, dtype=float), c(dt, dtype=float), float(q))
 
 
 #: The grid (m) on which the area the radars share is remembered.

@@ -1,7 +1,8 @@
 """Track-to-track fusion rules (the paper's Sec. IV-B-3), batched over pairs.
 
 All kernels take states ``x`` (n, 4) and covariances ``C`` (n, 4, 4) and return the fused
-``(x, C)``. Precision ``P = C^-1`` everywhere is a batched LU inverse, and every result passes
+``(x, C)``. Precision ``P = C^-1`` everywhere is a compiled Gauss-Jordan inverse with partial
+pivoting (:func:`oracle_radar.filters.kernels.inv_sym`), and every result passes
 through the PD repair and ridge regularisation of Sec. V-A when given a counter.
 
 - :func:`fuse_independent` (Eq. 12-13): ``C = (P_a + P_b)^-1``,
@@ -20,14 +21,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from oracle_radar.filters import kernels
 from oracle_radar.filters.covariance import CovarianceRepairs, repair
 
 
 def precision(C: np.ndarray) -> np.ndarray:
-    """``C^-1`` for a batch of symmetric positive-definite matrices, symmetrised. (LAPACK's
-    batched inverse: the same LU solve as ``solve(C, I)`` with half the call overhead.)"""
-    P = np.linalg.inv(C)
-    return 0.5 * (P + P.mT)
+    """``C^-1`` for a batch of symmetric positive-definite matrices, symmetrised (Gauss-Jordan
+    in :func:`kernels.inv_sym`)."""
+    C = np.asarray(C, dtype=float)
+    flat = np.ascontiguousarray(C.reshape(-1, *C.shape[-2:]))
+    return kernels.inv_sym(flat).reshape(C.shape)
 
 
 def safe(

@@ -211,7 +211,10 @@ class CalibratingService:
         on_slot: Callable[[SlotOutput], None] | None = None,
         on_poses: Callable | None = None,
     ) -> None:
+        from oracle_radar.filters import kernels
         from oracle_radar.fusion.center import FusionStats
+
+        kernels.warm_up()  # now: its fusion center is made later, while messages arrive
 
         if not every_s > 0:
             raise ValueError("every_s must be positive")

@@ -221,6 +221,9 @@ def run_node(
 ) -> int:
     """Publish each message (tracked first when it has only points) on
     ``oracle/radar/<name>``; returns how many were published."""
+    from oracle_radar.filters import kernels
+
+    kernels.warm_up()  # now, not in the first frames: a paced replay would publish late
     n = 0
     for msg in track_messages(messages, tracker):
         if msg.has_tracks:

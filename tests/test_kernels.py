@@ -1,0 +1,151 @@
+"""The compiled small-matrix kernels against NumPy / SciPy recomputations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from oracle_radar.filters import kernels
+from oracle_radar.filters.kalman import kf_predict
+from oracle_radar.models.motion import cv_process_noise, cv_transition
+
+
+def _spd(rng, n: int, d: int = 4, spread: float = 3.0) -> np.ndarray:
+    """Random symmetric positive-definite matrices over many orders of magnitude."""
+    A = rng.normal(size=(n, d, d))
+    S = A @ A.transpose(0, 2, 1) + 1e-3 * np.eye(d)
+    return S * np.exp(spread * rng.normal(size=(n, 1, 1)))
+
+
+def _cv_cov(rng, n: int) -> np.ndarray:
+    """Covariances shaped like a CV track's: position and velocity of different scales,
+    position-velocity correlation."""
+    out = np.empty((n, 4, 4))
+    for k in range(n):
+        sp, sv, rho = (
+            np.exp(rng.normal(-2.5, 1.0)),
+            np.exp(rng.normal(-1.0, 1.0)),
+            rng.uniform(-0.9, 0.9),
+        )
+        ax = np.array([[sp * sp, rho * sp * sv], [rho * sp * sv, sv * sv]])
+        out[k] = 0.0
+        out[k][np.ix_([0, 2], [0, 2])] = ax
+        out[k][np.ix_([1, 3], [1, 3])] = ax * rng.uniform(0.5, 2.0)
+    return out
+
+
+def test_eig_range_matches_lapack(rng) -> None:
+    M = np.concatenate([_spd(rng, 300), _spd(rng, 100) - 2.0 * np.eye(4), _cv_cov(rng, 100)])
+    M[::11] = np.diag([1.0, 1.0, 1e-12, 3.0])  # nearly singular and already diagonal
+    W = np.empty((4, 4))
+    for A in M:
+        lo, hi = kernels.eig_range(A, W)
+        w = scipy.linalg.eigvalsh(A)
+        scale = np.abs(w).max()
+        assert abs(lo - w[0]) <= 1e-13 * scale
+        assert abs(hi - w[-1]) <= 1e-13 * scale
+
+
+def test_inverse_matches_numpy(rng) -> None:
+    C = np.concatenate([_spd(rng, 200), _cv_cov(rng, 200)])
+    P = kernels.inv_sym(C)
+    ref = np.linalg.inv(C)
+    ref = 0.5 * (ref + ref.mT)
+    scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
+    # the relative error an inverse can have grows with the condition number
+    cond = np.linalg.cond(C)[:, None, None]
+    assert (np.abs(P - ref) <= 1e-14 * cond * scale).all()
+    assert np.allclose(P @ C, np.eye(4), atol=1e-9 * cond.max())
+
+
+def test_repair_flags_match_eigvalsh(rng) -> None:
+    C = np.concatenate(
+        [_spd(rng, 200, spread=1.0), _spd(rng, 100) - 0.5 * np.eye(4), _cv_cov(rng, 200)]
+    )
+    C[5, 0, 0] = np.nan
+    for scale_free in (True, False):
+        for c_max in (50.0, -1.0):
+            bad_pd, bad_cond = kernels.needs_repair(C, c_max, scale_free, 1e-9)
+            finite = np.isfinite(C).all(axis=(1, 2))
+            M = C[finite]
+            if scale_free:
+                sd = np.sqrt(np.maximum(np.diagonal(M, axis1=1, axis2=2), 1e-300))
+                M = M / (sd[:, :, None] * sd[:, None, :])
+            w = np.linalg.eigvalsh(M)
+            ref_pd = w[:, 0] <= 1e-9 * np.maximum(np.abs(w).max(axis=1), 1.0)
+            ref_cond = ~ref_pd & (w[:, -1] > c_max * w[:, 0]) if c_max > 0 else ~ref_pd & False
+            assert (bad_pd[finite] == ref_pd).all()
+            assert (bad_cond[finite] == ref_cond).all()
+            assert not bad_pd[~finite].any() and not bad_cond[~finite].any()
+            assert ref_pd.any() and (ref_cond.any() or c_max < 0)  # both kinds occur
+
+
+def test_psd_mask_matches_its_definition(rng) -> None:
+    # positive definite, then negative definite (every eigenvalue taken below 0)
+    S = _spd(rng, 50)
+    C = np.concatenate([_spd(rng, 50), S - 1.5 * np.linalg.eigvalsh(S)[:, -1:, None] * np.eye(4)])
+    C[0, 1, 2] += 1e-3  # not symmetric
+    C[1, 3, 3] = np.inf
+    C[2] = 0.0  # positive semi-definite: accepted
+    ok = kernels.psd_mask(C, 1e-9)
+    w = np.linalg.eigvalsh(np.where(np.isfinite(C), C, 0.0))
+    ref = w[:, 0] >= -1e-9 * np.maximum(1.0, np.abs(w[:, -1]))
+    ref[:2] = False
+    assert (ok == ref).all()
+    assert ok[2] and ok[:50].sum() == 48 and not ok[50:].any()
+
+
+def test_pair_mahalanobis_matches_solve(rng) -> None:
+    n = 300
+    xa, xb = rng.normal(size=(n, 4)), rng.normal(size=(n, 4))
+    Ca, Cb = _cv_cov(rng, n), _spd(rng, n, spread=1.0)
+    d = kernels.pair_mahalanobis(xa, Ca, xb, Cb)
+    dx = xa - xb
+    ref = np.einsum("ni,ni->n", dx, np.linalg.solve(Ca + Cb, dx[..., None])[..., 0])
+    np.testing.assert_allclose(d, ref, rtol=1e-9)
+    # not positive definite: no distance
+    bad = -np.tile(np.eye(4), (1, 1, 1))
+    assert kernels.pair_mahalanobis(xa[:1], bad, xb[:1], bad * 0.5)[0] == np.inf
+
+
+@pytest.mark.parametrize("dt", [0.0, 1 / 15, -0.4, 2.5])
+def test_cv_predict_matches_the_textbook_kalman_prediction(rng, dt: float) -> None:
+    n = 40
+    x, C = rng.normal(size=(n, 4)), _cv_cov(rng, n)
+    steps = np.full(n, dt) * rng.uniform(0.5, 1.5, n)
+    xo, Co = kernels.cv_predict(x, C, steps, 0.7)
+    xr, Cr = kf_predict(x, C, cv_transition(steps), cv_process_noise(steps, 0.7))
+    np.testing.assert_allclose(xo, xr, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(Co, Cr, rtol=1e-12, atol=1e-15)
+    assert (Co == Co.mT).all()
+
+
+def test_to_frame_and_predict_is_rotation_translation_then_prediction(rng) -> None:
+    n, m = 30, 3
+    x, C = rng.normal(size=(n, 4)), _cv_cov(rng, n)
+    ang = rng.uniform(-np.pi, np.pi, m)
+    R2 = np.array([[[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]] for a in ang])
+    R = np.array([scipy.linalg.block_diag(r, r) for r in R2])
+    t = np.column_stack([rng.normal(size=(m, 2)), np.zeros((m, 2))])
+    which = rng.integers(0, m, n)
+    dt = rng.uniform(0.0, 0.2, n)
+    xo, Co = kernels.to_frame_and_predict(x, C, R, t, which, dt, 0.3)
+    xr = np.einsum("nij,nj->ni", R[which], x) + t[which]
+    Cr = R[which] @ C @ R[which].mT
+    xr, Cr = kf_predict(xr, Cr, cv_transition(dt), cv_process_noise(dt, 0.3))
+    np.testing.assert_allclose(xo, xr, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Co, Cr, rtol=1e-12, atol=1e-15)
+
+
+def test_scatter_add_and_matvec_match_numpy(rng) -> None:
+    P, y = rng.normal(size=(5, 4, 4)), rng.normal(size=(5, 4))
+    rows = np.array([0, 3, 3, 1, 0, 3])
+    dP, dy = rng.normal(size=(6, 4, 4)), rng.normal(size=(6, 4))
+    Pr, yr = P.copy(), y.copy()
+    np.add.at(Pr, rows, dP)
+    np.add.at(yr, rows, dy)
+    kernels.scatter_add(P, y, rows, dP, dy)
+    np.testing.assert_allclose(P, Pr, rtol=1e-14)
+    np.testing.assert_allclose(y, yr, rtol=1e-14)
+    np.testing.assert_allclose(kernels.matvec(P, y), (P @ y[..., None])[..., 0], rtol=1e-13)
