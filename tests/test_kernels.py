@@ -66,7 +66,9 @@ def test_repair_flags_match_eigvalsh(rng) -> None:
     C[5, 0, 0] = np.nan
     for scale_free in (True, False):
         for c_max in (50.0, -1.0):
-            bad_pd, bad_cond = kernels.needs_repair(C, c_max, scale_free, 1e-9)
+            Cs, bad_pd, bad_cond, n_bad = kernels.needs_repair(C, c_max, scale_free, 1e-9)
+            assert n_bad == (bad_pd | bad_cond).sum()
+            np.testing.assert_array_equal(Cs, 0.5 * (C + C.mT))
             finite = np.isfinite(C).all(axis=(1, 2))
             M = C[finite]
             if scale_free:
@@ -94,6 +96,26 @@ def test_psd_mask_matches_its_definition(rng) -> None:
     ref[:2] = False
     assert (ok == ref).all()
     assert ok[2] and ok[:50].sum() == 48 and not ok[50:].any()
+
+
+def test_valid_tracks_is_finite_bounded_and_psd(rng) -> None:
+    n = 60
+    x, C = rng.normal(size=(n, 4)), _cv_cov(rng, n)
+    x[0, 2] = np.nan
+    x[1, 0] = 2e6
+    C[2, 3, 3] = 2e12
+    C[3] = -C[3]
+    C[4, 0, 1] += 1e-4  # not symmetric
+    C[5, 1, 1] = np.inf
+    ok = kernels.valid_tracks(x, C, 1e6, 1e-9)
+    ref = (
+        np.isfinite(x).all(axis=1)
+        & (np.abs(x) <= 1e6).all(axis=1)
+        & (np.abs(C) <= 1e12).all(axis=(1, 2))
+        & kernels.psd_mask(C, 1e-9)
+    )
+    assert (ok == ref).all()
+    assert not ok[:6].any() and ok[6:].all()
 
 
 def test_pair_mahalanobis_matches_solve(rng) -> None:

@@ -135,10 +135,11 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
 
 def _needs_repair(
     C: np.ndarray, c_max: float | None, scale_free: bool, eps: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Of a batch of symmetric matrices, which are not positive definite (Eq. 16) and which
-    are PD but worse conditioned than ``c_max`` (Eq. 17-18): one ``eigvalsh`` per matrix
-    (of the correlation matrix when ``scale_free``), in :func:`kernels.needs_repair`."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A batch of matrices symmetrised, which of them are not positive definite (Eq. 16),
+    which are PD but worse conditioned than ``c_max`` (Eq. 17-18), and how many need either:
+    the extreme eigenvalues of each (of its correlation matrix when ``scale_free``), in
+    :func:`kernels.needs_repair`."""
     c = -1.0 if c_max is None else float(c_max)
     return kernels.needs_repair(np.ascontiguousarray(C, dtype=float), c, scale_free, eps)
 
@@ -153,19 +154,19 @@ def repair(
     eps: float = 1e-9,
 ) -> np.ndarray:
     """PD repair (Eq. 16) and, with ``c_max``, ridge regularisation (Eq. 17-18) in one pass:
-    one eigen-decomposition of the batch finds the matrices that need either, and only those
-    are repaired (the common case, nothing to do, costs one ``eigvalsh``)."""
-    C = symmetrize(np.asarray(C, dtype=float))
+    one look at the extreme eigenvalues of each matrix finds those that need either, and
+    only those are repaired (the common case, nothing to do, costs that look alone)."""
+    C = np.asarray(C, dtype=float)
     if C.ndim == 2:
         return repair(C[None], c_max, scale_free=scale_free, counters=counters, site=site, eps=eps)[
             0
         ]
     if len(C) == 0:
-        return C
-    bad_pd, bad_cond = _needs_repair(C, c_max, scale_free, eps)
+        return symmetrize(C)
+    C, bad_pd, bad_cond, n_bad = _needs_repair(C, c_max, scale_free, eps)
     if counters is not None:
         counters.checked += len(C)
-    if not (bad_pd.any() or bad_cond.any()):
+    if not n_bad:
         return C
     out = C.copy()
     idx = np.flatnonzero(bad_pd | bad_cond)
@@ -194,11 +195,11 @@ def repair_segments(
     """:func:`repair` of a batch made of consecutive segments ``(site, length)`` counted under
     their own site names, with one eigen-decomposition for the whole batch when nothing
     needs repair (the common case); the same result and counts as one call per segment."""
-    C = symmetrize(np.asarray(C, dtype=float))
+    C = np.asarray(C, dtype=float)
     if len(C) == 0:
-        return C
-    bad_pd, bad_cond = _needs_repair(C, c_max, scale_free, eps)
-    if not (bad_pd.any() or bad_cond.any()):
+        return symmetrize(C)
+    C, _, _, n_bad = _needs_repair(C, c_max, scale_free, eps)
+    if not n_bad:
         if counters is not None:
             counters.checked += len(C)
         return C

@@ -111,14 +111,17 @@ def eig_range(A, W):
 
 @njit(cache=True)
 def needs_repair(C, c_max, scale_free, eps):
-    """Of (n, d, d) symmetric matrices, which are not positive definite (smallest
+    """Of (n, d, d) matrices, symmetrised, which are not positive definite (smallest
     eigenvalue ``<= eps * max(1, |largest|)``, Eq. 16) and which are PD but have a
     condition number above ``c_max`` (Eq. 17-18; ``c_max <= 0``: none), on the correlation
     matrix when ``scale_free``. A matrix with a non-finite entry is neither (as NumPy's
-    ``eigvalsh`` gives NaN for it)."""
+    ``eigvalsh`` gives NaN for it). Returns the symmetrised matrices ``0.5 (C + C^T)``, the
+    two masks and how many matrices are in either."""
     n, d = C.shape[0], C.shape[1]
+    Cs = np.empty_like(C)
     bad_pd = np.zeros(n, dtype=np.bool_)
     bad_cond = np.zeros(n, dtype=np.bool_)
+    n_bad = 0
     M = np.empty((d, d))
     W = np.empty((d, d))
     sd = np.empty(d)
@@ -126,21 +129,47 @@ def needs_repair(C, c_max, scale_free, eps):
         finite = True
         for i in range(d):
             for j in range(d):
-                if not np.isfinite(C[k, i, j]):
+                v = 0.5 * (C[k, i, j] + C[k, j, i])
+                Cs[k, i, j] = v
+                if not np.isfinite(v):
                     finite = False
         if not finite:
             continue
         for i in range(d):
-            sd[i] = np.sqrt(max(C[k, i, i], 1e-300)) if scale_free else 1.0
+            sd[i] = np.sqrt(max(Cs[k, i, i], 1e-300)) if scale_free else 1.0
         for i in range(d):
             for j in range(d):
-                M[i, j] = C[k, i, j] / (sd[i] * sd[j]) if scale_free else C[k, i, j]
+                M[i, j] = Cs[k, i, j] / (sd[i] * sd[j]) if scale_free else Cs[k, i, j]
         lo, hi = eig_range(M, W)
         scale = max(max(abs(lo), abs(hi)), 1.0)
         bad_pd[k] = lo <= eps * scale
         if c_max > 0.0 and not bad_pd[k]:
             bad_cond[k] = hi > c_max * lo
-    return bad_pd, bad_cond
+        if bad_pd[k] or bad_cond[k]:
+            n_bad += 1
+    return Cs, bad_pd, bad_cond, n_bad
+
+
+@njit(cache=True)
+def _psd_one(P, tol, S, W):
+    """:func:`psd_mask` of one (d, d) matrix, with work matrices ``S`` and ``W``."""
+    d = P.shape[0]
+    big = 0.0
+    asym = 0.0
+    for i in range(d):
+        for j in range(d):
+            v = P[i, j]
+            if not np.isfinite(v):
+                return False
+            big = max(big, abs(v))
+            asym = max(asym, abs(v - P[j, i]))
+    if asym > tol * max(1.0, big) + 1e-12:
+        return False
+    for i in range(d):
+        for j in range(d):
+            S[i, j] = 0.5 * (P[i, j] + P[j, i])
+    lo, hi = eig_range(S, W)
+    return lo >= -tol * max(1.0, abs(hi))
 
 
 @njit(cache=True)
@@ -153,23 +182,30 @@ def psd_mask(P, tol):
     S = np.empty((d, d))
     W = np.empty((d, d))
     for k in range(n):
-        finite = True
-        big = 0.0
-        asym = 0.0
+        out[k] = _psd_one(P[k], tol, S, W)
+    return out
+
+
+@njit(cache=True)
+def valid_tracks(x, C, bound, tol):
+    """Which tracks (n, d), (n, d, d) may be fused: every state entry finite and within
+    ``bound``, every covariance entry within ``bound**2``, the covariance symmetric positive
+    semi-definite (:func:`psd_mask`)."""
+    n, d = C.shape[0], C.shape[1]
+    out = np.zeros(n, dtype=np.bool_)
+    S = np.empty((d, d))
+    W = np.empty((d, d))
+    b2 = bound * bound
+    for k in range(n):
+        ok = True
+        for i in range(x.shape[1]):
+            if not abs(x[k, i]) <= bound:  # NaN fails too
+                ok = False
         for i in range(d):
             for j in range(d):
-                v = P[k, i, j]
-                if not np.isfinite(v):
-                    finite = False
-                big = max(big, abs(v))
-                asym = max(asym, abs(v - P[k, j, i]))
-        if not finite or asym > tol * max(1.0, big) + 1e-12:
-            continue
-        for i in range(d):
-            for j in range(d):
-                S[i, j] = 0.5 * (P[k, i, j] + P[k, j, i])
-        lo, hi = eig_range(S, W)
-        out[k] = lo >= -tol * max(1.0, abs(hi))
+                if not abs(C[k, i, j]) <= b2:
+                    ok = False
+        out[k] = ok and _psd_one(C[k], tol, S, W)
     return out
 
 
@@ -323,6 +359,7 @@ def warm_up() -> None:
     needs_repair(C, 50.0, True, 1e-9)
     needs_repair(C, -1.0, False, 1e-9)
     psd_mask(C, 1e-9)
+    valid_tracks(x, C, 1e6, 1e-9)
     pair_mahalanobis(x, C, x, C)
     pair_mahalanobis(x[:, :2].copy(), C[:, :2, :2].copy(), x[:, :2].copy(), C[:, :2, :2].copy())
     cv_predict(x, C, dt, 0.5)

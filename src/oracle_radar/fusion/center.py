@@ -61,7 +61,7 @@ from scipy.spatial import ConvexHull
 
 from oracle_radar.association.assignment import assign
 from oracle_radar.filters import kernels
-from oracle_radar.filters.covariance import CovarianceRepairs, is_psd, repair_segments
+from oracle_radar.filters.covariance import CovarianceRepairs, repair_segments
 from oracle_radar.fusion.region import as_polygon, inside
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
 from oracle_radar.io.errors import FormatError
@@ -604,18 +604,15 @@ class FusionCenter:
         tids = np.concatenate([msg.track_ids for msg in msgs]).astype(np.int64)
         # bad input (NaN, infinite, not symmetric PSD, beyond MAX_STATE, an id that does not
         # fit the 32 bits of the memory key) is dropped and counted, never fused
-        ok = np.isfinite(x).all(axis=1) & is_psd(C) & (tids >= 0) & (tids < 2**32)
-        ok &= (np.abs(x) <= MAX_STATE).all(axis=1)
-        ok &= (np.abs(C) <= MAX_STATE**2).all(axis=(1, 2))
+        x = np.ascontiguousarray(x, dtype=float)
+        C = np.ascontiguousarray(C, dtype=float)
+        ok = kernels.valid_tracks(x, C, MAX_STATE, 1e-9) & (tids >= 0) & (tids < 2**32)
         if not ok.all():
             self.stats.bad_tracks += int((~ok).sum())
             ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
         var = C[:, 0, 0] + C[:, 1, 1]  # invariant to the rotation below
         # blkdiag(R, R) and [t, 0, 0] of each track's radar, then propagation to tau
-        c = np.ascontiguousarray
-        x, C = kernels.to_frame_and_predict(
-            c(x, dtype=float), c(C, dtype=float), self._Rb, self._tb, ridx, dt, float(cfg.q_accel)
-        )
+        x, C = kernels.to_frame_and_predict(x, C, self._Rb, self._tb, ridx, dt, float(cfg.q_accel))
         C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
         keys = (ridx << 32) | tids
         return keys, ridx, x, C, var
