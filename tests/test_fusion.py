@@ -514,6 +514,43 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     assert p.returncode != 0
 
 
+def test_cli_fuse_replays_pose_changes_in_the_frame_of_its_poses(tmp_path) -> None:
+    """``oracle fuse --pose-changes``: the changes (in the frame of ``--poses``, here the
+    world) are applied from their slots, also when ``--frame`` fuses in a radar's frame."""
+    from oracle_radar.io.poses import PoseChange, read_poses
+    from oracle_radar.io.recording import read_recording
+    from oracle_radar.io.tables import read_fused
+
+    d = tmp_path
+    p = run_oracle("simulate", "--people", "2", "--duration", "8", "--seed", "5", "-o", str(d))
+    assert p.returncode == 0, p.stderr
+    world = read_poses(d / "poses.json")
+    moved = world.poses["r2"].compose(Pose2D(0.2, -0.1, np.radians(4.0)))
+    change = PoseChange.from_values(50, "r2", moved.x_m, moved.y_m, moved.theta_deg)
+    (d / "c.jsonl").write_text(json.dumps(change.to_dict()) + "\n")
+    args = ["fuse", str(d / "recording.jsonl"), "--poses", str(d / "poses.json")]
+    p = run_oracle(
+        *args, "--frame", "r1", "--pose-changes", str(d / "c.jsonl"), "-o", str(d / "f.csv")
+    )
+    assert p.returncode == 0, p.stderr
+    assert "pose changes applied 1" in p.stdout
+    rel = world.relative_to("r1")
+    into_r1 = world.poses["r1"].inverse()
+    want, _ = fuse_messages(
+        read_recording(d / "recording.jsonl"), rel.poses,
+        pose_changes=[PoseChange(50, "r2", into_r1.compose(change.pose))],
+    )  # fmt: skip
+    got, ref = read_fused(d / "f.csv"), slots_to_table(want)
+    assert np.array_equal(got.ids, ref.ids) and np.allclose(
+        got.xy, ref.xy, atol=5.1e-5
+    )  # 4 decimals
+    plain, _ = fuse_messages(read_recording(d / "recording.jsonl"), rel.poses)
+    assert not (len(plain) == len(want) and _table_equal(slots_to_table(plain), ref))
+    (d / "bad.jsonl").write_text(json.dumps({**change.to_dict(), "radar": "r9"}) + "\n")
+    p = run_oracle(*args, "--pose-changes", str(d / "bad.jsonl"), "-o", str(d / "x.csv"))
+    assert p.returncode != 0 and "r9" in p.stderr and "bad.jsonl" in p.stderr
+
+
 def test_a_radar_that_stops_does_not_disturb_the_others() -> None:
     """One radar goes silent half-way: the person stays tracked by the other two with the
     same central id, and nothing is counted as bad input."""
@@ -909,3 +946,71 @@ def test_a_radar_that_never_fed_two_tracks_does_not_veto_their_suppression() -> 
     out = c.flush()
     assert c.stats.started == 2 and c.stats.late == 0
     assert all(len(o.ids) <= 1 for o in out) and sum(len(o.ids) for o in out) > 20
+
+
+def test_a_moved_radar_given_its_new_pose_is_fused_as_before_it_moved() -> None:
+    """r3 turned 15 deg and shifted 0.4 m 6 s into a walk: fused with its old pose the
+    tracks degrade; with ``set_pose`` from the move's slot on (its memories forgotten) they
+    are as good as the unmoved walk's; an offline run given the same change at the same slot
+    equals the live one."""
+    from oracle_radar.bench.watch import moved_after
+    from oracle_radar.io.poses import PoseChange
+    from oracle_radar.metrics.evaluate import evaluate_in_world
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=20, seed=4))
+    poses = sim.poses.relative_to("r1")
+    move = Pose2D(0.4, 0.0, np.radians(15.0))
+    t_move = sim.messages[0].t + 6.0
+    msgs = moved_after(sim.messages, "r3", move, t_move)
+    cfg = FusionConfig(slot_s=T)
+
+    def score(slots):
+        return evaluate_in_world(sim.truth, sim.poses.poses["r1"], slots_to_table(slots))
+
+    still, _ = fuse_messages(sim.messages, poses, cfg)
+    stale, _ = fuse_messages(msgs, poses, cfg)
+    # live: the center is told of the new pose when the clock reaches the move
+    t0 = min(m.t for m in msgs) - T
+    live = FusionCenter(poses, cfg, t0=t0)
+    out, told = [], False
+    for m in sorted(msgs, key=lambda m: m.rx):
+        if not told and m.rx >= t_move:
+            slot = live.set_pose("r3", poses.poses["r3"].compose(move))
+            told = True
+        out += live.step(m.rx)
+        live.push(m)
+    out += live.flush()
+    assert live.stats.pose_changes == 1
+    assert live.pose_log == [PoseChange(slot, "r3", poses.poses["r3"].compose(move))]
+    a, b, c = score(still).mota, score(stale).mota, score(out).mota
+    assert b < a - 0.05, (a, b)  # the stale pose costs
+    assert c > a - 0.01, (a, c)  # the new pose gives it back
+    replay, off = fuse_messages(msgs, poses, cfg, t0=t0, pose_changes=live.pose_log)
+    assert off.stats.pose_changes == 1
+    assert _table_equal(slots_to_table(out), slots_to_table(replay))
+
+
+def test_a_pose_change_forgets_that_radars_memories_only() -> None:
+    sim, poses = _sim_messages(duration=4.0)
+    center = FusionCenter(poses, FusionConfig(slot_s=T))
+    for m in sorted(sim.messages, key=lambda m: m.t)[:40]:
+        center.push(m)
+    center.step(max(m.t for m in sim.messages[:40]) - 2 * T)
+    radars = set((center.mkey >> 32).tolist())
+    assert {0, 2} <= radars
+    before = {k: t for k, t in zip(center.mkey.tolist(), center.mfused_t.tolist(), strict=True)}
+    m = center.set_pose("r3", Pose2D(1.0, 2.0, 0.5))
+    assert m == center.m
+    center.step(center.tau(m) + center.config.max_latency_s)
+    # r3's memories are only those its tracks of slot m made; the others' were kept
+    r3 = (center.mkey >> 32) == 2
+    assert (center.mfused_t[r3] == center.tau(m)).all()
+    others = {k for k in before if k >> 32 != 2}
+    assert others <= set(center.mkey.tolist())
+    assert any(k >> 32 == 2 and t < center.tau(m) for k, t in before.items())
+    assert center.poses["r3"] == Pose2D(1.0, 2.0, 0.5)
+    with pytest.raises(ValueError, match="unknown radar 'r9'"):
+        center.set_pose("r9", Pose2D(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="not finite"):
+        center.set_pose("r2", Pose2D(np.nan, 0.0, 0.0))

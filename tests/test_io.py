@@ -268,6 +268,42 @@ def test_poses_invalid_json_names_line(tmp_path) -> None:
     assert ei.value.line == 3
 
 
+def test_pose_changes_round_trip_to_the_last_bit(tmp_path) -> None:
+    from oracle_radar.io.poses import PoseChange, read_pose_changes
+
+    changes = [
+        PoseChange.from_values(40, "r3", 1 / 3, -2.0 / 7, 91.0 / 3),
+        PoseChange.from_values(7, "r2", 0.1, 0.2, -179.999),
+    ]
+    path = tmp_path / "c.jsonl"
+    path.write_text("".join(json.dumps(c.to_dict()) + "\n\n" for c in changes))
+    back = read_pose_changes(path)
+    assert back == sorted(changes, key=lambda c: c.slot)  # in slot order, poses exact
+
+
+@pytest.mark.parametrize(
+    ("line", "field"),
+    [
+        ('{"radar": "r1", "x": 0, "y": 0, "theta_deg": 0}', "slot"),
+        ('{"slot": -1, "radar": "r1", "x": 0, "y": 0, "theta_deg": 0}', "slot"),
+        ('{"slot": 3, "x": 0, "y": 0, "theta_deg": 0}', "radar"),
+        ('{"slot": 3, "radar": "r1", "x": NaN, "y": 0, "theta_deg": 0}', "x"),
+        ('{"slot": 3, "radar": "r1", "x": 0, "y": 0}', "theta_deg"),
+        ("[1, 2]", ""),
+        ("{", ""),
+    ],
+)
+def test_malformed_pose_changes_name_line_and_field(tmp_path, line, field) -> None:
+    from oracle_radar.io.poses import read_pose_changes
+
+    path = tmp_path / "c.jsonl"
+    ok = '{"slot": 1, "radar": "r1", "x": 0, "y": 0, "theta_deg": 0}'
+    path.write_text(ok + "\n" + line + "\n")
+    with pytest.raises(FormatError) as ei:
+        read_pose_changes(path)
+    assert ei.value.line == 2 and ei.value.field == field and str(path) in str(ei.value)
+
+
 def test_tables_round_trip(tmp_path, rng) -> None:
     t = np.repeat(np.arange(10) * 0.02, 2)
     truth = TrackTable(t, np.tile([1, 2], 10), rng.uniform(0, 5, (20, 2)))

@@ -5,6 +5,7 @@ equal), the truth of the simulated walk, the offline import of the same TI bytes
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import os
@@ -708,6 +709,26 @@ def test_pose_watch_reports_a_radar_turned_mid_run_and_no_other() -> None:
     assert "r3 looks moved" in str(d) and d.orientation_deg > 10
 
 
+def test_pose_watch_compares_in_its_reference_radars_frame_whatever_the_file_frame() -> None:
+    """Calibrations place the radars in the reference radar's frame, so the watch holds
+    the poses in use in that frame, also when the poses file is in a world frame (which
+    names no radar as its reference): the same poses in either frame watch the same."""
+    from oracle_radar.io.poses import PoseSet
+    from oracle_radar.models.pose import Pose2D
+    from oracle_radar.service.watch import PoseWatch
+
+    world = PoseSet(
+        {"r1": Pose2D(2.0, 1.0, 0.3), "r2": Pose2D(-1.0, 4.0, 2.0), "r3": Pose2D(5, 5, -1)}
+    )
+    a, b = PoseWatch(world), PoseWatch(world.relative_to("r1"))
+    assert a.reference == b.reference == "r1"
+    for r in world.names:
+        pa, pb = a.poses.poses[r], b.poses.poses[r]
+        assert np.allclose([pa.x_m, pa.y_m, pa.theta_rad], [pb.x_m, pb.y_m, pb.theta_rad])
+    r1 = a.poses.poses["r1"]
+    assert np.allclose([r1.x_m, r1.y_m, r1.theta_rad], 0.0, atol=1e-12)
+
+
 def test_node_replays_an_ld2450_capture_at_its_pace(broker, tmp_path) -> None:
     """``oracle node --ld2450-capture``: 2 s of a simulated module's bytes are published
     at the module's 10 Hz, a track set per frame, timestamps moved to now."""
@@ -775,3 +796,112 @@ def test_a_calibrating_service_keeps_a_bounded_window_while_it_waits(tmp_path) -
     want = slots_to_table(off)
     assert len(got) > 100 and np.array_equal(got.t, want.t) and np.array_equal(got.ids, want.ids)
     np.testing.assert_array_equal(got.xy, want.xy)
+
+
+def test_a_service_adopts_the_pose_the_watch_finds_and_its_run_replays_offline(tmp_path):
+    """r3 turned 15 deg and shifted 0.3 m 15 s into a walk; the service's pose watch finds
+    it and the service adopts the pose found from the next slot on (``oracle serve
+    --adopt-poses``): from then on the fused tracks are as good as with r3's true new pose
+    and better than with its old one, and the offline fusion of the service's recording
+    with its pose-changes file equals what it fused live. (Driven on a clock of its own,
+    without a broker; the watch calibrates in this process.)"""
+    from oracle_radar.bench.watch import moved_after
+    from oracle_radar.fusion import fuse_messages, slots_to_table
+    from oracle_radar.io.poses import read_pose_changes
+    from oracle_radar.io.recording import message_to_dict
+    from oracle_radar.metrics.evaluate import evaluate_in_world
+    from oracle_radar.models.pose import Pose2D
+    from oracle_radar.service.fusion import FusionService
+    from oracle_radar.service.watch import PoseWatch
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=75, seed=8))
+    poses = sim.poses.relative_to("r1")
+    move = Pose2D(0.3, 0.0, np.radians(15.0))
+    msgs = moved_after(sim.messages, "r3", move, 15.0)
+    now = [0.0]
+    rec, log = tmp_path / "rec.jsonl", tmp_path / "changes.jsonl"
+    cfg = FusionConfig(slot_s=1 / 15)
+    svc = FusionService(poses.poses, cfg, clock=lambda: now[0], record=rec, pose_log=log)
+
+    def adopt(drift) -> None:
+        found = Pose2D.from_deg(drift.x_m, drift.y_m, drift.theta_deg)
+        svc.adopt_pose(drift.radar, poses.poses[watch.reference].compose(found))
+        watch.adopt(drift)
+
+    watch = PoseWatch(poses, every_s=15.0, on_drift=adopt)
+    svc.on_message = watch.saw
+    for m in msgs:
+        now[0] = m.rx
+        svc.receive(json.dumps(message_to_dict(m.replace(rx=None))).encode())
+        if watch.poll(m.rx):
+            watch.join()
+    svc.close()
+    assert [c.radar for c in svc.pose_changes] == ["r3"] and not watch.moved
+    change = svc.pose_changes[0]
+    assert read_pose_changes(log) == [change]
+    want = poses.poses["r3"].compose(move)
+    assert abs(change.pose.x_m - want.x_m) < 0.15 and abs(change.pose.y_m - want.y_m) < 0.15
+    t_from = svc.center.tau(change.slot)
+    assert t_from < sim.messages[-1].t - 10.0  # adopted with time to spare
+
+    def score(slots):
+        kw = {"t_range": (t_from, sim.messages[-1].t)}
+        return evaluate_in_world(sim.truth, sim.poses.poses["r1"], slots_to_table(slots), **kw)
+
+    stale, _ = fuse_messages(msgs, poses, cfg)
+    true_after, _ = fuse_messages(
+        msgs, poses, cfg, pose_changes=[dataclasses.replace(change, pose=want)]
+    )
+    live, old, best = score(svc.slots).mota, score(stale).mota, score(true_after).mota
+    assert live > old + 0.05 and live > best - 0.02, (live, old, best)
+    off, _ = fuse_messages(
+        read_recording(rec), poses, cfg, t0=svc.t0, until=svc.until,
+        pose_changes=read_pose_changes(log),
+    )  # fmt: skip
+    got, want_tab = slots_to_table(svc.slots), slots_to_table(off)
+    assert np.array_equal(got.ids, want_tab.ids)
+    np.testing.assert_array_equal(got.xy, want_tab.xy)
+
+
+def test_live_service_adopts_a_moved_radars_pose_and_replays_offline(broker, tmp_path) -> None:
+    """``oracle serve --watch-poses 8 --adopt-poses``: r3 turned 20 deg and shifted 0.4 m
+    2 s into a 30 s walk replayed in real time through the broker; the service warns, uses
+    the pose it found from a slot on, logs it, and the ``oracle fuse`` command it prints
+    (with ``--pose-changes``) gives its fused tracks byte for byte."""
+    from oracle_radar.bench.watch import moved_after
+    from oracle_radar.io.poses import read_pose_changes
+    from oracle_radar.io.recording import message_to_dict
+    from oracle_radar.models.pose import Pose2D
+
+    d = tmp_path
+    p = run_oracle("simulate", "--people", "2", "--duration", "30", "--seed", "8", "-o", str(d))
+    assert p.returncode == 0, p.stderr
+    write_poses(d / "poses-r1.json", read_poses(d / "poses.json").relative_to("r1"))
+    msgs = read_recording(d / "recording.jsonl")
+    t0 = min(m.t for m in msgs)
+    moved = moved_after(msgs, "r3", Pose2D(0.4, 0.0, np.radians(20.0)), t0 + 2.0)
+    with open(d / "moved.jsonl", "w") as f:
+        f.writelines(json.dumps(message_to_dict(m)) + "\n" for m in moved)
+    rec, live, log = d / "rec.jsonl", d / "live.csv", d / "changes.jsonl"
+    serve = _oracle_bg(
+        "serve", "--poses", str(d / "poses-r1.json"), "--slot", "0.0667", "--broker", broker,
+        "--record", str(rec), "-o", str(live), "--idle-exit", "1.5",
+        "--watch-poses", "8", "--adopt-poses", str(log),
+    )  # fmt: skip
+    assert "fusing radars" in serve.stdout.readline()
+    node = run_oracle("node", "--broker", broker, "--replay", str(d / "moved.jsonl"))
+    assert node.returncode == 0, node.stderr
+    out, err = serve.communicate(timeout=60)
+    assert serve.returncode == 0, err
+    assert "r3 looks moved" in err and "using it from the next slot" in err
+    changes = read_pose_changes(log)
+    assert [c.radar for c in changes] == ["r3"]
+    assert f"r3's new pose used from slot {changes[0].slot}" in out
+    assert "radars that look moved: none" in out  # adopted: no longer moved
+    cmd = re.search(r"(oracle fuse .*) gives the same fused tracks", out)[1].split()
+    assert "--pose-changes" in cmd
+    p = run_oracle(*cmd[1:], "-o", str(d / "off.csv"))
+    assert p.returncode == 0, p.stderr
+    assert "pose changes applied 1" in p.stdout
+    assert (d / "off.csv").read_bytes() == live.read_bytes()

@@ -338,11 +338,22 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if a.watch_poses is not None and not a.watch_poses > 0:
         raise CliError("--watch-poses must be a positive number of seconds")
 
+    if a.adopt_poses and a.watch_poses is None:
+        raise CliError("--adopt-poses needs --watch-poses SECONDS (what finds the new pose)")
+
     def start_watch(p) -> None:
+        from oracle_radar.models.pose import Pose2D
         from oracle_radar.service.watch import PoseWatch
 
         def said(drift) -> None:
-            print(f"oracle: warning: {drift}", file=sys.stderr, flush=True)
+            then = "using it from the next slot" if a.adopt_poses else "recalibrate to use it"
+            print(f"oracle: warning: {drift}; {then}", file=sys.stderr, flush=True)
+            if not a.adopt_poses:
+                return
+            # the pose found is in the watch's reference radar's frame: into the service's
+            found = Pose2D.from_deg(drift.x_m, drift.y_m, drift.theta_deg)
+            service.adopt_pose(drift.radar, p.poses[watching[0].reference].compose(found))
+            watching[0].adopt(drift)
 
         watching.append(PoseWatch(p, every_s=a.watch_poses, on_drift=said, in_process=False))
 
@@ -355,6 +366,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
             record=a.record,
             on_slot=on_slot,
             on_message=watching[0].saw if watching else None,
+            pose_log=a.adopt_poses,
         )
         what = f"fusing radars {', '.join(poses.names)}"
     else:
@@ -368,6 +380,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
                 record=a.record,
                 on_slot=on_slot,
                 on_poses=on_poses,
+                pose_log=a.adopt_poses,
             )
         except ValueError as exc:
             raise CliError(f"--calibrate: {exc}") from None
@@ -397,7 +410,12 @@ def cmd_serve(a: argparse.Namespace) -> int:
     )
     if watching:
         moved = ", ".join(sorted(watching[0].moved)) or "none"
-        print(f"poses watched: {watching[0].checks} checks; radars that look moved: {moved}")
+        print(
+            f"poses watched: {watching[0].checks} checks; radars that look moved: {moved}"
+            + "".join(
+                f"; {c.radar}'s new pose used from slot {c.slot}" for c in service.pose_changes
+            )
+        )
     if client.errors:
         print(
             f"oracle: warning: {client.errors} messages failed in the service "
@@ -419,9 +437,11 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if a.record and used and service.t0 is not None:
         radars = "" if poses is not None else f" --radars {','.join(service.poses_.names)}"
         since = f" --since-rx {service.since_rx!r}" if dropped else ""
+        changes = f" --pose-changes {a.adopt_poses}" if service.pose_changes else ""
         print(
             f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
-            f"--t0 {service.t0!r} --until {service.until!r}{since} gives the same fused tracks"
+            f"--t0 {service.t0!r} --until {service.until!r}{since}{changes} gives the same "
+            "fused tracks"
         )
     return 0
 
@@ -620,18 +640,26 @@ def _polygon(text: str | None) -> tuple[tuple[float, float], ...] | None:
 
 
 def cmd_fuse(a: argparse.Namespace) -> int:
+    import dataclasses
+
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
-    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.poses import read_pose_changes, read_poses
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.tables import write_fused
     from oracle_radar.sensor.tracker import count_static, track_messages
 
     poses = read_poses(a.poses)
+    changes = read_pose_changes(a.pose_changes) if a.pose_changes else []
+    unknown = sorted({c.radar for c in changes} - set(poses.poses))
+    if unknown:
+        raise CliError(f"{a.pose_changes}: radar(s) {', '.join(unknown)} not in {a.poses}")
     if a.frame:
         try:
+            into = poses.poses[a.frame].inverse()
             poses = poses.relative_to(a.frame)
         except KeyError as exc:
             raise CliError(str(exc.args[0])) from None
+        changes = [dataclasses.replace(c, pose=into.compose(c.pose)) for c in changes]
     radars = _radars(a.radars)
     tracker = _tracker_config(a)
     tally: dict = {}
@@ -662,7 +690,13 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
     slots, center = fuse_messages(
-        msgs, {r: poses.poses[r] for r in names}, cfg, t0=a.t0, until=a.until, since_rx=a.since_rx
+        msgs,
+        {r: poses.poses[r] for r in names},
+        cfg,
+        t0=a.t0,
+        until=a.until,
+        since_rx=a.since_rx,
+        pose_changes=[c for c in changes if c.radar in names],
     )
     table = slots_to_table(slots)
     write_fused(a.output, table)
@@ -677,7 +711,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"dropped: late {st.late}, future {st.future}, duplicate {st.duplicate}, "
         f"malformed {st.malformed}, bad tracks {st.bad_tracks}, unknown radar "
         f"{st.unknown_radar}; restarts {st.restarts}; silences that ended every track "
-        f"{st.gaps}"
+        f"{st.gaps}" + (f"; pose changes applied {st.pose_changes}" if changes else "")
     )
     print(
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
@@ -1137,7 +1171,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="every S seconds, calibrate the last S seconds of messages and warn of a radar "
         "that looks moved from its pose (--poses, or those --calibrate found) twice in a "
-        "row; the poses in use stay",
+        "row; the poses in use stay (unless --adopt-poses)",
+    )
+    s.add_argument(
+        "--adopt-poses",
+        metavar="CHANGES.jsonl",
+        help="use the pose --watch-poses finds for a moved radar from the next slot on, and "
+        "log each change here (oracle fuse --pose-changes replays them)",
     )
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
@@ -1258,6 +1298,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="after the last message, process the slots due by this fusion-center clock "
         "(as oracle serve does until it stops; it prints its own)",
+    )
+    s.add_argument(
+        "--pose-changes",
+        metavar="CHANGES.jsonl",
+        help="radars' poses changed from a slot on, as oracle serve --adopt-poses logged "
+        "them (in the frame of --poses)",
     )
     s.add_argument(
         "--since-rx",

@@ -65,7 +65,7 @@ from oracle_radar.filters.covariance import CovarianceRepairs, repair_segments
 from oracle_radar.fusion.region import as_polygon, inside
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
 from oracle_radar.io.errors import FormatError
-from oracle_radar.io.poses import PoseSet
+from oracle_radar.io.poses import PoseChange, PoseSet
 from oracle_radar.io.recording import RadarMessage, parse_message
 from oracle_radar.models.pose import Pose2D
 from oracle_radar.sensor.lifecycle import mn_decide, push_hits
@@ -307,6 +307,7 @@ class FusionStats:
     no_tracks: int = 0
     bad_tracks: int = 0
     restarts: int = 0
+    pose_changes: int = 0  # radars whose pose was changed while running (set_pose)
     slots: int = 0
     gaps: int = 0  # silences longer than max_gap_s: every track ended, slots skipped
     sc_kept: int = 0
@@ -381,6 +382,9 @@ class FusionCenter:
             -1, 4, 4
         )
         self._tb = np.array([[p.x_m, p.y_m, 0.0, 0.0] for p in self.poses.values()]).reshape(-1, 4)
+        # pose changes not applied yet: slot -> [(radar, pose)], and those applied
+        self._pending_poses: dict[int, list[tuple[str, Pose2D]]] = {}
+        self.pose_log: list[PoseChange] = []
         self.t0 = t0
         self.m = 0  # index of the next slot to process
         self.clock: float | None = None  # the latest until_t given to step()
@@ -505,6 +509,33 @@ class FusionCenter:
         if last is None or msg.t > last[1]:
             self.last_frame[msg.radar] = (msg.frame, msg.t)
 
+    def set_pose(self, radar: str, pose: Pose2D, slot: int | None = None) -> int:
+        """Use ``pose`` (central frame) for ``radar`` from slot ``slot`` on (default: the
+        next slot to process, :attr:`m`); returns that slot. The radar's track memories
+        are forgotten when it takes effect (its last states were mapped with the old pose,
+        and decorrelation would take out information the central tracks never had from
+        it); the central tracks go on. :attr:`pose_log` lists each change applied; the
+        same changes at the same slots reproduce a run offline (:func:`fuse_messages`)."""
+        if radar not in self.poses:
+            raise ValueError(f"set_pose: unknown radar {radar!r} (known: {sorted(self.poses)})")
+        if not (np.isfinite([pose.x_m, pose.y_m, pose.theta_rad]).all()):
+            raise ValueError(f"set_pose: the pose of {radar!r} is not finite: {pose}")
+        m = self.m if slot is None else max(int(slot), self.m)
+        self._pending_poses.setdefault(m, []).append((radar, pose))
+        return m
+
+    def _apply_poses(self) -> None:
+        """Apply the pose changes due by slot :attr:`m`, in the order they were set."""
+        for m in sorted(k for k in self._pending_poses if k <= self.m):
+            for radar, pose in self._pending_poses.pop(m):
+                r = self.radar_index[radar]
+                self.poses[radar] = pose
+                self._Rb[r] = np.kron(np.eye(2), pose.R)
+                self._tb[r] = [pose.x_m, pose.y_m, 0.0, 0.0]
+                self._mem_keep((self.mkey >> 32) != r)
+                self.stats.pose_changes += 1
+                self.pose_log.append(PoseChange(self.m, radar, pose))
+
     # ------------------------------------------------------------------ stepping
     def step(self, until_t: float) -> list[SlotOutput]:
         """Process every slot whose deadline ``tau_m + max_latency_s`` is ``<= until_t``
@@ -516,6 +547,8 @@ class FusionCenter:
             return out
         lat = self.config.max_latency_s
         while self.tau(self.m) + lat <= until_t:
+            if self._pending_poses:
+                self._apply_poses()
             if self.m in self.buffer:
                 self.last_busy = self.m
             elif self.max_gap_slots is not None and self.m - self.last_busy > self.max_gap_slots:
@@ -1236,6 +1269,7 @@ def fuse_messages(
     t0: float | None = None,
     until: float | None = None,
     since_rx: float | None = None,
+    pose_changes: Iterable[PoseChange] = (),
 ) -> tuple[list[SlotOutput], FusionCenter]:
     """Offline fusion of a recording, exactly as the live center would see it.
 
@@ -1247,7 +1281,9 @@ def fuse_messages(
     (a fusion-center clock) processes the slots due by then after the last message, as a
     live center does until it stops. A live service's tau_0 and last clock reproduce its
     output exactly from its recording. ``since_rx`` leaves out the messages that arrived
-    before it (those a self-calibrating service let go while it waited).
+    before it (those a self-calibrating service let go while it waited). ``pose_changes``:
+    radars' poses changed from a slot on, as a live service that adopted them logged them
+    (:meth:`FusionCenter.set_pose`).
     """
     msgs = [
         m
@@ -1265,6 +1301,8 @@ def fuse_messages(
     if t0 is None and msgs:
         t0 = min(m.t for m in msgs) - cfg.slot_s
     center = FusionCenter(poses, cfg, t0=t0)
+    for change in pose_changes:
+        center.set_pose(change.radar, change.pose, change.slot)
     out: list[SlotOutput] = []
     for msg in order:
         if live:

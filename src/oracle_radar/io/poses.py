@@ -114,3 +114,58 @@ def poses_to_dict(ps: PoseSet, decimals: int = 6) -> dict[str, Any]:
 
 def write_poses(path: str | Path, ps: PoseSet) -> None:
     Path(path).write_text(json.dumps(poses_to_dict(ps), indent=2) + "\n", encoding="utf-8")
+
+
+@dataclass(frozen=True)
+class PoseChange:
+    """A radar's pose changed while running: ``pose`` (the fusion's central frame) used
+    from slot ``slot`` on (:meth:`oracle_radar.fusion.FusionCenter.set_pose`)."""
+
+    slot: int
+    radar: str
+    pose: Pose2D
+
+    def to_dict(self) -> dict[str, Any]:
+        """One line of a pose-changes file; the numbers in full (``repr``) precision, so
+        that :func:`read_pose_changes` gives back the same pose to the last bit."""
+        p = self.pose
+        return {"slot": self.slot, "radar": self.radar, "x": p.x_m, "y": p.y_m,
+                "theta_deg": p.theta_deg}  # fmt: skip
+
+    @classmethod
+    def from_values(cls, slot: int, radar: str, x: float, y: float, theta_deg: float):
+        return cls(int(slot), radar, Pose2D.from_deg(float(x), float(y), float(theta_deg)))
+
+
+def read_pose_changes(path: str | Path) -> list[PoseChange]:
+    """Read a pose-changes file (JSON Lines of ``{"slot", "radar", "x", "y",
+    "theta_deg"}``, as ``oracle serve --adopt-poses`` writes it), in slot order."""
+    path = Path(path)
+    src = str(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as exc:
+        raise FormatError(f"cannot open: {exc.strerror or exc}", source=src) from None
+    out = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise FormatError(f"invalid JSON ({exc.msg})", source=src, line=n) from None
+        if not isinstance(obj, dict):
+            raise FormatError("expected a JSON object", source=src, line=n)
+        slot, radar = obj.get("slot"), obj.get("radar")
+        if isinstance(slot, bool) or not isinstance(slot, int) or slot < 0:
+            raise FormatError("required, a slot index >= 0", source=src, line=n, field="slot")
+        if not isinstance(radar, str) or not radar:
+            raise FormatError("required, a radar name", source=src, line=n, field="radar")
+        vals = []
+        for k in ("x", "y", "theta_deg"):
+            v = obj.get(k)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise FormatError("required, a finite number", source=src, line=n, field=k)
+            vals.append(v)
+        out.append(PoseChange.from_values(slot, radar, *vals))
+    return sorted(out, key=lambda c: c.slot)

@@ -17,12 +17,14 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput
 from oracle_radar.io.errors import FormatError
+from oracle_radar.io.poses import PoseChange
 from oracle_radar.io.recording import RadarMessage, _open_text, message_to_dict, parse_message
 from oracle_radar.models.pose import Pose2D
 
@@ -123,6 +125,7 @@ class FusionService:
         record: str | Path | None = None,
         on_slot: Callable[[SlotOutput], None] | None = None,
         on_message: Callable[[RadarMessage], None] | None = None,
+        pose_log: str | Path | None = None,
     ) -> None:
         if config.slot_s is None:
             raise ValueError("a live service needs its slot length (config.slot_s)")
@@ -135,6 +138,22 @@ class FusionService:
         self.radar_status = RadarStatus()
         self._lock = threading.Lock()
         self._record = _open_text(Path(record), "w") if record else None
+        self._pose_log = None if pose_log is None else open(pose_log, "w", encoding="utf-8")
+        self.pose_changes: list[PoseChange] = []
+
+    def adopt_pose(self, radar: str, pose: Pose2D) -> PoseChange:
+        """Use ``pose`` (central frame) for ``radar`` from the next slot on. The change is
+        logged (``pose_log``, a pose-changes file) with the slot it takes effect in, so
+        that ``oracle fuse --pose-changes`` replays the run exactly: the pose used is the
+        one the file gives back."""
+        change = PoseChange.from_values(0, radar, pose.x_m, pose.y_m, pose.theta_deg)
+        with self._lock:
+            change = replace(change, slot=self.center.set_pose(radar, change.pose))
+            self.pose_changes.append(change)
+            if self._pose_log is not None:
+                self._pose_log.write(json.dumps(change.to_dict()) + "\n")
+                self._pose_log.flush()
+        return change
 
     def _emit(self, out: list[SlotOutput]) -> None:
         self.slots += out
@@ -166,6 +185,9 @@ class FusionService:
             if self._record is not None:
                 self._record.close()
                 self._record = None
+            if self._pose_log is not None:
+                self._pose_log.close()
+                self._pose_log = None
 
     @property
     def t0(self) -> float | None:
@@ -210,6 +232,7 @@ class CalibratingService:
         record: str | Path | None = None,
         on_slot: Callable[[SlotOutput], None] | None = None,
         on_poses: Callable | None = None,
+        pose_log: str | Path | None = None,
     ) -> None:
         from oracle_radar.filters import kernels
         from oracle_radar.fusion.center import FusionStats
@@ -238,6 +261,8 @@ class CalibratingService:
         self._busy: threading.Thread | None = None  # a calibration running
         self._lock = threading.Lock()
         self._record = _open_text(Path(record), "w") if record else None
+        self.pose_log = pose_log
+        self._adopt: list[tuple[str, Pose2D]] = []  # poses to adopt once fusing
 
     def receive(self, payload: bytes, source: str = "mqtt") -> bool:
         with self._lock:
@@ -285,7 +310,10 @@ class CalibratingService:
         self.calibrator_, self.poses_ = cal, poses
         if self.on_poses is not None:
             self.on_poses(poses, cal)
-        fusion = FusionService(poses.poses, self.config, clock=self.clock, on_slot=self.on_slot)
+        fusion = FusionService(
+            poses.poses, self.config, clock=self.clock, on_slot=self.on_slot,
+            pose_log=self.pose_log,
+        )  # fmt: skip
         fused = 0
         while True:  # catch up with the kept messages, new ones still being kept meanwhile
             with self._lock:
@@ -299,11 +327,27 @@ class CalibratingService:
                             fusion._feed(msg)
                     self.kept = []
                     self.fusion = fusion
+                    for radar, pose in self._adopt:  # found moved during the catch-up
+                        fusion.adopt_pose(radar, pose)
+                    self._adopt = []
                     return
             with fusion._lock:
                 for msg in batch:
                     fusion._feed(msg)
             fused += len(batch)
+
+    def adopt_pose(self, radar: str, pose: Pose2D) -> None:
+        """:meth:`FusionService.adopt_pose` once fusing (until then, when the catch-up with
+        the kept messages ends: a change found now is of now, not of those messages)."""
+        with self._lock:
+            if self.fusion is None:
+                self._adopt.append((radar, pose))
+                return
+        self.fusion.adopt_pose(radar, pose)
+
+    @property
+    def pose_changes(self) -> list[PoseChange]:
+        return self.fusion.pose_changes if self.fusion is not None else []
 
     def tick(self) -> None:
         if self.fusion is not None:

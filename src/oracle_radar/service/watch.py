@@ -5,9 +5,9 @@ messages every ``every_s`` seconds (as the people walk by, like the first calibr
 reports a radar whose pose differs from the one in use by more than ``position_m`` /
 ``orientation_deg`` and by more than ``k_sigma`` of the new calibration's own standard
 deviation, in ``consecutive`` checks in a row (one wrong calibration from an ambiguous walk
-raises no alarm). It only reports: the service goes on with the poses it was given, so its
-output stays reproducible from its recording; recalibrate (``oracle serve --calibrate``, or
-``oracle calibrate`` of the recording) to adopt the new pose.
+raises no alarm). By itself it only reports; ``oracle serve --adopt-poses`` also has the
+service use the pose found from the next slot on (:meth:`PoseWatch.adopt`), and logs the
+change so that ``oracle fuse --pose-changes`` reproduces the run from its recording.
 
 With ``in_process=False`` (the service's choice) each calibration runs in a worker process:
 a calibration on a thread of the service's own interpreter holds it for a few hundred
@@ -27,7 +27,7 @@ import numpy as np
 
 from oracle_radar.io.poses import PoseSet, poses_from_dict, poses_to_dict
 from oracle_radar.io.recording import RadarMessage
-from oracle_radar.models.pose import wrap_angle
+from oracle_radar.models.pose import Pose2D, wrap_angle
 
 
 def pack_tracks(msgs: list[RadarMessage]) -> dict:
@@ -94,7 +94,7 @@ class PoseDrift:
             f"{self.radar} looks moved: {self.position_m:.2f} m and {self.orientation_deg:.1f} "
             f"deg from its pose in use, in {self.checks} calibrations in a row from the people "
             f"walking by (now x {self.x_m:+.2f} m, y {self.y_m:+.2f} m, theta "
-            f"{self.theta_deg:+.1f} deg); recalibrate to use it"
+            f"{self.theta_deg:+.1f} deg)"
         )
 
 
@@ -118,8 +118,10 @@ class PoseWatch:
     ) -> None:
         if not every_s > 0:
             raise ValueError("every_s must be positive")
-        self.poses = poses.relative_to(poses.reference) if poses.reference else poses
-        self.reference = self.poses.reference or self.poses.names[0]
+        # calibrations place the radars in the reference radar's frame: the poses in use too
+        # (a poses file in a world frame names no radar as its reference)
+        self.reference = poses.reference if poses.reference in poses.poses else poses.names[0]
+        self.poses = poses.relative_to(self.reference)
         self.every_s, self.window_s = every_s, window_s or every_s
         self.position_m, self.orientation_deg = position_m, orientation_deg
         self.k_sigma, self.consecutive = k_sigma, consecutive
@@ -127,7 +129,8 @@ class PoseWatch:
         self.in_process = in_process
         self._pool = None  # the worker process (in_process=False), started at the first check
         self.checks = 0
-        self.moved: dict[str, PoseDrift] = {}  # reported (the latest of each radar)
+        self.moved: dict[str, PoseDrift] = {}  # reported, not adopted (the latest of each)
+        self.adopted: list[PoseDrift] = []  # reported, then adopted (:meth:`adopt`)
         self._streak: dict[str, int] = {}
         self._msgs: deque[RadarMessage] = deque()
         self._next: float | None = None
@@ -156,6 +159,17 @@ class PoseWatch:
         self._busy = threading.Thread(target=self._check, args=(msgs,), daemon=True)
         self._busy.start()
         return True
+
+    def adopt(self, drift: PoseDrift) -> None:
+        """The service now uses the pose ``drift`` found: watch the radar against it from
+        now on (a later move is reported again)."""
+        pose = Pose2D.from_deg(drift.x_m, drift.y_m, drift.theta_deg)
+        with self._lock:
+            poses = {**self.poses.poses, drift.radar: pose}
+            self.poses = PoseSet(poses, self.reference, self.poses.info, self.poses.meta)
+            self._streak[drift.radar] = 0
+            self.moved.pop(drift.radar, None)
+            self.adopted.append(drift)
 
     def check(self) -> list[PoseDrift]:
         """Check the messages of the last window now; the radars found moved."""
