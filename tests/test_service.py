@@ -659,7 +659,13 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path) -> None:
         "-o", str(live), "--idle-exit", "3",
     )  # fmt: skip
     assert "fusing radars" in serve.stdout.readline()
+    sub = MqttBus(parse_address(addr)[0], port)
+    started = threading.Event()
+    sub.subscribe(RADAR_TOPIC + "#", lambda topic, payload: started.set())
     node = _oracle_bg("node", "--broker", addr, "--replay", str(walk / "recording.jsonl"))
+    # the outage starts 1.5 s into the replay, however long the node took to start
+    assert started.wait(30)
+    sub.close()
     time.sleep(1.5)
     first.close()
     time.sleep(1.0)
