@@ -9,6 +9,8 @@ solution it uses minimises squares). With centroids ``p0, q0`` and cross-covaria
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from oracle_radar.models.pose import rotation
@@ -94,9 +96,9 @@ def fit_rigid_with_range_bias(
     P, U, Q, V = slice(0, 2), slice(2, 4), slice(4, 6), slice(6, 8)
 
     # S(b) = s0 + 2 b s1 + b^2 s2 for both point sets together; H(b) = H0 + b H1 + b^2 H2
-    s0 = np.trace(G[P, P]) + np.trace(G[Q, Q])
-    s1 = np.trace(G[P, U]) + np.trace(G[Q, V])
-    s2 = np.trace(G[U, U]) + np.trace(G[V, V])
+    s0 = float(np.trace(G[P, P]) + np.trace(G[Q, Q]))
+    s1 = float(np.trace(G[P, U]) + np.trace(G[Q, V]))
+    s2 = float(np.trace(G[U, U]) + np.trace(G[V, V]))
     H0, H1, H2 = G[P, Q], G[P, V] + G[U, Q], G[U, V]
     ab = np.array([[h[0, 0] + h[1, 1], h[0, 1] - h[1, 0]] for h in (H0, H1, H2)])  # (3, 2)
     lo, hi = 0.0, float(max_bias_m)
@@ -111,15 +113,19 @@ def fit_rigid_with_range_bias(
         k = int(np.argmin(f))
         b = float(grid[k])
         left, right = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, len(grid) - 1)])
+        # (in Python floats: a few scalar operations, where NumPy's per-call cost on
+        # 2-vectors was most of a calibration's time)
+        (a0x, a0y), (a1x, a1y), (a2x, a2y) = ab.tolist()
         for _ in range(30):  # Newton on f'(b) = 0 inside the bracket around the grid minimum
-            a = ab[0] + b * ab[1] + b * b * ab[2]
-            da = ab[1] + 2 * b * ab[2]
-            n = float(np.hypot(a[0], a[1]))
+            ax, ay = a0x + b * a1x + b * b * a2x, a0y + b * a1y + b * b * a2y
+            dax, day = a1x + 2 * b * a2x, a1y + 2 * b * a2y
+            n = math.hypot(ax, ay)
             if n < 1e-300:
                 break
-            dn = float(a @ da) / n  # d|a|/db
+            dn = (ax * dax + ay * day) / n  # d|a|/db
             g = 2 * s1 + 2 * b * s2 - 2 * dn + 2 * lam * (b - prior_m)
-            h = 2 * s2 - 2 * (float(da @ da) + 2 * float(a @ ab[2]) - dn * dn) / n + 2 * lam
+            h = 2 * s2 - 2 * (dax * dax + day * day + 2 * (ax * a2x + ay * a2y) - dn * dn) / n
+            h += 2 * lam
             if h <= 0:
                 break
             b_new = min(max(b - g / h, left), right)
