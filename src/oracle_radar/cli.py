@@ -922,8 +922,8 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
         format_fusion_speed(rows),
         "",
         f"Compiled kernels ({kernels.__name__}) made ready in {warm_s:.2f} s, once per "
-        "process, before any run is timed (loaded from the disk cache; the first run in a "
-        "fresh environment compiles them).",
+        "process, before any run is timed (compiled on the first run in an environment, "
+        "loaded from its disk cache after that).",
         "",
         "## Per-radar tracker and calibration (the lab: 4 radars, 3 people, 40 s)",
         "",
