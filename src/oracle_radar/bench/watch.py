@@ -21,7 +21,7 @@ import numpy as np
 
 from oracle_radar.bench.parallel import by_walk, flat_map
 from oracle_radar.bench.remount import remounted
-from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.io.poses import PoseChange
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.metrics.evaluate import evaluate_in_world
@@ -102,9 +102,8 @@ def fused_after(sim, msgs, poses, report_rx: float, found: Pose2D, true: Pose2D)
     a live service would process next at that clock, and with ``true`` from the move on."""
     cfg = FusionConfig(slot_s=1.0 / sim.scenario.radar.frame_rate_hz)
     t0 = min(m.t for m in msgs) - cfg.slot_s
-    # the first slot whose deadline is still ahead at the clock report_rx
-    nxt = int(np.floor((report_rx - cfg.max_latency_s - t0) / cfg.slot_s + 1e-9)) + 1
-    at_move = int(np.ceil((MOVE_AT_S - t0) / cfg.slot_s - 1e-9))
+    grid = FusionCenter(poses, cfg, t0=t0)  # (its slot arithmetic)
+    nxt, at_move = grid.first_slot_not_due(report_rx), grid.slot_of(MOVE_AT_S)
     runs = ((), (PoseChange(nxt, "r3", found),), (PoseChange(at_move, "r3", true),))
     ref = sim.sites[0].name
     scores = []

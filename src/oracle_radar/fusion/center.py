@@ -433,6 +433,11 @@ class FusionCenter:
     def tau(self, m: int) -> float:
         return self.t0 + m * self.T
 
+    def first_slot_not_due(self, clock: float) -> int:
+        """The first slot whose deadline ``tau_m + max_latency_s`` is after ``clock``: the
+        slot a change made at that clock (:meth:`set_pose`) takes effect in."""
+        return int(np.floor((clock - self.config.max_latency_s - self.t0) / self.T + 1e-9)) + 1
+
     def push(self, message: RadarMessage | Mapping[str, Any], *, source: str = "<push>") -> bool:
         """Offer one radar message. Returns whether it was accepted; every rejection is
         counted in :attr:`stats` (malformed, unknown radar, late, duplicate, no tracks)."""
@@ -567,7 +572,7 @@ class FusionCenter:
             self.stats.deleted += len(self.cx)
             self._keep_tracks(np.zeros(len(self.cx), dtype=bool))
             self._mem_keep(np.zeros(len(self.mkey), dtype=bool))
-        due = int(np.floor((until_t - self.config.max_latency_s - self.t0) / self.T + 1e-9)) + 1
+        due = self.first_slot_not_due(until_t)
         nxt = min(self.buffer) if self.buffer else due
         self.m = max(self.m + 1, min(nxt, due))
         self.last_busy = self.m
