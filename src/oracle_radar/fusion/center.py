@@ -509,8 +509,7 @@ class FusionCenter:
         last = self.last_frame.get(msg.radar)
         if last is not None and msg.frame < last[0] and msg.t > last[1]:
             self.stats.restarts += 1
-            r = self.radar_index[msg.radar]
-            self._mem_keep((self.mkey >> 32) != r)
+            self._forget(self.radar_index[msg.radar])
         if last is None or msg.t > last[1]:
             self.last_frame[msg.radar] = (msg.frame, msg.t)
 
@@ -537,7 +536,7 @@ class FusionCenter:
                 self.poses[radar] = pose
                 self._Rb[r] = np.kron(np.eye(2), pose.R)
                 self._tb[r] = [pose.x_m, pose.y_m, 0.0, 0.0]
-                self._mem_keep((self.mkey >> 32) != r)
+                self._forget(r)
                 self.stats.pose_changes += 1
                 self.pose_log.append(PoseChange(self.m, radar, pose))
 
@@ -591,6 +590,10 @@ class FusionCenter:
     def _mem_keep(self, keep: np.ndarray) -> None:
         for f in self._MEM:
             setattr(self, f, getattr(self, f)[keep])
+
+    def _forget(self, r: int) -> None:
+        """Forget every sensor-track memory of radar index ``r``."""
+        self._mem_keep((self.mkey >> 32) != r)
 
     def _mem_lookup(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         idx = np.searchsorted(self.mkey, keys)
