@@ -78,20 +78,26 @@ def poses_from_dict(obj: Any, *, source: str = "<poses>") -> PoseSet:
     for name, p in radars.items():
         if not isinstance(p, dict):
             raise FormatError("expected an object", source=source, field=f"radars.{name}")
-        vals = []
-        for k in ("x", "y", "theta_deg"):
-            v = p.get(k)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise FormatError(
-                    "required, a finite number", source=source, field=f"radars.{name}.{k}"
-                )
-            vals.append(float(v))
-        poses[name] = Pose2D.from_deg(*vals)
+        poses[name] = Pose2D.from_deg(*_pose_values(p, source, f"radars.{name}."))
         extra = {k: v for k, v in p.items() if k not in ("x", "y", "theta_deg")}
         if extra:
             info[name] = extra
     meta = {k: v for k, v in obj.items() if k not in ("reference", "radars")}
     return PoseSet(poses, reference=ref, info=info, meta=meta)
+
+
+def _pose_values(obj: dict, source: str, prefix: str = "", line: int | None = None) -> list:
+    """``x``, ``y``, ``theta_deg`` of a pose object, each required to be a finite number
+    (a FormatError names the field, ``prefix`` first)."""
+    vals = []
+    for k in ("x", "y", "theta_deg"):
+        v = obj.get(k)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise FormatError(
+                "required, a finite number", source=source, line=line, field=prefix + k
+            )
+        vals.append(float(v))
+    return vals
 
 
 def poses_to_dict(ps: PoseSet, decimals: int = 6) -> dict[str, Any]:
@@ -161,11 +167,5 @@ def read_pose_changes(path: str | Path) -> list[PoseChange]:
             raise FormatError("required, a slot index >= 0", source=src, line=n, field="slot")
         if not isinstance(radar, str) or not radar:
             raise FormatError("required, a radar name", source=src, line=n, field="radar")
-        vals = []
-        for k in ("x", "y", "theta_deg"):
-            v = obj.get(k)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise FormatError("required, a finite number", source=src, line=n, field=k)
-            vals.append(v)
-        out.append(PoseChange.from_values(slot, radar, *vals))
+        out.append(PoseChange.from_values(slot, radar, *_pose_values(obj, src, line=n)))
     return sorted(out, key=lambda c: c.slot)
