@@ -342,7 +342,6 @@ def cmd_serve(a: argparse.Namespace) -> int:
         raise CliError("--adopt-poses needs --watch-poses SECONDS (what finds the new pose)")
 
     def start_watch(p) -> None:
-        from oracle_radar.models.pose import Pose2D
         from oracle_radar.service.watch import PoseWatch
 
         def said(drift) -> None:
@@ -351,8 +350,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
             if not a.adopt_poses:
                 return
             # the pose found is in the watch's reference radar's frame: into the service's
-            found = Pose2D.from_deg(drift.x_m, drift.y_m, drift.theta_deg)
-            service.adopt_pose(drift.radar, p.poses[watching[0].reference].compose(found))
+            service.adopt_pose(drift.radar, p.poses[watching[0].reference].compose(drift.pose))
             watching[0].adopt(drift)
 
         watching.append(PoseWatch(p, every_s=a.watch_poses, on_drift=said, in_process=False))

@@ -79,8 +79,7 @@ def score_sequence(scenario: Scenario, turn_deg: float = 10.0, shift_m: float = 
         after = when["r3"] - MOVE_AT_S if moved and "r3" in when else float("nan")
         motas = ()
         if moved and "r3" in when:
-            d = heard["r3"]
-            found = poses.poses[watch.reference].compose(Pose2D.from_deg(d.x_m, d.y_m, d.theta_deg))
+            found = poses.poses[watch.reference].compose(heard["r3"].pose)
             true = poses.poses["r3"].compose(move)
             motas = fused_after(sim, msgs, poses, when["r3"], found, true)
         k = scenario

@@ -89,6 +89,11 @@ class PoseDrift:
     theta_deg: float
     checks: int  # checks in a row that found it moved
 
+    @property
+    def pose(self) -> Pose2D:
+        """The pose found, in the reference radar's frame."""
+        return Pose2D.from_deg(self.x_m, self.y_m, self.theta_deg)
+
     def __str__(self) -> str:
         return (
             f"{self.radar} looks moved: {self.position_m:.2f} m and {self.orientation_deg:.1f} "
@@ -163,9 +168,8 @@ class PoseWatch:
     def adopt(self, drift: PoseDrift) -> None:
         """The service now uses the pose ``drift`` found: watch the radar against it from
         now on (a later move is reported again)."""
-        pose = Pose2D.from_deg(drift.x_m, drift.y_m, drift.theta_deg)
         with self._lock:
-            poses = {**self.poses.poses, drift.radar: pose}
+            poses = {**self.poses.poses, drift.radar: drift.pose}
             self.poses = PoseSet(poses, self.reference, self.poses.info, self.poses.meta)
             self._streak[drift.radar] = 0
             self.moved.pop(drift.radar, None)
