@@ -77,6 +77,14 @@ def calibrate_packed(packed: dict, reference: str, radars: list[str]) -> dict | 
     return poses_to_dict(cal.poses_)
 
 
+def _ready_worker() -> None:
+    """In the worker: import what a calibration needs and load the compiled kernels."""
+    import oracle_radar.calibration  # noqa: F401
+    from oracle_radar.filters import kernels
+
+    kernels.warm_up()
+
+
 @dataclass(frozen=True)
 class PoseDrift:
     """A radar whose calibration from recent walks disagrees with its pose in use."""
@@ -132,7 +140,7 @@ class PoseWatch:
         self.k_sigma, self.consecutive = k_sigma, consecutive
         self.on_drift = on_drift
         self.in_process = in_process
-        self._pool = None  # the worker process (in_process=False), started at the first check
+        self._pool = None  # the worker process (in_process=False), started here
         self.checks = 0
         self.moved: dict[str, PoseDrift] = {}  # reported, not adopted (the latest of each)
         self.adopted: list[PoseDrift] = []  # reported, then adopted (:meth:`adopt`)
@@ -141,6 +149,20 @@ class PoseWatch:
         self._next: float | None = None
         self._lock = threading.Lock()
         self._busy: threading.Thread | None = None
+        if not in_process:
+            self._start_worker()
+
+    def _start_worker(self) -> None:
+        """Start the worker now, before messages arrive, and have it import the calibration
+        and load the compiled kernels: done at the first check, that start-up took CPU
+        from the service while it was fusing (a message late in 1 of 5 live runs)."""
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: the service's threads (network, timer) are not forked
+        ctx = multiprocessing.get_context("spawn")
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+        self._pool.submit(_ready_worker).result()
 
     def saw(self, msg: RadarMessage) -> None:
         if not msg.has_tracks or msg.rx is None or msg.radar not in self.poses.poses:
@@ -195,13 +217,8 @@ class PoseWatch:
         if self.in_process:
             d = calibrate_packed(*args)
         else:
-            if self._pool is None:
-                import multiprocessing
-                from concurrent.futures import ProcessPoolExecutor
-
-                # spawn: the service's threads (network, timer) are not forked
-                ctx = multiprocessing.get_context("spawn")
-                self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+            if self._pool is None:  # (stopped by join)
+                self._start_worker()
             d = self._pool.submit(calibrate_packed, *args).result()
         return None if d is None else poses_from_dict(d)
 
