@@ -171,3 +171,50 @@ def test_scatter_add_and_matvec_match_numpy(rng) -> None:
     np.testing.assert_allclose(P, Pr, rtol=1e-14)
     np.testing.assert_allclose(y, yr, rtol=1e-14)
     np.testing.assert_allclose(kernels.matvec(P, y), (P @ y[..., None])[..., 0], rtol=1e-13)
+
+
+def _best_per_key_by_sort(keys, r, mask):
+    """The sort-based rule: per key, the masked sample of least r (stable: first on a tie)."""
+    idx = np.flatnonzero(mask)
+    out = np.zeros_like(mask)
+    if len(idx):
+        order = idx[np.lexsort((r[idx], keys[idx]))]
+        out[order[np.r_[True, np.diff(keys[order]) != 0]]] = True
+    return out
+
+
+def test_best_per_key_matches_the_sort_with_ties(rng) -> None:
+    for _ in range(50):
+        n = int(rng.integers(1, 200))
+        keys = rng.integers(0, 30, n)
+        r = rng.integers(0, 5, n).astype(float)  # many equal residuals: ties decide
+        mask = rng.random(n) < 0.7
+        got = kernels.best_per_key(keys, r, mask, 30)
+        np.testing.assert_array_equal(got, _best_per_key_by_sort(keys, r, mask))
+        assert got.dtype == bool
+
+
+def _nearest_in_time_by_sort(tr, to, tol):
+    """Nearest-in-time pairing as NumPy does it with searchsorted and a stable sort."""
+    j = np.searchsorted(to, tr)
+    j0, j1 = np.clip(j - 1, 0, len(to) - 1), np.clip(j, 0, len(to) - 1)
+    d0, d1 = np.abs(tr - to[j0]), np.abs(tr - to[j1])
+    jj, d = np.where(d1 < d0, j1, j0), np.minimum(d0, d1)
+    i = np.flatnonzero(d <= tol)
+    jj, d = jj[i], d[i]
+    order = np.lexsort((d, jj))
+    sel = np.sort(order[np.r_[True, np.diff(jj[order]) != 0]]) if len(i) else i
+    return i[sel], jj[sel], d[sel]
+
+
+def test_nearest_in_time_matches_the_sort_with_ties(rng) -> None:
+    for _ in range(50):
+        # times on a 0.01 s grid with repeats, so distances tie exactly
+        tr = np.sort(rng.integers(0, 300, int(rng.integers(1, 80)))) * 0.01
+        to = np.sort(rng.integers(0, 300, int(rng.integers(1, 80)))) * 0.01
+        tol = float(rng.choice([0.0, 0.01, 0.05, 1.0]))
+        got = kernels.nearest_in_time(tr, to, tol)
+        want = _nearest_in_time_by_sort(tr, to, tol)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g, w)
+        assert len(np.unique(got[1])) == len(got[1])  # each other sample once

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oracle_radar.filters.kernels import nearest_in_time
+
 
 def align_times(
     t_ref: np.ndarray, t_other: np.ndarray, tol_s: float, shift_s: float = 0.0
@@ -25,20 +27,9 @@ def align_times(
     empty = np.zeros(0, dtype=np.int64)
     if len(tr) == 0 or len(to) == 0 or tr[-1] < to[0] - tol_s or to[-1] < tr[0] - tol_s:
         return empty, empty, float("nan")
-    j = np.searchsorted(to, tr)
-    j0 = np.clip(j - 1, 0, len(to) - 1)
-    j1 = np.clip(j, 0, len(to) - 1)
-    d0 = np.abs(tr - to[j0])
-    d1 = np.abs(tr - to[j1])
-    jj = np.where(d1 < d0, j1, j0)
-    d = np.minimum(d0, d1)
-    ok = d <= tol_s
-    i = np.flatnonzero(ok)
-    jj, d = jj[ok], d[ok]
+    i, j, d = nearest_in_time(
+        np.ascontiguousarray(tr, dtype=float), np.ascontiguousarray(to, dtype=float), tol_s
+    )
     if len(i) == 0:
         return empty, empty, float("nan")
-    # each sample of the other trajectory once: keep its closest reference sample
-    order = np.lexsort((d, jj))
-    first = np.r_[True, np.diff(jj[order]) != 0]
-    sel = np.sort(order[first])
-    return i[sel], jj[sel], float(d[sel].mean())
+    return i, j, float(d.mean())

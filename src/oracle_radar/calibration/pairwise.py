@@ -58,6 +58,7 @@ from oracle_radar.calibration.rigid import (
     unit_vectors,
 )
 from oracle_radar.calibration.trajectories import Trajectory
+from oracle_radar.filters.kernels import best_per_key
 from oracle_radar.models.pose import Pose2D
 
 
@@ -334,15 +335,11 @@ def stack_candidates(
 
 
 def _unique_best(keys: np.ndarray, r: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Among masked samples, keep per key only the one of least residual."""
-    idx = np.flatnonzero(mask)
-    out = np.zeros_like(mask)
-    if len(idx) == 0:
-        return out
-    order = idx[np.lexsort((r[idx], keys[idx]))]
-    first = np.r_[True, np.diff(keys[order]) != 0]
-    out[order[first]] = True
-    return out
+    """Among masked samples, keep per key only the one of least residual (the first on a
+    tie)."""
+    if not mask.any():
+        return np.zeros_like(mask)
+    return best_per_key(keys, r, mask, int(keys.max()) + 1)
 
 
 def _inliers(S: Stacked, R: np.ndarray, t: np.ndarray, b: float, gate_m: float) -> np.ndarray:
