@@ -20,8 +20,9 @@ from oracle_radar.calibration.rigid import (
     kabsch_sse,
     residuals,
 )
-from oracle_radar.calibration.trajectories import Trajectory
+from oracle_radar.calibration.trajectories import Trajectory, extract_trajectories
 from oracle_radar.io.poses import PoseSet
+from oracle_radar.io.recording import RadarMessage
 from oracle_radar.metrics.calibration import pose_errors
 from oracle_radar.models.pose import Pose2D, rotation
 
@@ -240,6 +241,57 @@ def test_time_alignment_pairs_nearest_within_tolerance() -> None:
     assert tau == pytest.approx(0.03)
     kr, ko, tau = align_times(t_ref, t_oth, 0.05, shift_s=0.03)
     assert tau == pytest.approx(0.0, abs=1e-12)
+
+
+def _trajectories_by_track(messages, max_gap_s=0.5, min_points=15, min_duration_s=2.0):
+    """Trajectory pieces the plain way: one list per (radar, track), sorted, cut at gaps."""
+    acc = {}
+    for m in messages:
+        if m.has_tracks:
+            var = 0.5 * (m.covs[:, 0, 0] + m.covs[:, 1, 1])
+            for k, tid in enumerate(m.track_ids.tolist()):
+                acc.setdefault((m.radar, tid), []).append((m.t, m.states[k], var[k]))
+    out = {}
+    for (radar, tid), rows in acc.items():
+        rows.sort(key=lambda row: row[0])
+        t = np.array([row[0] for row in rows])
+        keep = np.r_[True, np.diff(t) > 0]
+        sts = np.array([row[1] for row in rows])[keep]
+        var, t = np.array([row[2] for row in rows])[keep], t[keep]
+        cuts = np.flatnonzero(np.diff(t) > max_gap_s) + 1
+        for piece, (a, b) in enumerate(zip(np.r_[0, cuts], np.r_[cuts, len(t)], strict=True)):
+            if b - a >= min_points and t[b - 1] - t[a] >= min_duration_s:
+                if np.ptp(sts[a:b, :2], axis=0).max() >= 0.3:
+                    out.setdefault(radar, []).append((tid, piece, t[a:b], sts[a:b], var[a:b]))
+    for v in out.values():
+        v.sort(key=lambda x: (x[2][0], x[0]))
+    return out
+
+
+def test_trajectories_are_each_tracks_samples_sorted_and_cut_at_gaps(rng) -> None:
+    # two radars interleaved; ids reused across radars; a track with a gap, duplicate
+    # frames and messages out of order; one track too short to keep
+    msgs = []
+    for radar, ids in (("b", (7, 3)), ("a", (3, 5, 9))):
+        for k in range(120):
+            t = 0.1 * k + (0.03 if radar == "b" else 0.0)
+            live = [i for i in ids if not (i == 5 and 40 <= k < 50) and not (i == 9 and k > 10)]
+            sts = rng.normal(size=(len(live), 4)) + np.array([[k * 0.05, 1.0, 0, 0]])
+            cov = np.tile(np.eye(4), (len(live), 1, 1)) * rng.uniform(0.01, 0.1, (len(live), 1, 1))
+            msgs.append(RadarMessage.with_tracks(radar, t, live, sts, cov))
+    msgs += msgs[200:203]  # duplicates of earlier frames
+    msgs[100], msgs[101] = msgs[101], msgs[100]
+    got = extract_trajectories(msgs)
+    want = _trajectories_by_track(msgs)
+    assert list(got) == ["b", "a"] and sorted(got) == sorted(want)
+    for radar, pieces in want.items():
+        assert [(tr.track_id, tr.piece) for tr in got[radar]] == [(p[0], p[1]) for p in pieces]
+        for tr, (_, _, t, sts, var) in zip(got[radar], pieces, strict=True):
+            np.testing.assert_array_equal(tr.t_s, t)
+            np.testing.assert_array_equal(tr.xy_m, sts[:, :2])
+            np.testing.assert_array_equal(tr.velocity(), sts[:, 2:4])
+            np.testing.assert_array_equal(tr.variance(), var)
+    assert [tr.piece for tr in got["a"] if tr.track_id == 5] == [0, 1]  # cut at its gap
 
 
 def _planted_case(rng):

@@ -79,23 +79,37 @@ def extract_trajectories(
     min_extent_m : pieces whose positions span less than this (a person standing still, a
         static reflector) carry no shape and are dropped.
     """
-    acc: dict[tuple[str, int], tuple[list[float], list[np.ndarray], list[float]]] = {}
-    # states carry [x, y, vx, vy]; positions and velocities are kept together
+    radars: dict[str, int] = {}
+    counts, codes, times, tids, states, covs = [], [], [], [], [], []
     for m in messages:
-        if not m.has_tracks:
+        if not m.has_tracks or len(m.track_ids) == 0:
             continue
-        var = 0.5 * (m.covs[:, 0, 0] + m.covs[:, 1, 1])
-        for tid, s, v in zip(m.track_ids.tolist(), m.states, var.tolist(), strict=True):
-            ts, xs, vs = acc.setdefault((m.radar, tid), ([], [], []))
-            ts.append(m.t)
-            xs.append(s)
-            vs.append(v)
+        counts.append(len(m.track_ids))
+        codes.append(radars.setdefault(m.radar, len(radars)))
+        times.append(m.t)
+        tids.append(m.track_ids)
+        states.append(m.states)  # [x, y, vx, vy]: positions and velocities kept together
+        covs.append(m.covs)
     out: dict[str, list[Trajectory]] = {}
-    for (radar, tid), (ts, xs, vs) in acc.items():
-        t = np.asarray(ts)
-        st = np.asarray(xs)
-        xy = st
-        var = np.asarray(vs)
+    if not counts:
+        return out
+    names = list(radars)
+    code = np.repeat(np.asarray(codes, dtype=np.int64), counts)
+    t_all = np.repeat(np.asarray(times, dtype=float), counts)
+    tid = np.concatenate(tids).astype(np.int64, copy=False)
+    st_all = np.vstack(states)
+    C = np.concatenate(covs)
+    var_all = 0.5 * (C[:, 0, 0] + C[:, 1, 1])
+    # one group per (radar, track id), in the order each first appears in the stream; the
+    # rows of a group stay in stream order (lexsort is stable) before the sort by time
+    by_group = np.lexsort((tid, code))
+    ck, tk = code[by_group], tid[by_group]
+    starts = np.flatnonzero(np.r_[True, (np.diff(ck) != 0) | (np.diff(tk) != 0)])
+    ends = np.r_[starts[1:], len(by_group)]
+    for g in np.argsort(by_group[starts], kind="stable"):
+        rows = by_group[starts[g] : ends[g]]
+        radar, track = names[code[rows[0]]], int(tid[rows[0]])
+        t, xy, var = t_all[rows], st_all[rows], var_all[rows]
         order = np.argsort(t, kind="stable")
         t, xy, var = t[order], xy[order], var[order]
         keep = np.r_[True, np.diff(t) > 0]  # duplicates of one frame
@@ -108,7 +122,7 @@ def extract_trajectories(
                 continue
             if np.ptp(xp, axis=0).max() < min_extent_m:
                 continue
-            out.setdefault(radar, []).append(Trajectory(radar, tid, k, tp, xp, vp, sp[:, 2:4]))
+            out.setdefault(radar, []).append(Trajectory(radar, track, k, tp, xp, vp, sp[:, 2:4]))
     for v in out.values():
         v.sort(key=lambda tr: (tr.t_s[0], tr.track_id))
     return out
