@@ -3,8 +3,11 @@
 A fusion slot handles a few 4 x 4 covariances at a time, where the per-call overhead of
 NumPy's batched linear algebra (10-30 us for an ``inv`` or ``eigvalsh`` of a handful of
 matrices) is most of the cost, not the arithmetic. These kernels do the same work one
-matrix at a time in compiled code. Each has a NumPy / SciPy reference in
-``tests/test_kernels.py``; they agree to rounding.
+matrix at a time in compiled code. Self-calibration's two innermost rules (nearest-in-time
+pairing of two trajectories; one sample per trajectory sample among inliers), which run
+some 1500 times a calibration on a few hundred samples each, are here too. Each kernel has
+a NumPy / SciPy reference in ``tests/test_kernels.py``; they agree to rounding (the two
+calibration rules exactly: they only compare numbers).
 
 The kernels take C-contiguous float64 arrays (the wrappers in :mod:`covariance`,
 :mod:`kalman` and :mod:`oracle_radar.fusion.rules` make them so), so each is compiled for
