@@ -11,7 +11,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from oracle_radar.io.recording import RadarMessage
 
@@ -44,6 +43,8 @@ class Trajectory:
         positions (quadratic Savitzky-Golay over about 0.6 s)."""
         if self.v_mps is not None:
             return self.v_mps
+        from scipy.signal import savgol_filter  # here: SciPy's signal module is slow to load
+
         n = len(self.t_s)
         if n < 5:
             return np.gradient(self.xy_m, self.t_s, axis=0) if n > 1 else np.zeros((n, 2))

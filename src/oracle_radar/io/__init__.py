@@ -1,16 +1,40 @@
 """The interchange formats of the project (``shared/spec/formats.md``)."""
 
+from importlib import import_module
+
 from oracle_radar.io.errors import FormatError
-from oracle_radar.io.poses import PoseSet, read_poses, write_poses
-from oracle_radar.io.recording import (
-    RadarMessage,
-    iter_recording,
-    message_to_dict,
-    parse_message,
-    read_recording,
-    write_recording,
-)
-from oracle_radar.io.tables import TrackTable, read_fused, read_truth, write_fused, write_truth
+
+#: Where each name of the package lives: imported on first use, so that a command that
+#: needs one part does not pay for the others (SciPy's image filters, Numba's kernels).
+_WHERE = {
+    "PoseSet": "oracle_radar.io.poses",
+    "read_poses": "oracle_radar.io.poses",
+    "write_poses": "oracle_radar.io.poses",
+    "RadarMessage": "oracle_radar.io.recording",
+    "iter_recording": "oracle_radar.io.recording",
+    "message_to_dict": "oracle_radar.io.recording",
+    "parse_message": "oracle_radar.io.recording",
+    "read_recording": "oracle_radar.io.recording",
+    "write_recording": "oracle_radar.io.recording",
+    "TrackTable": "oracle_radar.io.tables",
+    "read_fused": "oracle_radar.io.tables",
+    "read_truth": "oracle_radar.io.tables",
+    "write_fused": "oracle_radar.io.tables",
+    "write_truth": "oracle_radar.io.tables",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "FormatError",

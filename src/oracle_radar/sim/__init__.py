@@ -1,11 +1,36 @@
 """The simulator: rooms and radar layouts, people's walks, the radar point-cloud model,
 clocks and network, and :func:`simulate` that ties them together."""
 
-from oracle_radar.sim.people import TRAJECTORY_KINDS, make_motion
-from oracle_radar.sim.radar import RadarModel
-from oracle_radar.sim.scenario import RadarSite, Room, grid_hall, paper_setup
-from oracle_radar.sim.simulate import Scenario, Simulation, simulate
-from oracle_radar.sim.timing import TimingModel
+from importlib import import_module
+
+#: Where each name of the package lives: imported on first use, so that a command that
+#: needs one part does not pay for the others (SciPy's image filters, Numba's kernels).
+_WHERE = {
+    "TRAJECTORY_KINDS": "oracle_radar.sim.people",
+    "make_motion": "oracle_radar.sim.people",
+    "RadarModel": "oracle_radar.sim.radar",
+    "RadarSite": "oracle_radar.sim.scenario",
+    "Room": "oracle_radar.sim.scenario",
+    "grid_hall": "oracle_radar.sim.scenario",
+    "paper_setup": "oracle_radar.sim.scenario",
+    "Scenario": "oracle_radar.sim.simulate",
+    "Simulation": "oracle_radar.sim.simulate",
+    "simulate": "oracle_radar.sim.simulate",
+    "TimingModel": "oracle_radar.sim.timing",
+}
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(_WHERE[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "TRAJECTORY_KINDS",

@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from oracle_radar.sim.scenario import Room
 
@@ -213,6 +212,8 @@ def make_motion(
                 xy[i] = _walk_polyline(lap, speed, t, offset_m=off, loop=True)
     # round the corners of the walk (turns take ~1 s) and add a lateral sway
     if kind != "free":
+        from scipy.ndimage import gaussian_filter1d  # here: SciPy's ndimage is slow to load
+
         xy = gaussian_filter1d(xy, sigma=0.25 / dt_s, axis=1, mode="nearest")
     v = np.gradient(xy, dt_s, axis=1)
     speed = np.linalg.norm(v, axis=-1, keepdims=True)
