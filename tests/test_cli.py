@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -173,3 +174,15 @@ def test_import_ti_capture_then_fuse_it(shared_data, tmp_path) -> None:
         assert len(rows) > 100 and per_slot.max() <= most  # 1-3 people in the room
     bad = oracle("import-ti", str(cap), "--radar", "ti", "-o", str(rec), check=False)
     assert bad.returncode == 2 and "frame period is unknown" in bad.stderr
+
+
+def test_the_cli_starts_without_the_heavy_modules() -> None:
+    """`oracle --help` and argument errors come back fast: the CLI imports Numba, SciPy's
+    signal and image modules and the simulator only in the commands that need them."""
+    heavy = ("numba", "scipy.signal", "scipy.ndimage", "oracle_radar.sim.simulate")
+    code = (
+        "import sys, oracle_radar.cli as c; c.build_parser(); "
+        f"print([m for m in {heavy!r} if m in sys.modules])"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert p.stdout.strip() == "[]", p.stdout
