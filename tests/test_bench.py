@@ -109,7 +109,7 @@ def test_realism_bench_scores_every_radar(tmp_path, monkeypatch) -> None:
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
     d = tmp_path_factory.mktemp("report")
-    _oracle("bench", "accuracy", "--quick", "-o", str(d))
+    _oracle("bench", "accuracy", "--quick", "--duration", "12", "-o", str(d))
     return d
 
 
@@ -133,6 +133,7 @@ def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
         assert f"({png}.png)" in md
     res = json.loads((quick_report / "results.json").read_text())
     assert len(res["dataset"]) == 2
+    assert {seq["duration_s"] for seq in res["dataset"]} == {12.0}  # --duration with --quick
     assert {"tab1", "tab2", "fig10", "fig11", "baselines", "runs", "machine"} <= set(res)
     methods = {r["rule"] for r in res["runs"]["fusion"]}
     assert methods == {"decorrelation", "ci", "paper", "naive", "stonesoup"}
@@ -172,6 +173,12 @@ def test_accuracy_report_matches_oracle_evaluate(quick_report, tmp_path, rule, a
     assert run["mota"] == pytest.approx(r["mota"], abs=0.01)
     assert run["motp_m"] == pytest.approx(r["motp_m"], abs=0.002)
     assert run["idf1"] == pytest.approx(r["idf1"], abs=0.01)
+
+
+def test_accuracy_refuses_a_duration_that_is_not_positive(tmp_path) -> None:
+    p = run_oracle("bench", "accuracy", "--quick", "--duration", "0", "-o", str(tmp_path))
+    assert p.returncode == 2 and "--duration must be > 0 s" in p.stderr
+    assert not (tmp_path / "report.md").exists()
 
 
 def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:

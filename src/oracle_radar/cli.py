@@ -819,7 +819,13 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
-    scen = quick_dataset() if a.quick else paper_dataset(a.sequences, a.duration)
+    if a.duration is not None and not a.duration > 0:
+        print(f"error: --duration must be > 0 s, not {a.duration:g}", file=sys.stderr)
+        return 2
+    if a.quick:
+        scen = quick_dataset(a.duration or 20.0)
+    else:
+        scen = paper_dataset(a.sequences, a.duration or 40.0)
     res = run_accuracy(scen, a.workers, baselines)
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
@@ -1453,7 +1459,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", default="oracle-report", help="report folder (oracle-report)")
     s.add_argument("--quick", action="store_true", help="two 20 s sequences (about a minute)")
     s.add_argument("--sequences", type=int, default=55, help="sequences (default: the paper's 55)")
-    s.add_argument("--duration", type=float, default=40.0, help="seconds per sequence (40)")
+    s.add_argument("--duration", type=float, help="seconds per sequence (40; with --quick 20)")
     s.add_argument("--workers", type=int, default=2)
     s.add_argument(
         "--no-stonesoup", action="store_true", help="skip the Stone Soup baseline (an extra)"

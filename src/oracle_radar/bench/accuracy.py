@@ -57,17 +57,22 @@ def paper_dataset(n_sequences: int = PAPER_SEQUENCES, duration_s: float = 40.0) 
     return out
 
 
-def quick_dataset() -> list[Scenario]:
-    """Two 20 s sequences (one per setup; 3 and 2 people): the ``--quick`` subset."""
+def quick_dataset(duration_s: float = 20.0) -> list[Scenario]:
+    """Two sequences (one per setup; 3 and 2 people) of ``duration_s``: the ``--quick``
+    subset."""
     return [
         Scenario(
-            setup=1, trajectory="free", n_people=3, duration_s=20.0, seed=_seed(0, 1, 3, "free")
+            setup=1,
+            trajectory="free",
+            n_people=3,
+            duration_s=duration_s,
+            seed=_seed(0, 1, 3, "free"),
         ),
         Scenario(
             setup=2,
             trajectory="parallel",
             n_people=2,
-            duration_s=20.0,
+            duration_s=duration_s,
             seed=_seed(0, 2, 2, "parallel"),
         ),
     ]
