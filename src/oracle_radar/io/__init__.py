@@ -1,7 +1,6 @@
 """The interchange formats of the project (``shared/spec/formats.md``)."""
 
-from importlib import import_module
-
+from oracle_radar._lazy import lazy_exports
 from oracle_radar.io.errors import FormatError
 
 #: Where each name of the package lives: imported on first use, so that a command that
@@ -24,17 +23,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(_WHERE[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
-
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)
 
 __all__ = [
     "FormatError",

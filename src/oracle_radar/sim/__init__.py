@@ -1,7 +1,7 @@
 """The simulator: rooms and radar layouts, people's walks, the radar point-cloud model,
 clocks and network, and :func:`simulate` that ties them together."""
 
-from importlib import import_module
+from oracle_radar._lazy import lazy_exports
 
 #: Where each name of the package lives: imported on first use, so that a command that
 #: needs one part does not pay for the others (SciPy's image filters, Numba's kernels).
@@ -20,17 +20,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(import_module(_WHERE[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
-
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE)
 
 __all__ = [
     "TRAJECTORY_KINDS",
