@@ -43,13 +43,13 @@ class Trajectory:
         positions (quadratic Savitzky-Golay over about 0.6 s)."""
         if self.v_mps is not None:
             return self.v_mps
-        from scipy.signal import savgol_filter  # here: SciPy's signal module is slow to load
-
         n = len(self.t_s)
         if n < 5:
             return np.gradient(self.xy_m, self.t_s, axis=0) if n > 1 else np.zeros((n, 2))
         dt = float(np.median(np.diff(self.t_s)))
         win = min(n - (1 - n % 2), max(5, round(0.6 / dt) | 1))
+        from scipy.signal import savgol_filter  # here: SciPy's signal module is slow to load
+
         return savgol_filter(self.xy_m, win, 2, deriv=1, delta=dt, axis=0)
 
     @property
