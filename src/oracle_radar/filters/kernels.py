@@ -391,19 +391,15 @@ def nearest_in_time(t_ref, t_other, tol_s):
             b = best[jj[i]]
             if b < 0 or dd[i] < dd[b]:
                 best[jj[i]] = i
-    k = 0
-    for i in range(n):
-        if ok[i] and best[jj[i]] == i:
-            k += 1
-    oi = np.empty(k, dtype=np.int64)
-    oj = np.empty(k, dtype=np.int64)
-    od = np.empty(k)
+    oi = np.empty(n, dtype=np.int64)
+    oj = np.empty(n, dtype=np.int64)
+    od = np.empty(n)
     k = 0
     for i in range(n):
         if ok[i] and best[jj[i]] == i:
             oi[k], oj[k], od[k] = i, jj[i], dd[i]
             k += 1
-    return oi, oj, od
+    return oi[:k], oj[:k], od[:k]
 
 
 @cache
