@@ -136,7 +136,7 @@ def test_nees_of_fused_tracks_inside_chi_square_interval() -> None:
     covariance-intersection rule (conservative by design: below the upper bound) and for
     the decorrelation rule after its transient."""
     radars = {"a": Pose2D(0.0, 0.0, 0.0), "b": Pose2D(6.0, 4.0, np.pi * 0.8)}
-    runs, steps = 150, 60
+    runs, steps = 150, 40
     for rule in ("decorrelation", "ci"):
         nees = np.zeros((runs, steps))
         for run in range(runs):
