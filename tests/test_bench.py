@@ -109,7 +109,7 @@ def test_realism_bench_scores_every_radar(tmp_path, monkeypatch) -> None:
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
     d = tmp_path_factory.mktemp("report")
-    _oracle("bench", "accuracy", "--quick", "--duration", "12", "-o", str(d))
+    _oracle("bench", "accuracy", "--quick", "--duration", "8", "-o", str(d))
     return d
 
 
@@ -133,7 +133,7 @@ def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
         assert f"({png}.png)" in md
     res = json.loads((quick_report / "results.json").read_text())
     assert len(res["dataset"]) == 2
-    assert {seq["duration_s"] for seq in res["dataset"]} == {12.0}  # --duration with --quick
+    assert {seq["duration_s"] for seq in res["dataset"]} == {8.0}  # --duration with --quick
     assert {"tab1", "tab2", "fig10", "fig11", "baselines", "runs", "machine"} <= set(res)
     methods = {r["rule"] for r in res["runs"]["fusion"]}
     assert methods == {"decorrelation", "ci", "paper", "naive", "stonesoup"}
