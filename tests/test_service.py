@@ -871,8 +871,8 @@ def test_a_service_adopts_the_pose_the_watch_finds_and_its_run_replays_offline(t
 
 
 def test_live_service_adopts_a_moved_radars_pose_and_replays_offline(broker, tmp_path) -> None:
-    """``oracle serve --watch-poses 8 --adopt-poses``: r3 turned 20 deg and shifted 0.4 m
-    2 s into a 30 s walk replayed in real time through the broker; the service warns, uses
+    """``oracle serve --watch-poses 6 --adopt-poses``: r3 turned 20 deg and shifted 0.4 m
+    1 s into a 20 s walk replayed in real time through the broker; the service warns, uses
     the pose it found from a slot on, logs it, and the ``oracle fuse`` command it prints
     (with ``--pose-changes``) gives its fused tracks byte for byte."""
     from oracle_radar.bench.watch import moved_after
@@ -881,19 +881,19 @@ def test_live_service_adopts_a_moved_radars_pose_and_replays_offline(broker, tmp
     from oracle_radar.models.pose import Pose2D
 
     d = tmp_path
-    p = run_oracle("simulate", "--people", "2", "--duration", "30", "--seed", "8", "-o", str(d))
+    p = run_oracle("simulate", "--people", "2", "--duration", "20", "--seed", "8", "-o", str(d))
     assert p.returncode == 0, p.stderr
     write_poses(d / "poses-r1.json", read_poses(d / "poses.json").relative_to("r1"))
     msgs = read_recording(d / "recording.jsonl")
     t0 = min(m.t for m in msgs)
-    moved = moved_after(msgs, "r3", Pose2D(0.4, 0.0, np.radians(20.0)), t0 + 2.0)
+    moved = moved_after(msgs, "r3", Pose2D(0.4, 0.0, np.radians(20.0)), t0 + 1.0)
     with open(d / "moved.jsonl", "w") as f:
         f.writelines(json.dumps(message_to_dict(m)) + "\n" for m in moved)
     rec, live, log = d / "rec.jsonl", d / "live.csv", d / "changes.jsonl"
     serve = _oracle_bg(
         "serve", "--poses", str(d / "poses-r1.json"), "--slot", "0.0667", "--broker", broker,
         "--record", str(rec), "-o", str(live), "--idle-exit", "1.5",
-        "--watch-poses", "8", "--adopt-poses", str(log),
+        "--watch-poses", "6", "--adopt-poses", str(log),
     )  # fmt: skip
     assert "fusing radars" in serve.stdout.readline()
     node = run_oracle("node", "--broker", broker, "--replay", str(d / "moved.jsonl"))
