@@ -182,6 +182,7 @@ def test_accuracy_refuses_a_duration_that_is_not_positive(tmp_path) -> None:
 
 
 def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
+    from oracle_radar.bench.speed import lab_scenario
     from oracle_radar.sim.cache import cache_dir, cached_simulate
 
     out = tmp_path / "speed"
@@ -198,10 +199,10 @@ def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
     assert res["tracker"]["frames_per_s"] > 0 and res["calibration_s"] > 0
     assert (out / "speed.png").read_bytes()[:4] == b"\x89PNG"
     assert "x real time" in (out / "speed.md").read_text()
-    # the timed run's output is what `oracle fuse` gives on the same sequence (the lab of
-    # `oracle simulate --setup 1 --people 3 --seed 2`, which the bench left in its cache)
+    # the timed run's output is what `oracle fuse` gives on the same sequence (the lab,
+    # which the bench left in its cache)
     cached = sorted((cache_dir() / "sim").glob("*.pkl"))
-    seq = cached_simulate(Scenario(setup=1, trajectory="free", n_people=3, duration_s=40.0, seed=2))
+    seq = cached_simulate(lab_scenario())
     assert sorted((cache_dir() / "sim").glob("*.pkl")) == cached  # a hit, not a rerun
     sim = tmp_path / "lab"
     seq.write(sim)

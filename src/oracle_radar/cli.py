@@ -876,11 +876,11 @@ def cmd_bench_live(a: argparse.Namespace) -> int:
 
     _live()
     from oracle_radar.bench.live import format_live, live_latency
-    from oracle_radar.sim.simulate import Scenario
+    from oracle_radar.bench.speed import lab_scenario
 
     if not a.duration > 0:
         raise CliError("--duration must be positive")
-    lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=a.duration, seed=2)
+    lab = lab_scenario(a.duration)
     if a.calibrate is not None and not 0 < a.calibrate < a.duration:
         raise CliError("--calibrate must be positive and shorter than --duration")
     r = live_latency(lab, calibrate_s=a.calibrate)
@@ -899,19 +899,19 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
         format_peer,
         fusion_speed,
         hall_scenario,
+        lab_scenario,
         peer_speed,
         plot_speed,
         tracker_speed,
     )
     from oracle_radar.filters import kernels
-    from oracle_radar.sim.simulate import Scenario
 
     # the compiled kernels load (or, in a fresh environment, compile) once per process,
     # when the first fusion center is made: timed here, never inside a fusion run
     t = time.perf_counter()
     kernels.warm_up()
     warm_s = time.perf_counter() - t
-    lab = Scenario(setup=1, trajectory="free", n_people=3, duration_s=40.0, seed=2)
+    lab = lab_scenario()
     rows = [fusion_speed(lab, a.repeats)]
     for n_radars, n_people in () if a.quick else HALL_GRID:
         rows.append(fusion_speed(hall_scenario(n_radars, n_people, a.hall_duration), a.repeats))

@@ -103,6 +103,12 @@ def fusion_speed(scenario: Scenario, repeats: int = 5) -> FusionSpeed:
     )
 
 
+def lab_scenario(duration_s: float = 40.0) -> Scenario:
+    """The lab of `oracle bench speed` and `bench live`: setup 1, three people walking
+    freely, seed 2 (`oracle simulate --setup 1 --people 3 --seed 2`)."""
+    return Scenario(setup=1, trajectory="free", n_people=3, duration_s=duration_s, seed=2)
+
+
 #: (radars, people) of the large-hall rows of `oracle bench speed`.
 HALL_GRID = ((1, 1), (4, 10), (16, 1), (16, 25), (16, 100), (64, 10), (64, 100))
 
