@@ -17,11 +17,10 @@ shift by one person along people walking in file), in two steps:
    inside a group is kept only if it agrees with the poses the group already has
    (chi-square gate, 3 dof, on the edge's covariance plus a floor for the group's own
    uncertainty); when it does not, its runner-up poses (``alternatives``, other trajectory
-   associations) are tried in turn. Two wrong edges that agree with each other
-   thus cannot outvote one stronger right edge and the cycle it closes; and an ambiguous
-   edge (people in file: its shift by one person scored nearly as well) cannot join two
-   groups ahead of an unambiguous edge between them, whose cycles then choose among its
-   poses.
+   associations) are tried in turn. Two wrong edges that agree with each other thus cannot
+   outvote one stronger right edge and the cycle it closes; and an ambiguous edge (people
+   in file: its shift by one person scored nearly as well) cannot join two groups ahead of
+   an unambiguous edge between them, whose cycles then choose among its poses.
 2. while some kept edge's whitened residual at the joint solution exceeds the gate, the
    edge whose removal lowers the total cost most is dropped (among removals that leave it
    about equally low, the edge with the least support), as long as every radar stays
@@ -98,9 +97,7 @@ def solve_network(
         ok = [x for x in ok if x is not e]
         dropped.append(e)
     if max_ambiguity is not None:
-        weak = [
-            e for e in ok if e.info.get("ambiguity", 0.0) >= max_ambiguity and _is_bridge(e, ok)
-        ]
+        weak = [e for e in ok if _ambiguous(e, max_ambiguity) and _is_bridge(e, ok)]
         if weak:
             # solved again without them: an edge that disagreed with one of them gets
             # another chance
@@ -123,6 +120,12 @@ def solve_network(
                             "confirms either"
                         )
     return X, covs, unreachable, dropped, ok
+
+
+def _ambiguous(e: PairResult, max_ambiguity: float | None) -> bool:
+    """Whether ``e``'s runner-up pose scored at least ``max_ambiguity`` of its best (None:
+    no edge is)."""
+    return max_ambiguity is not None and e.info.get("ambiguity", 0.0) >= max_ambiguity
 
 
 def _is_bridge(e: PairResult, edges: Sequence[PairResult]) -> bool:
@@ -153,8 +156,7 @@ def _consensus(
     where one was chosen) and the primaries rejected."""
 
     def order(e: PairResult) -> tuple[bool, float]:
-        ambiguous = max_ambiguity is not None and e.info.get("ambiguity", 0.0) >= max_ambiguity
-        return ambiguous, -_support(e)
+        return _ambiguous(e, max_ambiguity), -_support(e)
 
     group = {r: r for r in radars}  # radar -> group id
     pose = {r: Pose2D() for r in radars}  # radar's pose in its group's frame
