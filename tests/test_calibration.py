@@ -635,58 +635,49 @@ def test_network_trusts_the_stronger_cycle_over_two_agreeing_wrong_edges() -> No
     assert any(u is right_24 for u in used)
 
 
-def test_an_ambiguous_edge_does_not_join_two_groups_ahead_of_unambiguous_ones() -> None:
-    """Three people in file (sequence 230 of the paper dataset with 0.3 m clustering): r2-r3
-    and r1-r4 are the strongest edges and right, so they make two groups; of the four edges
-    between the groups the strongest, r2-r4, is ambiguous (its runner-up, the right pose,
-    scored 0.92 of its best, a shift by one person), the three others are right and not
-    ambiguous, each with that shift as its runner-up. Taken first, r2-r4 would join the
-    groups shifted and the others' runner-ups would agree with it; taken after them, its
-    own runner-up is chosen and every radar is placed right."""
+def test_ambiguous_edges_are_taken_in_order_of_support_like_the_others() -> None:
+    """Two people in file (sequence 3120 of ``oracle bench calibration``, setup 1, in-line):
+    r2, r3 and r4 agree with each other; of r1's three edges the two strongest are right but
+    ambiguous (runner-up, a shift by one person, 0.92 and 0.82 of the best), the weakest
+    paired the wrong people, a shift with no runner-up. Taken by support, the right edges
+    place r1 and the wrong one is rejected; taken after it (ambiguous edges last), the wrong
+    edge would place r1 and the right edges' runner-ups would agree with it, and every
+    other radar would be placed 1.1 m off."""
     from oracle_radar.calibration.network import solve_network
 
     X = {
         "r1": Pose2D(),
-        "r2": Pose2D(3.4, 5.9, 2.1),
-        "r3": Pose2D(0.1, 7.8, np.pi),
-        "r4": Pose2D(-3.3, 1.9, -1.04),
+        "r2": Pose2D(1.95, 3.45, np.pi / 2),
+        "r3": Pose2D(0.0, 6.9, np.pi),
+        "r4": Pose2D(-1.95, 3.45, -np.pi / 2),
     }
-    shift = Pose2D(0.55, -0.95, 0.0)  # where {r2, r3} would sit, in r1's frame, off by one
+    shifted_r1 = Pose2D(0.0, 1.1, 0.0)  # where r1 sits if its people are taken one apart
 
     def rel(a, b, shifted=False):
-        def at(r):
-            return shift.compose(X[r]) if shifted and r in ("r2", "r3") else X[r]
+        return (shifted_r1 if shifted else X[a]).inverse().compose(X[b])
 
-        return at(a).inverse().compose(at(b))
-
-    def cross(a, b, overlap_s, ambiguity, shifted_best):
-        right = _edge(a, b, rel(a, b), overlap_s=overlap_s * 0.9)
-        wrong = _edge(a, b, rel(a, b, shifted=True), overlap_s=overlap_s * 0.9)
-        best, runner_up = (wrong, right) if shifted_best else (right, wrong)
-        e = _edge(a, b, best.pose, overlap_s=overlap_s, alternatives=[runner_up])
+    def edge(a, b, support, ambiguity=0.0, runner_up=None, shifted=False):
+        alts = [_edge(a, b, rel(a, b, True), overlap_s=runner_up * 0.08)] if runner_up else []
+        e = _edge(a, b, rel(a, b, shifted), overlap_s=support * 0.08, alternatives=alts)
         e.info["ambiguity"] = ambiguity
-        return e, runner_up
+        return e
 
-    r24, r24_right = cross("r2", "r4", 42.8, 0.92, shifted_best=True)
+    r13 = edge("r1", "r3", 358, shifted=True)
     edges = [
-        _edge("r3", "r2", rel("r3", "r2"), overlap_s=64.8),
-        _edge("r1", "r4", rel("r1", "r4"), overlap_s=61.6),
-        r24,
-        cross("r1", "r3", 40.0, 0.75, shifted_best=False)[0],
-        cross("r3", "r4", 38.0, 0.7, shifted_best=False)[0],
-        cross("r1", "r2", 34.8, 0.79, shifted_best=False)[0],
+        edge("r1", "r2", 443, 0.92, runner_up=383),
+        edge("r1", "r4", 513, 0.82, runner_up=401),
+        r13,
+        _edge("r2", "r4", rel("r2", "r4"), overlap_s=1001 * 0.08),
+        _edge("r2", "r3", rel("r2", "r3"), overlap_s=512 * 0.08),
+        _edge("r4", "r3", rel("r4", "r3"), overlap_s=532 * 0.08),
     ]
-    radars = ["r1", "r2", "r3", "r4"]
-    poses, _covs, unreachable, dropped, used = solve_network(radars, "r1", edges, max_ambiguity=0.8)
-    assert not unreachable and not dropped
+    poses, _covs, unreachable, dropped, used = solve_network(
+        list(X), "r1", edges, max_ambiguity=0.8
+    )
+    assert not unreachable
     for r, p in X.items():
         assert np.hypot(poses[r].x_m - p.x_m, poses[r].y_m - p.y_m) < 0.02, r
-    assert any(u is r24_right for u in used)
-    # without the ambiguity the strongest edge joins the groups first: all of {r2, r3} off
-    poses, *_ = solve_network(radars, "r1", edges, max_ambiguity=None)
-    for r in ("r2", "r3"):
-        want = shift.compose(X[r])
-        assert np.hypot(poses[r].x_m - want.x_m, poses[r].y_m - want.y_m) < 0.02, r
+    assert not any(u is r13 for u in used) and any(d is r13 for d in dropped)
 
 
 def test_an_edge_that_disagreed_only_with_a_refused_ambiguous_edge_gets_another_chance() -> None:

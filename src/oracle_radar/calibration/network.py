@@ -12,15 +12,16 @@ radars facing each other along the line that two people walk towards each other 
 shift by one person along people walking in file), in two steps:
 
 1. maximum consensus: edges are taken strongest first (support: consistent overlap per RMS
-   residual), Kruskal-style, the ambiguous ones (``max_ambiguity``) after all the others;
-   an edge joining two groups of radars places one group relative to the other, an edge
-   inside a group is kept only if it agrees with the poses the group already has
-   (chi-square gate, 3 dof, on the edge's covariance plus a floor for the group's own
-   uncertainty); when it does not, its runner-up poses (``alternatives``, other trajectory
-   associations) are tried in turn. Two wrong edges that agree with each other thus cannot
-   outvote one stronger right edge and the cycle it closes; and an ambiguous edge (people
-   in file: its shift by one person scored nearly as well) cannot join two groups ahead of
-   an unambiguous edge between them, whose cycles then choose among its poses.
+   residual), Kruskal-style; an edge joining two groups of radars places one group relative
+   to the other, an edge inside a group is kept only if it agrees with the poses the group
+   already has (chi-square gate, 3 dof, on the edge's covariance plus a floor for the
+   group's own uncertainty); when it does not, its runner-up poses (``alternatives``, other
+   trajectory associations) are tried in turn. Two wrong edges that agree with each other
+   thus cannot outvote one stronger right edge and the cycle it closes. Ambiguous edges
+   (``max_ambiguity``) are taken in the same order: taking them after the others lets a
+   weaker unambiguous edge that paired the wrong people join the groups, and the ambiguous
+   edges' runner-ups then agree with it (two people in file, seeds 3120 and 8120 of
+   ``oracle bench calibration``).
 2. while some kept edge's whitened residual at the joint solution exceeds the gate, the
    edge whose removal lowers the total cost most is dropped (among removals that leave it
    about equally low, the edge with the least support), as long as every radar stays
@@ -72,7 +73,7 @@ def solve_network(
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
     if robust:
-        ok, dropped = _consensus(radars, ok, max_ambiguity)
+        ok, dropped = _consensus(radars, ok)
     X, covs, unreachable, _cost = _solve(radars, reference, ok, edges)
     while robust and len(dropped) < max_drops:
         chi2 = _edge_chi2(ok, X)
@@ -150,14 +151,10 @@ GROUP_FLOOR = np.diag([0.15**2, 0.15**2, np.radians(3.0) ** 2])
 
 
 def _consensus(
-    radars: Sequence[str], edges: Sequence[PairResult], max_ambiguity: float | None = None
+    radars: Sequence[str], edges: Sequence[PairResult]
 ) -> tuple[list[PairResult], list[PairResult]]:
     """Step 1 of the module text: the edges kept (an alternative in place of its primary
     where one was chosen) and the primaries rejected."""
-
-    def order(e: PairResult) -> tuple[bool, float]:
-        return _ambiguous(e, max_ambiguity), -_support(e)
-
     group = {r: r for r in radars}  # radar -> group id
     pose = {r: Pose2D() for r in radars}  # radar's pose in its group's frame
     for e in edges:
@@ -165,7 +162,7 @@ def _consensus(
             group.setdefault(r, r)
             pose.setdefault(r, Pose2D())
     kept, rejected = [], []
-    for e in sorted(edges, key=order):
+    for e in sorted(edges, key=_support, reverse=True):
         a, b = e.reference, e.other
         if group[a] != group[b]:
             # place b's group in a's: X_m <- X_a Z X_b^-1 X_m
