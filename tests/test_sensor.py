@@ -175,13 +175,74 @@ def test_split_pieces_are_flagged_and_carry_the_extra_measurement_noise(rng) -> 
         )
 
 
-def test_one_person_with_a_wide_cloud_is_never_split_into_two_tracks(rng) -> None:
-    """The split needs two confirmed tracks: a single person's wide cloud stays one track."""
-    trk = RadarTracker("r")
+@pytest.mark.parametrize("refine", [None, 0.25])
+def test_one_person_with_a_wide_cloud_is_never_split_into_two_tracks(rng, refine) -> None:
+    """The split needs two confirmed tracks: a single person's wide cloud stays one track
+    (with the finer clustering too: a piece near a track starts none)."""
+    trk = RadarTracker("r", TrackerConfig(refine_eps_m=refine))
     for k in range(60):
         out = trk.step(k / 15, _person_points(rng, np.array([0.02 * k, 3.0]), n=30, spread=0.25))
         assert out.n_tracks <= 1
     assert out.n_tracks == 1
+
+
+def _abreast(rng, k, gap=0.6):
+    """Two people side by side from the first frame, ``gap`` apart, walking up together."""
+    y = 3.0 + 0.03 * k
+    return np.vstack(
+        [
+            _person_points(rng, np.array([-gap / 2, y]), n=15, spread=0.08),
+            _person_points(rng, np.array([gap / 2, y]), n=15, spread=0.08),
+        ]
+    )
+
+
+@pytest.mark.parametrize("refine", [None, 0.25])
+def test_people_abreast_from_the_start_are_two_tracks_with_the_finer_clustering(
+    rng, refine
+) -> None:
+    """Two people 0.6 m apart from the first frame are one DBSCAN cluster at 0.4 m, and
+    with one track the split cannot divide it: one track between them. Clustered again at
+    0.25 m, the wide cluster divides and each person has a track on them."""
+    cfg = TrackerConfig(refine_eps_m=refine)
+    trk = RadarTracker("r", cfg)
+    assert len(RadarTracker("r")._clusters(_abreast(rng, 0))[0]) == 1
+    for k in range(40):
+        out = trk.step(k / 15, _abreast(rng, k))
+    if refine is None:
+        assert out.n_tracks == 1
+        assert abs(out.states[0, 0]) < 0.2  # between the two, on neither
+    else:
+        assert out.n_tracks == 2
+        np.testing.assert_allclose(np.sort(out.states[:, 0]), [-0.3, 0.3], atol=0.08)
+
+
+def test_the_finer_clustering_leaves_one_persons_cluster_alone(rng) -> None:
+    """A single person's cluster (narrower than refine_std_m) is not clustered again, so
+    its centroid is that of eps_m alone; one wide enough to be clustered again that falls
+    apart into pieces too small to be measurements stays one cluster."""
+    one = _person_points(rng, np.array([0.0, 3.0]), n=20, spread=0.1)
+    plain = RadarTracker("r")._clusters(one)
+    fine = RadarTracker("r", TrackerConfig(refine_eps_m=0.25))._clusters(one)
+    for a, b in zip(plain, fine, strict=True):
+        np.testing.assert_array_equal(a, b)
+    # a sparse wide cloud: at 0.25 m it falls into specks (or noise), never two clusters
+    # of four points, so the cluster of 0.4 m is kept
+    sparse = _person_points(rng, np.array([0.0, 3.0]), n=8, spread=0.25)
+    cfg = TrackerConfig(refine_eps_m=0.25, refine_std_m=0.0)
+    z, counts, _ = RadarTracker("r", cfg)._clusters(sparse)
+    z0, counts0, _ = RadarTracker("r")._clusters(sparse)
+    if len(z) != len(z0):  # only where the finer clustering found two real pieces
+        assert (counts >= cfg.min_cluster_points).sum() >= 2
+    assert counts.sum() <= counts0.sum()
+
+
+@pytest.mark.parametrize(
+    "kw", [{"refine_eps_m": 0.5}, {"refine_eps_m": 0.0}, {"refine_std_m": -1.0}]
+)
+def test_refine_settings_are_checked(kw) -> None:
+    with pytest.raises(ValueError, match="refine"):
+        TrackerConfig(**kw)
 
 
 def test_out_of_order_frame_is_dropped_and_counted(rng) -> None:

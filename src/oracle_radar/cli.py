@@ -52,6 +52,13 @@ def _add_tracker_options(s: argparse.ArgumentParser) -> None:
         help="drop points whose |doppler| is at most MPS m/s before tracking: static-clutter "
         "removal for radars configured without it (0: the zero-doppler bin only)",
     )
+    s.add_argument(
+        "--refine-eps",
+        type=float,
+        metavar="M",
+        help="cluster again with this radius (m) every cluster wider than one person, to "
+        "divide people who walk abreast (TrackerConfig.refine_eps_m; default off)",
+    )
 
 
 def _add_ti_options(s: argparse.ArgumentParser, radar_required: bool) -> None:
@@ -89,9 +96,15 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
 
     base = LD2450_TRACKER if (a.tracker or default) == "ld2450" else TrackerConfig()
     try:
-        return dataclasses.replace(base, static_doppler_mps=a.static_doppler)
+        base = dataclasses.replace(base, static_doppler_mps=a.static_doppler)
     except ValueError as exc:
         raise CliError(f"--static-doppler: {exc}") from None
+    if getattr(a, "refine_eps", None) is not None:
+        try:
+            base = dataclasses.replace(base, refine_eps_m=a.refine_eps)
+        except ValueError as exc:
+            raise CliError(f"--refine-eps: {exc}") from None
+    return base
 
 
 def _warn_static(tally: dict[str, list[int]], a: argparse.Namespace) -> None:

@@ -72,6 +72,13 @@ class TrackerConfig:
         split_sigma_m (0.15): isotropic std added to the measurement noise of a centroid
             from a split cluster (the boundary between two people is a guess, so its
             centroid is a worse measurement than a whole cluster's).
+        refine_eps_m (None): a cluster wider than one person (std along its major axis
+            above refine_std_m) is clustered again with this smaller radius, and divided
+            where that gives two or more clusters of min_cluster_points: people who walk
+            abreast from the start, whom the split above cannot divide (it needs a
+            confirmed track for each). Single people's clusters keep eps_m, so their
+            tracks are those of eps_m alone. None: off.
+        refine_std_m (0.2): ...the width (m) above which a cluster is clustered again.
     Measurement model
         sigma_r_m (0.06), sigma_az_deg (2.0): noise of a cluster centroid in range and
             azimuth; the azimuth term grows as 1/cos(azimuth).
@@ -103,6 +110,8 @@ class TrackerConfig:
     split_min_separation_m: float = 0.35
     split_radius_m: float = 0.35
     split_sigma_m: float = 0.15
+    refine_eps_m: float | None = None
+    refine_std_m: float = 0.2
     sigma_r_m: float = 0.06
     sigma_az_deg: float = 2.0
     sigma_body_m: float = 0.10
@@ -128,6 +137,10 @@ class TrackerConfig:
             raise ValueError("eps_m must be > 0 and min_samples >= 1")
         if not self.split_sigma_m >= 0:
             raise ValueError("split_sigma_m must be >= 0")
+        if self.refine_eps_m is not None and not 0 < self.refine_eps_m < self.eps_m:
+            raise ValueError("refine_eps_m must be > 0 and < eps_m (or None)")
+        if not self.refine_std_m >= 0:
+            raise ValueError("refine_std_m must be >= 0")
 
 
 def measurement_cov(xy_m: np.ndarray, cfg: TrackerConfig) -> np.ndarray:
@@ -206,6 +219,8 @@ class RadarTracker:
         if cfg.doppler_weight_s > 0 and pts.shape[1] > 3:
             feats = np.column_stack([feats, cfg.doppler_weight_s * pts[:, 3]])
         labels = dbscan(feats, cfg.eps_m, cfg.min_samples)
+        if cfg.refine_eps_m is not None and labels.max() >= 0:
+            labels = self._refine(pts[:, :2], feats, labels)
         ok = labels >= 0
         if not ok.any():
             return empty
@@ -221,6 +236,37 @@ class RadarTracker:
         flags[:n] = split[:n]
         big = counts >= cfg.min_cluster_points
         return sums[big] / counts[big, None], counts[big], flags[big]
+
+    def _refine(self, xy: np.ndarray, feats: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        """Labels with every cluster wider than one person (std along its major axis above
+        ``refine_std_m``) clustered again at ``refine_eps_m``, where that divides it into
+        two or more clusters of ``min_cluster_points`` (new labels after the existing ones;
+        points the finer clustering leaves out keep no cluster)."""
+        cfg = self.config
+        k = int(labels.max()) + 1
+        ok = labels >= 0
+        lab = labels[ok]
+        n = np.bincount(lab, minlength=k).astype(float)
+        m = np.zeros((k, 2))
+        np.add.at(m, lab, xy[ok])
+        m /= np.maximum(n, 1)[:, None]
+        d = xy[ok] - m[lab]
+        c = np.zeros((k, 3))  # xx, xy, yy
+        np.add.at(c, lab, np.column_stack([d[:, 0] ** 2, d[:, 0] * d[:, 1], d[:, 1] ** 2]))
+        c /= np.maximum(n, 1)[:, None]
+        half_tr, det = (c[:, 0] + c[:, 2]) / 2, c[:, 0] * c[:, 2] - c[:, 1] ** 2
+        major = half_tr + np.sqrt(np.maximum(half_tr**2 - det, 0.0))
+        out = labels.copy()
+        nxt = k
+        for j in np.flatnonzero(major > cfg.refine_std_m**2):
+            idx = np.flatnonzero(labels == j)
+            sub = dbscan(feats[idx], cfg.refine_eps_m, cfg.min_samples)
+            counts = np.bincount(sub[sub >= 0]) if (sub >= 0).any() else np.zeros(0, int)
+            if (counts >= cfg.min_cluster_points).sum() < 2:
+                continue
+            out[idx] = np.where(sub == 0, j, np.where(sub > 0, nxt + sub - 1, -1))
+            nxt += len(counts) - 1
+        return out
 
     def _split(
         self, xy: np.ndarray, labels: np.ndarray, seeds: np.ndarray
