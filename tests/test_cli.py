@@ -186,3 +186,23 @@ def test_the_cli_starts_without_the_heavy_modules() -> None:
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert p.stdout.strip() == "[]", p.stdout
+
+
+def test_cli_refine_eps_is_checked_and_reaches_the_tracker(shared_data, tmp_path) -> None:
+    """``--refine-eps`` reaches the tracker: a radius not below the clustering radius is
+    refused, naming the option; a valid one fuses the recording."""
+    rec = shared_data / "bristol" / "two-people-Apr-13-18-40-14.jsonl.gz"
+    args = ("track", str(rec), "--static-doppler", "0")
+    bad = run_oracle(*args, "-o", str(tmp_path / "bad.jsonl"), "--refine-eps", "0.5")
+    assert bad.returncode != 0 and "--refine-eps" in bad.stderr, bad.stderr
+    outs = {}
+    for name, extra in (("plain", ()), ("refined", ("--refine-eps", "0.25"))):
+        p = run_oracle(*args, "-o", str(tmp_path / f"{name}.jsonl"), *extra)
+        assert p.returncode == 0, p.stderr
+        outs[name] = list(read_recording(tmp_path / f"{name}.jsonl"))
+    assert len(outs["plain"]) == len(outs["refined"])
+    # frames are the same; some tracks differ where a cloud was wider than one person
+    assert any(
+        a.n_tracks != b.n_tracks or not np.array_equal(a.states, b.states)
+        for a, b in zip(outs["plain"], outs["refined"], strict=True)
+    )

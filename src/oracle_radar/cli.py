@@ -839,6 +839,19 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         scen = quick_dataset(a.duration or 20.0)
     else:
         scen = paper_dataset(a.sequences, a.duration or 40.0)
+    if a.refine_eps is not None:
+        import dataclasses
+
+        try:
+            scen = [
+                dataclasses.replace(
+                    s, tracker=dataclasses.replace(s.tracker, refine_eps_m=a.refine_eps)
+                )
+                for s in scen
+            ]
+        except ValueError as exc:
+            print(f"error: --refine-eps: {exc}", file=sys.stderr)
+            return 2
     res = run_accuracy(scen, a.workers, baselines)
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
@@ -1476,6 +1489,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument(
         "--no-stonesoup", action="store_true", help="skip the Stone Soup baseline (an extra)"
+    )
+    s.add_argument(
+        "--refine-eps",
+        type=float,
+        metavar="M",
+        help="the simulated radars' tracker clusters again with this radius every cluster "
+        "wider than one person (TrackerConfig.refine_eps_m; default off)",
     )
     s.set_defaults(func=cmd_bench_accuracy)
     for name, func, text in (
