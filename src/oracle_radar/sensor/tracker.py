@@ -76,8 +76,8 @@ class TrackerConfig:
             above refine_std_m) is clustered again with this smaller radius, and divided
             where that gives two or more clusters of min_cluster_points: people who walk
             abreast from the start, whom the split above cannot divide (it needs a
-            confirmed track for each). Single people's clusters keep eps_m, so their
-            tracks are those of eps_m alone. None: off.
+            confirmed track for each). A single person's cluster is seldom that wide,
+            so one person's tracks hardly change. None: off.
         refine_std_m (0.2): ...the width (m) above which a cluster is clustered again.
     Measurement model
         sigma_r_m (0.06), sigma_az_deg (2.0): noise of a cluster centroid in range and
