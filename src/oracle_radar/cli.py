@@ -99,7 +99,7 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
         base = dataclasses.replace(base, static_doppler_mps=a.static_doppler)
     except ValueError as exc:
         raise CliError(f"--static-doppler: {exc}") from None
-    if getattr(a, "refine_eps", None) is not None:
+    if a.refine_eps is not None:
         try:
             base = dataclasses.replace(base, refine_eps_m=a.refine_eps)
         except ValueError as exc:

@@ -78,7 +78,8 @@ class TrackerConfig:
             abreast from the start, whom the split above cannot divide (it needs a
             confirmed track for each). A single person's cluster is seldom that wide,
             so one person's tracks hardly change. None: off.
-        refine_std_m (0.2): ...the width (m) above which a cluster is clustered again.
+        refine_std_m (0.2): ...the std (m) along a cluster's major axis above which it is
+            clustered again.
     Measurement model
         sigma_r_m (0.06), sigma_az_deg (2.0): noise of a cluster centroid in range and
             azimuth; the azimuth term grows as 1/cos(azimuth).
