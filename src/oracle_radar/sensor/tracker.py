@@ -247,14 +247,14 @@ class RadarTracker:
         k = int(labels.max()) + 1
         ok = labels >= 0
         lab = labels[ok]
-        n = np.bincount(lab, minlength=k).astype(float)
+        n = np.bincount(lab, minlength=k)[:, None]  # DBSCAN's labels 0..k-1 are all used
         m = np.zeros((k, 2))
         np.add.at(m, lab, xy[ok])
-        m /= np.maximum(n, 1)[:, None]
+        m /= n
         d = xy[ok] - m[lab]
         c = np.zeros((k, 3))  # xx, xy, yy
         np.add.at(c, lab, np.column_stack([d[:, 0] ** 2, d[:, 0] * d[:, 1], d[:, 1] ** 2]))
-        c /= np.maximum(n, 1)[:, None]
+        c /= n
         half_tr, det = (c[:, 0] + c[:, 2]) / 2, c[:, 0] * c[:, 2] - c[:, 1] ** 2
         major = half_tr + np.sqrt(np.maximum(half_tr**2 - det, 0.0))
         out = labels.copy()
@@ -262,7 +262,7 @@ class RadarTracker:
         for j in np.flatnonzero(major > cfg.refine_std_m**2):
             idx = np.flatnonzero(labels == j)
             sub = dbscan(feats[idx], cfg.refine_eps_m, cfg.min_samples)
-            counts = np.bincount(sub[sub >= 0]) if (sub >= 0).any() else np.zeros(0, int)
+            counts = np.bincount(sub[sub >= 0])  # empty when all of it is noise
             if (counts >= cfg.min_cluster_points).sum() < 2:
                 continue
             out[idx] = np.where(sub == 0, j, np.where(sub > 0, nxt + sub - 1, -1))
