@@ -462,11 +462,21 @@ def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     sequence of seed 1121). For r1-r4 the consensus finds a runner-up transform scoring 0.97
     of the best, but refitted on its own inliers it lands within 0.3 m and 5 deg of the best:
     the same answer from other samples, not a second explanation of the walk. Counted as an
-    ambiguity it left r4, and r3 behind it, not placed (only r1 and r2 fused)."""
+    ambiguity it left r4, and r3 behind it, not placed (only r1 and r2 fused). The
+    radars' tracker runs without the finer clustering, as when this was found: the
+    pattern is in those tracks (with it, r1-r4 has no runner-up at all)."""
     from oracle_radar.calibration.pairwise import _indistinct
+    from oracle_radar.sensor.tracker import TrackerConfig
     from oracle_radar.sim.simulate import Scenario, simulate
 
-    sim = simulate(Scenario(setup=1, trajectory="parallel", n_people=2, seed=1121))
+    scen = Scenario(
+        setup=1,
+        trajectory="parallel",
+        n_people=2,
+        seed=1121,
+        tracker=TrackerConfig(refine_eps_m=None),
+    )
+    sim = simulate(scen)
     cal = Calibrator(reference="r1").fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
@@ -483,11 +493,20 @@ def test_runner_ups_the_cycle_check_cannot_tell_from_the_best_are_no_ambiguity()
     r1's only link. Its runner-ups lie 0.15 m / 5.3 deg and 0.4 m / 9 deg from its best,
     closer than the network's cycle check can tell poses apart (its gate with 0.15 m and
     3 deg for systematic errors), so no cycle could confirm one over the other: refusing
-    them as an ambiguity left every radar but the reference not placed."""
+    them as an ambiguity left every radar but the reference not placed. The radars'
+    tracker runs without the finer clustering, as when this was found."""
     from oracle_radar.calibration.pairwise import _indistinct
+    from oracle_radar.sensor.tracker import TrackerConfig
     from oracle_radar.sim.simulate import Scenario, simulate
 
-    sim = simulate(Scenario(setup=1, trajectory="parallel", n_people=3, seed=3131))
+    scen = Scenario(
+        setup=1,
+        trajectory="parallel",
+        n_people=3,
+        seed=3131,
+        tracker=TrackerConfig(refine_eps_m=None),
+    )
+    sim = simulate(scen)
     cal = Calibrator(reference="r1").fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
@@ -556,12 +575,15 @@ def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
 ) -> None:
     """'side' and 'top' report walls and furniture every frame (their radars were run
     without static-clutter removal). With the zero-doppler bin dropped before tracking,
-    both are placed from each of the four recordings (without it, from two of the four),
-    and the four placements agree: 'side' within 0.15 m and 4 deg, 'top' within 0.25 m and
-    10 deg (a ceiling radar's floor projection is the weaker view)."""
-    got = {}
-    for name in BRISTOL_FILES:
-        out = tmp_path / f"{name}.json"
+    'side' is placed from each of the four recordings (without it, from two of the four)
+    and 'top' from three (the fourth, one-person-fall-Jun-09, is refused as too weakly
+    constrained; it is placed with the finer clustering off, ``--refine-eps 0``: these
+    clouds are 10 stacked frames, and a walk drawn out over them is divided), and the
+    default's placements agree: 'side' within 0.15 m and 4 deg, 'top' within 0.25 m and 10 deg (a
+    ceiling radar's floor projection is the weaker view)."""
+
+    def calibrate(name: str, *extra: str) -> tuple[dict, str]:
+        out = tmp_path / f"{name}{len(extra)}.json"
         p = run_oracle(
             "calibrate",
             str(shared_data / "bristol" / f"{name}.jsonl.gz"),
@@ -571,13 +593,23 @@ def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
             "ori",
             "--static-doppler",
             "0",
+            *extra,
         )
         assert p.returncode == 0, p.stderr
-        assert "not calibrated" not in p.stderr and "zero doppler" not in p.stderr
-        got[name] = json.loads(out.read_text())["radars"]
+        assert "zero doppler" not in p.stderr
+        return json.loads(out.read_text())["radars"], p.stderr
+
+    got = {name: calibrate(name) for name in BRISTOL_FILES}
+    weak = "one-person-fall-Jun-09-14-04-03"
+    for name, (radars, err) in got.items():
+        assert "side" in radars, (name, err)
+        assert ("top" in radars) == (name != weak), (name, err)
+    off, err = calibrate(weak, "--refine-eps", "0")
+    assert {"side", "top"} <= set(off) and "not calibrated" not in err, err
     for radar, max_m, max_deg in (("side", 0.15, 4.0), ("top", 0.25, 10.0)):
-        xy = np.array([[g[radar]["x"], g[radar]["y"]] for g in got.values()])
-        th = np.array([g[radar]["theta_deg"] for g in got.values()])
+        placed = [g for g, _ in got.values() if radar in g]
+        xy = np.array([[g[radar]["x"], g[radar]["y"]] for g in placed])
+        th = np.array([g[radar]["theta_deg"] for g in placed])
         assert np.ptp(xy, axis=0).max() <= max_m, (radar, xy)
         assert np.ptp(th) <= max_deg, (radar, th)
 

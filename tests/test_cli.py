@@ -165,13 +165,15 @@ def test_import_ti_capture_then_fuse_it(shared_data, tmp_path) -> None:
     assert len(only) == 391 and not any(m.has_tracks for m in only)
     poses = tmp_path / "poses.json"
     poses.write_text('{"reference": "ti", "radars": {"ti": {"x": 0, "y": 0, "theta_deg": 0}}}')
-    # TI's tracks, and oracle's tracker on the points (one track too many at times)
-    for src, most in ((rec, 3), (pts, 4)):
+    # TI's tracks, and oracle's tracker on the points (one track too many at times, two
+    # in a few slots: 12 of 391 with the finer clustering, none without)
+    for src, most, usual in ((rec, 3, 3), (pts, 5, 4)):
         out = tmp_path / f"{src.name}.csv"
         oracle("fuse", str(src), "--poses", str(poses), "-o", str(out))
         rows = np.genfromtxt(out, delimiter=",", names=True)
         per_slot = np.unique(rows["t"], return_counts=True)[1]
         assert len(rows) > 100 and per_slot.max() <= most  # 1-3 people in the room
+        assert np.mean(per_slot <= usual) >= 0.95, np.bincount(per_slot)
     bad = oracle("import-ti", str(cap), "--radar", "ti", "-o", str(rec), check=False)
     assert bad.returncode == 2 and "frame period is unknown" in bad.stderr
 
@@ -190,19 +192,23 @@ def test_the_cli_starts_without_the_heavy_modules() -> None:
 
 def test_cli_refine_eps_is_checked_and_reaches_the_tracker(shared_data, tmp_path) -> None:
     """``--refine-eps`` reaches the tracker: a radius not below the clustering radius is
-    refused, naming the option; a valid one fuses the recording."""
+    refused, naming the option; the default is 0.25 m and 0 turns the finer clustering
+    off."""
     rec = shared_data / "bristol" / "two-people-Apr-13-18-40-14.jsonl.gz"
     args = ("track", str(rec), "--static-doppler", "0")
     bad = run_oracle(*args, "-o", str(tmp_path / "bad.jsonl"), "--refine-eps", "0.5")
     assert bad.returncode != 0 and "--refine-eps" in bad.stderr, bad.stderr
     outs = {}
-    for name, extra in (("plain", ()), ("refined", ("--refine-eps", "0.25"))):
+    runs = (("default", ()), ("off", ("--refine-eps", "0")), ("refined", ("--refine-eps", "0.25")))
+    for name, extra in runs:
         p = run_oracle(*args, "-o", str(tmp_path / f"{name}.jsonl"), *extra)
         assert p.returncode == 0, p.stderr
         outs[name] = list(read_recording(tmp_path / f"{name}.jsonl"))
-    assert len(outs["plain"]) == len(outs["refined"])
+    assert len(outs["off"]) == len(outs["refined"]) == len(outs["default"])
+    for a, b in zip(outs["default"], outs["refined"], strict=True):
+        assert a.n_tracks == b.n_tracks and np.array_equal(a.states, b.states)
     # frames are the same; some tracks differ where a cloud was wider than one person
     assert any(
         a.n_tracks != b.n_tracks or not np.array_equal(a.states, b.states)
-        for a, b in zip(outs["plain"], outs["refined"], strict=True)
+        for a, b in zip(outs["off"], outs["refined"], strict=True)
     )

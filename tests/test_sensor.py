@@ -106,7 +106,7 @@ def test_two_people_two_tracks_unique_ids(rng) -> None:
 
 def test_split_cluster_of_one_person_is_one_track(rng) -> None:
     """Two clusters 0.5 m apart (a person whose cloud splits) never make two tracks."""
-    trk = RadarTracker("r", TrackerConfig(eps_m=0.2))
+    trk = RadarTracker("r", TrackerConfig(eps_m=0.2, refine_eps_m=None))
     for k in range(20):
         pts = np.vstack(
             [
@@ -206,7 +206,9 @@ def test_people_abreast_from_the_start_are_two_tracks_with_the_finer_clustering(
     0.25 m, the wide cluster divides and each person has a track on them."""
     cfg = TrackerConfig(refine_eps_m=refine)
     trk = RadarTracker("r", cfg)
-    assert len(RadarTracker("r")._clusters(_abreast(rng, 0))[0]) == 1
+    off = RadarTracker("r", TrackerConfig(refine_eps_m=None))
+    assert len(off._clusters(_abreast(rng, 0))[0]) == 1
+    assert len(RadarTracker("r")._clusters(_abreast(rng, 0))[0]) == 2  # on by default
     for k in range(40):
         out = trk.step(k / 15, _abreast(rng, k))
     if refine is None:
@@ -222,7 +224,7 @@ def test_the_finer_clustering_leaves_one_persons_cluster_alone(rng) -> None:
     its centroid is that of eps_m alone; one wide enough to be clustered again that falls
     apart into pieces too small to be measurements stays one cluster."""
     one = _person_points(rng, np.array([0.0, 3.0]), n=20, spread=0.1)
-    plain = RadarTracker("r")._clusters(one)
+    plain = RadarTracker("r", TrackerConfig(refine_eps_m=None))._clusters(one)
     fine = RadarTracker("r", TrackerConfig(refine_eps_m=0.25))._clusters(one)
     for a, b in zip(plain, fine, strict=True):
         np.testing.assert_array_equal(a, b)
@@ -231,7 +233,7 @@ def test_the_finer_clustering_leaves_one_persons_cluster_alone(rng) -> None:
     sparse = _person_points(rng, np.array([0.0, 3.0]), n=8, spread=0.25)
     cfg = TrackerConfig(refine_eps_m=0.25, refine_std_m=0.0)
     z, counts, _ = RadarTracker("r", cfg)._clusters(sparse)
-    z0, counts0, _ = RadarTracker("r")._clusters(sparse)
+    z0, counts0, _ = RadarTracker("r", TrackerConfig(refine_eps_m=None))._clusters(sparse)
     if len(z) != len(z0):  # only where the finer clustering found two real pieces
         assert (counts >= cfg.min_cluster_points).sum() >= 2
     assert counts.sum() <= counts0.sum()

@@ -57,7 +57,8 @@ def _add_tracker_options(s: argparse.ArgumentParser) -> None:
         type=float,
         metavar="M",
         help="cluster again with this radius (m) every cluster wider than one person, to "
-        "divide people who walk abreast (TrackerConfig.refine_eps_m; default off)",
+        "divide people who walk abreast (TrackerConfig.refine_eps_m; default 0.25 for point "
+        "clouds; 0: off)",
     )
 
 
@@ -88,6 +89,11 @@ def _add_mirror_option(s: argparse.ArgumentParser) -> None:
     )
 
 
+def _refine_eps(value: float) -> float | None:
+    """``--refine-eps``: 0 turns the finer clustering off."""
+    return None if value == 0 else value
+
+
 def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
     import dataclasses
 
@@ -101,7 +107,7 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
         raise CliError(f"--static-doppler: {exc}") from None
     if a.refine_eps is not None:
         try:
-            base = dataclasses.replace(base, refine_eps_m=a.refine_eps)
+            base = dataclasses.replace(base, refine_eps_m=_refine_eps(a.refine_eps))
         except ValueError as exc:
             raise CliError(f"--refine-eps: {exc}") from None
     return base
@@ -845,7 +851,8 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         try:
             scen = [
                 dataclasses.replace(
-                    s, tracker=dataclasses.replace(s.tracker, refine_eps_m=a.refine_eps)
+                    s,
+                    tracker=dataclasses.replace(s.tracker, refine_eps_m=_refine_eps(a.refine_eps)),
                 )
                 for s in scen
             ]
@@ -1495,7 +1502,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         metavar="M",
         help="the simulated radars' tracker clusters again with this radius every cluster "
-        "wider than one person (TrackerConfig.refine_eps_m; default off)",
+        "wider than one person (TrackerConfig.refine_eps_m; default 0.25; 0: off)",
     )
     s.set_defaults(func=cmd_bench_accuracy)
     for name, func, text in (

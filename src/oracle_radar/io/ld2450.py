@@ -64,6 +64,7 @@ TRACKER = TrackerConfig(
     min_samples=1,
     min_cluster_points=1,
     split_clusters=False,
+    refine_eps_m=None,
     sigma_r_m=0.10,
     sigma_az_deg=3.0,
     sigma_body_m=0.10,

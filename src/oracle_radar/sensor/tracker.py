@@ -72,12 +72,14 @@ class TrackerConfig:
         split_sigma_m (0.15): isotropic std added to the measurement noise of a centroid
             from a split cluster (the boundary between two people is a guess, so its
             centroid is a worse measurement than a whole cluster's).
-        refine_eps_m (None): a cluster wider than one person (std along its major axis
+        refine_eps_m (0.25): a cluster wider than one person (std along its major axis
             above refine_std_m) is clustered again with this smaller radius, and divided
             where that gives two or more clusters of min_cluster_points: people who walk
             abreast from the start, whom the split above cannot divide (it needs a
             confirmed track for each). A single person's cluster is seldom that wide,
-            so one person's tracks hardly change. None: off.
+            so one person's tracks hardly change; a cloud of stacked frames, where a
+            walk is drawn out, may be divided (None suits such clouds better). Must be
+            below eps_m. None: off.
         refine_std_m (0.2): ...the std (m) along a cluster's major axis above which it is
             clustered again.
     Measurement model
@@ -111,7 +113,7 @@ class TrackerConfig:
     split_min_separation_m: float = 0.35
     split_radius_m: float = 0.35
     split_sigma_m: float = 0.15
-    refine_eps_m: float | None = None
+    refine_eps_m: float | None = 0.25
     refine_std_m: float = 0.2
     sigma_r_m: float = 0.06
     sigma_az_deg: float = 2.0
@@ -139,7 +141,10 @@ class TrackerConfig:
         if not self.split_sigma_m >= 0:
             raise ValueError("split_sigma_m must be >= 0")
         if self.refine_eps_m is not None and not 0 < self.refine_eps_m < self.eps_m:
-            raise ValueError("refine_eps_m must be > 0 and < eps_m (or None)")
+            raise ValueError(
+                f"refine_eps_m must be > 0 and < eps_m ({self.eps_m:g}), or None (off), "
+                f"not {self.refine_eps_m:g}"
+            )
         if not self.refine_std_m >= 0:
             raise ValueError("refine_std_m must be >= 0")
 
