@@ -575,15 +575,14 @@ def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
 ) -> None:
     """'side' and 'top' report walls and furniture every frame (their radars were run
     without static-clutter removal). With the zero-doppler bin dropped before tracking,
-    'side' is placed from each of the four recordings (without it, from two of the four)
-    and 'top' from three (the fourth, one-person-fall-Jun-09, is refused as too weakly
-    constrained; it is placed with the finer clustering off, ``--refine-eps 0``: these
-    clouds are 10 stacked frames, and a walk drawn out over them is divided), and the
-    default's placements agree: 'side' within 0.15 m and 4 deg, 'top' within 0.25 m and 10 deg (a
-    ceiling radar's floor projection is the weaker view)."""
-
-    def calibrate(name: str, *extra: str) -> tuple[dict, str]:
-        out = tmp_path / f"{name}{len(extra)}.json"
+    both are placed from each of the four recordings (without it, from two of the four),
+    and the four placements agree: 'side' within 0.15 m and 4 deg, 'top' within 0.25 m and
+    10 deg (a ceiling radar's floor projection is the weaker view). The clouds are 10
+    stacked frames, so the tracker does not cluster them finer (with it, a walk drawn out
+    over the stack is cut in two, and 'top' was refused in one-person-fall-Jun-09)."""
+    got = {}
+    for name in BRISTOL_FILES:
+        out = tmp_path / f"{name}.json"
         p = run_oracle(
             "calibrate",
             str(shared_data / "bristol" / f"{name}.jsonl.gz"),
@@ -593,23 +592,14 @@ def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
             "ori",
             "--static-doppler",
             "0",
-            *extra,
         )
         assert p.returncode == 0, p.stderr
-        assert "zero doppler" not in p.stderr
-        return json.loads(out.read_text())["radars"], p.stderr
-
-    got = {name: calibrate(name) for name in BRISTOL_FILES}
-    weak = "one-person-fall-Jun-09-14-04-03"
-    for name, (radars, err) in got.items():
-        assert "side" in radars, (name, err)
-        assert ("top" in radars) == (name != weak), (name, err)
-    off, err = calibrate(weak, "--refine-eps", "0")
-    assert {"side", "top"} <= set(off) and "not calibrated" not in err, err
+        assert "not calibrated" not in p.stderr and "zero doppler" not in p.stderr
+        assert "stacked into each" in p.stderr  # the tracker's note: not clustered finer
+        got[name] = json.loads(out.read_text())["radars"]
     for radar, max_m, max_deg in (("side", 0.15, 4.0), ("top", 0.25, 10.0)):
-        placed = [g for g, _ in got.values() if radar in g]
-        xy = np.array([[g[radar]["x"], g[radar]["y"]] for g in placed])
-        th = np.array([g[radar]["theta_deg"] for g in placed])
+        xy = np.array([[g[radar]["x"], g[radar]["y"]] for g in got.values()])
+        th = np.array([g[radar]["theta_deg"] for g in got.values()])
         assert np.ptp(xy, axis=0).max() <= max_m, (radar, xy)
         assert np.ptp(th) <= max_deg, (radar, th)
 

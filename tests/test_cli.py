@@ -193,16 +193,23 @@ def test_the_cli_starts_without_the_heavy_modules() -> None:
 def test_cli_refine_eps_is_checked_and_reaches_the_tracker(shared_data, tmp_path) -> None:
     """``--refine-eps`` reaches the tracker: a radius not below the clustering radius is
     refused, naming the option; the default is 0.25 m and 0 turns the finer clustering
-    off."""
-    rec = shared_data / "bristol" / "two-people-Apr-13-18-40-14.jsonl.gz"
-    args = ("track", str(rec), "--static-doppler", "0")
-    bad = run_oracle(*args, "-o", str(tmp_path / "bad.jsonl"), "--refine-eps", "0.5")
+    off (on the TI capture's points, single frames). On the Bristol clouds, 10 stacked
+    frames each, the tracker does not cluster finer and says so."""
+    cap = shared_data / "ti" / "iwr6843-people-tracking-3d.bin"
+    cfg = shared_data / "ti" / "iwr6843-people-tracking-3d.cfg"
+    rec = tmp_path / "points.jsonl"
+    p = run_oracle(
+        "import-ti", str(cap), "--radar", "ti", "--cfg", str(cfg), "--points-only", "-o", str(rec)
+    )
+    assert p.returncode == 0, p.stderr
+    bad = run_oracle("track", str(rec), "-o", str(tmp_path / "bad.jsonl"), "--refine-eps", "0.5")
     assert bad.returncode != 0 and "--refine-eps" in bad.stderr, bad.stderr
     outs = {}
     runs = (("default", ()), ("off", ("--refine-eps", "0")), ("refined", ("--refine-eps", "0.25")))
     for name, extra in runs:
-        p = run_oracle(*args, "-o", str(tmp_path / f"{name}.jsonl"), *extra)
+        p = run_oracle("track", str(rec), "-o", str(tmp_path / f"{name}.jsonl"), *extra)
         assert p.returncode == 0, p.stderr
+        assert "stacked" not in p.stderr
         outs[name] = list(read_recording(tmp_path / f"{name}.jsonl"))
     assert len(outs["off"]) == len(outs["refined"]) == len(outs["default"])
     for a, b in zip(outs["default"], outs["refined"], strict=True):
@@ -212,3 +219,7 @@ def test_cli_refine_eps_is_checked_and_reaches_the_tracker(shared_data, tmp_path
         a.n_tracks != b.n_tracks or not np.array_equal(a.states, b.states)
         for a, b in zip(outs["off"], outs["refined"], strict=True)
     )
+    bristol = shared_data / "bristol" / "two-people-Apr-13-18-40-14.jsonl.gz"
+    p = run_oracle("track", str(bristol), "-o", str(tmp_path / "b.jsonl"))
+    assert p.returncode == 0, p.stderr
+    assert "of radar side's 367 clouds repeat most of the cloud before" in p.stderr, p.stderr

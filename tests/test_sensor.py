@@ -8,7 +8,14 @@ from sklearn.cluster import DBSCAN
 
 from oracle_radar.io.recording import iter_recording
 from oracle_radar.sensor.clustering import DENSE_MAX_POINTS, dbscan
-from oracle_radar.sensor.tracker import RadarTracker, TrackerConfig, track_messages
+from oracle_radar.sensor.tracker import (
+    RadarTracker,
+    TrackerConfig,
+    count_static,
+    point_keys,
+    repeated_share,
+    track_messages,
+)
 
 
 def _same_partition(X, eps, a: np.ndarray, b: np.ndarray, core: np.ndarray) -> bool:
@@ -217,6 +224,48 @@ def test_people_abreast_from_the_start_are_two_tracks_with_the_finer_clustering(
     else:
         assert out.n_tracks == 2
         np.testing.assert_allclose(np.sort(out.states[:, 0]), [-0.3, 0.3], atol=0.08)
+
+
+def test_stacked_clouds_are_not_clustered_finer(rng) -> None:
+    """A cloud that repeats most of the radar's previous cloud is several frames stacked
+    into one (as the Bristol recordings are saved), its clusters drawn out along each walk:
+    the tracker does not cluster it finer, and counts it. Two people abreast from the start,
+    fed as stacks of the last 3 frames, stay one track between them (two from single
+    frames); every stack after the first is counted, single frames never."""
+    frames = [_abreast(rng, k) for k in range(42)]
+    stacked, single = RadarTracker("r"), RadarTracker("r")
+    for k in range(2, 42):
+        out = stacked.step(k / 15, np.vstack(frames[k - 2 : k + 1]))
+        one = single.step(k / 15, frames[k])
+    assert stacked.stats_.stacked_clouds == 39 and single.stats_.stacked_clouds == 0
+    assert out.n_tracks == 1 and one.n_tracks == 2
+
+
+def test_repeated_share_counts_exact_repeats_only(rng) -> None:
+    """Oracle: the share recomputed by hand on a cloud half of which is the previous cloud's
+    points; the same points moved by 1e-9 m repeat nothing."""
+    prev = rng.normal(size=(20, 4))
+    cur = np.vstack([prev[:10], rng.normal(size=(10, 4))])
+    assert repeated_share(point_keys(prev), point_keys(cur)) == 0.5
+    assert repeated_share(point_keys(prev), point_keys(prev + 1e-9)) == 0.0
+    assert repeated_share(point_keys(prev), set()) == 0.0
+    assert len(point_keys(prev[:, :2])) == 20  # x, y only where no z is given
+
+
+def test_simulated_clouds_are_never_taken_for_stacked_frames() -> None:
+    """The simulator's radars report each frame's own points, so the tracker clusters every
+    one of them finer: none counts as stacked (the benchmark's numbers rely on it)."""
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(
+        Scenario(setup=1, trajectory="free", n_people=3, duration_s=10.0, seed=2),
+        run_tracker=False,
+    )
+    tally: dict = {}
+    for _ in count_static(sim.messages, tally):
+        pass
+    assert len(tally) == 4
+    assert all(clouds > 100 and stacked == 0 for _, _, clouds, stacked in tally.values())
 
 
 def test_the_finer_clustering_leaves_one_persons_cluster_alone(rng) -> None:

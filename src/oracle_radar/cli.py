@@ -113,16 +113,22 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
     return base
 
 
-def _warn_static(tally: dict[str, list[int]], a: argparse.Namespace) -> None:
+def _warn_static(tally: dict[str, list], a: argparse.Namespace) -> None:
     """A note per radar whose points are mostly static clutter (no removal on the radar),
-    from a :func:`~oracle_radar.sensor.tracker.count_static` tally."""
-    if a.static_doppler is not None:
-        return
-    for r, (n, zero) in tally.items():
-        if zero > 0.5 * n:
+    and per radar whose clouds are stacked frames, from a
+    :func:`~oracle_radar.sensor.tracker.count_static` tally."""
+    for r, (n, zero, clouds, stacked) in tally.items():
+        if a.static_doppler is None and zero > 0.5 * n:
             print(
                 f"oracle: note: {100 * zero / n:.0f} % of radar {r}'s points have zero doppler "
                 "(static clutter the radar did not remove); --static-doppler 0 drops them",
+                file=sys.stderr,
+            )
+        if stacked > 0.5 * clouds:
+            print(
+                f"oracle: note: {stacked} of radar {r}'s {clouds} clouds repeat most of the "
+                "cloud before (several frames stacked into each); the tracker does not "
+                "cluster those finer (--refine-eps)",
                 file=sys.stderr,
             )
 
@@ -234,8 +240,8 @@ def cmd_import_ti(a: argparse.Namespace) -> int:
             f"{a.capture}: the radar runs the out-of-box demo (points, no tracker): "
             "give --points-only"
         )
-    if tally:
-        total, zero = tally[a.radar]
+    if tally and tally[a.radar][0]:
+        total, zero = tally[a.radar][:2]
         print(
             f"{100 * zero / total:.0f} % of the {total} points written have zero doppler "
             "(static; --static-doppler 0 drops them before oracle's tracker)"

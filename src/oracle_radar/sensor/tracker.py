@@ -77,9 +77,12 @@ class TrackerConfig:
             where that gives two or more clusters of min_cluster_points: people who walk
             abreast from the start, whom the split above cannot divide (it needs a
             confirmed track for each). A single person's cluster is seldom that wide,
-            so one person's tracks hardly change; a cloud of stacked frames, where a
-            walk is drawn out, may be divided (None suits such clouds better). Must be
-            below eps_m. None: off.
+            so one person's tracks hardly change. A cloud that repeats most of the
+            radar's previous cloud (several frames stacked into each, as some recordings
+            are saved; see :func:`repeated_share`) is not clustered again: its clusters
+            are drawn out along each walk, and dividing them cuts people in two
+            (``stats_.stacked_clouds`` counts such clouds). Must be below eps_m.
+            None: off.
         refine_std_m (0.2): ...the std (m) along a cluster's major axis above which it is
             clustered again.
     Measurement model
@@ -171,6 +174,7 @@ class TrackerStats:
     tracks_started: int = 0
     tracks_confirmed: int = 0
     tracks_deleted: int = 0
+    stacked_clouds: int = 0  # clouds that repeat most of the previous one: not refined
 
 
 @dataclass
@@ -189,6 +193,7 @@ class RadarTracker:
     def __post_init__(self) -> None:
         self.x_ = np.zeros((0, 4))
         self.P_ = np.zeros((0, 4, 4))
+        self.prev_keys_: set[bytes] = set()  # the previous cloud's points, for stacking
         self.ids_ = np.zeros(0, dtype=np.int64)
         self.hits_ = np.zeros(0, dtype=np.uint64)  # bit 0 = this frame
         self.age_ = np.zeros(0, dtype=np.int64)
@@ -199,7 +204,7 @@ class RadarTracker:
 
     # ------------------------------------------------------------------ helpers
     def _clusters(
-        self, points: np.ndarray, seeds: np.ndarray | None = None
+        self, points: np.ndarray, seeds: np.ndarray | None = None, refine: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Centroids, sizes and split flags of the frame's clusters; ``seeds``: the
         confirmed tracks' predicted positions, for :meth:`_split`. A flag is True for a
@@ -225,7 +230,7 @@ class RadarTracker:
         if cfg.doppler_weight_s > 0 and pts.shape[1] > 3:
             feats = np.column_stack([feats, cfg.doppler_weight_s * pts[:, 3]])
         labels = dbscan(feats, cfg.eps_m, cfg.min_samples)
-        if cfg.refine_eps_m is not None and labels.max() >= 0:
+        if refine and cfg.refine_eps_m is not None and labels.max() >= 0:
             labels = self._refine(pts[:, :2], feats, labels)
         ok = labels >= 0
         if not ok.any():
@@ -330,8 +335,14 @@ class RadarTracker:
             )
         # 2. measurements
         seeds = self.x_[self.confirmed_, :2] if self.confirmed_.sum() > 1 else None
+        refine = cfg.refine_eps_m is not None
+        if refine and points is not None and len(points):
+            keys = point_keys(points)
+            refine = repeated_share(self.prev_keys_, keys) <= STACKED_SHARE
+            self.stats_.stacked_clouds += not refine
+            self.prev_keys_ = keys
         z, _counts, split = self._clusters(
-            points if points is not None else np.zeros((0, 5)), seeds
+            points if points is not None else np.zeros((0, 5)), seeds, refine
         )
         self.stats_.clusters += len(z)
         R = measurement_cov(z, cfg) if len(z) else np.zeros((0, 2, 2))
@@ -422,17 +433,43 @@ class RadarTracker:
         )
 
 
+#: A cloud of which more than this share of points repeat the radar's previous cloud exactly
+#: is several frames stacked into one (a radar's own noise never repeats a point).
+STACKED_SHARE = 0.5
+
+
+def point_keys(points: np.ndarray) -> set[bytes]:
+    """The cloud's points (x, y and z where given) as exact keys, for
+    :func:`repeated_share`."""
+    xyz = np.ascontiguousarray(np.asarray(points, dtype=float)[:, :3])
+    return {row.tobytes() for row in xyz}
+
+
+def repeated_share(previous: set[bytes], current: set[bytes]) -> float:
+    """Share of ``current``'s points (:func:`point_keys`) found exactly in ``previous``:
+    near 0.9 in the Bristol recordings, whose every saved cloud stacks the radar's last 10
+    frames, and 0 for single frames."""
+    return len(current & previous) / len(current) if current else 0.0
+
+
 def count_static(
-    messages: Iterable[RadarMessage], tally: dict[str, list[int]]
+    messages: Iterable[RadarMessage], tally: dict[str, list]
 ) -> Iterator[RadarMessage]:
-    """Pass ``messages`` through, adding per radar ``[points, zero-doppler points]`` to
-    ``tally`` on the way (for :func:`static_share` of a stream read once)."""
+    """Pass ``messages`` through, adding per radar ``[points, zero-doppler points, clouds,
+    stacked clouds]`` to ``tally`` on the way (for :func:`static_share` of a stream read
+    once; a stacked cloud repeats most of the radar's previous one, :data:`STACKED_SHARE`)."""
+    previous: dict[str, set[bytes]] = {}
     for msg in messages:
         pts = msg.points
-        if pts is not None and len(pts) and pts.shape[1] >= 4:
-            t = tally.setdefault(msg.radar, [0, 0])
-            t[0] += len(pts)
-            t[1] += int(np.count_nonzero(pts[:, 3] == 0))
+        if pts is not None and len(pts) and pts.shape[1] >= 2:
+            t = tally.setdefault(msg.radar, [0, 0, 0, 0])
+            keys = point_keys(pts)
+            t[2] += 1
+            t[3] += repeated_share(previous.get(msg.radar, set()), keys) > STACKED_SHARE
+            previous[msg.radar] = keys
+            if pts.shape[1] >= 4:
+                t[0] += len(pts)
+                t[1] += int(np.count_nonzero(pts[:, 3] == 0))
         yield msg
 
 
@@ -440,10 +477,10 @@ def static_share(messages: Iterable[RadarMessage]) -> dict[str, float]:
     """Per radar, the share of its points with exactly zero doppler: near 1 for a radar
     configured without static-clutter removal (see ``static_doppler_mps``), near 0 for one
     with it. Radars without points are left out."""
-    tally: dict[str, list[int]] = {}
+    tally: dict[str, list] = {}
     for _ in count_static(messages, tally):
         pass
-    return {r: zero / n for r, (n, zero) in tally.items()}
+    return {r: t[1] / t[0] for r, t in tally.items() if t[0]}
 
 
 def track_messages(
