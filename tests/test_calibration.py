@@ -457,6 +457,24 @@ def test_a_mirrored_radar_is_reported_not_silently_misplaced() -> None:
         assert err["position_m"] > 0.5 or err["orientation_deg"] > 5.0
 
 
+def _parallel_walk_without_finer_clustering(n_people: int, seed: int):
+    """A setup-1 *parallel* walk whose radars' tracker runs without the finer clustering
+    (``refine_eps_m=None``), as when the tests below were written: their patterns are in
+    those tracks."""
+    from oracle_radar.sensor.tracker import TrackerConfig
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    return simulate(
+        Scenario(
+            setup=1,
+            trajectory="parallel",
+            n_people=n_people,
+            seed=seed,
+            tracker=TrackerConfig(refine_eps_m=None),
+        )
+    )
+
+
 def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     """Two people abreast on parallel lines, setup 1 (the benchmark's 2-person parallel
     sequence of seed 1121). For r1-r4 the consensus finds a runner-up transform scoring 0.97
@@ -466,17 +484,8 @@ def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     radars' tracker runs without the finer clustering, as when this was found: the
     pattern is in those tracks (with it, r1-r4 has no runner-up at all)."""
     from oracle_radar.calibration.pairwise import _indistinct
-    from oracle_radar.sensor.tracker import TrackerConfig
-    from oracle_radar.sim.simulate import Scenario, simulate
 
-    scen = Scenario(
-        setup=1,
-        trajectory="parallel",
-        n_people=2,
-        seed=1121,
-        tracker=TrackerConfig(refine_eps_m=None),
-    )
-    sim = simulate(scen)
+    sim = _parallel_walk_without_finer_clustering(2, 1121)
     cal = Calibrator(reference="r1").fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
@@ -496,17 +505,8 @@ def test_runner_ups_the_cycle_check_cannot_tell_from_the_best_are_no_ambiguity()
     them as an ambiguity left every radar but the reference not placed. The radars'
     tracker runs without the finer clustering, as when this was found."""
     from oracle_radar.calibration.pairwise import _indistinct
-    from oracle_radar.sensor.tracker import TrackerConfig
-    from oracle_radar.sim.simulate import Scenario, simulate
 
-    scen = Scenario(
-        setup=1,
-        trajectory="parallel",
-        n_people=3,
-        seed=3131,
-        tracker=TrackerConfig(refine_eps_m=None),
-    )
-    sim = simulate(scen)
+    sim = _parallel_walk_without_finer_clustering(3, 3131)
     cal = Calibrator(reference="r1").fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
