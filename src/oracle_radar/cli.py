@@ -113,7 +113,7 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
     return base
 
 
-def _warn_static(tally: dict[str, list], a: argparse.Namespace) -> None:
+def _note_clouds(tally: dict[str, list], a: argparse.Namespace) -> None:
     """A note per radar whose points are mostly static clutter (no removal on the radar),
     and per radar whose clouds are stacked frames, from a
     :func:`~oracle_radar.sensor.tracker.count_static` tally."""
@@ -190,7 +190,7 @@ def cmd_track(a: argparse.Namespace) -> int:
     n = write_recording(
         a.output, track_messages(msgs, cfg, keep_points=a.keep_points), point_decimals=4
     )  # streamed: the note on static clutter comes after
-    _warn_static(tally, a)
+    _note_clouds(tally, a)
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
 
@@ -608,7 +608,7 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     radars = _radars(a.radars)
     tally: dict = {}
     msgs = list(count_static(iter_recording(a.recording, radars=radars), tally))
-    _warn_static(tally, a)
+    _note_clouds(tally, a)
     try:
         cal = Calibrator(
             reference=a.reference,
@@ -689,7 +689,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     msgs = list(
         track_messages(count_static(iter_recording(a.recording, radars=radars), tally), tracker)
     )
-    _warn_static(tally, a)
+    _note_clouds(tally, a)
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
     if absent:
