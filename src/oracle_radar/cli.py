@@ -865,7 +865,8 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"error: --refine-eps: {exc}", file=sys.stderr)
             return 2
-    res = run_accuracy(scen, a.workers, baselines)
+    fusion = {"consistency_gate": None} if a.no_consistency_check else None
+    res = run_accuracy(scen, a.workers, baselines, fusion=fusion)
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
     print(f"wrote {Path(a.output) / 'report.md'} and results.json, figures beside it")
@@ -1509,6 +1510,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="the simulated radars' tracker clusters again with this radius every cluster "
         "wider than one person (TrackerConfig.refine_eps_m; default 0.25; 0: off)",
+    )
+    s.add_argument(
+        "--no-consistency-check",
+        action="store_true",
+        help="fuse without the check that takes a sensor track off a central track another "
+        "radar disagrees with (as oracle fuse --no-consistency-check; the paper's "
+        "association never has it)",
     )
     s.set_defaults(func=cmd_bench_accuracy)
     for name, func, text in (

@@ -87,11 +87,14 @@ class AccuracyResults:
 
 
 def _job(args) -> list[tuple[str, object]]:
-    scenario, baselines = args
+    scenario, baselines, fusion = args
     out: list[tuple[str, object]] = [
         ("calibration", s) for s in score_calibration(scenario, ("old", "new", "ours"))
     ]
-    out += [("fusion", s) for s in score_fusion(scenario, rules=METHODS, baselines=baselines)]
+    out += [
+        ("fusion", s)
+        for s in score_fusion(scenario, rules=METHODS, baselines=baselines, fusion=fusion)
+    ]
     out += [
         ("sweep", s)
         for s in score_fusion(
@@ -100,6 +103,7 @@ def _job(args) -> list[tuple[str, object]]:
             slot_ratios=SWEEP_RATIOS,
             combos=[("r1", "r2", "r3")],
             calibrate=True,
+            fusion=fusion,
         )
     ]
     return out
@@ -110,10 +114,13 @@ def run_accuracy(
     workers: int = 1,
     baselines: tuple[str, ...] = ("naive", "stonesoup"),
     progress: bool = True,
+    fusion: dict | None = None,
 ) -> AccuracyResults:
+    """The campaign on ``scenarios``; ``fusion``: :class:`FusionConfig` settings that
+    replace the defaults of our association's methods (the paper's keeps its own)."""
     tagged = flat_map(
         _job,
-        [(s, baselines) for s in scenarios],
+        [(s, baselines, fusion) for s in scenarios],
         workers,
         progress="sequences" if progress else None,
     )

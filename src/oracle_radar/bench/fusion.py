@@ -69,12 +69,14 @@ def score_fusion(
     calibrate: bool = True,
     baselines: Iterable[str] = (),
     baseline_sizes: Iterable[int] = (3,),
+    fusion: dict | None = None,
 ) -> list[FusionScore]:
     """Score every radar combination of one sequence (see the module text).
 
     ``rules`` are the fusion center's rules; ``baselines`` (``naive``, ``stonesoup``) run on
     the combinations of ``baseline_sizes`` radars, at T_c = T_s, with the same poses and
-    inputs. A score's ``rule`` names the method."""
+    inputs. A score's ``rule`` names the method. ``fusion``: :class:`FusionConfig` settings
+    that replace the defaults of our association's methods (see :func:`method_config`)."""
     from oracle_radar.bench.baselines import fuse_baseline
 
     sim = cached_simulate(scenario)
@@ -113,7 +115,8 @@ def score_fusion(
                         T_s = median_frame_period(msgs)
                         sub = {r_: poses[r_] for r_ in placed}
                         if rule in rules:
-                            slots, _ = fuse_messages(msgs, sub, method_config(rule, ratio * T_s))
+                            cfg = method_config(rule, ratio * T_s, fusion)
+                            slots, _ = fuse_messages(msgs, sub, cfg)
                             tab = slots_to_table(slots)
                         else:
                             tab = fuse_baseline(rule, msgs, sub, T_s)
@@ -147,11 +150,12 @@ def score_fusion(
 METHODS = ("decorrelation", "ci", "paper")
 
 
-def method_config(method: str, slot_s: float) -> FusionConfig:
-    """The :class:`FusionConfig` of a benchmark method (:data:`METHODS`)."""
+def method_config(method: str, slot_s: float, fusion: dict | None = None) -> FusionConfig:
+    """The :class:`FusionConfig` of a benchmark method (:data:`METHODS`); ``fusion``
+    replaces settings of our association's methods (the paper's keeps its own)."""
     if method == "paper":
         return FusionConfig.paper(slot_s=slot_s)
-    return FusionConfig(slot_s=slot_s, rule=method)
+    return FusionConfig(slot_s=slot_s, rule=method, **(fusion or {}))
 
 
 def select(
