@@ -113,9 +113,9 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
     return base
 
 
-def _note_clouds(tally: dict[str, list], a: argparse.Namespace) -> None:
+def _note_clouds(tally: dict[str, list], a: argparse.Namespace, tracker) -> None:
     """A note per radar whose points are mostly static clutter (no removal on the radar),
-    and per radar whose clouds are stacked frames, from a
+    and, where ``tracker`` clusters finer, per radar whose clouds are stacked frames, from a
     :func:`~oracle_radar.sensor.tracker.count_static` tally."""
     for r, (n, zero, clouds, stacked) in tally.items():
         if a.static_doppler is None and zero > 0.5 * n:
@@ -124,7 +124,7 @@ def _note_clouds(tally: dict[str, list], a: argparse.Namespace) -> None:
                 "(static clutter the radar did not remove); --static-doppler 0 drops them",
                 file=sys.stderr,
             )
-        if stacked > 0.5 * clouds:
+        if tracker.refine_eps_m is not None and stacked > 0.5 * clouds:
             print(
                 f"oracle: note: {stacked} of radar {r}'s {clouds} clouds repeat most of the "
                 "cloud before (several frames stacked into each); the tracker does not "
@@ -190,7 +190,7 @@ def cmd_track(a: argparse.Namespace) -> int:
     n = write_recording(
         a.output, track_messages(msgs, cfg, keep_points=a.keep_points), point_decimals=4
     )  # streamed: the note on static clutter comes after
-    _note_clouds(tally, a)
+    _note_clouds(tally, a, cfg)
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
 
@@ -608,7 +608,7 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     radars = _radars(a.radars)
     tally: dict = {}
     msgs = list(count_static(iter_recording(a.recording, radars=radars), tally))
-    _note_clouds(tally, a)
+    _note_clouds(tally, a, tracker)
     try:
         cal = Calibrator(
             reference=a.reference,
@@ -689,7 +689,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     msgs = list(
         track_messages(count_static(iter_recording(a.recording, radars=radars), tally), tracker)
     )
-    _note_clouds(tally, a)
+    _note_clouds(tally, a, tracker)
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
     if absent:
