@@ -258,15 +258,16 @@ def test_tune_fusion_rejects_an_empty_tuning_set(kw) -> None:
 
 
 def test_fusion_settings_replace_our_methods_defaults_not_the_papers() -> None:
-    """``oracle bench accuracy --no-consistency-check`` reaches our association's methods
+    """``oracle bench accuracy --consistency-check`` reaches our association's methods
     through ``method_config``; the paper's association keeps its own settings."""
     from oracle_radar.bench.fusion import METHODS, method_config
-    from oracle_radar.fusion.center import FusionConfig
+    from oracle_radar.fusion.center import CONSISTENCY_GATE, FusionConfig
 
-    off = {"consistency_gate": None}
+    assert FusionConfig().consistency_gate is None  # off by default
+    on = {"consistency_gate": CONSISTENCY_GATE}
     for m in ("decorrelation", "ci"):
         assert method_config(m, 0.1).consistency_gate == FusionConfig().consistency_gate
-        assert method_config(m, 0.1, off).consistency_gate is None
-        assert method_config(m, 0.1, off).rule == m and method_config(m, 0.1, off).slot_s == 0.1
+        assert method_config(m, 0.1, on).consistency_gate == CONSISTENCY_GATE
+        assert method_config(m, 0.1, on).rule == m and method_config(m, 0.1, on).slot_s == 0.1
     assert method_config("paper", 0.1, {"slot_s": 9.0}) == FusionConfig.paper(slot_s=0.1)
     assert set(METHODS) == {"decorrelation", "ci", "paper"}

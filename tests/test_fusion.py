@@ -14,6 +14,7 @@ from scipy.stats import chi2
 from conftest import run_oracle
 from oracle_radar.filters.kalman import kf_predict, kf_update
 from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.fusion.center import CONSISTENCY_GATE as CHECK
 from oracle_radar.fusion.rules import fuse_ci, fuse_decorrelated, fuse_independent
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
@@ -485,9 +486,12 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     assert len((d / "far.csv").read_text().strip().splitlines()) == 1  # the header alone
     p = run(*args, "-o", str(d / "bad.csv"), "--boundary", "1,2 3")
     assert p.returncode != 0 and "--boundary" in p.stderr
-    p = run(*args, "-o", str(d / "plain.csv"), "--no-consistency-check")
+    p = run(*args, "-o", str(d / "plain.csv"))  # the check is off by default
     assert p.returncode == 0, p.stderr
     assert "taken off by the consistency check 0 (0 coasting, 0 joined another)" in p.stdout
+    p = run(*args, "-o", str(d / "checked.csv"), "--consistency-check")
+    assert p.returncode == 0, p.stderr
+    assert "taken off by the consistency check" in p.stdout
     assert "outside the shared area" in p.stdout
     p = run(*args, "-o", str(d / "all.csv"), "--no-shared-area")
     assert p.returncode == 0, p.stderr
@@ -803,7 +807,7 @@ def test_two_radars_that_disagree_on_a_central_track_see_two_people() -> None:
     msgs = _three_abreast(60)
     poses = {r: Pose2D() for r in "abc"}
     lanes = (0.0, 0.7, 1.4)
-    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, consistency_gate=CHECK))
     assert _lane_errors(slots[-15:], lanes).max() < 0.05
     assert center.stats.ejected > 0 and center.stats.ejected_coasting == 0
     plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, consistency_gate=None))
@@ -832,10 +836,14 @@ def test_a_radar_track_that_coasts_off_is_taken_off_and_starts_nothing() -> None
             out.append(msg)
         return out
 
-    coast, center = fuse_messages(drifting(0.1, 1.25), poses, FusionConfig(slot_s=T))
+    coast, center = fuse_messages(
+        drifting(0.1, 1.25), poses, FusionConfig(slot_s=T, consistency_gate=CHECK)
+    )
     assert center.stats.ejected_coasting > 0
     assert max(len(s.ids) for s in coast) == 1
-    walk, center = fuse_messages(drifting(0.03, 1.0), poses, FusionConfig(slot_s=T))
+    walk, center = fuse_messages(
+        drifting(0.03, 1.0), poses, FusionConfig(slot_s=T, consistency_gate=CHECK)
+    )
     assert center.stats.ejected > 0 and center.stats.ejected_coasting == 0
     assert max(len(s.ids) for s in walk) == 2
 
@@ -862,12 +870,14 @@ def test_a_radar_track_that_moves_to_the_next_person_joins_that_persons_track() 
             x[:, 1] = min(1.0, 0.02 * (k - 19))
         msgs.append(RadarMessage.with_tracks(msg.radar, msg.t, msg.track_ids, x, C))
     poses = {r: Pose2D() for r in "abcde"}
-    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, consistency_gate=CHECK))
     assert center.stats.rejoined == 1
     assert center.stats.started == 2
     assert max(len(s.ids) for s in slots) == 2
     assert _lane_errors(slots[-15:], (0.0, 1.0)).max() < 0.05
-    alone, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, rejoin=False))
+    alone, center = fuse_messages(
+        msgs, poses, FusionConfig(slot_s=T, consistency_gate=CHECK, rejoin=False)
+    )
     assert center.stats.ejected >= 1 and center.stats.rejoined == 0
     assert center.stats.started >= 3 and max(len(s.ids) for s in alone) == 3
 
@@ -897,9 +907,11 @@ def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
     nothing is taken off in the 3.3 s of the walk. In radar-frame slots both ask for 6."""
     msgs = _three_abreast(50)
     poses = {r: Pose2D() for r in "abc"}
-    _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T))
+    _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T, consistency_gate=CHECK))
     assert center.strike_n == 3 and center.stats.ejected > 0
-    _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T, consistency_s=10.0))
+    _, center = fuse_messages(
+        msgs, poses, FusionConfig(slot_s=10 * T, consistency_gate=CHECK, consistency_s=10.0)
+    )
     assert center.strike_n == 6 and center.stats.ejected == 0
     assert FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T)).strike_n == 6
     assert FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T / 5)).strike_n == 6

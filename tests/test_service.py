@@ -808,9 +808,9 @@ def test_a_service_adopts_the_pose_the_watch_finds_and_its_run_replays_offline(t
     """r3 turned 15 deg and shifted 0.3 m 15 s into a walk; the service's pose watch finds
     it and the service adopts the pose found from the next slot on (``oracle serve
     --adopt-poses``): from then on the fused tracks are as good as with r3's true new pose
-    and better than with its old one, and the offline fusion of the service's recording
-    with its pose-changes file equals what it fused live. (Driven on a clock of its own,
-    without a broker; the watch calibrates in this process.)"""
+    and better than with its old one (in MOTA and, by far, MOTP), and the offline fusion
+    of the service's recording with its pose-changes file equals what it fused live.
+    (Driven on a clock of its own, without a broker; the watch calibrates in this process.)"""
     from oracle_radar.bench.watch import moved_after
     from oracle_radar.fusion import fuse_messages, slots_to_table
     from oracle_radar.io.poses import read_pose_changes
@@ -859,8 +859,11 @@ def test_a_service_adopts_the_pose_the_watch_finds_and_its_run_replays_offline(t
     true_after, _ = fuse_messages(
         msgs, poses, cfg, pose_changes=[dataclasses.replace(change, pose=want)]
     )
-    live, old, best = score(svc.slots).mota, score(stale).mota, score(true_after).mota
-    assert live > old + 0.05 and live > best - 0.02, (live, old, best)
+    live, old, best = score(svc.slots), score(stale), score(true_after)
+    # the stale pose puts r3's tracks 0.3 m and more off: fused positions pulled aside (MOTP
+    # 0.09 m against 0.05), and a duplicate track now and then (MOTA 97 %)
+    assert live.mota > old.mota and live.motp_m < old.motp_m - 0.03, (live, old)
+    assert live.mota > best.mota - 0.02 and live.motp_m < best.motp_m + 0.01, (live, best)
     off, _ = fuse_messages(
         read_recording(rec), poses, cfg, t0=svc.t0, until=svc.until,
         pose_changes=read_pose_changes(log),

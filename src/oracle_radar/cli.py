@@ -666,6 +666,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     import dataclasses
 
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+    from oracle_radar.fusion.center import CONSISTENCY_GATE
     from oracle_radar.io.poses import read_pose_changes, read_poses
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.tables import write_fused
@@ -702,7 +703,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         )
     make = FusionConfig.paper if a.association == "paper" else FusionConfig
     try:
-        kw = {"consistency_gate": None} if a.no_consistency_check else {}
+        kw = {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else {}
         if a.no_shared_area:
             kw["shared_margin_m"] = None
         if a.report_unfed:
@@ -865,7 +866,9 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"error: --refine-eps: {exc}", file=sys.stderr)
             return 2
-    fusion = {"consistency_gate": None} if a.no_consistency_check else None
+    from oracle_radar.fusion.center import CONSISTENCY_GATE
+
+    fusion = {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
     res = run_accuracy(scen, a.workers, baselines, fusion=fusion)
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
@@ -1391,11 +1394,13 @@ def build_parser() -> argparse.ArgumentParser:
         "the room's walls: drops the ghosts that wall reflections make behind them",
     )
     s.add_argument(
-        "--no-consistency-check",
-        action="store_true",
-        help="keep two radars' tracks on one central track even when they disagree for "
-        "several slots (by default the one further from its prediction is taken off: "
-        "FusionConfig.consistency_gate)",
+        "--consistency-check",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="take a radar's track off its central track when another radar's track on it "
+        "disagrees for several slots (the one further from the prediction; it may start a "
+        "track of its own): for radars whose trackers blur two people into one track. "
+        "Default: off (FusionConfig.consistency_gate)",
     )
     s.add_argument(
         "--no-shared-area",
@@ -1512,11 +1517,12 @@ def build_parser() -> argparse.ArgumentParser:
         "wider than one person (TrackerConfig.refine_eps_m; default 0.25; 0: off)",
     )
     s.add_argument(
-        "--no-consistency-check",
-        action="store_true",
-        help="fuse without the check that takes a sensor track off a central track another "
-        "radar disagrees with (as oracle fuse --no-consistency-check; the paper's "
-        "association never has it)",
+        "--consistency-check",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="fuse with the check that takes a sensor track off a central track another "
+        "radar disagrees with (as oracle fuse --consistency-check; default: off; the "
+        "paper's association never has it)",
     )
     s.set_defaults(func=cmd_bench_accuracy)
     for name, func, text in (

@@ -19,6 +19,7 @@ from oracle_radar.bench.parallel import flat_map
 from oracle_radar.calibration import Calibrator
 from oracle_radar.calibration.calibrator import median_frame_period
 from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.fusion.center import CONSISTENCY_GATE
 from oracle_radar.metrics.clear import clear_mot, frames_from_messages
 from oracle_radar.metrics.evaluate import evaluate_in_world
 from oracle_radar.sim.cache import cached_simulate
@@ -346,9 +347,11 @@ FUSION_VARIANTS = {
     ),
     "GNN, q 1.5": lambda T, room: FusionConfig(slot_s=T, q_accel=1.5),
     "GNN, bonus 2 for the previous pair": lambda T, room: FusionConfig(slot_s=T, id_bonus=2.0),
-    "GNN, no consistency check": lambda T, room: FusionConfig(slot_s=T, consistency_gate=None),
-    "GNN, a track taken off never joins another": lambda T, room: FusionConfig(
-        slot_s=T, rejoin=False
+    "GNN, consistency check": lambda T, room: FusionConfig(
+        slot_s=T, consistency_gate=CONSISTENCY_GATE
+    ),
+    "GNN, consistency check, a track taken off never joins another": lambda T, room: FusionConfig(
+        slot_s=T, consistency_gate=CONSISTENCY_GATE, rejoin=False
     ),
     "GNN, lone tracks outside the shared area reported": lambda T, room: FusionConfig(
         slot_s=T, shared_margin_m=None

@@ -18,9 +18,9 @@ Per slot:
    honest);
 2. central tracks are predicted by ``T_c`` (Eq. 8-9);
 3. sensor-to-center association, radar by radar, then fusion (Eq. 14-15 within ``T_th``,
-   Eq. 12-13 otherwise, or covariance intersection), after a consistency check: two
-   radars' tracks of one central track that disagree for several slots are two people
-   (``consistency_gate``). Two association methods:
+   Eq. 12-13 otherwise, or covariance intersection), optionally after a consistency
+   check: two radars' tracks of one central track that disagree for several slots are two
+   people (``consistency_gate``, off by default). Two association methods:
 
    - ``"paper"`` (the paper's order): previous associations still within the Mahalanobis
      gate ``A_th`` are kept; the rest is assigned by the Hungarian algorithm on the
@@ -82,6 +82,10 @@ MAX_STATE = 1e4
 #: The fusion rules and association methods of :class:`FusionConfig`.
 RULES = ("decorrelation", "ci")
 ASSOCIATIONS = ("gnn", "paper")
+
+#: The consistency check's gate when it is turned on (``oracle fuse --consistency-check``):
+#: chi-square 2 at 99 %.
+CONSISTENCY_GATE = 9.2
 
 #: The settings that :meth:`FusionConfig.paper` changes: the paper's association order with
 #: its A_th, our CV noise for it and the merging of duplicates (tuned on the simulator's
@@ -163,9 +167,10 @@ class FusionConfig:
     skip_empty_slots (True): a slot in which no radar reported (slots shorter than the
         radars' frame period) is neither a hit nor a miss for the m/n logic.
     id_bonus (0.0): "gnn" only: cost taken off the pair associated in the previous slot.
-    consistency_gate (9.2; paper mode None), consistency_slots (6): two radars' tracks given
-        to one central track whose positions differ by more than this squared Mahalanobis
-        distance (on their own covariances; 9.2 is chi-square 2 at 99 %) see two people: the
+    consistency_gate (None: off; 9.2 is the value studied), consistency_slots (6): two
+        radars' tracks given to one central track whose positions differ by more than this
+        squared Mahalanobis distance (on their own covariances; 9.2 is chi-square 2 at 99 %)
+        see two people: the
         one further from the central track's prediction is taken off it once the two have
         disagreed for consistency_slots slots in a row, and it may start a central track
         (it is not absorbed). A radar in front of three people walking abreast sees two
@@ -179,7 +184,10 @@ class FusionConfig:
         ``consistency_s`` (0.4 s) but never fewer than ``consistency_min_slots`` (3): at
         T_c = 10 T_s 6 slots are 4 s of two people under one track, while one slot's
         disagreement after 0.67 s of propagation is weak evidence (1 slot there costs
-        points of MOTA on the tuning sequences, 3 gain some).
+        points of MOTA on the tuning sequences, 3 gain some). Off by default: since the
+        radars' trackers cluster wide clusters finer (``TrackerConfig.refine_eps_m``) they
+        rarely blur two people into one track, and the check cost 1.2 points of MOTA on the
+        tuning sequences and 0.7 on the benchmark's 3-person cell (docs/results.md).
     rejoin (True): a track taken off (not coasting) first joins another central track that
         its radar does not feed, inside the gate, if none of that track's members disagrees
         with it (a radar's track that moved from one person to the next belongs to the next
@@ -245,7 +253,7 @@ class FusionConfig:
     absorb_gate: float | None = 50.0
     skip_empty_slots: bool = True
     id_bonus: float = 0.0
-    consistency_gate: float | None = 9.2
+    consistency_gate: float | None = None
     second_person_gate: float | None = 9.2
     consistency_slots: int = 6
     consistency_s: float = 0.4
