@@ -657,6 +657,52 @@ def test_network_trusts_the_stronger_cycle_over_two_agreeing_wrong_edges() -> No
     assert any(u is right_24 for u in used)
 
 
+def test_a_strong_wrong_edge_that_joins_two_groups_is_outvoted_by_the_cycles() -> None:
+    """Sequence 7231 of ``oracle bench calibration --first-seed 7`` (setup 2, three people
+    walking in parallel): r1-r2 paired the wrong people (0.46 m, 7 deg off, and its
+    runner-ups are wrong too) and is the third strongest edge. Taken first, it joins
+    {r1, r4} to {r2, r3} and the three right edges after it (r2-r4, r3-r4, r1-r3) all
+    disagree with it and are rejected: r2 and r3 would be placed 0.46-0.56 m off. Drawn
+    again with r1-r2 held back to the cycle checks, five edges agree, far more support than
+    the three of the first draw: every radar is placed right and r1-r2 is the one dropped."""
+    from oracle_radar.calibration.network import solve_network
+
+    X = {
+        "r1": Pose2D(),
+        "r2": Pose2D(3.37, 5.90, 2.10),
+        "r3": Pose2D(0.07, 7.79, -np.pi),
+        "r4": Pose2D(-3.30, 1.89, -1.04),
+    }
+
+    def rel(a, b):
+        return X[a].inverse().compose(X[b])
+
+    def wrong(dx, dy, dth):  # r2 where the wrong pairing puts it, in r1's frame
+        return _edge("r1", "r2", Pose2D(3.37 + dx, 5.90 + dy, 2.10 + dth), overlap_s=341 * 0.08)
+
+    r12 = _edge(
+        "r1",
+        "r2",
+        Pose2D(3.04, 6.23, 2.23),
+        overlap_s=452 * 0.08,
+        alternatives=[wrong(0.28, -0.42, -0.10), wrong(-0.50, 0.50, 0.18)],
+    )
+    edges = [
+        _edge("r3", "r2", rel("r3", "r2"), overlap_s=511 * 0.08),
+        _edge("r1", "r4", rel("r1", "r4"), overlap_s=492 * 0.08),
+        r12,
+        _edge("r2", "r4", rel("r2", "r4"), overlap_s=382 * 0.08),
+        _edge("r3", "r4", rel("r3", "r4"), overlap_s=357 * 0.08),
+        _edge("r1", "r3", rel("r1", "r3"), overlap_s=336 * 0.08),
+    ]
+    poses, _covs, unreachable, dropped, used = solve_network(list(X), "r1", edges)
+    assert not unreachable
+    for r, p in X.items():
+        assert np.hypot(poses[r].x_m - p.x_m, poses[r].y_m - p.y_m) < 0.02, r
+    assert dropped == [r12] and not any(u is r12 for u in used)
+    assert len(used) == 5
+
+
 def test_ambiguous_edges_are_taken_in_order_of_support_like_the_others() -> None:
     """Two people in file (sequence 3120 of ``oracle bench calibration``, setup 1, in-line):
     r2, r3 and r4 agree with each other; of r1's three edges the two strongest are right but

@@ -21,7 +21,9 @@ shift by one person along people walking in file), in two steps:
    (``max_ambiguity``) are taken in the same order: taking them after the others lets a
    weaker unambiguous edge that paired the wrong people join the groups, and the ambiguous
    edges' runner-ups then agree with it (two people in file, seeds 3120 and 8120 of
-   ``oracle bench calibration``).
+   ``oracle bench calibration``). An edge that joins two groups is itself never checked,
+   so the draw is repeated with each such edge held back to the cycle checks, and the draw
+   whose agreeing edges have the most support wins.
 2. while some kept edge's whitened residual at the joint solution exceeds the gate, the
    edge whose removal lowers the total cost most is dropped (among removals that leave it
    about equally low, the edge with the least support), as long as every radar stays
@@ -154,17 +156,51 @@ def _consensus(
     radars: Sequence[str], edges: Sequence[PairResult]
 ) -> tuple[list[PairResult], list[PairResult]]:
     """Step 1 of the module text: the edges kept (an alternative in place of its primary
-    where one was chosen) and the primaries rejected."""
+    where one was chosen) and the primaries rejected.
+
+    An edge that joins two groups is never checked, so a strong wrong edge taken early
+    outvotes every cycle that would have told against it. So the consensus is drawn again
+    with each edge that joined two groups held back to the cycle checks, and the draw with
+    the most support in agreement (kept edges' summed :func:`_support`) wins, repeated
+    while it grows (setup 2, three people walking in parallel, seed 7231 of ``oracle bench
+    calibration --first-seed 7``: r1-r2 paired the wrong people at 0.46 m / 7 deg off, the
+    third strongest edge, and three right edges were rejected against it)."""
+    kept, rejected, joins = _kruskal(radars, edges, ())
+    best = sum(_support(h) for h in kept)
+    held: tuple[PairResult, ...] = ()
+    improved = True
+    while improved:
+        improved = False
+        for j in joins:
+            trial = (*held, j)
+            k2, r2, j2 = _kruskal(radars, edges, trial)
+            score = sum(_support(h) for h in k2)
+            # (a draw that leaves some radar unplaced joins fewer groups: not taken)
+            if len(j2) == len(joins) and score > best * (1 + 1e-9):
+                kept, rejected, joins, best, held = k2, r2, j2, score, trial
+                improved = True
+                break
+    return kept, rejected
+
+
+def _kruskal(
+    radars: Sequence[str], edges: Sequence[PairResult], held: Sequence[PairResult]
+) -> tuple[list[PairResult], list[PairResult], list[PairResult]]:
+    """One draw of the consensus: edges strongest first, those in ``held`` only as cycle
+    checks (taken after the others); the edges kept, the primaries rejected, and the kept
+    edges that joined two groups."""
     group = {r: r for r in radars}  # radar -> group id
     pose = {r: Pose2D() for r in radars}  # radar's pose in its group's frame
     for e in edges:
         for r in (e.reference, e.other):
             group.setdefault(r, r)
             pose.setdefault(r, Pose2D())
-    kept, rejected = [], []
-    for e in sorted(edges, key=_support, reverse=True):
+    kept, rejected, joins = [], [], []
+    order = sorted(edges, key=_support, reverse=True)
+    hold = [e for e in order if any(e is h for h in held)]
+    for e in [e for e in order if not any(e is h for h in held)] + hold:
         a, b = e.reference, e.other
-        if group[a] != group[b]:
+        if group[a] != group[b] and not any(e is h for h in held):
             # place b's group in a's: X_m <- X_a Z X_b^-1 X_m
             M = pose[a].compose(e.pose).compose(pose[b].inverse())
             gb = group[b]
@@ -172,6 +208,10 @@ def _consensus(
                 if group[r] == gb:
                     group[r], pose[r] = group[a], M.compose(pose[r])
             kept.append(e)
+            joins.append(e)
+            continue
+        if group[a] != group[b]:  # held back, and nothing else joins its radars
+            rejected.append(e)
             continue
         for h in (e, *sorted(e.alternatives, key=_support, reverse=True)):
             if h.pose is None or h.cov is None:
@@ -182,7 +222,7 @@ def _consensus(
                 break
         else:
             rejected.append(e)
-    return kept, rejected
+    return kept, rejected, joins
 
 
 def _support(e: PairResult) -> float:
