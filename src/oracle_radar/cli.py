@@ -1087,7 +1087,12 @@ def cmd_bench_modules(a: argparse.Namespace) -> int:
     scen = module_scenarios(seeds=range(a.seeds), people=people, duration_s=a.duration)
     if not 0 <= a.mixed <= 4:
         raise CliError("--mixed: 0 to 4 of the setups' four radars")
-    scores = run_modules(scen, workers=a.workers, byte_error_rate=a.byte_errors, mixed=a.mixed)
+    from oracle_radar.fusion.center import CONSISTENCY_GATE
+
+    fusion = {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
+    scores = run_modules(
+        scen, workers=a.workers, byte_error_rate=a.byte_errors, mixed=a.mixed, fusion=fusion
+    )
     print(format_modules(scores))
     _write_json(a.json, [dataclasses.asdict(s) for s in scores])
     return 0
@@ -1470,6 +1475,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="the first K radars of each setup are TI-class boards (15 Hz point clouds) "
         "among the modules",
+    )
+    s.add_argument(
+        "--consistency-check",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="fuse with the consistency check (as oracle fuse --consistency-check; a module "
+        "blurs two people at one range into one target, which the check is for)",
     )
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write every sequence's scores as JSON to this file")

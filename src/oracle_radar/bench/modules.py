@@ -66,11 +66,12 @@ def module_scenario(setup: int, trajectory: str, n_people: int, seed: int, durat
 
 
 def score_sequence(
-    scenario: Scenario, byte_error_rate: float = 1e-4, mixed: int = 0
+    scenario: Scenario, byte_error_rate: float = 1e-4, mixed: int = 0, fusion: dict | None = None
 ) -> list[ModuleScore]:
     """One sequence; with ``mixed``, its first ``mixed`` radars are TI-class radars (the
     simulator's default point-cloud model at 15 Hz and the per-radar tracker, the same
-    people walking the same walk) and the rest modules."""
+    people walking the same walk) and the rest modules. ``fusion``: :class:`FusionConfig`
+    settings that replace the defaults (e.g. the consistency check)."""
     sim = simulate(scenario, run_tracker=False)
     rng = np.random.default_rng(scenario.seed)
     caps = ld2450_captures(sim, byte_error_rate=byte_error_rate, rng=rng)
@@ -95,7 +96,7 @@ def score_sequence(
     kept = sum(st.kept for st in stats.values())
     bad = sum(st.bad_targets for st in stats.values())
     ref = sim.sites[0].name
-    cfg = FusionConfig(slot_s=slot)
+    cfg = FusionConfig(**{**(fusion or {}), "slot_s": slot})
     gt_poses = sim.poses.relative_to(ref)
     gt = evaluate_in_world(
         sim.truth, sim.poses.poses[ref], slots_to_table(fuse_messages(msgs, gt_poses, cfg)[0])
@@ -154,9 +155,15 @@ def module_scenarios(
 
 
 def run_modules(
-    scenarios: list[Scenario], workers: int = 1, byte_error_rate: float = 1e-4, mixed: int = 0
+    scenarios: list[Scenario],
+    workers: int = 1,
+    byte_error_rate: float = 1e-4,
+    mixed: int = 0,
+    fusion: dict | None = None,
 ) -> list[ModuleScore]:
-    fn = functools.partial(score_sequence, byte_error_rate=byte_error_rate, mixed=mixed)
+    fn = functools.partial(
+        score_sequence, byte_error_rate=byte_error_rate, mixed=mixed, fusion=fusion
+    )
     return flat_map(fn, scenarios, workers, progress="sequences")
 
 
