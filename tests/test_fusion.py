@@ -333,6 +333,38 @@ def test_timestamps_far_off_are_dropped_and_counted_never_stall_the_center() -> 
     assert c.stats.gaps == 0 and c.stats.started == 1
 
 
+def test_a_silence_longer_than_max_gap_s_fuses_live_as_offline() -> None:
+    """Two radars track a walker; both go silent for 12 s (over twice ``max_gap_s``), come
+    back, and go silent for 8 s before the service stops. Live, the center is stepped by a
+    timer every quarter slot through the silences; offline, only at each message's arrival
+    and at the last clock. Both give the same slots: after a silence has ended every track,
+    the slots that follow are skipped, not output empty, however often the clock ticks."""
+    base = _walkers({"a": [(1, 0.0, 0, 99)], "b": [(1, 0.0, 0, 99)]}, n_slots=60)
+    msgs = []
+    for m in base:
+        t = m.t if m.t < 2.0 else m.t + 12.0  # a silence of 12 s after 2 s
+        msgs.append(m.replace(t=t, rx=t + 0.01))
+    until = msgs[-1].rx + 8.0
+    poses = {"a": Pose2D(), "b": Pose2D()}
+    cfg = FusionConfig(slot_s=T)
+    live = FusionCenter(poses, cfg, t0=0.0)
+    got, clock = [], 0.0
+    for m in [*msgs, None]:
+        stop = until if m is None else m.rx
+        while clock + T / 4 < stop:
+            clock += T / 4
+            got += live.step(clock)
+        got += live.step(stop)
+        if m is not None:
+            live.push(m)
+    want, center = fuse_messages(msgs, poses, cfg, t0=0.0, until=until)
+    assert center.stats.gaps == live.stats.gaps == 2
+    assert len(got) == len(want) <= 60 + 2 * (cfg.max_gap_s / T + 3)  # no empty slot run
+    for a, b in zip(got, want, strict=True):
+        assert a.t == b.t and np.array_equal(a.ids, b.ids)
+        np.testing.assert_array_equal(a.states, b.states)
+
+
 def test_track_ids_that_do_not_fit_the_memory_key_are_dropped_and_counted() -> None:
     """A sensor track's memory key is ``radar << 32 | id``: an id outside [0, 2^32) would
     alias another radar's track, so it is dropped and counted, never fused."""

@@ -573,7 +573,10 @@ class FusionCenter:
     def _jump(self, until_t: float) -> None:
         """A silence of more than ``max_gap_s``: end every central track and memory, then
         move to the next buffered slot or the last slot due by ``until_t``, whichever
-        comes first, without processing the empty slots between."""
+        comes first, without processing the empty slots between. The silence goes on
+        until a slot holds a message (``last_busy`` is left as it is): a live center whose
+        timer steps it through the silence skips the same slots as an offline one stepped
+        once, at the next message's arrival."""
         if len(self.cx) or len(self.mkey):
             self.stats.gaps += 1
             self.stats.deleted += len(self.cx)
@@ -582,7 +585,6 @@ class FusionCenter:
         due = self.first_slot_not_due(until_t)
         nxt = min(self.buffer) if self.buffer else due
         self.m = max(self.m + 1, min(nxt, due))
-        self.last_busy = self.m
 
     def flush(self) -> list[SlotOutput]:
         """Process every slot up to the last buffered message."""
