@@ -22,8 +22,8 @@ shift by one person along people walking in file), in two steps:
    weaker unambiguous edge that paired the wrong people join the groups, and the ambiguous
    edges' runner-ups then agree with it (two people in file, seeds 3120 and 8120 of
    ``oracle bench calibration``). An edge that joins two groups is itself never checked,
-   so the draw is repeated with each such edge held back to the cycle checks, and the draw
-   whose agreeing edges have the most support wins.
+   so where edges are rejected the draw is repeated with each such edge held back to the
+   cycle checks, and a draw that rejects less support replaces it.
 2. while some kept edge's whitened residual at the joint solution exceeds the gate, the
    edge whose removal lowers the total cost most is dropped (among removals that leave it
    about equally low, the edge with the least support), as long as every radar stays
@@ -159,25 +159,27 @@ def _consensus(
     where one was chosen) and the primaries rejected.
 
     An edge that joins two groups is never checked, so a strong wrong edge taken early
-    outvotes every cycle that would have told against it. So the consensus is drawn again
-    with each edge that joined two groups held back to the cycle checks, and the draw with
-    the most support in agreement (kept edges' summed :func:`_support`) wins, repeated
-    while it grows (setup 2, three people walking in parallel, seed 7231 of ``oracle bench
-    calibration --first-seed 7``: r1-r2 paired the wrong people at 0.46 m / 7 deg off, the
-    third strongest edge, and three right edges were rejected against it)."""
+    outvotes every cycle that would have told against it. So, while some edges are
+    rejected, the consensus is drawn again with each edge that joined two groups held back
+    to the cycle checks, and a draw that rejects less (summed :func:`_support` of the
+    edges it rejects) replaces it, repeated while that falls (setup 2, three people
+    walking in parallel, seed 7231 of ``oracle bench calibration --first-seed 7``: r1-r2
+    paired the wrong people at 0.46 m / 7 deg off, the third strongest edge, and three
+    right edges were rejected against it). A draw in which every edge agrees is kept as it
+    is, whichever runner-up poses another draw would pick."""
     kept, rejected, joins = _kruskal(radars, edges, ())
-    best = sum(_support(h) for h in kept)
+    worst = sum(_support(e) for e in rejected)
     held: tuple[PairResult, ...] = ()
     improved = True
-    while improved:
+    while improved and worst > 0:
         improved = False
         for j in joins:
             trial = (*held, j)
             k2, r2, j2 = _kruskal(radars, edges, trial)
-            score = sum(_support(h) for h in k2)
+            lost = sum(_support(e) for e in r2)
             # (a draw that leaves some radar unplaced joins fewer groups: not taken)
-            if len(j2) == len(joins) and score > best * (1 + 1e-9):
-                kept, rejected, joins, best, held = k2, r2, j2, score, trial
+            if len(j2) == len(joins) and lost < worst * (1 - 1e-9):
+                kept, rejected, joins, worst, held = k2, r2, j2, lost, trial
                 improved = True
                 break
     return kept, rejected
