@@ -662,11 +662,17 @@ def _polygon(text: str | None) -> tuple[tuple[float, float], ...] | None:
         raise CliError(f"--boundary: expected 'x,y x,y x,y ...' in metres, got {text!r}") from None
 
 
+def _consistency(a: argparse.Namespace) -> dict | None:
+    """The FusionConfig settings of ``--consistency-check`` (None: the defaults)."""
+    from oracle_radar.fusion.center import CONSISTENCY_GATE
+
+    return {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
+
+
 def cmd_fuse(a: argparse.Namespace) -> int:
     import dataclasses
 
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
-    from oracle_radar.fusion.center import CONSISTENCY_GATE
     from oracle_radar.io.poses import read_pose_changes, read_poses
     from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.tables import write_fused
@@ -703,7 +709,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         )
     make = FusionConfig.paper if a.association == "paper" else FusionConfig
     try:
-        kw = {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else {}
+        kw = _consistency(a) or {}
         if a.no_shared_area:
             kw["shared_margin_m"] = None
         if a.report_unfed:
@@ -866,10 +872,7 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"error: --refine-eps: {exc}", file=sys.stderr)
             return 2
-    from oracle_radar.fusion.center import CONSISTENCY_GATE
-
-    fusion = {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
-    res = run_accuracy(scen, a.workers, baselines, fusion=fusion)
+    res = run_accuracy(scen, a.workers, baselines, fusion=_consistency(a))
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
     print(f"wrote {Path(a.output) / 'report.md'} and results.json, figures beside it")
@@ -1087,11 +1090,12 @@ def cmd_bench_modules(a: argparse.Namespace) -> int:
     scen = module_scenarios(seeds=range(a.seeds), people=people, duration_s=a.duration)
     if not 0 <= a.mixed <= 4:
         raise CliError("--mixed: 0 to 4 of the setups' four radars")
-    from oracle_radar.fusion.center import CONSISTENCY_GATE
-
-    fusion = {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
     scores = run_modules(
-        scen, workers=a.workers, byte_error_rate=a.byte_errors, mixed=a.mixed, fusion=fusion
+        scen,
+        workers=a.workers,
+        byte_error_rate=a.byte_errors,
+        mixed=a.mixed,
+        fusion=_consistency(a),
     )
     print(format_modules(scores))
     _write_json(a.json, [dataclasses.asdict(s) for s in scores])

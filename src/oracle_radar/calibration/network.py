@@ -199,10 +199,10 @@ def _kruskal(
             pose.setdefault(r, Pose2D())
     kept, rejected, joins = [], [], []
     order = sorted(edges, key=_support, reverse=True)
-    hold = [e for e in order if any(e is h for h in held)]
-    for e in [e for e in order if not any(e is h for h in held)] + hold:
+    hold = {id(h) for h in held}
+    for e in [e for e in order if id(e) not in hold] + [e for e in order if id(e) in hold]:
         a, b = e.reference, e.other
-        if group[a] != group[b] and not any(e is h for h in held):
+        if group[a] != group[b] and id(e) not in hold:
             # place b's group in a's: X_m <- X_a Z X_b^-1 X_m
             M = pose[a].compose(e.pose).compose(pose[b].inverse())
             gb = group[b]

@@ -170,24 +170,23 @@ class FusionConfig:
     consistency_gate (None: off; 9.2 is the value studied), consistency_slots (6): two
         radars' tracks given to one central track whose positions differ by more than this
         squared Mahalanobis distance (on their own covariances; 9.2 is chi-square 2 at 99 %)
-        see two people: the
-        one further from the central track's prediction is taken off it once the two have
-        disagreed for consistency_slots slots in a row, and it may start a central track
-        (it is not absorbed). A radar in front of three people walking abreast sees two
-        blobs, each between two people; glued to one central track with another radar's
-        view of one of them, they pull it between the two. A track taken off while its
-        radar coasts it (its reported position variance grew since its last message) starts
-        nothing: it is a lost track drifting off. None: no check. The count is of slots
-        in which the two were given to the track (slots without the radar's track set
+        see two people: the one further from the central track's prediction is taken off it
+        once the two have disagreed for consistency_slots slots in a row, and it may start a
+        central track (it is not absorbed). A radar in front of three people walking abreast
+        sees two blobs, each between two people; glued to one central track with another
+        radar's view of one of them, they pull it between the two. A track taken off while
+        its radar coasts it (its reported position variance grew since its last message)
+        starts nothing: it is a lost track drifting off. None: no check. The count is of
+        slots in which the two were given to the track (slots without the radar's track set
         neither add nor reset), so below T_s it counts radar frames. Slots longer than
         ``consistency_s`` / consistency_slots need fewer of them, the slots in
-        ``consistency_s`` (0.4 s) but never fewer than ``consistency_min_slots`` (3): at
-        T_c = 10 T_s 6 slots are 4 s of two people under one track, while one slot's
-        disagreement after 0.67 s of propagation is weak evidence (1 slot there costs
-        points of MOTA on the tuning sequences, 3 gain some). Off by default: since the
-        radars' trackers cluster wide clusters finer (``TrackerConfig.refine_eps_m``) they
-        rarely blur two people into one track, and the check cost 1.2 points of MOTA on the
-        tuning sequences and 0.7 on the benchmark's 3-person cell (docs/results.md).
+        ``consistency_s`` (0.4 s) but never fewer than ``consistency_min_slots`` (3): at T_c
+        = 10 T_s 6 slots are 4 s of two people under one track, while one slot's
+        disagreement after 0.67 s of propagation is weak evidence (1 slot there costs points
+        of MOTA on the tuning sequences, 3 gain some). Off by default: since the radars'
+        trackers cluster wide clusters finer (``TrackerConfig.refine_eps_m``) they rarely
+        blur two people into one track, and the check cost 1.2 points of MOTA on the tuning
+        sequences and 0.7 on the benchmark's 3-person cell (docs/results.md).
     rejoin (True): a track taken off (not coasting) first joins another central track that
         its radar does not feed, inside the gate, if none of that track's members disagrees
         with it (a radar's track that moved from one person to the next belongs to the next
