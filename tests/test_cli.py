@@ -223,3 +223,27 @@ def test_cli_refine_eps_is_checked_and_reaches_the_tracker(shared_data, tmp_path
     p = run_oracle("track", str(bristol), "-o", str(tmp_path / "b.jsonl"))
     assert p.returncode == 0, p.stderr
     assert "of radar side's 367 clouds repeat most of the cloud before" in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["fuse", "r.jsonl", "--poses", "p.json", "-o", "f.csv"],
+        ["bench", "accuracy"],
+        ["bench", "modules"],
+    ],
+)
+def test_the_consistency_check_is_off_unless_asked_for(command) -> None:
+    """``--consistency-check`` on ``oracle fuse``, ``bench accuracy`` and ``bench modules``
+    turns on the check the fusion center leaves off by default, with its gate."""
+    from oracle_radar.cli import _consistency, build_parser
+    from oracle_radar.fusion import FusionConfig
+    from oracle_radar.fusion.center import CONSISTENCY_GATE
+
+    parser = build_parser()
+    assert FusionConfig().consistency_gate is None
+    assert _consistency(parser.parse_args(command)) is None
+    assert _consistency(parser.parse_args([*command, "--no-consistency-check"])) is None
+    on = _consistency(parser.parse_args([*command, "--consistency-check"]))
+    assert on == {"consistency_gate": CONSISTENCY_GATE}
+    assert FusionConfig(**on).consistency_gate == CONSISTENCY_GATE
