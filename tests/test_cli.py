@@ -247,3 +247,20 @@ def test_the_consistency_check_is_off_unless_asked_for(command) -> None:
     on = _consistency(parser.parse_args([*command, "--consistency-check"]))
     assert on == {"consistency_gate": CONSISTENCY_GATE}
     assert FusionConfig(**on).consistency_gate == CONSISTENCY_GATE
+
+
+def test_fusion_settings_for_a_study_are_parsed_and_checked() -> None:
+    """``oracle bench accuracy --fusion-set KEY=VALUE``: values typed (none, booleans,
+    numbers), unknown keys and the benchmark's own slot and rule refused by name, and a
+    value FusionConfig refuses refused with its reason."""
+    from oracle_radar.cli import CliError, _fusion_settings
+
+    got = _fusion_settings(["gate=50", "gate_slot_s=none", "q_accel=1.5", "merge_veto=false"])
+    assert got == {"gate": 50, "gate_slot_s": None, "q_accel": 1.5, "merge_veto": False}
+    for bad in ("slot_s=0.1", "rule=ci", "no_such=1", "gate"):
+        with pytest.raises(CliError, match="--fusion-set"):
+            _fusion_settings([bad])
+    with pytest.raises(CliError, match="association"):
+        _fusion_settings(["association=nearest"])
+    p = run_oracle("bench", "accuracy", "--fusion-set", "nokey=1", "-o", "unused")
+    assert p.returncode != 0 and "nokey" in p.stderr

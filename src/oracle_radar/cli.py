@@ -662,6 +662,44 @@ def _polygon(text: str | None) -> tuple[tuple[float, float], ...] | None:
         raise CliError(f"--boundary: expected 'x,y x,y x,y ...' in metres, got {text!r}") from None
 
 
+def _fusion_settings(pairs: Sequence[str]) -> dict:
+    """``KEY=VALUE`` strings as :class:`FusionConfig` settings: ``none`` is None, ``true`` /
+    ``false`` booleans, then an int, a float or the text; unknown keys, and the slot and
+    rule the benchmark sets itself, are refused."""
+    import dataclasses
+
+    from oracle_radar.fusion import FusionConfig
+
+    names = {f.name for f in dataclasses.fields(FusionConfig)} - {"slot_s", "rule"}
+    out: dict = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or key not in names:
+            raise CliError(
+                f"--fusion-set {pair!r}: not KEY=VALUE with KEY a FusionConfig setting "
+                f"({', '.join(sorted(names))})"
+            )
+        low = text.strip().lower()
+        if low == "none":
+            value = None
+        elif low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        out[key] = value
+    try:
+        FusionConfig(**out)
+    except (TypeError, ValueError) as exc:
+        raise CliError(f"--fusion-set: {exc}") from None
+    return out
+
+
 def _consistency(a: argparse.Namespace) -> dict | None:
     """The FusionConfig settings of ``--consistency-check`` (None: the defaults)."""
     from oracle_radar.fusion.center import CONSISTENCY_GATE
@@ -872,7 +910,8 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         except ValueError as exc:
             print(f"error: --refine-eps: {exc}", file=sys.stderr)
             return 2
-    res = run_accuracy(scen, a.workers, baselines, fusion=_consistency(a))
+    fusion = {**(_consistency(a) or {}), **_fusion_settings(a.fusion_set)}
+    res = run_accuracy(scen, a.workers, baselines, fusion=fusion or None)
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
     print(f"wrote {Path(a.output) / 'report.md'} and results.json, figures beside it")
@@ -1539,6 +1578,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="fuse with the check that takes a sensor track off a central track another "
         "radar disagrees with (as oracle fuse --consistency-check; default: off; the "
         "paper's association never has it)",
+    )
+    s.add_argument(
+        "--fusion-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a FusionConfig setting for our association's methods (repeatable; none for "
+        "None), e.g. --fusion-set gate=50 --fusion-set gate_slot_s=none: a study of a "
+        "setting on the whole campaign (the paper's association keeps its own)",
     )
     s.set_defaults(func=cmd_bench_accuracy)
     for name, func, text in (
