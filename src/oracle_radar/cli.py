@@ -1144,6 +1144,14 @@ def cmd_bench_modules(a: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- parser
 
 
+def _add_consistency_check(s: argparse.ArgumentParser, help: str) -> None:
+    """The ``--consistency-check`` / ``--no-consistency-check`` switch (off by default) of
+    the commands that fuse; :func:`_consistency` reads it."""
+    s.add_argument(
+        "--consistency-check", action=argparse.BooleanOptionalAction, default=False, help=help
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="oracle",
@@ -1441,11 +1449,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="report only central tracks inside this polygon (m, in the output frame), e.g. "
         "the room's walls: drops the ghosts that wall reflections make behind them",
     )
-    s.add_argument(
-        "--consistency-check",
-        action=argparse.BooleanOptionalAction,
-        default=False,
-        help="take a radar's track off its central track when another radar's track on it "
+    _add_consistency_check(
+        s,
+        "take a radar's track off its central track when another radar's track on it "
         "disagrees for several slots (the one further from the prediction; it may start a "
         "track of its own): for radars whose trackers blur two people into one track. "
         "Default: off (FusionConfig.consistency_gate)",
@@ -1519,11 +1525,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="the first K radars of each setup are TI-class boards (15 Hz point clouds) "
         "among the modules",
     )
-    s.add_argument(
-        "--consistency-check",
-        action=argparse.BooleanOptionalAction,
-        default=False,
-        help="fuse with the consistency check (as oracle fuse --consistency-check; a module "
+    _add_consistency_check(
+        s,
+        "fuse with the consistency check (as oracle fuse --consistency-check; a module "
         "blurs two people at one range into one target, which the check is for)",
     )
     s.add_argument("--workers", type=int, default=2)
@@ -1571,11 +1575,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="the simulated radars' tracker clusters again with this radius every cluster "
         "wider than one person (TrackerConfig.refine_eps_m; default 0.25; 0: off)",
     )
-    s.add_argument(
-        "--consistency-check",
-        action=argparse.BooleanOptionalAction,
-        default=False,
-        help="fuse with the check that takes a sensor track off a central track another "
+    _add_consistency_check(
+        s,
+        "fuse with the check that takes a sensor track off a central track another "
         "radar disagrees with (as oracle fuse --consistency-check; default: off; the "
         "paper's association never has it)",
     )
