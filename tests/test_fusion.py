@@ -1058,3 +1058,31 @@ def test_a_pose_change_forgets_that_radars_memories_only() -> None:
         center.set_pose("r9", Pose2D(0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="not finite"):
         center.set_pose("r2", Pose2D(np.nan, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("association", ["gnn", "paper"])
+def test_the_compiled_fusion_is_the_numpy_fusion_to_the_bit(monkeypatch, association) -> None:
+    """The compiled sensor-to-center fusion (kernels.fuse_information) against the NumPy
+    path it stands in for (taken when a repair is due; here forced for every slot): the same
+    central tracks, states and covariances, bit for bit, and the same counters."""
+    from oracle_radar.filters import kernels
+
+    sim, poses = _sim_messages(seed=4, n=3, duration=10.0)
+    cfg = FusionConfig(slot_s=1 / 15, association=association)
+    fast, c_fast = fuse_messages(sim.messages, poses, cfg)
+    real = kernels.fuse_information
+    calls = []
+
+    def numpy_path(*args):
+        calls.append(real(*args)[2])
+        return args[0][:0], args[1][:0], 1
+
+    monkeypatch.setattr(kernels, "fuse_information", numpy_path)
+    slow, c_slow = fuse_messages(sim.messages, poses, cfg)
+    assert len(calls) > 100 and calls.count(0) > 0.9 * len(calls)
+    assert len(fast) == len(slow)
+    for a, b in zip(fast, slow, strict=True):
+        assert a.t == b.t and np.array_equal(a.ids, b.ids)
+        assert np.array_equal(a.states, b.states) and np.array_equal(a.covs, b.covs)
+    assert c_fast.repairs.as_dict() == c_slow.repairs.as_dict()
+    assert c_fast.stats == c_slow.stats

@@ -218,3 +218,180 @@ def test_nearest_in_time_matches_the_sort_with_ties(rng) -> None:
         for g, w in zip(got, want, strict=True):
             np.testing.assert_array_equal(g, w)
         assert len(np.unique(got[1])) == len(got[1])  # each other sample once
+
+
+def _cost(rng, t: int, nr: int, nc: int) -> np.ndarray:
+    """Random costs: continuous, small integers (many ties) or with infeasible entries."""
+    if t % 3 == 0:
+        return rng.random((nr, nc))
+    if t % 3 == 1:
+        return rng.integers(0, 3, (nr, nc)).astype(float)
+    c = 100 * rng.random((nr, nc))
+    c[rng.random((nr, nc)) < 0.4] = np.inf
+    return c
+
+
+def test_lsap_gives_scipys_pairs_ties_included(rng) -> None:
+    from scipy.optimize import linear_sum_assignment
+
+    for t in range(3000):
+        c = _cost(rng, t - t % 3, *rng.integers(1, 7, 2))  # finite kinds only
+        a, b = linear_sum_assignment(c)
+        a2, b2 = kernels.lsap(c)
+        np.testing.assert_array_equal(a2, a)
+        np.testing.assert_array_equal(b2, b)
+
+
+def test_gated_assign_gives_the_pairs_of_assign(rng) -> None:
+    from oracle_radar.association.assignment import assign
+
+    for t in range(3000):
+        c = _cost(rng, t, *rng.integers(1, 7, 2))
+        c[c > 90] = np.nan if t % 2 else c[c > 90]
+        a, b = assign(c, 50.0)
+        a2, b2 = kernels.gated_assign(c, 50.0)
+        np.testing.assert_array_equal(a2, a)
+        np.testing.assert_array_equal(b2, b)
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 127, 128, 129, 300, 1001, 4097])
+def test_pairwise_sum_is_numpys_sum_to_the_bit(rng, n: int) -> None:
+    x = np.exp(10 * rng.normal(size=n))
+    assert kernels._pairwise_sum(x, n) == x.sum()
+
+
+def test_gated_costs_are_the_solved_distances_inside_the_bound(rng) -> None:
+    xa, xb = rng.normal(size=(7, 4)), rng.normal(size=(9, 4))
+    Ca, Cb = 0.05 * _spd(rng, 7, spread=0.5), 0.05 * _spd(rng, 9, spread=0.5)
+    gate = 9.0
+    D = kernels.gated_costs(xa, Ca, xb, Cb, gate)
+    for i in range(7):
+        for j in range(9):
+            dx = xa[i] - xb[j]
+            d = dx @ np.linalg.solve(Ca[i] + Cb[j], dx)
+            bound = (dx[:2] ** 2).sum() / (np.trace(Ca[i][:2, :2]) + np.trace(Cb[j][:2, :2]))
+            if bound <= gate:
+                assert D[i, j] == pytest.approx(d, rel=1e-10)
+            else:
+                assert D[i, j] == np.inf and d > gate  # the bound only drops pairs outside
+    assert np.isfinite(D).any() and np.isinf(D).any()
+
+
+def test_assign_per_radar_is_an_optimal_assignment_of_each_radar(rng) -> None:
+    """Each radar's pairs: as many, and as cheap in total, as one gated Hungarian over all of
+    that radar's tracks and the central tracks it has not fed; no central track takes two
+    tracks of one radar, no track goes twice."""
+    from oracle_radar.association.assignment import assign
+
+    for _t in range(400):
+        M, N, R = rng.integers(1, 6), rng.integers(1, 9), rng.integers(1, 4)
+        D = 100 * rng.random((M, N))
+        D[rng.random((M, N)) < 0.5] = np.inf
+        radar = rng.integers(0, R, N)
+        taken = rng.random((M, R)) < 0.2
+        c, s = kernels.assign_per_radar(D, taken, radar, np.full(N, -1), 80.0, 0.0)
+        assert len(set(s.tolist())) == len(s)
+        assert len(set(zip(c.tolist(), radar[s].tolist(), strict=True))) == len(c)
+        assert not taken[c, radar[s]].any() and (D[c, s] <= 80.0).all()
+        for r in range(R):
+            cols = np.flatnonzero(radar == r)
+            sub = np.where(taken[:, [r]], np.inf, D[:, cols])
+            a, b = assign(sub, 80.0)
+            mine = radar[s] == r
+            assert mine.sum() == len(a)
+            assert D[c[mine], s[mine]].sum() == pytest.approx(sub[a, b].sum(), rel=1e-12)
+
+
+def test_fuse_information_is_the_information_sum(rng) -> None:
+    """Central tracks gain P_s - P_bar (decorrelated pairs) or P_s; the association filters
+    gain P_s: against the textbook sum with inverses."""
+    M, K = 4, 6
+    cx, ax, xs, mx = (rng.normal(size=(n, 4)) for n in (M, M, K, K))
+    cC, aC = 0.1 * _spd(rng, M, spread=0.3), 0.1 * _spd(rng, M, spread=0.3)
+    Cs = 0.1 * _spd(rng, K, spread=0.3)
+    mC = 4 * Cs  # a sensor's older estimate holds less information than its new one
+    pc = np.array([0, 2, 2, 3, 0, 2])
+    same = np.array([True, False, True, True, False, False])
+    u = np.unique(pc)
+    x, C, status = kernels.fuse_information(
+        cx,
+        cC,
+        ax,
+        aC,
+        u,
+        np.searchsorted(u, pc),
+        xs,
+        Cs,
+        same,
+        mx[same],
+        mC[same],
+        -1.0,
+        True,
+        1e-9,
+    )
+    assert status == 0
+    inv = np.linalg.inv
+    for i, c in enumerate(u):
+        k = np.flatnonzero(pc == c)
+        P = inv(cC[c]) + sum(inv(Cs[j]) - (inv(mC[j]) if same[j] else 0) for j in k)
+        y = inv(cC[c]) @ cx[c] + sum(
+            inv(Cs[j]) @ xs[j] - (inv(mC[j]) @ mx[j] if same[j] else 0) for j in k
+        )
+        np.testing.assert_allclose(C[i], inv(P), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(x[i], inv(P) @ y, rtol=1e-9, atol=1e-12)
+        Pa = inv(aC[c]) + sum(inv(Cs[j]) for j in k)
+        ya = inv(aC[c]) @ ax[c] + sum(inv(Cs[j]) @ xs[j] for j in k)
+        np.testing.assert_allclose(C[len(u) + i], inv(Pa), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(x[len(u) + i], inv(Pa) @ ya, rtol=1e-9, atol=1e-12)
+    # an older estimate more certain than the new one leaves an indefinite precision: the
+    # kernel returns nothing and says so (the caller repairs it)
+    _, C2, status = kernels.fuse_information(
+        cx,
+        cC,
+        ax,
+        aC,
+        u,
+        np.searchsorted(u, pc),
+        xs,
+        Cs,
+        same,
+        mx[same],
+        Cs[same] / 50,
+        -1.0,
+        True,
+        1e-9,
+    )
+    assert status == 1 and len(C2) == 0
+
+
+def test_sensor_tracks_is_validity_then_frame_and_prediction(rng) -> None:
+    n = 12
+    x, C = rng.normal(size=(n, 4)), _cv_cov(rng, n)
+    x[3, 1] = np.nan
+    C[5] = -C[5]
+    tids = np.arange(n, dtype=np.int64)
+    tids[7] = 2**32
+    which, dt = rng.integers(0, 2, n), rng.uniform(0, 0.1, n)
+    R = np.array([np.eye(4), np.kron(np.eye(2), [[0.0, -1.0], [1.0, 0.0]])])
+    t = rng.normal(size=(2, 4))
+    ok, xp, Cp, var, n_bad = kernels.sensor_tracks(
+        x, C, tids, which, dt, R, t, 1.5, 1e4, 1e-9, 50.0, True, 1e-9
+    )
+    np.testing.assert_array_equal(np.flatnonzero(~ok), [3, 5, 7])
+    xr, Cr = kernels.to_frame_and_predict(x[ok], C[ok], R, t, which[ok], dt[ok], 1.5)
+    np.testing.assert_array_equal(xp, xr)
+    np.testing.assert_array_equal(Cp, 0.5 * (Cr + Cr.mT))
+    np.testing.assert_array_equal(var, C[ok, 0, 0] + C[ok, 1, 1])
+    assert n_bad == kernels.needs_repair(Cr, 50.0, True, 1e-9)[3]
+
+
+def test_close_pairs_match_numpy(rng) -> None:
+    xy = rng.uniform(0, 2, size=(15, 2))
+    fed = rng.integers(-1, 6, size=(15, 3))
+    a, b, both = kernels.close_pairs(xy, fed, 3, 0.5)
+    dd = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    ii, jj = np.nonzero(dd < 0.5)
+    up = ii < jj
+    np.testing.assert_array_equal(a, ii[up])
+    np.testing.assert_array_equal(b, jj[up])
+    np.testing.assert_array_equal(both, ((fed[a] == fed[b]) & (fed[a] >= 3)).any(axis=1))

@@ -350,6 +350,356 @@ def scatter_add(P, y, rows, dP, dy):
 
 
 @njit(cache=True)
+def fuse_information(cx, cC, ax, aC, u, pos, xs, Cs, same, mx, mC, c_max, scale_free, eps):
+    """A slot's sensor-to-center fusion in information form, all pairs at once: central
+    tracks ``u`` (n,) of ``(cx, cC)`` gain ``P_s - P_bar`` and ``P_s x_s - P_bar x_bar``
+    of each pair ``k`` (sensor track ``(xs[k], Cs[k])`` fused into ``u[pos[k]]``;
+    ``P_bar`` from the sensor's previous estimate, rows of ``(mx, mC)`` in order, only where
+    ``same[k]``), and, when ``ax`` has rows, the association filters ``u`` of ``(ax, aC)``
+    gain ``P_s`` and ``P_s x_s``. The central precisions are symmetrised, inverted, and the
+    covariances symmetrised, exactly as the NumPy path of :class:`FusionCenter` does; the
+    repairs of Sec. V-A are left to it: ``status`` 1 says a central precision, 2 a fused
+    covariance needs PD repair or ridge regularisation (``c_max <= 0``: no ridge), and
+    nothing is returned then. Returns ``(x, C, status)``: the ``J n`` fused rows (central
+    tracks, then association filters)."""
+    n = u.shape[0]
+    J = 2 if ax.shape[0] > 0 else 1
+    X = np.empty((J * n, 4))
+    C = np.empty((J * n, 4, 4))
+    for i in range(n):
+        X[i] = cx[u[i]]
+        C[i] = cC[u[i]]
+        if J == 2:
+            X[n + i] = ax[u[i]]
+            C[n + i] = aC[u[i]]
+    Pu = inv_sym(C)
+    P = Pu.copy()
+    y = matvec(Pu, X)
+    Ps = inv_sym(Cs)
+    dys = matvec(Ps, xs)
+    dP = Ps.copy()
+    dy = dys.copy()
+    if mC.shape[0] > 0:
+        Pbar = inv_sym(mC)
+        ybar = matvec(Pbar, mx)
+        b = 0
+        for k in range(pos.shape[0]):
+            if same[k]:
+                for i in range(4):
+                    dy[k, i] -= ybar[b, i]
+                    for j in range(4):
+                        dP[k, i, j] -= Pbar[b, i, j]
+                b += 1
+    scatter_add(P, y, pos, dP, dy)
+    if J == 2:
+        scatter_add(P, y, pos + n, Ps, dys)
+    Pc, _, _, nb = needs_repair(P[:n].copy(), c_max, scale_free, eps)
+    if nb:
+        return X[:0], C[:0], 1
+    P[:n] = Pc
+    Cn, _, _, nb = needs_repair(inv_sym(P), c_max, scale_free, eps)
+    if nb:
+        return X[:0], C[:0], 2
+    return matvec(Cn, y), Cn, 0
+
+
+@njit(cache=True)
+def sensor_tracks(x, C, tids, ridx, dt, R, t, q, bound, tol, c_max, scale_free, eps):
+    """A slot's sensor tracks made ready to associate: those :func:`valid_tracks` passes
+    with an id in ``[0, 2**32)`` (the rest are dropped: ``ok`` says which), moved into the
+    central frame and propagated (:func:`to_frame_and_predict`), their covariances
+    symmetrised as :func:`needs_repair` does. Returns ``ok``, the kept rows' states,
+    covariances, reported position variances (trace of the position block, before the
+    move), and how many covariances need a Sec. V-A repair (the caller repairs them)."""
+    ok = valid_tracks(x, C, bound, tol)
+    for k in range(x.shape[0]):
+        if tids[k] < 0 or tids[k] >= 4294967296:
+            ok[k] = False
+    keep = np.flatnonzero(ok)
+    xk = np.ascontiguousarray(x[keep])
+    Ck = np.ascontiguousarray(C[keep])
+    var = np.empty(keep.shape[0])
+    for i in range(keep.shape[0]):
+        var[i] = Ck[i, 0, 0] + Ck[i, 1, 1]
+    xp, Cp = to_frame_and_predict(xk, Ck, R, t, ridx[keep], dt[keep], q)
+    Cs, _, _, n_bad = needs_repair(Cp, c_max, scale_free, eps)
+    return ok, xp, Cs, var, n_bad
+
+
+@njit(cache=True)
+def close_pairs(xy, fed, since, dist):
+    """Pairs ``(a, b)``, ``a < b``, of points ``xy`` (n, 2) closer than ``dist`` (row-major
+    order), and whether some column of ``fed`` (n, radars) holds one slot ``>= since`` for
+    both (a radar fed both tracks in one slot of the window)."""
+    n = xy.shape[0]
+    a = np.empty(n * (n - 1) // 2 if n > 1 else 0, dtype=np.int64)
+    b = np.empty_like(a)
+    both = np.zeros(a.shape[0], dtype=np.bool_)
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = xy[i, 0] - xy[j, 0]
+            dy = xy[i, 1] - xy[j, 1]
+            if np.sqrt(dx * dx + dy * dy) < dist:
+                a[k], b[k] = i, j
+                for r in range(fed.shape[1]):
+                    if fed[i, r] == fed[j, r] and fed[i, r] >= since:
+                        both[k] = True
+                k += 1
+    return a[:k], b[:k], both[:k]
+
+
+@njit(cache=True)
+def gated_costs(xa, Ca, xb, Cb, gate):
+    """The (M, N) squared Mahalanobis distances of every row of ``(xa, Ca)`` to every row
+    of ``(xb, Cb)`` (:func:`pair_mahalanobis`), computed only where the pair can be inside
+    ``gate``: ``|dp|^2 <= gate (tr Ca_p + tr Cb_p)`` (``p``: the position block, a lower
+    bound of the distance); ``inf`` elsewhere."""
+    M, N = xa.shape[0], xb.shape[0]
+    D = np.full((M, N), np.inf)
+    one_x = np.empty((1, xa.shape[1]))
+    one_y = np.empty((1, xa.shape[1]))
+    one_A = np.empty((1, xa.shape[1], xa.shape[1]))
+    one_B = np.empty((1, xa.shape[1], xa.shape[1]))
+    for i in range(M):
+        ta = Ca[i, 0, 0] + Ca[i, 1, 1]
+        for j in range(N):
+            d0 = xa[i, 0] - xb[j, 0]
+            d1 = xa[i, 1] - xb[j, 1]
+            if d0 * d0 + d1 * d1 <= gate * (ta + (Cb[j, 0, 0] + Cb[j, 1, 1])):
+                one_x[0] = xa[i]
+                one_y[0] = xb[j]
+                one_A[0] = Ca[i]
+                one_B[0] = Cb[j]
+                D[i, j] = pair_mahalanobis(one_x, one_A, one_y, one_B)[0]
+    return D
+
+
+@njit(cache=True)
+def _pairwise_block(a, lo, n):
+    """NumPy's sum of at most 128 contiguous float64 values ``a[lo:lo + n]``: sequential
+    below 8, else eight running sums added in a tree, then the tail."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r = np.empty(8)
+    for k in range(8):
+        r[k] = a[lo + k]
+    i = 8
+    while i < n - (n % 8):
+        for k in range(8):
+            r[k] += a[lo + i + k]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a, n):
+    """NumPy's pairwise summation of ``a[:n]`` (the order ``np.sum`` adds a contiguous
+    float64 array in: blocks of 128 at most, halves of a multiple of 8 above), so a sum here
+    equals NumPy's to the last bit. NumPy recurses; this walks the same tree with a stack
+    (Numba's disk cache does not keep recursive functions)."""
+    if n <= 128:
+        return _pairwise_block(a, 0, n)
+    los = np.empty(128, dtype=np.int64)
+    ns = np.empty(128, dtype=np.int64)
+    state = np.zeros(128, dtype=np.int64)
+    vals = np.empty(128)
+    top, nv = 0, 0
+    los[0], ns[0], state[0] = 0, n, 0
+    while top >= 0:
+        lo, m = los[top], ns[top]
+        if m <= 128:
+            vals[nv] = _pairwise_block(a, lo, m)
+            nv += 1
+            top -= 1
+            continue
+        n2 = m // 2
+        n2 -= n2 % 8
+        if state[top] == 0:
+            state[top] = 1
+            top += 1
+            los[top], ns[top], state[top] = lo, n2, 0
+        elif state[top] == 1:
+            state[top] = 2
+            top += 1
+            los[top], ns[top], state[top] = lo + n2, m - n2, 0
+        else:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+            top -= 1
+    return vals[0]
+
+
+@njit(cache=True)
+def lsap(cost):
+    """Minimum-cost assignment of a finite (nr, nc) cost matrix: rows ``a`` (ascending)
+    and columns ``b``, ``min(nr, nc)`` pairs. The shortest augmenting path algorithm
+    (Crouse 2016) step for step as SciPy's ``linear_sum_assignment`` runs it, ties
+    included, so both give the same pairs."""
+    nr0, nc0 = cost.shape[0], cost.shape[1]
+    if nr0 == 0 or nc0 == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e.copy()
+    transpose = nc0 < nr0
+    c = cost.T.copy() if transpose else cost.copy()
+    nr, nc = c.shape[0], c.shape[1]
+    u = np.zeros(nr)
+    v = np.zeros(nc)
+    spc = np.empty(nc)
+    path = np.full(nc, -1, dtype=np.int64)
+    col4row = np.full(nr, -1, dtype=np.int64)
+    row4col = np.full(nc, -1, dtype=np.int64)
+    SR = np.zeros(nr, dtype=np.bool_)
+    SC = np.zeros(nc, dtype=np.bool_)
+    remaining = np.empty(nc, dtype=np.int64)
+    for cur in range(nr):
+        for it in range(nc):
+            remaining[it] = nc - it - 1
+        n_rem = nc
+        SR[:] = False
+        SC[:] = False
+        spc[:] = np.inf
+        min_val = 0.0
+        i = cur
+        sink = -1
+        while sink == -1:
+            index = -1
+            lowest = np.inf
+            SR[i] = True
+            for it in range(n_rem):
+                j = remaining[it]
+                r = min_val + c[i, j] - u[i] - v[j]
+                if r < spc[j]:
+                    path[j] = i
+                    spc[j] = r
+                if spc[j] < lowest or (spc[j] == lowest and row4col[j] == -1):
+                    lowest = spc[j]
+                    index = it
+            min_val = lowest
+            j = remaining[index]
+            if row4col[j] == -1:
+                sink = j
+            else:
+                i = row4col[j]
+            SC[j] = True
+            n_rem -= 1
+            remaining[index] = remaining[n_rem]
+        u[cur] += min_val
+        for i in range(nr):
+            if SR[i] and i != cur:
+                u[i] += min_val - spc[col4row[i]]
+        for j in range(nc):
+            if SC[j]:
+                v[j] -= min_val - spc[j]
+        j = sink
+        while True:
+            i = path[j]
+            row4col[j] = i
+            j, col4row[i] = col4row[i], j
+            if i == cur:
+                break
+    if transpose:
+        o = np.argsort(col4row)
+        return col4row[o].astype(np.int64), o.astype(np.int64)
+    return np.arange(nr, dtype=np.int64), col4row
+
+
+@njit(cache=True)
+def gated_assign(cost, gate):
+    """:func:`oracle_radar.association.assignment.assign` compiled: the minimum-cost
+    assignment among pairs with a finite cost ``<= gate``, the most such pairs first (an
+    infeasible pair costs twice the summed feasible costs plus one)."""
+    nr, nc = cost.shape[0], cost.shape[1]
+    feas = np.zeros((nr, nc), dtype=np.bool_)
+    vals = np.empty(nr * nc)
+    k = 0
+    for i in range(nr):
+        for j in range(nc):
+            if np.isfinite(cost[i, j]) and cost[i, j] <= gate:
+                feas[i, j] = True
+                vals[k] = abs(cost[i, j])
+                k += 1
+    if k == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e.copy()
+    big = 2.0 * _pairwise_sum(vals, k) + 1.0
+    c = np.empty((nr, nc))
+    for i in range(nr):
+        for j in range(nc):
+            c[i, j] = cost[i, j] if feas[i, j] else big
+    a, b = lsap(c)
+    keep = np.zeros(a.shape[0], dtype=np.bool_)
+    for t in range(a.shape[0]):
+        keep[t] = feas[a[t], b[t]]
+    return a[keep], b[keep]
+
+
+@njit(cache=True)
+def assign_per_radar(D, taken, radar, prev, gate, bonus):
+    """One slot's sensor-to-center assignment: costs ``D`` (central tracks x sensor
+    tracks), ``taken`` (central tracks x radars: already fed this slot), each sensor
+    track's radar and previous central track (``prev``, -1: none). A pair is feasible
+    inside ``gate`` where its radar has not fed the central track yet. A track with one
+    feasible central track that no other track of its radar can take is assigned as is
+    (in row-major order); the rest are solved per radar, in radar order, by
+    :func:`gated_assign` on the rows any of them can reach (with ``bonus`` taken off each
+    track's previous central track). Returns central and sensor indices of the pairs."""
+    M, N = D.shape[0], D.shape[1]
+    R = taken.shape[1]
+    feas = np.zeros((M, N), dtype=np.bool_)
+    n_col = np.zeros(N, dtype=np.int64)
+    n_row = np.zeros((M, R), dtype=np.int64)
+    for i in range(M):
+        for j in range(N):
+            if D[i, j] <= gate and not taken[i, radar[j]]:
+                feas[i, j] = True
+                n_col[j] += 1
+                n_row[i, radar[j]] += 1
+    oc = np.empty(M * N, dtype=np.int64)
+    os_ = np.empty(M * N, dtype=np.int64)
+    k = 0
+    contested = np.zeros(N, dtype=np.bool_)
+    for i in range(M):
+        for j in range(N):
+            if feas[i, j]:
+                if n_col[j] == 1 and n_row[i, radar[j]] == 1:
+                    oc[k], os_[k] = i, j
+                    k += 1
+                else:
+                    contested[j] = True
+    for r in range(R):
+        cols = np.flatnonzero(contested & (radar == r))
+        if cols.shape[0] == 0:
+            continue
+        reach = np.zeros(M, dtype=np.bool_)
+        for i in range(M):
+            for j in cols:
+                if feas[i, j]:
+                    reach[i] = True
+        rows = np.flatnonzero(reach)
+        sub = np.empty((rows.shape[0], cols.shape[0]))
+        for a in range(rows.shape[0]):
+            for b in range(cols.shape[0]):
+                v = D[rows[a], cols[b]]
+                if bonus != 0.0:
+                    same = 1.0 if prev[cols[b]] == rows[a] else 0.0
+                    v = (v - bonus * same if v <= gate else np.inf) + bonus
+                sub[a, b] = v
+        a, b = gated_assign(sub, gate + bonus)
+        for t in range(a.shape[0]):
+            oc[k], os_[k] = rows[a[t]], cols[b[t]]
+            k += 1
+    return oc[:k], os_[:k]
+
+
+@njit(cache=True)
 def best_per_key(keys, r, mask, n_keys):
     """Of the samples where ``mask`` holds, per key in ``0..n_keys-1`` the one of least
     ``r`` (the lowest index on ties): a boolean mask. Self-calibration's one-sample-per-
@@ -422,5 +772,16 @@ def warm_up() -> None:
     to_frame_and_predict(x, C, C[:1].copy(), x[:1].copy(), which, dt, 0.5)
     scatter_add(C.copy(), x.copy(), which, C, x)
     matvec(C, x)
+    same = np.ones(2, dtype=np.bool_)
+    fuse_information(x, C, x, C, which, which, x, C, same, x, C, 50.0, True, 1e-9)
+    fuse_information(x, C, x[:0], C[:0], which, which, x, C, same, x, C, -1.0, False, 1e-9)
+    tid = np.zeros(2, dtype=np.int64)
+    sensor_tracks(
+        x, C, tid, which, dt, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
+    )
+    close_pairs(x[:, :2].copy(), tid.reshape(2, 1).copy(), 0, 0.35)
+    D = gated_costs(x, C, x, C, 80.0)
+    gated_assign(D, 80.0)
+    assign_per_radar(D, np.zeros((2, 1), dtype=np.bool_), which, which, 80.0, 0.0)
     best_per_key(which, dt, which >= 0, 1)
     nearest_in_time(dt, dt, 0.1)

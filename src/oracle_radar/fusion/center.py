@@ -653,17 +653,31 @@ class FusionCenter:
         dt = np.repeat([tau - msg.t for msg in msgs], counts)
         tids = np.concatenate([msg.track_ids for msg in msgs]).astype(np.int64)
         # bad input (NaN, infinite, not symmetric PSD, beyond MAX_STATE, an id that does not
-        # fit the 32 bits of the memory key) is dropped and counted, never fused
-        x = np.ascontiguousarray(x, dtype=float)
-        C = np.ascontiguousarray(C, dtype=float)
-        ok = kernels.valid_tracks(x, C, MAX_STATE, 1e-9) & (tids >= 0) & (tids < 2**32)
+        # fit the 32 bits of the memory key) is dropped and counted, never fused; the rest
+        # move by blkdiag(R, R) and [t, 0, 0] of their radar and are propagated to tau
+        c = np.ascontiguousarray
+        ok, x, C, var, n_bad = kernels.sensor_tracks(
+            c(x, dtype=float),
+            c(C, dtype=float),
+            tids,
+            ridx,
+            dt,
+            self._Rb,
+            self._tb,
+            float(cfg.q_accel),
+            MAX_STATE,
+            1e-9,
+            -1.0 if cfg.c_max is None else float(cfg.c_max),
+            self.scale_free,
+            1e-9,
+        )
         if not ok.all():
             self.stats.bad_tracks += int((~ok).sum())
-            ridx, x, C, dt, tids = ridx[ok], x[ok], C[ok], dt[ok], tids[ok]
-        var = C[:, 0, 0] + C[:, 1, 1]  # invariant to the rotation below
-        # blkdiag(R, R) and [t, 0, 0] of each track's radar, then propagation to tau
-        x, C = kernels.to_frame_and_predict(x, C, self._Rb, self._tb, ridx, dt, float(cfg.q_accel))
-        C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
+            ridx, tids = ridx[ok], tids[ok]
+        if n_bad:
+            C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
+        else:
+            self.repairs.checked += len(C)
         keys = (ridx << 32) | tids
         return keys, ridx, x, C, var
 
@@ -729,32 +743,12 @@ class FusionCenter:
                 bonus = cfg.id_bonus if gnn else 0.0
                 taken = np.zeros((M, len(self.poses)), dtype=bool)
                 taken[kept_c, ridx[kept_s]] = True
-                feas = (D <= self.gate) & ~taken[:, ridx[rs]]
                 # a track with one feasible central track that no other track of its radar
-                # can take is assigned as is; the Hungarian only solves the contested rest
-                n_col = feas.sum(axis=0)
-                fc, fj = np.nonzero(feas)
-                # feasible tracks of each radar per central track: (M, radars)
-                r_rs = ridx[rs]
-                n_row = np.zeros((M, len(self.poses)), dtype=np.int64)
-                np.add.at(n_row, (fc, r_rs[fj]), 1)
-                sole = (n_col[fj] == 1) & (n_row[fc, r_rs[fj]] == 1)
-                lc, ls = [fc[sole]], [rs[fj[sole]]]
-                is_contested = np.zeros(len(rs), dtype=bool)
-                is_contested[fj[~sole]] = True
-                contested = np.flatnonzero(is_contested)
-                for r in sorted(set(r_rs[contested].tolist())):
-                    cols = contested[r_rs[contested] == r]
-                    rows = np.flatnonzero(feas[:, cols].any(axis=1))
-                    sub = D[np.ix_(rows, cols)]
-                    if bonus:
-                        same = ci[rs[cols]][None, :] == rows[:, None]
-                        sub = np.where(sub <= self.gate, sub - bonus * same, np.inf) + bonus
-                    a, b = assign(sub, self.gate + bonus)
-                    lc.append(rows[a])
-                    ls.append(rs[cols[b]])
-                if lc:
-                    new_c, new_s = np.concatenate(lc), np.concatenate(ls)
+                # can take is assigned as is; one Hungarian per radar solves the contested
+                # rest (compiled: kernels.assign_per_radar)
+                c, j = kernels.assign_per_radar(D, taken, ridx[rs], ci[rs], self.gate, bonus)
+                if len(c):
+                    new_c, new_s = c, rs[j]
                     used_s[new_s] = True
                     self.stats.sc_assigned += len(new_s)
             pc = np.concatenate([kept_c, new_c])
@@ -1071,31 +1065,21 @@ class FusionCenter:
         empty = np.zeros(0, dtype=np.int64)
         if len(idx) < 2:
             return empty, empty, np.zeros(0, dtype=bool)
-        p = self.cx[idx, :2]
-        dd = np.linalg.norm(p[:, None] - p[None, :], axis=-1)
-        ii, jj = np.nonzero(dd < dist_m)
-        upper = ii < jj
-        a, b = idx[ii[upper]], idx[jj[upper]]
-        fa = self.cfed[a]
-        both = ((fa == self.cfed[b]) & (fa >= max(0, self.m - self.keep_n))).any(axis=1)
-        return a, b, both & self.config.merge_veto
+        a, b, both = kernels.close_pairs(
+            np.ascontiguousarray(self.cx[idx, :2]),
+            np.ascontiguousarray(self.cfed[idx]),
+            max(0, self.m - self.keep_n),
+            float(dist_m),
+        )
+        return idx[a], idx[b], both & self.config.merge_veto
 
     def _gated_costs(self, xa, Ca, xb, Cb, gate: float) -> np.ndarray:
         """The (M, N) squared Mahalanobis distances, computed only for pairs that can be
         inside ``gate`` (``inf`` elsewhere): a pair's distance is at least
         ``|dp|^2 / (tr Ca_p + tr Cb_p)`` (``p``: the position block), a cheap bound that
         prunes most pairs of a large scene before any 4x4 solve."""
-        M, N = len(xa), len(xb)
-        D = np.full((M, N), np.inf)
-        if not (M and N):
-            return D
-        dp = xa[:, None, :2] - xb[None, :, :2]
-        ta = Ca[:, 0, 0] + Ca[:, 1, 1]
-        tb = Cb[:, 0, 0] + Cb[:, 1, 1]
-        ii, jj = np.nonzero((dp**2).sum(-1) <= gate * (ta[:, None] + tb[None, :]))
-        if len(ii):
-            D[ii, jj] = self._pair_mahalanobis(xa[ii], Ca[ii], xb[jj], Cb[jj])
-        return D
+        c = np.ascontiguousarray
+        return kernels.gated_costs(c(xa), c(Ca), c(xb), c(Cb), float(gate))
 
     def _pair_mahalanobis(self, xa, Ca, xb, Cb) -> np.ndarray:
         c = np.ascontiguousarray
@@ -1125,7 +1109,8 @@ class FusionCenter:
         """Fuse every sensor-to-center pair of the slot. In information form the paper's
         sequential fusion of one radar after another is a sum, so all pairs are fused at
         once: ``P = P_c + sum_s (P_s - P_bar_s)``, ``y = P_c x_c + sum_s (P_s x_s - P_bar_s
-        x_bar_s)`` (``P_bar`` only for pairs fused into this central track within T_th)."""
+        x_bar_s)`` (``P_bar`` only for pairs fused into this central track within T_th).
+        Compiled (:meth:`_fuse_compiled`) unless a repair is due."""
         cfg = self.config
         xs_, Cs_ = xs[ps], Cs[ps]
         jobs = []
@@ -1136,18 +1121,21 @@ class FusionCenter:
             same = np.zeros(len(pc), dtype=bool)
             fm = found[ps] & recent[ps]
             same[fm] = self.mcentral[midx[ps[fm]]] == self.cid[pc[fm]]
-            Ps = precision(Cs_)
-            dP = Ps.copy()
-            dy = kernels.matvec(Ps, xs_)
-            if same.any():
-                mi = midx[ps[same]]
-                Pbar = precision(self.mC[mi])
-                dP[same] -= Pbar
-                dy[same] -= kernels.matvec(Pbar, self.mx[mi])
             self.stats.decorrelated_fusions += int(same.sum())
             self.stats.independent_fusions += int((~same).sum())
-            jobs.append((self.cx, self.cC, dP, dy, "sc"))
-        if self.gnn:
+            mi = midx[ps[same]]
+            if self._fuse_compiled(pc, xs_, Cs_, same, mi):
+                jobs = None
+            else:
+                Ps = precision(Cs_)
+                dP = Ps.copy()
+                dy = kernels.matvec(Ps, xs_)
+                if same.any():
+                    Pbar = precision(self.mC[mi])
+                    dP[same] -= Pbar
+                    dy[same] -= kernels.matvec(Pbar, self.mx[mi])
+                jobs.append((self.cx, self.cC, dP, dy, "sc"))
+        if jobs is not None and self.gnn:
             # the association filters: every pair fused as if independent
             jobs.append((self.ax, self.aC, Ps, kernels.matvec(Ps, xs_), None))
         if jobs:
@@ -1155,6 +1143,40 @@ class FusionCenter:
         self._mem_store(
             keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau), var[ps], strike
         )
+
+    def _fuse_compiled(self, pc, xs_, Cs_, same, mi) -> bool:
+        """The "decorrelation" rule's :meth:`_add_information` in one compiled kernel
+        (:func:`kernels.fuse_information`), the same arithmetic in the same order. False
+        (nothing changed) when a precision or covariance needs a Sec. V-A repair: the NumPy
+        path then repairs and counts it."""
+        cfg = self.config
+        u = np.unique(pc)
+        c = np.ascontiguousarray
+        ax, aC = (self.ax, self.aC) if self.gnn else (self.cx[:0], self.cC[:0])
+        x, C, status = kernels.fuse_information(
+            self.cx,
+            self.cC,
+            ax,
+            aC,
+            u,
+            np.searchsorted(u, pc),
+            c(xs_),
+            c(Cs_),
+            same,
+            c(self.mx[mi]),
+            c(self.mC[mi]),
+            -1.0 if cfg.c_max is None else float(cfg.c_max),
+            self.scale_free,
+            1e-9,
+        )
+        if status:
+            return False
+        n = len(u)
+        self.cx[u], self.cC[u] = x[:n], C[:n]
+        if self.gnn:
+            self.ax[u], self.aC[u] = x[n:], C[n:]
+        self.repairs.checked += n + len(C)  # as safe() and repair_segments() count them
+        return True
 
     def _add_information(self, pc, jobs) -> None:
         """In place, for each job ``(x, C, dP, dy, site)``: rows ``pc`` of the tracks
