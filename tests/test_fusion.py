@@ -1074,12 +1074,12 @@ def test_the_compiled_fusion_is_the_numpy_fusion_to_the_bit(monkeypatch, associa
     calls = []
 
     def numpy_path(*args):
-        calls.append(real(*args)[2])
-        return args[0][:0], args[1][:0], 1
+        calls.append(real(*(a.copy() for a in args[:4]), *args[4:]))  # on copies
+        return -1
 
     monkeypatch.setattr(kernels, "fuse_information", numpy_path)
     slow, c_slow = fuse_messages(sim.messages, poses, cfg)
-    assert len(calls) > 100 and calls.count(0) > 0.9 * len(calls)
+    assert len(calls) > 100 and sum(n > 0 for n in calls) > 0.9 * len(calls)
     assert len(fast) == len(slow)
     for a, b in zip(fast, slow, strict=True):
         assert a.t == b.t and np.array_equal(a.ids, b.ids)

@@ -312,56 +312,36 @@ def test_fuse_information_is_the_information_sum(rng) -> None:
     mC = 4 * Cs  # a sensor's older estimate holds less information than its new one
     pc = np.array([0, 2, 2, 3, 0, 2])
     same = np.array([True, False, True, True, False, False])
+    mi = np.flatnonzero(same)  # rows of the older estimates, in pair order
+    fx, fC, gx, gC = cx.copy(), cC.copy(), ax.copy(), aC.copy()
+    n = kernels.fuse_information(fx, fC, gx, gC, pc, xs, Cs, same, mx, mC, mi, -1.0, True, 1e-9)
     u = np.unique(pc)
-    x, C, status = kernels.fuse_information(
-        cx,
-        cC,
-        ax,
-        aC,
-        u,
-        np.searchsorted(u, pc),
-        xs,
-        Cs,
-        same,
-        mx[same],
-        mC[same],
-        -1.0,
-        True,
-        1e-9,
-    )
-    assert status == 0
+    assert n == len(u)
     inv = np.linalg.inv
-    for i, c in enumerate(u):
+    for c in range(M):
+        if c not in u:  # untouched
+            assert np.array_equal(fx[c], cx[c]) and np.array_equal(gC[c], aC[c])
+            continue
         k = np.flatnonzero(pc == c)
         P = inv(cC[c]) + sum(inv(Cs[j]) - (inv(mC[j]) if same[j] else 0) for j in k)
         y = inv(cC[c]) @ cx[c] + sum(
             inv(Cs[j]) @ xs[j] - (inv(mC[j]) @ mx[j] if same[j] else 0) for j in k
         )
-        np.testing.assert_allclose(C[i], inv(P), rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(x[i], inv(P) @ y, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(fC[c], inv(P), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(fx[c], inv(P) @ y, rtol=1e-9, atol=1e-12)
         Pa = inv(aC[c]) + sum(inv(Cs[j]) for j in k)
         ya = inv(aC[c]) @ ax[c] + sum(inv(Cs[j]) @ xs[j] for j in k)
-        np.testing.assert_allclose(C[len(u) + i], inv(Pa), rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(x[len(u) + i], inv(Pa) @ ya, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(gC[c], inv(Pa), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(gx[c], inv(Pa) @ ya, rtol=1e-9, atol=1e-12)
     # an older estimate more certain than the new one leaves an indefinite precision: the
-    # kernel returns nothing and says so (the caller repairs it)
-    _, C2, status = kernels.fuse_information(
-        cx,
-        cC,
-        ax,
-        aC,
-        u,
-        np.searchsorted(u, pc),
-        xs,
-        Cs,
-        same,
-        mx[same],
-        Cs[same] / 50,
-        -1.0,
-        True,
-        1e-9,
+    # kernel changes nothing and says so (the caller repairs it)
+    fx, fC, gx, gC = cx.copy(), cC.copy(), ax.copy(), aC.copy()
+    n = kernels.fuse_information(
+        fx, fC, gx, gC, pc, xs, Cs, same, mx, Cs / 50, mi, -1.0, True, 1e-9
     )
-    assert status == 1 and len(C2) == 0
+    assert n == -1
+    for got, was in ((fx, cx), (fC, cC), (gx, ax), (gC, aC)):
+        assert np.array_equal(got, was)
 
 
 def test_sensor_tracks_is_validity_then_frame_and_prediction(rng) -> None:

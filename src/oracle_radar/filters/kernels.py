@@ -350,18 +350,20 @@ def scatter_add(P, y, rows, dP, dy):
 
 
 @njit(cache=True)
-def fuse_information(cx, cC, ax, aC, u, pos, xs, Cs, same, mx, mC, c_max, scale_free, eps):
-    """A slot's sensor-to-center fusion in information form, all pairs at once: central
-    tracks ``u`` (n,) of ``(cx, cC)`` gain ``P_s - P_bar`` and ``P_s x_s - P_bar x_bar``
-    of each pair ``k`` (sensor track ``(xs[k], Cs[k])`` fused into ``u[pos[k]]``;
-    ``P_bar`` from the sensor's previous estimate, rows of ``(mx, mC)`` in order, only where
-    ``same[k]``), and, when ``ax`` has rows, the association filters ``u`` of ``(ax, aC)``
-    gain ``P_s`` and ``P_s x_s``. The central precisions are symmetrised, inverted, and the
-    covariances symmetrised, exactly as the NumPy path of :class:`FusionCenter` does; the
-    repairs of Sec. V-A are left to it: ``status`` 1 says a central precision, 2 a fused
-    covariance needs PD repair or ridge regularisation (``c_max <= 0``: no ridge), and
-    nothing is returned then. Returns ``(x, C, status)``: the ``J n`` fused rows (central
-    tracks, then association filters)."""
+def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_free, eps):
+    """A slot's sensor-to-center fusion in information form, all pairs at once, in place:
+    each central track ``pc[k]`` of ``(cx, cC)`` gains ``P_s - P_bar`` and ``P_s x_s -
+    P_bar x_bar`` of pair ``k`` (sensor track ``(xs[k], Cs[k])``; ``P_bar`` from the
+    sensor's previous estimate, rows ``mi`` of ``(mx, mC)`` in turn, only where
+    ``same[k]``), and, when ``ax`` has rows, the association filters ``pc[k]`` of ``(ax,
+    aC)`` gain ``P_s`` and ``P_s x_s``. The central precisions are symmetrised, inverted,
+    and the covariances symmetrised, exactly as the NumPy path of :class:`FusionCenter`
+    does. The repairs of Sec. V-A are left to that path: when a central precision or a
+    fused covariance needs PD repair or ridge regularisation (``c_max <= 0``: no ridge),
+    nothing is changed and -1 returned. Returns how many tracks were fused (of each
+    kind)."""
+    u = np.unique(pc)
+    pos = np.searchsorted(u, pc)
     n = u.shape[0]
     J = 2 if ax.shape[0] > 0 else 1
     X = np.empty((J * n, 4))
@@ -379,9 +381,9 @@ def fuse_information(cx, cC, ax, aC, u, pos, xs, Cs, same, mx, mC, c_max, scale_
     dys = matvec(Ps, xs)
     dP = Ps.copy()
     dy = dys.copy()
-    if mC.shape[0] > 0:
-        Pbar = inv_sym(mC)
-        ybar = matvec(Pbar, mx)
+    if mi.shape[0] > 0:
+        Pbar = inv_sym(np.ascontiguousarray(mC[mi]))
+        ybar = matvec(Pbar, np.ascontiguousarray(mx[mi]))
         b = 0
         for k in range(pos.shape[0]):
             if same[k]:
@@ -395,12 +397,19 @@ def fuse_information(cx, cC, ax, aC, u, pos, xs, Cs, same, mx, mC, c_max, scale_
         scatter_add(P, y, pos + n, Ps, dys)
     Pc, _, _, nb = needs_repair(P[:n].copy(), c_max, scale_free, eps)
     if nb:
-        return X[:0], C[:0], 1
+        return -1
     P[:n] = Pc
     Cn, _, _, nb = needs_repair(inv_sym(P), c_max, scale_free, eps)
     if nb:
-        return X[:0], C[:0], 2
-    return matvec(Cn, y), Cn, 0
+        return -1
+    xn = matvec(Cn, y)
+    for i in range(n):
+        cx[u[i]] = xn[i]
+        cC[u[i]] = Cn[i]
+        if J == 2:
+            ax[u[i]] = xn[n + i]
+            aC[u[i]] = Cn[n + i]
+    return n
 
 
 @njit(cache=True)
@@ -773,8 +782,8 @@ def warm_up() -> None:
     scatter_add(C.copy(), x.copy(), which, C, x)
     matvec(C, x)
     same = np.ones(2, dtype=np.bool_)
-    fuse_information(x, C, x, C, which, which, x, C, same, x, C, 50.0, True, 1e-9)
-    fuse_information(x, C, x[:0], C[:0], which, which, x, C, same, x, C, -1.0, False, 1e-9)
+    fuse_information(x, C, x, C, which, x, C, same, x, C, which, 50.0, True, 1e-9)
+    fuse_information(x, C, x[:0], C[:0], which, x, C, same, x, C, which, -1.0, False, 1e-9)
     tid = np.zeros(2, dtype=np.int64)
     sensor_tracks(
         x, C, tid, which, dt, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9

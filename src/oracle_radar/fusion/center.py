@@ -621,6 +621,11 @@ class FusionCenter:
             )
         )
         idx, found = self._mem_lookup(keys)
+        if found.all():  # the common slot: every track is known
+            self.mx[idx], self.mC[idx], self.mt[idx] = x, C, t
+            self.mcentral[idx], self.mfused_t[idx] = central, fused_t
+            self.mvar[idx], self.mstrike[idx] = var, strike
+            return
         fi = idx[found]
         for f in self._MEM[1:]:
             getattr(self, f)[fi] = rows[f][found]
@@ -1150,32 +1155,26 @@ class FusionCenter:
         (nothing changed) when a precision or covariance needs a Sec. V-A repair: the NumPy
         path then repairs and counts it."""
         cfg = self.config
-        u = np.unique(pc)
-        c = np.ascontiguousarray
         ax, aC = (self.ax, self.aC) if self.gnn else (self.cx[:0], self.cC[:0])
-        x, C, status = kernels.fuse_information(
+        n = kernels.fuse_information(
             self.cx,
             self.cC,
             ax,
             aC,
-            u,
-            np.searchsorted(u, pc),
-            c(xs_),
-            c(Cs_),
+            pc,
+            np.ascontiguousarray(xs_),
+            np.ascontiguousarray(Cs_),
             same,
-            c(self.mx[mi]),
-            c(self.mC[mi]),
+            self.mx,
+            self.mC,
+            mi,
             -1.0 if cfg.c_max is None else float(cfg.c_max),
             self.scale_free,
             1e-9,
         )
-        if status:
+        if n < 0:
             return False
-        n = len(u)
-        self.cx[u], self.cC[u] = x[:n], C[:n]
-        if self.gnn:
-            self.ax[u], self.aC[u] = x[n:], C[n:]
-        self.repairs.checked += n + len(C)  # as safe() and repair_segments() count them
+        self.repairs.checked += (3 if self.gnn else 2) * n  # as safe(), repair_segments()
         return True
 
     def _add_information(self, pc, jobs) -> None:
