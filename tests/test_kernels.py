@@ -83,6 +83,34 @@ def test_repair_flags_match_eigvalsh(rng) -> None:
             assert ref_pd.any() and (ref_cond.any() or c_max < 0)  # both kinds occur
 
 
+def test_the_shortcuts_past_the_eigenvalues_never_decide_otherwise(rng) -> None:
+    """Gershgorin's discs (needs_repair) and a successful Cholesky (psd_mask) skip the
+    eigenvalues only where these would agree: on matrices around both thresholds, every
+    shortcut taken matches eigvalsh, and both shortcuts are taken often."""
+    base = np.concatenate([_cv_cov(rng, 300), _spd(rng, 300, spread=1.0)])
+    sd = np.sqrt(np.diagonal(base, axis1=1, axis2=2))
+    R = base / (sd[:, :, None] * sd[:, None, :])
+    # correlation matrices squeezed towards and past singular (cond near and above 50)
+    R = np.concatenate([R, *(t * R + (1 - t) * np.eye(4) for t in (1.2, 1.5, 3.0))])
+    R = 0.5 * (R + R.mT)
+    W = np.empty((4, 4))
+    took_g = took_c = 0
+    for c_max in (50.0, 5.0, -1.0):
+        for M in R:
+            w = np.linalg.eigvalsh(M)
+            if kernels._surely_well_conditioned(M, c_max, 1e-9):
+                took_g += 1
+                assert w[0] > 1e-9 * max(np.abs(w).max(), 1.0)
+                assert c_max <= 0 or w[-1] <= c_max * w[0]
+            if c_max < 0 and kernels._cholesky_succeeds(M, W):
+                took_c += 1
+                assert w[0] >= -1e-9 * max(1.0, abs(w[-1]))
+    assert took_g > 300 and took_c > 300
+    w = np.linalg.eigvalsh(R)
+    assert (w[:, 0] <= 0).sum() > 300 and (w[:, -1] > 50 * w[:, 0]).sum() > 300  # both sides
+    assert not kernels._cholesky_succeeds(np.diag([1.0, 1.0, -1e-3, 1.0]), W)
+
+
 def test_psd_mask_matches_its_definition(rng) -> None:
     # positive definite, then negative definite (every eigenvalue taken below 0)
     S = _spd(rng, 50)
@@ -375,3 +403,32 @@ def test_close_pairs_match_numpy(rng) -> None:
     np.testing.assert_array_equal(a, ii[up])
     np.testing.assert_array_equal(b, jj[up])
     np.testing.assert_array_equal(both, ((fed[a] == fed[b]) & (fed[a] >= 3)).any(axis=1))
+
+
+def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(rng.uniform(0, 4, size=(30, 2)))
+    xy = rng.uniform(-1, 5, size=(200, 2))
+    eq = hull.equations
+    ref = (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1)
+    np.testing.assert_allclose(kernels.outside_by(eq, xy), ref, rtol=0, atol=1e-12)
+    inside = ref <= 0
+    assert inside.any() and (~inside).any()
+    # shared: two or more radars fed the track since slot 5 (or warm: all); lone: exactly one
+    n = 40
+    xy = rng.uniform(-1, 5, size=(n, 2))
+    c = rng.random(n) < 0.8
+    fed = rng.integers(0, 10, size=(n, 3))
+    recent = (fed >= 5).sum(axis=1)
+    for warm in (False, True):
+        shared, lone, pts = kernels.shared_cells(xy, c, fed, 5, warm, 0.25, eq)
+        np.testing.assert_array_equal(shared, c & ((recent >= 2) | warm))
+        np.testing.assert_array_equal(lone, c & (recent == 1))
+        cell = np.floor(xy[shared] / 0.25)
+        corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], dtype=float)
+        allc = (cell[:, None, :] + corners[None]).reshape(-1, 2) * 0.25
+        out = allc[(allc @ eq[:, :2].T + eq[:, 2]).max(axis=1) > 1e-9]
+        np.testing.assert_array_equal(pts, out)
+        every = kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
+        np.testing.assert_array_equal(every, allc)

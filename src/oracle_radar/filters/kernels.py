@@ -113,6 +113,29 @@ def eig_range(A, W):
 
 
 @njit(cache=True)
+def _surely_well_conditioned(M, c_max, eps):
+    """Whether Gershgorin's discs prove that the symmetric (d, d) matrix ``M`` needs
+    neither repair of :func:`needs_repair`: every eigenvalue lies in ``[lo, hi]``, ``lo =
+    min_i (M_ii - sum_j!=i |M_ij|)``, ``hi`` the like maximum; with a margin far above the
+    rounding of :func:`eig_range`, so a True here is what the eigenvalues would say (a
+    False only means: compute them)."""
+    d = M.shape[0]
+    lo = np.inf
+    hi = -np.inf
+    for i in range(d):
+        r = 0.0
+        for j in range(d):
+            if j != i:
+                r += abs(M[i, j])
+        lo = min(lo, M[i, i] - r)
+        hi = max(hi, M[i, i] + r)
+    scale = max(abs(hi), 1.0)
+    if not lo > eps * scale + 1e-12 * scale:
+        return False
+    return c_max <= 0.0 or hi < c_max * lo * (1.0 - 1e-12)
+
+
+@njit(cache=True)
 def needs_repair(C, c_max, scale_free, eps):
     """Of (n, d, d) matrices, symmetrised, which are not positive definite (smallest
     eigenvalue ``<= eps * max(1, |largest|)``, Eq. 16) and which are PD but have a
@@ -143,6 +166,8 @@ def needs_repair(C, c_max, scale_free, eps):
         for i in range(d):
             for j in range(d):
                 M[i, j] = Cs[k, i, j] / (sd[i] * sd[j]) if scale_free else Cs[k, i, j]
+        if _surely_well_conditioned(M, c_max, eps):  # most matrices: no eigenvalues
+            continue
         lo, hi = eig_range(M, W)
         scale = max(max(abs(lo), abs(hi)), 1.0)
         bad_pd[k] = lo <= eps * scale
@@ -151,6 +176,29 @@ def needs_repair(C, c_max, scale_free, eps):
         if bad_pd[k] or bad_cond[k]:
             n_bad += 1
     return Cs, bad_pd, bad_cond, n_bad
+
+
+@njit(cache=True)
+def _cholesky_succeeds(S, L):
+    """Whether the Cholesky factorisation of the symmetric (d, d) ``S`` (into the work
+    matrix ``L``) meets only positive pivots. It is backward stable, so then ``S`` is
+    positive definite up to rounding of order ``1e-16 |S|``: far inside :func:`psd_mask`'s
+    bound ``-tol max(1, |largest eigenvalue|)`` (a False only means: compute the
+    eigenvalues)."""
+    d = S.shape[0]
+    for j in range(d):
+        s = S[j, j]
+        for m in range(j):
+            s -= L[j, m] * L[j, m]
+        if not s > 0.0:
+            return False
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, d):
+            s = S[i, j]
+            for m in range(j):
+                s -= L[i, m] * L[j, m]
+            L[i, j] = s / L[j, j]
+    return True
 
 
 @njit(cache=True)
@@ -171,6 +219,8 @@ def _psd_one(P, tol, S, W):
     for i in range(d):
         for j in range(d):
             S[i, j] = 0.5 * (P[i, j] + P[j, i])
+    if _cholesky_succeeds(S, W):  # positive definite to rounding: far inside the bound
+        return True
     lo, hi = eig_range(S, W)
     return lo >= -tol * max(1.0, abs(hi))
 
@@ -709,6 +759,57 @@ def assign_per_radar(D, taken, radar, prev, gate, bonus):
 
 
 @njit(cache=True)
+def outside_by(eq, xy):
+    """How far each point ``xy`` (n, 2) lies outside a convex hull with facet equations
+    ``eq`` (F, 3), rows ``(nx, ny, c)`` with ``n . p + c <= 0`` inside (SciPy's
+    ``ConvexHull.equations``): the largest ``n . p + c`` (m; <= 0 inside; exact off the
+    corners)."""
+    out = np.full(xy.shape[0], -np.inf)
+    for i in range(xy.shape[0]):
+        for f in range(eq.shape[0]):
+            v = xy[i, 0] * eq[f, 0] + xy[i, 1] * eq[f, 1] + eq[f, 2]
+            if v > out[i]:
+                out[i] = v
+    return out
+
+
+@njit(cache=True)
+def shared_cells(xy, c, fed, since, warm, cell, eq):
+    """The fusion center's shared area, one slot: of the tracks ``c`` (mask), those two or
+    more radars fed in a slot ``>= since`` (columns of ``fed``; every one of them when
+    ``warm``) are ``shared``, those exactly one radar fed are ``lone``. Returns both masks
+    and the corners of the ``cell`` m grid cells of the shared tracks' positions ``xy``
+    that lie outside the hull ``eq`` (:func:`outside_by` ``> 1e-9``; no rows: every
+    corner)."""
+    n = xy.shape[0]
+    shared = np.zeros(n, dtype=np.bool_)
+    lone = np.zeros(n, dtype=np.bool_)
+    pts = np.empty((4 * n, 2))
+    one = np.empty((1, 2))
+    k = 0
+    for i in range(n):
+        if not c[i]:
+            continue
+        recent = 0
+        for r in range(fed.shape[1]):
+            if fed[i, r] >= since:
+                recent += 1
+        lone[i] = recent == 1
+        if not (recent >= 2 or warm):
+            continue
+        shared[i] = True
+        cx = np.floor(xy[i, 0] / cell)
+        cy = np.floor(xy[i, 1] / cell)
+        for q in range(4):
+            one[0, 0] = (cx + (q % 2)) * cell
+            one[0, 1] = (cy + (q // 2)) * cell
+            if eq.shape[0] == 0 or outside_by(eq, one)[0] > 1e-9:
+                pts[k] = one[0]
+                k += 1
+    return shared, lone, pts[:k]
+
+
+@njit(cache=True)
 def best_per_key(keys, r, mask, n_keys):
     """Of the samples where ``mask`` holds, per key in ``0..n_keys-1`` the one of least
     ``r`` (the lowest index on ties): a boolean mask. Self-calibration's one-sample-per-
@@ -792,5 +893,9 @@ def warm_up() -> None:
     D = gated_costs(x, C, x, C, 80.0)
     gated_assign(D, 80.0)
     assign_per_radar(D, np.zeros((2, 1), dtype=np.bool_), which, which, 80.0, 0.0)
+    sh = shared_cells(
+        x[:, :2].copy(), which >= 0, tid.reshape(2, 1).copy(), 0, True, 0.25, x[:0, :3].copy()
+    )
+    outside_by(np.ones((3, 3)), sh[2])
     best_per_key(which, dt, which >= 0, 1)
     nearest_in_time(dt, dt, 0.1)

@@ -964,26 +964,31 @@ class FusionCenter:
         One radar alone sees a wall reflection's ghost behind the wall, where no two radars
         ever agree on anyone."""
         # (cfed is -1 for a radar that never fed the track: not recent in the first slots)
-        recent = (self.cfed >= max(0, self.m - self.keep_n)).sum(axis=1)
         # warm-up: in the first deletion window nothing is learned yet, and every confirmed
         # track counts as shared (where people are at the start seeds the area)
         warm = self.m < self.keep_n and len(self.poses) >= 2
-        shared = c & ((recent >= 2) | warm)
-        if shared.any():
-            self.cshared |= shared
-            pts = _cell_corners(self.cx[shared, :2])  # a cell's corners always span an area
-            if self._shared is not None:  # only corners outside the hull widen it
-                pts = pts[_outside_by(self._shared, pts) > 1e-9]
-                if len(pts):
-                    pts = np.concatenate([self._shared.points[self._shared.vertices], pts])
-            if len(pts):
-                self._shared = ConvexHull(pts)
-        lone = c & (recent == 1) & ~self.cshared
+        hull = self._shared
+        shared, lone, pts = kernels.shared_cells(
+            np.ascontiguousarray(self.cx[:, :2]),
+            c,
+            self.cfed,
+            max(0, self.m - self.keep_n),
+            warm,
+            SHARED_CELL_M,
+            np.zeros((0, 3)) if hull is None else hull.equations,
+        )
+        if len(pts):  # a cell's corners always span an area; only those outside widen it
+            if hull is not None:
+                pts = np.concatenate([hull.points[hull.vertices], pts])
+            self._shared = ConvexHull(pts)
+        self.cshared |= shared
+        lone &= ~self.cshared
         if self._shared is None or not lone.any():
             return np.zeros(len(c), dtype=bool)
         idx = np.flatnonzero(lone)
         out = np.zeros(len(c), dtype=bool)
-        out[idx] = _outside_by(self._shared, self.cx[idx, :2]) > margin_m
+        xy = np.ascontiguousarray(self.cx[idx, :2])
+        out[idx] = kernels.outside_by(self._shared.equations, xy) > margin_m
         return out
 
     def _shadowed(self, dist_m: float) -> np.ndarray:
@@ -1282,21 +1287,6 @@ def _cv_predict(x, C, dt, q: float):
 
 #: The grid (m) on which the area the radars share is remembered.
 SHARED_CELL_M = 0.25
-
-
-def _cell_corners(xy: np.ndarray) -> np.ndarray:
-    """The corners ``(4 n, 2)`` of the :data:`SHARED_CELL_M` grid cells of points ``xy``."""
-    corners = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], dtype=float)
-    cell = np.floor(xy / SHARED_CELL_M)
-    return (cell[:, None, :] + corners[None]).reshape(-1, 2) * SHARED_CELL_M
-
-
-def _outside_by(hull: ConvexHull, xy: np.ndarray) -> np.ndarray:
-    """How far each point of ``xy`` lies outside ``hull`` (m; <= 0 inside): scipy's
-    ``equations`` are rows ``(nx, ny, c)`` with ``n . p + c <= 0`` inside, so the largest
-    ``n . p + c`` bounds the distance outside (exact off the corners)."""
-    eq = hull.equations
-    return (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1)
 
 
 def fuse_messages(
