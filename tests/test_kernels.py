@@ -432,3 +432,24 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
         np.testing.assert_array_equal(pts, out)
         every = kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
         np.testing.assert_array_equal(every, allc)
+
+
+def test_mn_decide_compiled_matches_the_numpy_rules(rng) -> None:
+    from oracle_radar.sensor.lifecycle import mn_decide, mn_decide_numpy, push_hits
+
+    hits = np.zeros(200, dtype=np.uint64)
+    age = np.zeros(200, dtype=np.int64)
+    conf = np.zeros(200, dtype=bool)
+    seen = set()
+    for _step in range(80):
+        hits = push_hits(hits, rng.random(200) < rng.uniform(0.2, 0.9, 200))
+        age += 1
+        for rules in ((1, 1, 1, 10), (2, 3, 2, 10), (3, 5, 1, 62), (1, 1, 1, 3)):
+            kw = dict(zip(("confirm_m", "confirm_n", "keep_m", "keep_n"), rules, strict=True))
+            a, b = mn_decide(hits, age, conf, **kw), mn_decide_numpy(hits, age, conf, **kw)
+            np.testing.assert_array_equal(a[0], b[0])
+            np.testing.assert_array_equal(a[1], b[1])
+            seen |= {("newly", bool(x)) for x in a[0]} | {("dead", bool(x)) for x in a[1]}
+        conf |= mn_decide(hits, age, conf, confirm_m=2, confirm_n=3, keep_m=2, keep_n=10)[0]
+        conf[rng.random(200) < 0.05] = False
+    assert len(seen) == 4  # both outcomes of both rules occur

@@ -810,6 +810,36 @@ def shared_cells(xy, c, fed, since, warm, cell, eq):
 
 
 @njit(cache=True)
+def _popcount(v):
+    """Set bits of a uint64."""
+    c = 0
+    while v:
+        v &= v - np.uint64(1)
+        c += 1
+    return c
+
+
+@njit(cache=True)
+def mn_decide(hits, age, confirmed, confirm_m, confirm_n, keep_m, keep_n):
+    """The m/n rules of :mod:`oracle_radar.sensor.lifecycle` on hit histories (uint64 bit
+    masks, bit 0 the latest frame), ages and confirmation flags: ``(newly confirmed,
+    dead)``."""
+    n = hits.shape[0]
+    newly = np.zeros(n, dtype=np.bool_)
+    dead = np.zeros(n, dtype=np.bool_)
+    mc = np.uint64((1 << confirm_n) - 1)
+    mk = np.uint64((1 << keep_n) - 1)
+    for i in range(n):
+        n_c = _popcount(hits[i] & mc)
+        newly[i] = not confirmed[i] and n_c >= confirm_m
+        if confirmed[i] or newly[i]:
+            dead[i] = age[i] >= keep_n and _popcount(hits[i] & mk) < keep_m
+        else:
+            dead[i] = min(age[i], confirm_n) - n_c > confirm_n - confirm_m
+    return newly, dead
+
+
+@njit(cache=True)
 def best_per_key(keys, r, mask, n_keys):
     """Of the samples where ``mask`` holds, per key in ``0..n_keys-1`` the one of least
     ``r`` (the lowest index on ties): a boolean mask. Self-calibration's one-sample-per-
@@ -897,5 +927,6 @@ def warm_up() -> None:
         x[:, :2].copy(), which >= 0, tid.reshape(2, 1).copy(), 0, True, 0.25, x[:0, :3].copy()
     )
     outside_by(np.ones((3, 3)), sh[2])
+    mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
     best_per_key(which, dt, which >= 0, 1)
     nearest_in_time(dt, dt, 0.1)

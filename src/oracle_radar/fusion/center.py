@@ -52,6 +52,7 @@ new estimate.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -435,7 +436,7 @@ class FusionCenter:
     # ------------------------------------------------------------------ input
     def slot_of(self, t: float) -> int:
         """Index m of the slot ``(tau_{m-1}, tau_m]`` that contains radar time ``t``."""
-        return int(np.ceil((t - self.t0) / self.T - 1e-9))
+        return math.ceil((t - self.t0) / self.T - 1e-9)
 
     def tau(self, m: int) -> float:
         return self.t0 + m * self.T
@@ -502,7 +503,7 @@ class FusionCenter:
 
     def _validated(self, msg: RadarMessage) -> RadarMessage | None:
         """Cheap checks at push time; covariances are checked for PSD per slot, batched."""
-        if not np.isfinite(msg.t):
+        if not math.isfinite(msg.t):
             self.stats.malformed += 1
             return None
         return msg
@@ -610,9 +611,19 @@ class FusionCenter:
         found[found] = self.mkey[idx[found]] == keys[found]
         return idx, found
 
-    def _mem_store(self, keys, x, C, t, central, fused_t, var, strike=None) -> None:
+    def _mem_store(self, keys, x, C, t, central, fused_t, var, strike=None, found_at=None) -> None:
+        """Remember each sensor track's last fused state; ``found_at``: the
+        :meth:`_mem_lookup` of ``keys``, when the memory has not changed since."""
         if strike is None:
             strike = np.zeros(len(keys), dtype=np.int64)
+        idx, found = self._mem_lookup(keys) if found_at is None else found_at
+        if found.all():  # the common slot: every track is known
+            self.mx[idx], self.mC[idx], self.mt[idx] = x, C, t
+            self.mcentral[idx], self.mfused_t[idx] = central, fused_t
+            self.mvar[idx], self.mstrike[idx] = var, strike
+            return
+        if np.ndim(fused_t) == 0:
+            fused_t = np.full(len(keys), fused_t)
         rows = dict(
             zip(
                 self._MEM,
@@ -620,12 +631,6 @@ class FusionCenter:
                 strict=True,
             )
         )
-        idx, found = self._mem_lookup(keys)
-        if found.all():  # the common slot: every track is known
-            self.mx[idx], self.mC[idx], self.mt[idx] = x, C, t
-            self.mcentral[idx], self.mfused_t[idx] = central, fused_t
-            self.mvar[idx], self.mstrike[idx] = var, strike
-            return
         fi = idx[found]
         for f in self._MEM[1:]:
             getattr(self, f)[fi] = rows[f][found]
@@ -1150,8 +1155,17 @@ class FusionCenter:
             jobs.append((self.ax, self.aC, Ps, kernels.matvec(Ps, xs_), None))
         if jobs:
             self._add_information(pc, jobs)
+        # (the memory is as the slot looked it up: the fusion is its first change)
         self._mem_store(
-            keys[ps], xs_, Cs_, tau, self.cid[pc], np.full(len(ps), tau), var[ps], strike
+            keys[ps],
+            xs_,
+            Cs_,
+            tau,
+            self.cid[pc],
+            tau,
+            var[ps],
+            strike,
+            found_at=(midx[ps], found[ps]),
         )
 
     def _fuse_compiled(self, pc, xs_, Cs_, same, mi) -> bool:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from oracle_radar.filters import kernels
+
 _MASK62 = np.uint64((1 << 62) - 1)
 
 
@@ -34,7 +36,31 @@ def mn_decide(
     keep_m: int,
     keep_n: int,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(newly_confirmed, dead)`` masks of the m/n rules for tracks of the given ages."""
+    """``(newly_confirmed, dead)`` masks of the m/n rules for tracks of the given ages
+    (compiled: :func:`oracle_radar.filters.kernels.mn_decide`; the NumPy form of the rules
+    is :func:`mn_decide_numpy`)."""
+    return kernels.mn_decide(
+        np.ascontiguousarray(hits, dtype=np.uint64),
+        np.ascontiguousarray(age, dtype=np.int64),
+        np.ascontiguousarray(confirmed, dtype=bool),
+        int(confirm_m),
+        int(confirm_n),
+        int(keep_m),
+        int(keep_n),
+    )
+
+
+def mn_decide_numpy(
+    hits: np.ndarray,
+    age: np.ndarray,
+    confirmed: np.ndarray,
+    *,
+    confirm_m: int,
+    confirm_n: int,
+    keep_m: int,
+    keep_n: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`mn_decide` in NumPy (the reference its compiled form is tested against)."""
     n_c = count_hits(hits, confirm_n)
     newly = ~confirmed & (n_c >= confirm_m)
     conf = confirmed | newly
