@@ -453,3 +453,102 @@ def test_mn_decide_compiled_matches_the_numpy_rules(rng) -> None:
         conf |= mn_decide(hits, age, conf, confirm_m=2, confirm_n=3, keep_m=2, keep_n=10)[0]
         conf[rng.random(200) < 0.05] = False
     assert len(seen) == 4  # both outcomes of both rules occur
+
+
+def test_manage_tracks_is_push_then_the_numpy_rules(rng) -> None:
+    from oracle_radar.sensor.lifecycle import mn_decide_numpy, push_hits
+
+    hits = rng.integers(0, 2**62, 300, dtype=np.int64).astype(np.uint64)
+    hit = rng.random(300) < 0.5
+    age, conf = rng.integers(0, 40, 300), rng.random(300) < 0.5
+    h, a, newly, dead = kernels.manage_tracks(hits, hit, age, conf, 2, 3, 2, 10)
+    np.testing.assert_array_equal(h, push_hits(hits, hit))
+    np.testing.assert_array_equal(a, age + 1)
+    ref = mn_decide_numpy(h, a, conf, confirm_m=2, confirm_n=3, keep_m=2, keep_n=10)
+    np.testing.assert_array_equal(newly, ref[0])
+    np.testing.assert_array_equal(dead, ref[1])
+    assert newly.any() and dead.any() and not dead.all()
+
+
+def _report_mask_numpy(conf, fed, age, xy, m, T, unfed_s, since, dist, veto):
+    """The reporting rules in NumPy and Python (the reference of kernels.report_mask)."""
+    c = conf.copy()
+    n_unfed = 0
+    if unfed_s >= 0 and c.any():
+        unfed = (m - fed.max(axis=1)) * T > unfed_s
+        n_unfed = int((c & unfed).sum())
+        c &= ~unfed
+    shadow = np.zeros(len(conf), dtype=bool)
+    idx = np.flatnonzero(conf)
+    if dist > 0 and len(idx) > 1:
+        p = xy[idx]
+        ii, jj = np.nonzero(np.linalg.norm(p[:, None] - p[None], axis=-1) < dist)
+        up = ii < jj
+        a, b = idx[ii[up]], idx[jj[up]]
+        both = ((fed[a] == fed[b]) & (fed[a] >= since)).any(axis=1) & veto
+        older_a = age[a] >= age[b]
+        young = np.where(older_a, b, a)[~both]
+        old = np.where(older_a, a, b)[~both]
+        for o, y in sorted(zip(old, young, strict=True), key=lambda t: -age[t[0]]):
+            if not shadow[o]:
+                shadow[y] = True
+    return c & ~shadow, n_unfed, int(shadow.sum())
+
+
+def test_report_mask_matches_the_numpy_rules(rng) -> None:
+    held = [0, 0]
+    for t in range(300):
+        n = rng.integers(0, 12)
+        conf = rng.random(n) < 0.8
+        fed = rng.integers(-1, 30, size=(n, 3))
+        age = rng.integers(0, 6, n)  # ties in age
+        xy = rng.uniform(0, 1.5, size=(n, 2))
+        args = (conf, fed, age, xy, 30, 1 / 15, [-1.0, 0.3][t % 2], 20, 0.35, bool(t % 3))
+        got, ref = kernels.report_mask(*args), _report_mask_numpy(*args)
+        np.testing.assert_array_equal(got[0], ref[0])
+        assert got[1:] == ref[1:]
+        held[0] += got[1]
+        held[1] += got[2]
+    assert held[0] > 0 and held[1] > 0  # both rules held tracks back
+
+
+def test_previous_associations_match_the_lookup(rng) -> None:
+    mkey = np.unique(rng.integers(0, 60, 30))
+    mcentral = rng.integers(-1, 12, len(mkey))
+    mfused_t = rng.uniform(0, 1, len(mkey))
+    cid = np.unique(rng.integers(0, 12, 8))
+    keys = rng.integers(0, 70, 25)
+    idx, found, ci, recent = kernels.previous_associations(
+        cid, mkey, mcentral, mfused_t, keys, 1.0, 0.5
+    )
+    for k in range(len(keys)):
+        hit = np.flatnonzero(mkey == keys[k])
+        assert found[k] == bool(len(hit))
+        if not len(hit):
+            assert ci[k] == -1 and not recent[k]
+            continue
+        assert idx[k] == hit[0] and recent[k] == (1.0 - mfused_t[hit[0]] <= 0.5)
+        where = np.flatnonzero(cid == mcentral[hit[0]])
+        assert ci[k] == (where[0] if len(where) else -1)
+    assert found.any() and (~found).any() and (ci >= 0).any() and recent.any()
+
+
+def test_predict_tracks_and_gnn_assign_are_their_parts(rng) -> None:
+    cx, ax, mx, xs = (rng.normal(size=(n, 4)) for n in (5, 5, 7, 6))
+    cC, aC, mC, Cs = (0.05 * _spd(rng, n, spread=0.3) for n in (5, 5, 7, 6))
+    mt = rng.uniform(0, 1, 7)
+    out = kernels.predict_tracks(cx, cC, ax, aC, mx, mC, mt, 0.1, 1.2, 1.5)
+    ref = (
+        *kernels.cv_predict(cx, cC, np.full(5, 0.1), 1.5),
+        *kernels.cv_predict(ax, aC, np.full(5, 0.1), 1.5),
+        *kernels.cv_predict(mx, mC, 1.2 - mt, 1.5),
+    )
+    for a, b in zip(out, ref, strict=True):
+        np.testing.assert_array_equal(a, b)
+    radar, prev = rng.integers(0, 2, 6), rng.integers(-1, 5, 6)
+    c, s = kernels.gnn_assign(ax, aC, xs, Cs, radar, prev, 2, 80.0, 0.0)
+    D = kernels.gated_costs(ax, aC, xs, Cs, 80.0)
+    c2, s2 = kernels.assign_per_radar(D, np.zeros((5, 2), dtype=bool), radar, prev, 80.0, 0.0)
+    assert len(c) > 1
+    np.testing.assert_array_equal(c, c2)
+    np.testing.assert_array_equal(s, s2)

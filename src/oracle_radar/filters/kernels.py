@@ -840,6 +840,117 @@ def mn_decide(hits, age, confirmed, confirm_m, confirm_n, keep_m, keep_n):
 
 
 @njit(cache=True)
+def previous_associations(cid, mkey, mcentral, mfused_t, keys, tau, t_th):
+    """For each sensor track ``keys`` (n,): its row in the memory (sorted ``mkey``; ``idx``
+    and whether ``found``), the index among the central ids ``cid`` (sorted) of the central
+    track it was last fused into (-1: none, or that track is gone), and whether that
+    fusion was within ``t_th`` of ``tau`` (``recent``)."""
+    n, L, M = keys.shape[0], mkey.shape[0], cid.shape[0]
+    idx = np.searchsorted(mkey, keys)
+    found = np.zeros(n, dtype=np.bool_)
+    ci = np.full(n, -1, dtype=np.int64)
+    recent = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        i = idx[k]
+        if i < L and mkey[i] == keys[k]:
+            found[k] = True
+            recent[k] = (tau - mfused_t[i]) <= t_th
+            prev = mcentral[i]
+            if prev >= 0:
+                c = np.searchsorted(cid, prev)
+                if c < M and cid[c] == prev:
+                    ci[k] = c
+    return idx, found, ci, recent
+
+
+@njit(cache=True)
+def gnn_assign(ax, aC, xs, Cs, radar, prev, n_radars, gate, bonus):
+    """Global-nearest-neighbour association of one slot: :func:`gated_costs` of the
+    association filters ``(ax, aC)`` to the sensor tracks, then :func:`assign_per_radar`
+    with no central track fed yet."""
+    D = gated_costs(ax, aC, xs, Cs, gate)
+    taken = np.zeros((ax.shape[0], n_radars), dtype=np.bool_)
+    return assign_per_radar(D, taken, radar, prev, gate, bonus)
+
+
+@njit(cache=True)
+def predict_tracks(cx, cC, ax, aC, mx, mC, mt, T, tau, q):
+    """One slot's predictions: central tracks and association filters by the slot ``T``,
+    sensor-track memories from their times ``mt`` to ``tau`` (:func:`cv_predict`)."""
+    cx, cC = cv_predict(cx, cC, np.full(cx.shape[0], T), q)
+    ax, aC = cv_predict(ax, aC, np.full(ax.shape[0], T), q)
+    mx, mC = cv_predict(mx, mC, tau - mt, q)
+    return cx, cC, ax, aC, mx, mC
+
+
+@njit(cache=True)
+def manage_tracks(hits, hit, age, confirmed, confirm_m, confirm_n, keep_m, keep_n):
+    """One slot of m/n track management: this slot's ``hit`` shifted into the histories
+    (62 slots kept), every age one up, then :func:`mn_decide`. Returns the histories, the
+    ages, and the newly confirmed and dead masks."""
+    n = hits.shape[0]
+    h = np.empty(n, dtype=np.uint64)
+    a = np.empty(n, dtype=np.int64)
+    keep = np.uint64((1 << 62) - 1)
+    for i in range(n):
+        h[i] = ((hits[i] << np.uint64(1)) | np.uint64(1 if hit[i] else 0)) & keep
+        a[i] = age[i] + 1
+    newly, dead = mn_decide(h, a, confirmed, confirm_m, confirm_n, keep_m, keep_n)
+    return h, a, newly, dead
+
+
+@njit(cache=True)
+def report_mask(conf, fed, age, xy, m, T, unfed_s, since, dist, veto):
+    """Which confirmed tracks (``conf``) a slot reports, before the shared-area rule:
+    not those no radar fed (``fed``: the last slot each radar fed each track, -1 never)
+    for more than ``unfed_s`` (< 0: no such rule), nor the younger (``age``) of two
+    confirmed tracks closer than ``dist`` (<= 0: no such rule) in ``xy`` that no radar fed
+    both of in one slot ``>= since`` (with ``veto``; without, any two), taken in order of
+    the older one's age, so that a chain of three reports only its oldest. Returns the mask
+    and how many tracks each rule held back (the second of all confirmed tracks)."""
+    n = conf.shape[0]
+    c = conf.copy()
+    n_unfed = 0
+    if unfed_s >= 0.0:
+        for i in range(n):
+            if c[i]:
+                last = fed[i, 0]
+                for r in range(1, fed.shape[1]):
+                    last = max(last, fed[i, r])
+                if (m - last) * T > unfed_s:
+                    c[i] = False
+                    n_unfed += 1
+    n_shadow = 0
+    if dist > 0.0:
+        idx = np.flatnonzero(conf)
+        a, b, both = close_pairs(
+            np.ascontiguousarray(xy[idx]), np.ascontiguousarray(fed[idx]), since, dist
+        )
+        old = np.empty(a.shape[0], dtype=np.int64)
+        young = np.empty(a.shape[0], dtype=np.int64)
+        k = 0
+        for t in range(a.shape[0]):
+            if both[t] and veto:
+                continue
+            i, j = idx[a[t]], idx[b[t]]
+            if age[i] >= age[j]:
+                old[k], young[k] = i, j
+            else:
+                old[k], young[k] = j, i
+            k += 1
+        old, young = old[:k], young[:k]
+        shadow = np.zeros(n, dtype=np.bool_)
+        for t in np.argsort(-age[old], kind="mergesort"):  # stable: pair order on ties
+            if not shadow[old[t]]:
+                shadow[young[t]] = True
+        for i in range(n):
+            if shadow[i]:
+                n_shadow += 1
+                c[i] = False
+    return c, n_unfed, n_shadow
+
+
+@njit(cache=True)
 def best_per_key(keys, r, mask, n_keys):
     """Of the samples where ``mask`` holds, per key in ``0..n_keys-1`` the one of least
     ``r`` (the lowest index on ties): a boolean mask. Self-calibration's one-sample-per-
@@ -928,5 +1039,12 @@ def warm_up() -> None:
     )
     outside_by(np.ones((3, 3)), sh[2])
     mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
+    previous_associations(which, which, which, dt, which, 0.5, 0.1)
+    gnn_assign(x, C, x, C, which, which, 1, 80.0, 0.0)
+    predict_tracks(x, C, x, C, x, C, dt, 0.1, 0.5, 0.5)
+    manage_tracks(np.zeros(2, dtype=np.uint64), which >= 0, which, which >= 0, 1, 1, 1, 10)
+    report_mask(
+        which >= 0, tid.reshape(2, 1).copy(), which, x[:, :2].copy(), 3, 0.1, 1.0, 0, 0.35, True
+    )
     best_per_key(which, dt, which >= 0, 1)
     nearest_in_time(dt, dt, 0.1)

@@ -69,7 +69,6 @@ from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseChange, PoseSet
 from oracle_radar.io.recording import RadarMessage, parse_message
 from oracle_radar.models.pose import Pose2D
-from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
 #: A sensor track whose reported position variance grew by this factor since its last
 #: message is coasting (its radar predicts it without detections).
@@ -704,34 +703,38 @@ class FusionCenter:
             self.seen = {k for k in self.seen if k[1] > tau - 4 * T - cfg.max_latency_s}
 
         # 2. predict central tracks (Eq. 8-9) and sensor memories to tau
-        if len(self.cx):
-            q = cfg.q_accel
-            self.cx, self.cC = _cv_predict(self.cx, self.cC, np.full(len(self.cx), T), q)
+        if len(self.cx) or len(self.mkey):
+            c = np.ascontiguousarray
+            ax, aC = (self.ax, self.aC) if gnn else (self.cx[:0], self.cC[:0])
+            self.cx, self.cC, ax, aC, self.mx, self.mC = kernels.predict_tracks(
+                self.cx, self.cC, c(ax), c(aC), self.mx, self.mC, self.mt, T, tau, cfg.q_accel
+            )
             if gnn:
-                self.ax, self.aC = _cv_predict(self.ax, self.aC, np.full(len(self.ax), T), q)
-        ax, aC = (self.ax, self.aC) if gnn else (self.cx, self.cC)  # what associates
-        if len(self.mkey):
-            dtm = tau - self.mt
-            self.mx, self.mC = _cv_predict(self.mx, self.mC, dtm, cfg.q_accel)
+                self.ax, self.aC = ax, aC
             self.mt = np.full(len(self.mkey), tau)
+        ax, aC = (self.ax, self.aC) if gnn else (self.cx, self.cC)  # what associates
         M, N = len(self.cx), len(keys)
         hit = np.zeros(M, dtype=bool)
         used_s = np.zeros(N, dtype=bool)
         ejected = np.zeros(N, dtype=bool)  # taken off a central track: another person
         pc = np.zeros(0, dtype=np.int64)
         ps = np.zeros(0, dtype=np.int64)
-        midx, found = self._mem_lookup(keys)
-        if M and N:
-            # central index of each sensor track's previous association (-1: none)
-            prev = np.full(N, -1, dtype=np.int64)
-            prev[found] = self.mcentral[midx[found]]
-            ci = np.searchsorted(self.cid, prev)
-            ci[ci >= M] = 0
-            ci = np.where((prev >= 0) & (self.cid[ci] == prev), ci, -1)
-            recent = np.zeros(N, dtype=bool)
-            recent[found] = (tau - self.mfused_t[midx[found]]) <= t_th
+        # each sensor track's memory row, the central track (index) it was last fused
+        # into (-1: none) and whether that was within T_th
+        midx, found, ci, recent = kernels.previous_associations(
+            self.cid, self.mkey, self.mcentral, self.mfused_t, keys, tau, t_th
+        )
+        if M and N and gnn:
+            # 3. Mahalanobis costs on the association filters, gated; one Hungarian per
+            # radar (a central track takes at most one track of each radar)
+            pc, ps = kernels.gnn_assign(
+                ax, aC, xs, Cs, ridx, ci, len(self.poses), self.gate, cfg.id_bonus
+            )
+            used_s[ps] = True
+            self.stats.sc_assigned += len(ps)
+        elif M and N:
             # 3a. (paper) previous associations still inside the gate are kept
-            js = np.flatnonzero(ci >= 0) if not gnn else np.zeros(0, dtype=np.int64)
+            js = np.flatnonzero(ci >= 0)
             kept_c = kept_s = np.zeros(0, dtype=np.int64)
             if len(js):
                 d = self._pair_mahalanobis(self.cx[ci[js]], self.cC[ci[js]], xs[js], Cs[js])
@@ -741,28 +744,28 @@ class FusionCenter:
                 kept_s, kept_c = js[first], ci[js[first]]
                 used_s[kept_s] = True
                 self.stats.sc_kept += len(kept_s)
-            # 3b. the rest (gnn: all): Mahalanobis costs (paper: decorrelated for pairs fused
-            # within T_th; gnn: on the association filters), Hungarian per radar (a central
-            # track takes at most one track of each radar), the gate on the cost itself
+            # 3b. the rest: Mahalanobis costs (decorrelated for pairs fused within T_th with
+            # the "decorrelation" rule), Hungarian per radar (a central track takes at most
+            # one track of each radar), the gate on the cost itself
             rs = np.flatnonzero(~used_s)
             new_c = new_s = np.zeros(0, dtype=np.int64)
             if len(rs):
                 D = self._gated_costs(ax, aC, xs[rs], Cs[rs], self.gate)
-                if not gnn and cfg.rule == "decorrelation":
+                if cfg.rule == "decorrelation":
                     D = self._decorrelated_costs(D, rs, ci, recent, midx, xs, Cs)
-                bonus = cfg.id_bonus if gnn else 0.0
                 taken = np.zeros((M, len(self.poses)), dtype=bool)
                 taken[kept_c, ridx[kept_s]] = True
                 # a track with one feasible central track that no other track of its radar
                 # can take is assigned as is; one Hungarian per radar solves the contested
                 # rest (compiled: kernels.assign_per_radar)
-                c, j = kernels.assign_per_radar(D, taken, ridx[rs], ci[rs], self.gate, bonus)
+                c, j = kernels.assign_per_radar(D, taken, ridx[rs], ci[rs], self.gate, 0.0)
                 if len(c):
                     new_c, new_s = c, rs[j]
                     used_s[new_s] = True
                     self.stats.sc_assigned += len(new_s)
             pc = np.concatenate([kept_c, new_c])
             ps = np.concatenate([kept_s, new_s])
+        if len(pc):
             strike = np.zeros(len(ps), dtype=np.int64)
             if cfg.consistency_gate is not None and len(pc) > 1:
                 pc, ps, strike, free, moved = self._check_consistency(
@@ -799,16 +802,22 @@ class FusionCenter:
             stale = tau - self.mfused_t > cfg.memory_s
             if stale.any():
                 self._mem_keep(~stale)
-        c = self.cconf
-        if cfg.unfed_report_s is not None and c.any():
-            # slots since a radar last fed each track, against the slots in unfed_report_s
-            unfed = (m - self.cfed.max(axis=1)) * T > cfg.unfed_report_s
-            self.stats.unfed += int((c & unfed).sum())
-            c = c & ~unfed
-        if cfg.suppress_distance_m:
-            shadow = self._shadowed(cfg.suppress_distance_m)
-            self.stats.suppressed += int(shadow.sum())
-            c = c & ~shadow
+        # not reported: a track no radar fed for unfed_report_s, the younger of two closer
+        # than suppress_distance_m that no radar fed both of (most likely one person)
+        c, n_unfed, n_shadow = kernels.report_mask(
+            self.cconf,
+            self.cfed,
+            self.cage,
+            np.ascontiguousarray(self.cx[:, :2]),
+            m,
+            T,
+            -1.0 if cfg.unfed_report_s is None else float(cfg.unfed_report_s),
+            max(0, self.m - self.keep_n),
+            float(cfg.suppress_distance_m or 0.0),
+            bool(cfg.merge_veto),
+        )
+        self.stats.unfed += n_unfed
+        self.stats.suppressed += n_shadow
         if cfg.shared_margin_m is not None and c.any():
             lone = self._outside_shared(c, cfg.shared_margin_m)
             self.stats.outside_shared += int(lone.sum())
@@ -994,25 +1003,6 @@ class FusionCenter:
         out = np.zeros(len(c), dtype=bool)
         xy = np.ascontiguousarray(self.cx[idx, :2])
         out[idx] = kernels.outside_by(self._shared.equations, xy) > margin_m
-        return out
-
-    def _shadowed(self, dist_m: float) -> np.ndarray:
-        """Confirmed central tracks not reported this slot: the younger of two closer than
-        ``dist_m`` that no radar fed both of in one slot of the deletion window (they are
-        most likely one person, seen apart by two radars; the track is kept, and reported
-        again as soon as the two part)."""
-        out = np.zeros(len(self.cx), dtype=bool)
-        a, b, vetoed = self._close_pairs(np.flatnonzero(self.cconf), dist_m)
-        if not len(a):
-            return out
-        apart = ~vetoed
-        older_a = self.cage[a] >= self.cage[b]
-        young = np.where(older_a, b, a)[apart]
-        old = np.where(older_a, a, b)[apart]
-        # in age order, so a chain of three reports only its oldest
-        for o, y in sorted(zip(old, young, strict=True), key=lambda t: -self.cage[t[0]]):
-            if not out[o]:
-                out[y] = True
         return out
 
     def _start_tracks(self, rest, keys, ridx, xs, Cs, var, tau, hit):
@@ -1249,16 +1239,15 @@ class FusionCenter:
 
     def _manage(self, hit: np.ndarray, tau: float) -> None:
         cfg = self.config
-        self.chits = push_hits(self.chits, hit)
-        self.cage = self.cage + 1
-        newly, dead = mn_decide(
+        self.chits, self.cage, newly, dead = kernels.manage_tracks(
             self.chits,
+            hit,
             self.cage,
             self.cconf,
-            confirm_m=cfg.confirm_m,
-            confirm_n=cfg.confirm_n,
-            keep_m=cfg.keep_m,
-            keep_n=self.keep_n,
+            cfg.confirm_m,
+            cfg.confirm_n,
+            cfg.keep_m,
+            self.keep_n,
         )
         self.stats.confirmed += int(newly.sum())
         self.cconf |= newly
