@@ -400,6 +400,22 @@ def scatter_add(P, y, rows, dP, dy):
 
 
 @njit(cache=True)
+def _stable_order(v):
+    """The stable ascending order of the few values ``v`` (insertion sort: for the handful
+    of rows of a slot, and far quicker to compile than NumPy's sorts)."""
+    n = v.shape[0]
+    o = np.arange(n)
+    for i in range(1, n):
+        k = o[i]
+        j = i - 1
+        while j >= 0 and v[o[j]] > v[k]:
+            o[j + 1] = o[j]
+            j -= 1
+        o[j + 1] = k
+    return o
+
+
+@njit(cache=True)
 def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_free, eps):
     """A slot's sensor-to-center fusion in information form, all pairs at once, in place:
     each central track ``pc[k]`` of ``(cx, cC)`` gains ``P_s - P_bar`` and ``P_s x_s -
@@ -412,18 +428,28 @@ def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_
     fused covariance needs PD repair or ridge regularisation (``c_max <= 0``: no ridge),
     nothing is changed and -1 returned. Returns how many tracks were fused (of each
     kind)."""
-    u = np.unique(pc)
-    pos = np.searchsorted(u, pc)
-    n = u.shape[0]
+    o = _stable_order(pc)  # u: the central tracks fused, ascending; pos: each pair's
+    u = np.empty(pc.shape[0], dtype=np.int64)
+    pos = np.empty(pc.shape[0], dtype=np.int64)
+    n = 0
+    for k in o:
+        if n == 0 or u[n - 1] != pc[k]:
+            u[n] = pc[k]
+            n += 1
+        pos[k] = n - 1
     J = 2 if ax.shape[0] > 0 else 1
-    X = np.empty((J * n, 4))
-    C = np.empty((J * n, 4, 4))
+    R = J * n
+    X = np.empty((R, 4))
+    C = np.empty((R, 4, 4))
     for i in range(n):
-        X[i] = cx[u[i]]
-        C[i] = cC[u[i]]
-        if J == 2:
-            X[n + i] = ax[u[i]]
-            C[n + i] = aC[u[i]]
+        for a in range(4):
+            X[i, a] = cx[u[i], a]
+            if J == 2:
+                X[n + i, a] = ax[u[i], a]
+            for b in range(4):
+                C[i, a, b] = cC[u[i], a, b]
+                if J == 2:
+                    C[n + i, a, b] = aC[u[i], a, b]
     Pu = inv_sym(C)
     P = Pu.copy()
     y = matvec(Pu, X)
@@ -431,9 +457,17 @@ def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_
     dys = matvec(Ps, xs)
     dP = Ps.copy()
     dy = dys.copy()
-    if mi.shape[0] > 0:
-        Pbar = inv_sym(np.ascontiguousarray(mC[mi]))
-        ybar = matvec(Pbar, np.ascontiguousarray(mx[mi]))
+    S = mi.shape[0]
+    if S > 0:
+        mCs = np.empty((S, 4, 4))
+        mxs = np.empty((S, 4))
+        for k in range(S):
+            for a in range(4):
+                mxs[k, a] = mx[mi[k], a]
+                for b in range(4):
+                    mCs[k, a, b] = mC[mi[k], a, b]
+        Pbar = inv_sym(mCs)
+        ybar = matvec(Pbar, mxs)
         b = 0
         for k in range(pos.shape[0]):
             if same[k]:
@@ -444,21 +478,35 @@ def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_
                 b += 1
     scatter_add(P, y, pos, dP, dy)
     if J == 2:
-        scatter_add(P, y, pos + n, Ps, dys)
-    Pc, _, _, nb = needs_repair(P[:n].copy(), c_max, scale_free, eps)
+        pos2 = np.empty_like(pos)
+        for k in range(pos.shape[0]):
+            pos2[k] = pos[k] + n
+        scatter_add(P, y, pos2, Ps, dys)
+    Pn = np.empty((n, 4, 4))
+    for i in range(n):
+        for a in range(4):
+            for b in range(4):
+                Pn[i, a, b] = P[i, a, b]
+    Pc, _, _, nb = needs_repair(Pn, c_max, scale_free, eps)
     if nb:
         return -1
-    P[:n] = Pc
+    for i in range(n):
+        for a in range(4):
+            for b in range(4):
+                P[i, a, b] = Pc[i, a, b]
     Cn, _, _, nb = needs_repair(inv_sym(P), c_max, scale_free, eps)
     if nb:
         return -1
     xn = matvec(Cn, y)
     for i in range(n):
-        cx[u[i]] = xn[i]
-        cC[u[i]] = Cn[i]
-        if J == 2:
-            ax[u[i]] = xn[n + i]
-            aC[u[i]] = Cn[n + i]
+        for a in range(4):
+            cx[u[i], a] = xn[i, a]
+            if J == 2:
+                ax[u[i], a] = xn[n + i, a]
+            for b in range(4):
+                cC[u[i], a, b] = Cn[i, a, b]
+                if J == 2:
+                    aC[u[i], a, b] = Cn[n + i, a, b]
     return n
 
 
@@ -607,8 +655,11 @@ def lsap(cost):
         e = np.zeros(0, dtype=np.int64)
         return e, e.copy()
     transpose = nc0 < nr0
-    c = cost.T.copy() if transpose else cost.copy()
-    nr, nc = c.shape[0], c.shape[1]
+    nr, nc = (nc0, nr0) if transpose else (nr0, nc0)
+    c = np.empty((nr, nc))
+    for i in range(nr):
+        for j in range(nc):
+            c[i, j] = cost[j, i] if transpose else cost[i, j]
     u = np.zeros(nr)
     v = np.zeros(nc)
     spc = np.empty(nc)
@@ -622,9 +673,11 @@ def lsap(cost):
         for it in range(nc):
             remaining[it] = nc - it - 1
         n_rem = nc
-        SR[:] = False
-        SC[:] = False
-        spc[:] = np.inf
+        for i in range(nr):
+            SR[i] = False
+        for j in range(nc):
+            SC[j] = False
+            spc[j] = np.inf
         min_val = 0.0
         i = cur
         sink = -1
@@ -664,10 +717,15 @@ def lsap(cost):
             j, col4row[i] = col4row[i], j
             if i == cur:
                 break
-    if transpose:
-        o = np.argsort(col4row)
-        return col4row[o].astype(np.int64), o.astype(np.int64)
-    return np.arange(nr, dtype=np.int64), col4row
+    a = np.empty(nr, dtype=np.int64)
+    b = np.empty(nr, dtype=np.int64)
+    o = _stable_order(col4row)  # transposed: by the original rows (distinct values)
+    for i in range(nr):
+        if transpose:
+            a[i], b[i] = col4row[o[i]], o[i]
+        else:
+            a[i], b[i] = i, col4row[i]
+    return a, b
 
 
 @njit(cache=True)
@@ -694,10 +752,12 @@ def gated_assign(cost, gate):
         for j in range(nc):
             c[i, j] = cost[i, j] if feas[i, j] else big
     a, b = lsap(c)
-    keep = np.zeros(a.shape[0], dtype=np.bool_)
+    k = 0
     for t in range(a.shape[0]):
-        keep[t] = feas[a[t], b[t]]
-    return a[keep], b[keep]
+        if feas[a[t], b[t]]:
+            a[k], b[k] = a[t], b[t]
+            k += 1
+    return a[:k], b[:k]
 
 
 @njit(cache=True)
@@ -940,7 +1000,7 @@ def report_mask(conf, fed, age, xy, m, T, unfed_s, since, dist, veto):
             k += 1
         old, young = old[:k], young[:k]
         shadow = np.zeros(n, dtype=np.bool_)
-        for t in np.argsort(-age[old], kind="mergesort"):  # stable: pair order on ties
+        for t in _stable_order(-age[old]):  # pair order on ties
             if not shadow[old[t]]:
                 shadow[young[t]] = True
         for i in range(n):
