@@ -1062,7 +1062,7 @@ def test_a_pose_change_forgets_that_radars_memories_only() -> None:
 
 @pytest.mark.parametrize("association", ["gnn", "paper"])
 def test_the_compiled_fusion_is_the_numpy_fusion_to_the_bit(monkeypatch, association) -> None:
-    """The compiled sensor-to-center fusion (kernels.fuse_information) against the NumPy
+    """The compiled sensor-to-center fusion (kernels.fuse_and_remember) against the NumPy
     path it stands in for (taken when a repair is due; here forced for every slot): the same
     central tracks, states and covariances, bit for bit, and the same counters."""
     from oracle_radar.filters import kernels
@@ -1070,14 +1070,14 @@ def test_the_compiled_fusion_is_the_numpy_fusion_to_the_bit(monkeypatch, associa
     sim, poses = _sim_messages(seed=4, n=3, duration=10.0)
     cfg = FusionConfig(slot_s=1 / 15, association=association)
     fast, c_fast = fuse_messages(sim.messages, poses, cfg)
-    real = kernels.fuse_information
+    real = kernels.fuse_and_remember
     calls = []
 
     def numpy_path(*args):
-        calls.append(real(*(a.copy() for a in args[:4]), *args[4:]))  # on copies
-        return -1
+        calls.append(real(*(a.copy() if hasattr(a, "copy") else a for a in args))[0])
+        return -1, 0, False
 
-    monkeypatch.setattr(kernels, "fuse_information", numpy_path)
+    monkeypatch.setattr(kernels, "fuse_and_remember", numpy_path)
     slow, c_slow = fuse_messages(sim.messages, poses, cfg)
     assert len(calls) > 100 and sum(n > 0 for n in calls) > 0.9 * len(calls)
     assert len(fast) == len(slow)

@@ -379,13 +379,17 @@ def test_sensor_tracks_is_validity_then_frame_and_prediction(rng) -> None:
     C[5] = -C[5]
     tids = np.arange(n, dtype=np.int64)
     tids[7] = 2**32
-    which, dt = rng.integers(0, 2, n), rng.uniform(0, 0.1, n)
     R = np.array([np.eye(4), np.kron(np.eye(2), [[0.0, -1.0], [1.0, 0.0]])])
     t = rng.normal(size=(2, 4))
-    ok, xp, Cp, var, n_bad = kernels.sensor_tracks(
-        x, C, tids, which, dt, R, t, 1.5, 1e4, 1e-9, 50.0, True, 1e-9
+    counts = np.array([3, 0, 4, 5])  # four track sets, one of them empty
+    radar, lag = np.array([0, 1, 1, 0]), np.array([0.02, 0.5, 0.07, 0.0])
+    which, dt = np.repeat(radar, counts), np.repeat(lag, counts)
+    ok, rk, keys, xp, Cp, var, n_bad = kernels.sensor_tracks(
+        x, C, tids, radar, lag, counts, R, t, 1.5, 1e4, 1e-9, 50.0, True, 1e-9
     )
     np.testing.assert_array_equal(np.flatnonzero(~ok), [3, 5, 7])
+    np.testing.assert_array_equal(rk, which[ok])
+    np.testing.assert_array_equal(keys, (which[ok] << 32) | tids[ok])
     xr, Cr = kernels.to_frame_and_predict(x[ok], C[ok], R, t, which[ok], dt[ok], 1.5)
     np.testing.assert_array_equal(xp, xr)
     np.testing.assert_array_equal(Cp, 0.5 * (Cr + Cr.mT))

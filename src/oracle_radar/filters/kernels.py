@@ -511,26 +511,109 @@ def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_
 
 
 @njit(cache=True)
-def sensor_tracks(x, C, tids, ridx, dt, R, t, q, bound, tol, c_max, scale_free, eps):
-    """A slot's sensor tracks made ready to associate: those :func:`valid_tracks` passes
-    with an id in ``[0, 2**32)`` (the rest are dropped: ``ok`` says which), moved into the
-    central frame and propagated (:func:`to_frame_and_predict`), their covariances
-    symmetrised as :func:`needs_repair` does. Returns ``ok``, the kept rows' states,
-    covariances, reported position variances (trace of the position block, before the
-    move), and how many covariances need a Sec. V-A repair (the caller repairs them)."""
+def fuse_and_remember(
+    cx, cC, ax, aC, cid, pc, ps, xs, Cs, var, strike, midx, found, recent,
+    mx, mC, mt, mcentral, mfused_t, mvar, mstrike, tau, c_max, scale_free, eps,
+):  # fmt: skip
+    """A slot's sensor-to-center fusion by the "decorrelation" rule, in place: pair ``k``
+    fuses sensor track ``ps[k]`` (of ``xs, Cs``) into central track ``pc[k]``, with the
+    sensor's previous estimate taken out (:func:`fuse_information`) where the memory row
+    ``midx`` of that track was ``found``, fused ``recent`` -ly and into this central track
+    (id ``cid[pc[k]]``); then each pair's memory row keeps the track's state, covariance,
+    reported variance, strike count and central id, at ``tau``, when every pair's row
+    exists. Returns how many central tracks were fused (-1: a repair is due, nothing
+    changed), how many pairs were decorrelated, and whether the memory was written."""
+    K = pc.shape[0]
+    same = np.zeros(K, dtype=np.bool_)
+    n_same = 0
+    all_found = True
+    for k in range(K):
+        s = ps[k]
+        if found[s]:
+            same[k] = recent[s] and mcentral[midx[s]] == cid[pc[k]]
+        else:
+            all_found = False
+        if same[k]:
+            n_same += 1
+    mi = np.empty(n_same, dtype=np.int64)
+    b = 0
+    for k in range(K):
+        if same[k]:
+            mi[b] = midx[ps[k]]
+            b += 1
+    xk = np.empty((K, 4))
+    Ck = np.empty((K, 4, 4))
+    for k in range(K):
+        for i in range(4):
+            xk[k, i] = xs[ps[k], i]
+            for j in range(4):
+                Ck[k, i, j] = Cs[ps[k], i, j]
+    n = fuse_information(cx, cC, ax, aC, pc, xk, Ck, same, mx, mC, mi, c_max, scale_free, eps)
+    if n < 0 or not all_found:
+        return n, n_same, False
+    for k in range(K):
+        r = midx[ps[k]]
+        for i in range(4):
+            mx[r, i] = xk[k, i]
+            for j in range(4):
+                mC[r, i, j] = Ck[k, i, j]
+        mt[r] = tau
+        mcentral[r] = cid[pc[k]]
+        mfused_t[r] = tau
+        mvar[r] = var[ps[k]]
+        mstrike[r] = strike[k]
+    return n, n_same, True
+
+
+@njit(cache=True)
+def sensor_tracks(x, C, tids, radar, dt, counts, R, t, q, bound, tol, c_max, scale_free, eps):
+    """A slot's sensor tracks made ready to associate, from track sets of ``counts`` tracks
+    each (the rows of ``x``, ``C``, ``tids`` in turn), set ``i`` from radar ``radar[i]``
+    and ``dt[i]`` s before the slot: those :func:`valid_tracks` passes with an id in ``[0,
+    2**32)`` (the rest are dropped: ``ok`` says which), moved into the central frame and
+    propagated (:func:`to_frame_and_predict`), their covariances symmetrised as
+    :func:`needs_repair` does. Returns ``ok``, and of the kept tracks the radar index, the
+    memory key ``radar << 32 | id``, the states, covariances, reported position variances
+    (trace of the position block, before the move), and how many covariances need a Sec.
+    V-A repair (the caller repairs them)."""
+    n = x.shape[0]
+    r_all = np.empty(n, dtype=np.int64)
+    dt_all = np.empty(n)
+    k = 0
+    for i in range(counts.shape[0]):
+        for _ in range(counts[i]):
+            r_all[k] = radar[i]
+            dt_all[k] = dt[i]
+            k += 1
     ok = valid_tracks(x, C, bound, tol)
-    for k in range(x.shape[0]):
+    n_ok = 0
+    for k in range(n):
         if tids[k] < 0 or tids[k] >= 4294967296:
             ok[k] = False
-    keep = np.flatnonzero(ok)
-    xk = np.ascontiguousarray(x[keep])
-    Ck = np.ascontiguousarray(C[keep])
-    var = np.empty(keep.shape[0])
-    for i in range(keep.shape[0]):
-        var[i] = Ck[i, 0, 0] + Ck[i, 1, 1]
-    xp, Cp = to_frame_and_predict(xk, Ck, R, t, ridx[keep], dt[keep], q)
+        if ok[k]:
+            n_ok += 1
+    xk = np.empty((n_ok, 4))
+    Ck = np.empty((n_ok, 4, 4))
+    rk = np.empty(n_ok, dtype=np.int64)
+    dk = np.empty(n_ok)
+    keys = np.empty(n_ok, dtype=np.int64)
+    var = np.empty(n_ok)
+    j = 0
+    for k in range(n):
+        if not ok[k]:
+            continue
+        for a in range(4):
+            xk[j, a] = x[k, a]
+            for b in range(4):
+                Ck[j, a, b] = C[k, a, b]
+        rk[j] = r_all[k]
+        dk[j] = dt_all[k]
+        keys[j] = (r_all[k] << 32) | tids[k]
+        var[j] = C[k, 0, 0] + C[k, 1, 1]
+        j += 1
+    xp, Cp = to_frame_and_predict(xk, Ck, R, t, rk, dk, q)
     Cs, _, _, n_bad = needs_repair(Cp, c_max, scale_free, eps)
-    return ok, xp, Cs, var, n_bad
+    return ok, rk, keys, xp, Cs, var, n_bad
 
 
 @njit(cache=True)
@@ -1087,8 +1170,63 @@ def warm_up() -> None:
     fuse_information(x, C, x, C, which, x, C, same, x, C, which, 50.0, True, 1e-9)
     fuse_information(x, C, x[:0], C[:0], which, x, C, same, x, C, which, -1.0, False, 1e-9)
     tid = np.zeros(2, dtype=np.int64)
+    f2 = which >= 0
+    fuse_and_remember(
+        x,
+        C,
+        x,
+        C,
+        tid,
+        which,
+        which,
+        x,
+        C,
+        dt,
+        tid,
+        which,
+        f2,
+        f2,
+        x.copy(),
+        C.copy(),
+        dt.copy(),
+        tid.copy(),
+        dt.copy(),
+        dt.copy(),
+        tid.copy(),
+        0.5,
+        50.0,
+        True,
+        1e-9,
+    )
+    fuse_and_remember(
+        x,
+        C,
+        x[:0],
+        C[:0],
+        tid,
+        which,
+        which,
+        x,
+        C,
+        dt,
+        tid,
+        which,
+        f2,
+        f2,
+        x.copy(),
+        C.copy(),
+        dt.copy(),
+        tid.copy(),
+        dt.copy(),
+        dt.copy(),
+        tid.copy(),
+        0.5,
+        -1.0,
+        False,
+        1e-9,
+    )
     sensor_tracks(
-        x, C, tid, which, dt, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
+        x, C, tid, which, dt, tid + 1, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
     )
     close_pairs(x[:, :2].copy(), tid.reshape(2, 1).copy(), 0, 0.35)
     D = gated_costs(x, C, x, C, 80.0)

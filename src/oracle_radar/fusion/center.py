@@ -655,22 +655,20 @@ class FusionCenter:
                 np.zeros((0, 4, 4)),
                 np.zeros(0),
             )
-        counts = [msg.n_tracks for msg in msgs]
-        ridx = np.repeat([self.radar_index[msg.radar] for msg in msgs], counts)
         x = np.concatenate([msg.states for msg in msgs])
         C = np.concatenate([msg.covs for msg in msgs])
-        dt = np.repeat([tau - msg.t for msg in msgs], counts)
         tids = np.concatenate([msg.track_ids for msg in msgs]).astype(np.int64)
         # bad input (NaN, infinite, not symmetric PSD, beyond MAX_STATE, an id that does not
         # fit the 32 bits of the memory key) is dropped and counted, never fused; the rest
         # move by blkdiag(R, R) and [t, 0, 0] of their radar and are propagated to tau
         c = np.ascontiguousarray
-        ok, x, C, var, n_bad = kernels.sensor_tracks(
+        ok, ridx, keys, x, C, var, n_bad = kernels.sensor_tracks(
             c(x, dtype=float),
             c(C, dtype=float),
             tids,
-            ridx,
-            dt,
+            np.array([self.radar_index[msg.radar] for msg in msgs], dtype=np.int64),
+            np.array([tau - msg.t for msg in msgs], dtype=float),
+            np.array([msg.n_tracks for msg in msgs], dtype=np.int64),
             self._Rb,
             self._tb,
             float(cfg.q_accel),
@@ -680,14 +678,12 @@ class FusionCenter:
             self.scale_free,
             1e-9,
         )
-        if not ok.all():
-            self.stats.bad_tracks += int((~ok).sum())
-            ridx, tids = ridx[ok], tids[ok]
+        if len(ridx) < len(ok):
+            self.stats.bad_tracks += len(ok) - len(ridx)
         if n_bad:
             C = safe(C, self.repairs, "sensor", cfg.c_max, self.scale_free)
         else:
             self.repairs.checked += len(C)
-        keys = (ridx << 32) | tids
         return keys, ridx, x, C, var
 
     def _process_slot(self, m: int) -> SlotOutput:
@@ -828,7 +824,7 @@ class FusionCenter:
             self.stats.outside += len(out)
             c = c.copy()  # c may be self.cconf itself
             c[out] = False
-        return SlotOutput(tau, self.cid[c].copy(), self.cx[c].copy(), self.cC[c].copy())
+        return SlotOutput(tau, self.cid[c], self.cx[c], self.cC[c])  # (copies: c is a mask)
 
     def _check_consistency(self, pc, ps, ridx, xs, Cs, var, ax, aC, midx, found):
         """The consistency check (:meth:`_eject`) and the join of the tracks it takes off
@@ -1117,6 +1113,9 @@ class FusionCenter:
         x_bar_s)`` (``P_bar`` only for pairs fused into this central track within T_th).
         Compiled (:meth:`_fuse_compiled`) unless a repair is due."""
         cfg = self.config
+        args = (pc, ps, keys, xs, Cs, var, strike, midx, found)
+        if cfg.rule != "ci" and self._fuse_compiled(*args, recent, tau):
+            return
         xs_, Cs_ = xs[ps], Cs[ps]
         jobs = []
         if cfg.rule == "ci":
@@ -1129,23 +1128,25 @@ class FusionCenter:
             self.stats.decorrelated_fusions += int(same.sum())
             self.stats.independent_fusions += int((~same).sum())
             mi = midx[ps[same]]
-            if self._fuse_compiled(pc, xs_, Cs_, same, mi):
-                jobs = None
-            else:
-                Ps = precision(Cs_)
-                dP = Ps.copy()
-                dy = kernels.matvec(Ps, xs_)
-                if same.any():
-                    Pbar = precision(self.mC[mi])
-                    dP[same] -= Pbar
-                    dy[same] -= kernels.matvec(Pbar, self.mx[mi])
-                jobs.append((self.cx, self.cC, dP, dy, "sc"))
-        if jobs is not None and self.gnn:
+            Ps = precision(Cs_)
+            dP = Ps.copy()
+            dy = kernels.matvec(Ps, xs_)
+            if same.any():
+                Pbar = precision(self.mC[mi])
+                dP[same] -= Pbar
+                dy[same] -= kernels.matvec(Pbar, self.mx[mi])
+            jobs.append((self.cx, self.cC, dP, dy, "sc"))
+        if self.gnn:
             # the association filters: every pair fused as if independent
             jobs.append((self.ax, self.aC, Ps, kernels.matvec(Ps, xs_), None))
         if jobs:
             self._add_information(pc, jobs)
-        # (the memory is as the slot looked it up: the fusion is its first change)
+        self._remember_fused(pc, ps, keys, xs_, Cs_, var, strike, midx, found, tau)
+
+    def _remember_fused(self, pc, ps, keys, xs_, Cs_, var, strike, midx, found, tau) -> None:
+        """Each fused sensor track's memory: its state and covariance now, its central
+        track, its reported variance and strike count (the memory is as the slot looked it
+        up: the fusion is its first change)."""
         self._mem_store(
             keys[ps],
             xs_,
@@ -1158,25 +1159,36 @@ class FusionCenter:
             found_at=(midx[ps], found[ps]),
         )
 
-    def _fuse_compiled(self, pc, xs_, Cs_, same, mi) -> bool:
-        """The "decorrelation" rule's :meth:`_add_information` in one compiled kernel
-        (:func:`kernels.fuse_information`), the same arithmetic in the same order. False
-        (nothing changed) when a precision or covariance needs a Sec. V-A repair: the NumPy
-        path then repairs and counts it."""
+    def _fuse_compiled(self, pc, ps, keys, xs, Cs, var, strike, midx, found, recent, tau) -> bool:
+        """The "decorrelation" rule's fusion and memory (:func:`kernels.fuse_and_remember`),
+        the arithmetic of the NumPy path in the same order. False (nothing changed) when a
+        precision or covariance needs a Sec. V-A repair: the NumPy path then repairs and
+        counts it."""
         cfg = self.config
         ax, aC = (self.ax, self.aC) if self.gnn else (self.cx[:0], self.cC[:0])
-        n = kernels.fuse_information(
+        n, n_same, stored = kernels.fuse_and_remember(
             self.cx,
             self.cC,
             ax,
             aC,
+            self.cid,
             pc,
-            np.ascontiguousarray(xs_),
-            np.ascontiguousarray(Cs_),
-            same,
+            ps,
+            xs,
+            Cs,
+            var,
+            strike,
+            midx,
+            found,
+            recent,
             self.mx,
             self.mC,
-            mi,
+            self.mt,
+            self.mcentral,
+            self.mfused_t,
+            self.mvar,
+            self.mstrike,
+            tau,
             -1.0 if cfg.c_max is None else float(cfg.c_max),
             self.scale_free,
             1e-9,
@@ -1184,6 +1196,10 @@ class FusionCenter:
         if n < 0:
             return False
         self.repairs.checked += (3 if self.gnn else 2) * n  # as safe(), repair_segments()
+        self.stats.decorrelated_fusions += n_same
+        self.stats.independent_fusions += len(pc) - n_same
+        if not stored:  # a sensor track new to the memory: rows are added
+            self._remember_fused(pc, ps, keys, xs[ps], Cs[ps], var, strike, midx, found, tau)
         return True
 
     def _add_information(self, pc, jobs) -> None:
