@@ -438,8 +438,21 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
         np.testing.assert_array_equal(every, allc)
 
 
+def _mn_decide_numpy(hits, age, confirmed, *, confirm_m, confirm_n, keep_m, keep_n):
+    """The m/n rules in NumPy (the reference of the compiled mn_decide)."""
+    from oracle_radar.sensor.lifecycle import count_hits
+
+    n_c = count_hits(hits, confirm_n)
+    newly = ~confirmed & (n_c >= confirm_m)
+    conf = confirmed | newly
+    misses = np.minimum(age, confirm_n) - n_c
+    dead = ~conf & (misses > confirm_n - confirm_m)
+    dead |= conf & (age >= keep_n) & (count_hits(hits, keep_n) < keep_m)
+    return newly, dead
+
+
 def test_mn_decide_compiled_matches_the_numpy_rules(rng) -> None:
-    from oracle_radar.sensor.lifecycle import mn_decide, mn_decide_numpy, push_hits
+    from oracle_radar.sensor.lifecycle import mn_decide, push_hits
 
     hits = np.zeros(200, dtype=np.uint64)
     age = np.zeros(200, dtype=np.int64)
@@ -450,7 +463,7 @@ def test_mn_decide_compiled_matches_the_numpy_rules(rng) -> None:
         age += 1
         for rules in ((1, 1, 1, 10), (2, 3, 2, 10), (3, 5, 1, 62), (1, 1, 1, 3)):
             kw = dict(zip(("confirm_m", "confirm_n", "keep_m", "keep_n"), rules, strict=True))
-            a, b = mn_decide(hits, age, conf, **kw), mn_decide_numpy(hits, age, conf, **kw)
+            a, b = mn_decide(hits, age, conf, **kw), _mn_decide_numpy(hits, age, conf, **kw)
             np.testing.assert_array_equal(a[0], b[0])
             np.testing.assert_array_equal(a[1], b[1])
             seen |= {("newly", bool(x)) for x in a[0]} | {("dead", bool(x)) for x in a[1]}
@@ -460,7 +473,7 @@ def test_mn_decide_compiled_matches_the_numpy_rules(rng) -> None:
 
 
 def test_manage_tracks_is_push_then_the_numpy_rules(rng) -> None:
-    from oracle_radar.sensor.lifecycle import mn_decide_numpy, push_hits
+    from oracle_radar.sensor.lifecycle import push_hits
 
     hits = rng.integers(0, 2**62, 300, dtype=np.int64).astype(np.uint64)
     hit = rng.random(300) < 0.5
@@ -468,7 +481,7 @@ def test_manage_tracks_is_push_then_the_numpy_rules(rng) -> None:
     h, a, newly, dead = kernels.manage_tracks(hits, hit, age, conf, 2, 3, 2, 10)
     np.testing.assert_array_equal(h, push_hits(hits, hit))
     np.testing.assert_array_equal(a, age + 1)
-    ref = mn_decide_numpy(h, a, conf, confirm_m=2, confirm_n=3, keep_m=2, keep_n=10)
+    ref = _mn_decide_numpy(h, a, conf, confirm_m=2, confirm_n=3, keep_m=2, keep_n=10)
     np.testing.assert_array_equal(newly, ref[0])
     np.testing.assert_array_equal(dead, ref[1])
     assert newly.any() and dead.any() and not dead.all()

@@ -1171,60 +1171,12 @@ def warm_up() -> None:
     fuse_information(x, C, x[:0], C[:0], which, x, C, same, x, C, which, -1.0, False, 1e-9)
     tid = np.zeros(2, dtype=np.int64)
     f2 = which >= 0
-    fuse_and_remember(
-        x,
-        C,
-        x,
-        C,
-        tid,
-        which,
-        which,
-        x,
-        C,
-        dt,
-        tid,
-        which,
-        f2,
-        f2,
-        x.copy(),
-        C.copy(),
-        dt.copy(),
-        tid.copy(),
-        dt.copy(),
-        dt.copy(),
-        tid.copy(),
-        0.5,
-        50.0,
-        True,
-        1e-9,
-    )
-    fuse_and_remember(
-        x,
-        C,
-        x[:0],
-        C[:0],
-        tid,
-        which,
-        which,
-        x,
-        C,
-        dt,
-        tid,
-        which,
-        f2,
-        f2,
-        x.copy(),
-        C.copy(),
-        dt.copy(),
-        tid.copy(),
-        dt.copy(),
-        dt.copy(),
-        tid.copy(),
-        0.5,
-        -1.0,
-        False,
-        1e-9,
-    )
+    for ax, c_max in ((x, 50.0), (x[:0], -1.0)):  # with and without association filters
+        m = (x.copy(), C.copy(), dt.copy(), tid.copy(), dt.copy(), dt.copy(), tid.copy())
+        fuse_and_remember(
+            x, C, ax, C[: len(ax)], tid, which, which, x, C, dt, tid, which, f2, f2, *m,
+            0.5, c_max, c_max > 0, 1e-9,
+        )  # fmt: skip
     sensor_tracks(
         x, C, tid, which, dt, tid + 1, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
     )

@@ -37,8 +37,8 @@ def mn_decide(
     keep_n: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(newly_confirmed, dead)`` masks of the m/n rules for tracks of the given ages
-    (compiled: :func:`oracle_radar.filters.kernels.mn_decide`; the NumPy form of the rules
-    is :func:`mn_decide_numpy`)."""
+    (compiled: :func:`oracle_radar.filters.kernels.mn_decide`; ``tests/test_kernels.py``
+    holds the rules in NumPy, on :func:`count_hits`, as its reference)."""
     return kernels.mn_decide(
         np.ascontiguousarray(hits, dtype=np.uint64),
         np.ascontiguousarray(age, dtype=np.int64),
@@ -48,23 +48,3 @@ def mn_decide(
         int(keep_m),
         int(keep_n),
     )
-
-
-def mn_decide_numpy(
-    hits: np.ndarray,
-    age: np.ndarray,
-    confirmed: np.ndarray,
-    *,
-    confirm_m: int,
-    confirm_n: int,
-    keep_m: int,
-    keep_n: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`mn_decide` in NumPy (the reference its compiled form is tested against)."""
-    n_c = count_hits(hits, confirm_n)
-    newly = ~confirmed & (n_c >= confirm_m)
-    conf = confirmed | newly
-    misses = np.minimum(age, confirm_n) - n_c
-    dead = ~conf & (misses > confirm_n - confirm_m)
-    dead |= conf & (age >= keep_n) & (count_hits(hits, keep_n) < keep_m)
-    return newly, dead
