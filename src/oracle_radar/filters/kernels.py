@@ -1,18 +1,24 @@
-"""Compiled loops over batches of small matrices (Numba).
+"""Compiled loops over batches of small matrices, and the fusion slot's steps (Numba).
 
 A fusion slot handles a few 4 x 4 covariances at a time, where the per-call overhead of
-NumPy's batched linear algebra (10-30 us for an ``inv`` or ``eigvalsh`` of a handful of
-matrices) is most of the cost, not the arithmetic. These kernels do the same work one
-matrix at a time in compiled code. Self-calibration's two innermost rules (nearest-in-time
-pairing of two trajectories; one sample per trajectory sample among inliers), which run
-some 1500 times a calibration on a few hundred samples each, are here too. Each kernel has
-a NumPy / SciPy reference in ``tests/test_kernels.py``; they agree to rounding (the two
-calibration rules exactly: they only compare numbers).
+NumPy (10-30 us for an ``inv`` or ``eigvalsh`` of a handful of matrices, a microsecond for
+any call on a few elements) is most of the cost, not the arithmetic. These kernels do the
+same work one matrix at a time in compiled code: the small-matrix linear algebra (inverses,
+the PD and condition checks of Sec. V-A, Mahalanobis distances, prediction, change of
+frame), and, built on it, each step of a slot of :class:`oracle_radar.fusion.FusionCenter`
+(sensor-track preparation, prediction, previous associations, gated costs and the
+per-radar Hungarian, the information-form fusion with the sensor-track memory, m/n
+management, reporting, the shared area). Self-calibration's two innermost rules
+(nearest-in-time pairing of two trajectories; one sample per trajectory sample among
+inliers), which run some 1500 times a calibration on a few hundred samples each, are here
+too. Each kernel has a NumPy / SciPy reference in ``tests/test_kernels.py``; they agree to
+rounding, and the slot's steps exactly (they do the NumPy path's arithmetic in its order).
 
-The kernels take C-contiguous float64 arrays (the wrappers in :mod:`covariance`,
-:mod:`kalman` and :mod:`oracle_radar.fusion.rules` make them so), so each is compiled for
+The kernels take C-contiguous arrays (the callers make them so), so each is compiled for
 one signature, once, and cached on disk (``cache=True``): the first run in a fresh
-environment compiles them (a few seconds), later runs load them.
+environment compiles them (half a minute), later runs load them. They avoid NumPy's sorts,
+fancy indexing and slice assignment, which cost Numba seconds each to compile, in favour of
+explicit loops, and recursion, which its disk cache does not keep.
 """
 
 from __future__ import annotations

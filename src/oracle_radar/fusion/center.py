@@ -48,6 +48,11 @@ The paper's decorrelated association cost subtracts the last communicated state 
 tracks' states; we use the equivalent-in-spirit and well-defined form: the central track
 with the sensor's previous information removed (in information form) against the sensor's
 new estimate.
+
+The work of a slot in the default configuration ("gnn", "decorrelation") is a dozen calls
+of compiled kernels (:mod:`oracle_radar.filters.kernels`); the rarer paths (the Sec. V-A
+repairs, the "paper" association, covariance intersection, the consistency check, starting
+tracks) are NumPy. Both give the same results to the last bit (``tests/test_fusion.py``).
 """
 
 from __future__ import annotations
