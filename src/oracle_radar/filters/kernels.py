@@ -16,7 +16,7 @@ rounding, and the slot's steps exactly (they do the NumPy path's arithmetic in i
 
 The kernels take C-contiguous arrays (the callers make them so), so each is compiled for
 one signature, once, and cached on disk (``cache=True``): the first run in a fresh
-environment compiles them (half a minute), later runs load them. They avoid NumPy's sorts,
+environment compiles them (half a minute), later runs load them. They mostly avoid NumPy's sorts,
 fancy indexing and slice assignment, which cost Numba seconds each to compile, in favour of
 explicit loops, and recursion, which its disk cache does not keep.
 """
