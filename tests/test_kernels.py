@@ -270,14 +270,28 @@ def test_lsap_gives_scipys_pairs_ties_included(rng) -> None:
         np.testing.assert_array_equal(b2, b)
 
 
-def test_gated_assign_gives_the_pairs_of_assign(rng) -> None:
+def _assign_by_scipy(cost, gate):
+    """The gated assignment on SciPy's linear_sum_assignment: infeasible pairs cost twice
+    the summed feasible costs plus one, and are dropped after."""
+    from scipy.optimize import linear_sum_assignment
+
+    feasible = np.isfinite(cost) & (cost <= gate)
+    if not feasible.any():
+        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    big = 2.0 * np.abs(cost[feasible]).sum() + 1.0
+    rows, cols = linear_sum_assignment(np.where(feasible, cost, big))
+    keep = feasible[rows, cols]
+    return rows[keep], cols[keep]
+
+
+def test_gated_assign_gives_the_pairs_of_scipys_assignment(rng) -> None:
     from oracle_radar.association.assignment import assign
 
     for t in range(3000):
         c = _cost(rng, t, *rng.integers(1, 7, 2))
         c[c > 90] = np.nan if t % 2 else c[c > 90]
-        a, b = assign(c, 50.0)
-        a2, b2 = kernels.gated_assign(c, 50.0)
+        a, b = _assign_by_scipy(c, 50.0)
+        a2, b2 = assign(c, 50.0)
         np.testing.assert_array_equal(a2, a)
         np.testing.assert_array_equal(b2, b)
 
@@ -309,7 +323,6 @@ def test_assign_per_radar_is_an_optimal_assignment_of_each_radar(rng) -> None:
     """Each radar's pairs: as many, and as cheap in total, as one gated Hungarian over all of
     that radar's tracks and the central tracks it has not fed; no central track takes two
     tracks of one radar, no track goes twice."""
-    from oracle_radar.association.assignment import assign
 
     for _t in range(400):
         M, N, R = rng.integers(1, 6), rng.integers(1, 9), rng.integers(1, 4)
@@ -324,7 +337,7 @@ def test_assign_per_radar_is_an_optimal_assignment_of_each_radar(rng) -> None:
         for r in range(R):
             cols = np.flatnonzero(radar == r)
             sub = np.where(taken[:, [r]], np.inf, D[:, cols])
-            a, b = assign(sub, 80.0)
+            a, b = _assign_by_scipy(sub, 80.0)
             mine = radar[s] == r
             assert mine.sum() == len(a)
             assert D[c[mine], s[mine]].sum() == pytest.approx(sub[a, b].sum(), rel=1e-12)

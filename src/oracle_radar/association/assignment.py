@@ -1,9 +1,10 @@
-"""Gated minimum-cost one-to-one assignment (Hungarian / Jonker-Volgenant via SciPy)."""
+"""Gated minimum-cost one-to-one assignment (Hungarian / shortest augmenting path)."""
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+
+from oracle_radar.filters import kernels
 
 
 def assign(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -11,7 +12,9 @@ def assign(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
 
     Pairs above the gate (or non-finite) are infeasible. Among assignments this maximises the
     number of feasible pairs first and then minimises their total cost: infeasible entries get a
-    cost larger than any sum of feasible ones, and pairs landing on them are dropped.
+    cost larger than any sum of feasible ones, and pairs landing on them are dropped. Solved by
+    :func:`oracle_radar.filters.kernels.gated_assign`, SciPy's ``linear_sum_assignment``
+    algorithm compiled (the same pairs, ties included; tested against it).
 
     Parameters
     ----------
@@ -22,16 +25,8 @@ def assign(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
     -------
     rows, cols : int arrays of equal length, the accepted pairs.
     """
-    cost = np.asarray(cost, dtype=float)
-    empty = np.zeros(0, dtype=int)
+    cost = np.ascontiguousarray(cost, dtype=float)
     if cost.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
         return empty, empty
-    feasible = np.isfinite(cost) & (cost <= gate)
-    if not feasible.any():
-        return empty, empty
-    finite_sum = np.abs(cost[feasible]).sum()
-    big = 2.0 * finite_sum + 1.0
-    c = np.where(feasible, cost, big)
-    rows, cols = linear_sum_assignment(c)
-    keep = feasible[rows, cols]
-    return rows[keep], cols[keep]
+    return kernels.gated_assign(cost, float(gate))
