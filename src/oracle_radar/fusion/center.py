@@ -1303,12 +1303,6 @@ class FusionCenter:
         self.cfed, self.cshared = self.cfed[k], self.cshared[k]
 
 
-def _cv_predict(x, C, dt, q: float):
-    """:func:`kernels.cv_predict` of states, covariances and per-track steps ``dt``."""
-    c = np.ascontiguousarray
-    return kernels.cv_predict(c(x, dtype=float), c(C, dtype=float), c(dt, dtype=float), float(q))
-
-
 #: The grid (m) on which the area the radars share is remembered.
 SHARED_CELL_M = 0.25
 
