@@ -269,40 +269,43 @@ def valid_tracks(x, C, bound, tol):
 
 
 @njit(cache=True)
+def _mahalanobis(xa, Ca, i, xb, Cb, j, L, z):
+    """Squared Mahalanobis distance of row ``i`` of ``(xa, Ca)`` to row ``j`` of ``(xb,
+    Cb)``, by Cholesky of the summed covariance into the work arrays ``L`` (d, d) and ``z``
+    (d,); ``inf`` where that sum is not positive definite."""
+    d = xa.shape[1]
+    for c in range(d):
+        s = Ca[i, c, c] + Cb[j, c, c]
+        for m in range(c):
+            s -= L[c, m] * L[c, m]
+        if not s > 0.0:
+            return np.inf
+        L[c, c] = np.sqrt(s)
+        for r in range(c + 1, d):
+            s = Ca[i, r, c] + Cb[j, r, c]
+            for m in range(c):
+                s -= L[r, m] * L[c, m]
+            L[r, c] = s / L[c, c]
+    acc = 0.0
+    for r in range(d):  # forward substitution L z = dx: the distance is |z|^2
+        s = xa[i, r] - xb[j, r]
+        for m in range(r):
+            s -= L[r, m] * z[m]
+        z[r] = s / L[r, r]
+        acc += z[r] * z[r]
+    return acc
+
+
+@njit(cache=True)
 def pair_mahalanobis(xa, Ca, xb, Cb):
     """Squared Mahalanobis distances ``(xa_k - xb_k)^T (Ca_k + Cb_k)^-1 (xa_k - xb_k)`` of
-    paired rows (n, d) and (n, d, d), by Cholesky of the summed covariance; ``inf`` where
-    it is not positive definite."""
+    paired rows (n, d) and (n, d, d) (:func:`_mahalanobis`)."""
     n, d = xa.shape[0], xa.shape[1]
     out = np.empty(n)
     L = np.empty((d, d))
     z = np.empty(d)
     for k in range(n):
-        ok = True
-        for j in range(d):
-            s = Ca[k, j, j] + Cb[k, j, j]
-            for m in range(j):
-                s -= L[j, m] * L[j, m]
-            if not s > 0.0:
-                ok = False
-                break
-            L[j, j] = np.sqrt(s)
-            for i in range(j + 1, d):
-                s = Ca[k, i, j] + Cb[k, i, j]
-                for m in range(j):
-                    s -= L[i, m] * L[j, m]
-                L[i, j] = s / L[j, j]
-        if not ok:
-            out[k] = np.inf
-            continue
-        acc = 0.0
-        for i in range(d):  # forward substitution L z = dx: the distance is |z|^2
-            s = xa[k, i] - xb[k, i]
-            for m in range(i):
-                s -= L[i, m] * z[m]
-            z[i] = s / L[i, i]
-            acc += z[i] * z[i]
-        out[k] = acc
+        out[k] = _mahalanobis(xa, Ca, k, xb, Cb, k, L, z)
     return out
 
 
@@ -651,23 +654,17 @@ def gated_costs(xa, Ca, xb, Cb, gate):
     of ``(xb, Cb)`` (:func:`pair_mahalanobis`), computed only where the pair can be inside
     ``gate``: ``|dp|^2 <= gate (tr Ca_p + tr Cb_p)`` (``p``: the position block, a lower
     bound of the distance); ``inf`` elsewhere."""
-    M, N = xa.shape[0], xb.shape[0]
+    M, N, d = xa.shape[0], xb.shape[0], xa.shape[1]
     D = np.full((M, N), np.inf)
-    one_x = np.empty((1, xa.shape[1]))
-    one_y = np.empty((1, xa.shape[1]))
-    one_A = np.empty((1, xa.shape[1], xa.shape[1]))
-    one_B = np.empty((1, xa.shape[1], xa.shape[1]))
+    L = np.empty((d, d))
+    z = np.empty(d)
     for i in range(M):
         ta = Ca[i, 0, 0] + Ca[i, 1, 1]
         for j in range(N):
             d0 = xa[i, 0] - xb[j, 0]
             d1 = xa[i, 1] - xb[j, 1]
             if d0 * d0 + d1 * d1 <= gate * (ta + (Cb[j, 0, 0] + Cb[j, 1, 1])):
-                one_x[0] = xa[i]
-                one_y[0] = xb[j]
-                one_A[0] = Ca[i]
-                one_B[0] = Cb[j]
-                D[i, j] = pair_mahalanobis(one_x, one_A, one_y, one_B)[0]
+                D[i, j] = _mahalanobis(xa, Ca, i, xb, Cb, j, L, z)
     return D
 
 
@@ -908,17 +905,23 @@ def assign_per_radar(D, taken, radar, prev, gate, bonus):
 
 
 @njit(cache=True)
+def _outside_one(eq, x, y):
+    """:func:`outside_by` of the one point ``(x, y)``."""
+    out = -np.inf
+    for f in range(eq.shape[0]):
+        out = max(out, x * eq[f, 0] + y * eq[f, 1] + eq[f, 2])
+    return out
+
+
+@njit(cache=True)
 def outside_by(eq, xy):
     """How far each point ``xy`` (n, 2) lies outside a convex hull with facet equations
     ``eq`` (F, 3), rows ``(nx, ny, c)`` with ``n . p + c <= 0`` inside (SciPy's
     ``ConvexHull.equations``): the largest ``n . p + c`` (m; <= 0 inside; exact off the
     corners)."""
-    out = np.full(xy.shape[0], -np.inf)
+    out = np.empty(xy.shape[0])
     for i in range(xy.shape[0]):
-        for f in range(eq.shape[0]):
-            v = xy[i, 0] * eq[f, 0] + xy[i, 1] * eq[f, 1] + eq[f, 2]
-            if v > out[i]:
-                out[i] = v
+        out[i] = _outside_one(eq, xy[i, 0], xy[i, 1])
     return out
 
 
@@ -934,7 +937,6 @@ def shared_cells(xy, c, fed, since, warm, cell, eq):
     shared = np.zeros(n, dtype=np.bool_)
     lone = np.zeros(n, dtype=np.bool_)
     pts = np.empty((4 * n, 2))
-    one = np.empty((1, 2))
     k = 0
     for i in range(n):
         if not c[i]:
@@ -950,10 +952,9 @@ def shared_cells(xy, c, fed, since, warm, cell, eq):
         cx = np.floor(xy[i, 0] / cell)
         cy = np.floor(xy[i, 1] / cell)
         for q in range(4):
-            one[0, 0] = (cx + (q % 2)) * cell
-            one[0, 1] = (cy + (q // 2)) * cell
-            if eq.shape[0] == 0 or outside_by(eq, one)[0] > 1e-9:
-                pts[k] = one[0]
+            px, py = (cx + (q % 2)) * cell, (cy + (q // 2)) * cell
+            if eq.shape[0] == 0 or _outside_one(eq, px, py) > 1e-9:
+                pts[k, 0], pts[k, 1] = px, py
                 k += 1
     return shared, lone, pts[:k]
 
@@ -1032,6 +1033,10 @@ def predict_tracks(cx, cC, ax, aC, mx, mC, mt, T, tau, q):
     return cx, cC, ax, aC, mx, mC
 
 
+#: Slots (frames) an m/n hit history keeps, bit 0 the latest (:mod:`oracle_radar.sensor.lifecycle`).
+HISTORY_BITS = 62
+
+
 @njit(cache=True)
 def manage_tracks(hits, hit, age, confirmed, confirm_m, confirm_n, keep_m, keep_n):
     """One slot of m/n track management: this slot's ``hit`` shifted into the histories
@@ -1040,7 +1045,7 @@ def manage_tracks(hits, hit, age, confirmed, confirm_m, confirm_n, keep_m, keep_
     n = hits.shape[0]
     h = np.empty(n, dtype=np.uint64)
     a = np.empty(n, dtype=np.int64)
-    keep = np.uint64((1 << 62) - 1)
+    keep = np.uint64((1 << HISTORY_BITS) - 1)
     for i in range(n):
         h[i] = ((hits[i] << np.uint64(1)) | np.uint64(1 if hit[i] else 0)) & keep
         a[i] = age[i] + 1

@@ -13,7 +13,7 @@ import numpy as np
 
 from oracle_radar.filters import kernels
 
-_MASK62 = np.uint64((1 << 62) - 1)
+_MASK62 = np.uint64((1 << kernels.HISTORY_BITS) - 1)
 
 
 def push_hits(hits: np.ndarray, hit: np.ndarray) -> np.ndarray:
