@@ -550,6 +550,41 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     assert p.returncode != 0
 
 
+def test_cli_fuse_max_latency_decides_what_is_late(tmp_path) -> None:
+    """``oracle fuse --max-latency S``: track sets that arrived (``rx``) 0.25 s after their
+    slot are late with the default 0.1 s and fused with 0.4 s, as ``FusionConfig``'s
+    ``max_latency_s`` makes them in the API; a negative or NaN value is refused."""
+    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.recording import read_recording, write_recording
+    from oracle_radar.io.tables import read_fused
+
+    d = tmp_path
+    p = run_oracle("simulate", "--people", "2", "--duration", "8", "--seed", "5", "-o", str(d))
+    assert p.returncode == 0, p.stderr
+    msgs = read_recording(d / "recording.jsonl")
+    slow = [m.replace(rx=m.rx + 0.25) if m.radar == "r2" and m.frame % 10 == 3 else m for m in msgs]
+    slow.sort(key=lambda m: m.rx)
+    write_recording(d / "slow.jsonl", slow)
+    poses = read_poses(d / "poses.json")
+    args = ["fuse", str(d / "slow.jsonl"), "--poses", str(d / "poses.json")]
+    for lat in (None, 0.4):
+        extra = () if lat is None else ("--max-latency", str(lat))
+        p = run_oracle(*args, *extra, "-o", str(d / "f.csv"))
+        assert p.returncode == 0, p.stderr
+        cfg = FusionConfig() if lat is None else FusionConfig(max_latency_s=lat)
+        want, center = fuse_messages(slow, poses.poses, cfg)
+        late = int(p.stdout.split("dropped: late ")[1].split(",")[0])
+        assert late == center.stats.late
+        assert (late > 5) == (lat is None) and (late == 0) == (lat is not None)
+        got, ref = read_fused(d / "f.csv"), slots_to_table(want)
+        assert np.array_equal(got.ids, ref.ids) and np.allclose(got.xy, ref.xy, atol=1e-4)
+    for bad in ("-0.1", "nan"):
+        p = run_oracle(*args, "--max-latency", bad, "-o", str(d / "x.csv"))
+        assert p.returncode != 0 and "--max-latency" in p.stderr.strip().splitlines()[-1]
+    with pytest.raises(ValueError, match="max_latency_s"):
+        FusionConfig(max_latency_s=float("inf"))
+
+
 def test_cli_fuse_replays_pose_changes_in_the_frame_of_its_poses(tmp_path) -> None:
     """``oracle fuse --pose-changes``: the changes (in the frame of ``--poses``, here the
     world) are applied from their slots, also when ``--frame`` fuses in a radar's frame."""

@@ -62,12 +62,18 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     """Four radars replayed in real time through the broker into ``oracle serve``: what it
     fuses live equals, byte for byte, ``oracle fuse`` of its recording with the slot grid
     and last clock it prints; it tracks the people as well as fusing the simulated
-    recording offline; the live view streams the slots meanwhile."""
+    recording offline; the live view streams the slots meanwhile.
+
+    The latency budget is 0.5 s, not the default 0.1 s: the walk's own network delays and
+    r3's clock (50 ms behind) leave some track sets 45 ms of the 0.1 s, and a machine busy
+    with other tests can hold the node, the broker or the service that long (one was late
+    in a CI run). Being late is tested offline (test_offline_run_honours_arrival_times...,
+    test_cli_fuse_max_latency_decides_what_is_late) and over a broker restart here."""
     rec, live = tmp_path / "received.jsonl", tmp_path / "live.csv"
     serve = _oracle_bg(
         "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", broker,
         "--record", str(rec), "-o", str(live), "--idle-exit", "1.5", "--web", "0",
-        "--watch-poses", "2",
+        "--watch-poses", "2", "--max-latency", "0.5",
     )  # fmt: skip
     url = re.search(r"live view on (\S+)", serve.stdout.readline()).group(1)
     assert "fusing radars r1, r2, r3, r4" in serve.stdout.readline()
@@ -107,6 +113,7 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     assert [e["t"] for e in events] == sorted(e["t"] for e in events)
 
     cmd = re.search(r"(oracle fuse .*) gives the same fused tracks", out).group(1).split()
+    assert cmd[cmd.index("--max-latency") + 1] == "0.5"
     off = tmp_path / "offline.csv"
     p = run_oracle(*cmd[1:], "-o", str(off))
     assert p.returncode == 0, p.stderr

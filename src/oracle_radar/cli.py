@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 import time
@@ -358,7 +359,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
             start_watch(found)
             service.on_message = watching[0].saw
 
-    cfg = FusionConfig(slot_s=a.slot)
+    cfg = FusionConfig(slot_s=a.slot, max_latency_s=_max_latency(a))
     watching: list = []  # the pose watch, once there are poses to watch
     if a.watch_poses is not None and not a.watch_poses > 0:
         raise CliError("--watch-poses must be a positive number of seconds")
@@ -461,10 +462,11 @@ def cmd_serve(a: argparse.Namespace) -> int:
         radars = "" if poses is not None else f" --radars {','.join(service.poses_.names)}"
         since = f" --since-rx {service.since_rx!r}" if dropped else ""
         changes = f" --pose-changes {a.adopt_poses}" if service.pose_changes else ""
+        lat = f" --max-latency {a.max_latency!r}" if a.max_latency != 0.1 else ""
         print(
             f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
-            f"--t0 {service.t0!r} --until {service.until!r}{since}{changes} gives the same "
-            "fused tracks"
+            f"--t0 {service.t0!r} --until {service.until!r}{since}{changes}{lat} gives the "
+            "same fused tracks"
         )
     return 0
 
@@ -707,6 +709,12 @@ def _consistency(a: argparse.Namespace) -> dict | None:
     return {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
 
 
+def _max_latency(a: argparse.Namespace) -> float:
+    if not 0 <= a.max_latency < math.inf:
+        raise CliError("--max-latency must be a finite number of seconds >= 0")
+    return a.max_latency
+
+
 def cmd_fuse(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -754,7 +762,14 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             kw["unfed_report_s"] = None
         if a.fixed_gates:
             kw["gate_slot_s"] = None
-        cfg = make(slot_s=a.slot, rule=a.fusion, ridge=a.ridge, boundary=_polygon(a.boundary), **kw)
+        cfg = make(
+            slot_s=a.slot,
+            rule=a.fusion,
+            ridge=a.ridge,
+            boundary=_polygon(a.boundary),
+            max_latency_s=_max_latency(a),
+            **kw,
+        )
     except ValueError as exc:
         raise CliError(f"--boundary: {exc}") from None
     slots, center = fuse_messages(
@@ -1152,6 +1167,21 @@ def _add_consistency_check(s: argparse.ArgumentParser, help: str) -> None:
     )
 
 
+def _add_max_latency(s: argparse.ArgumentParser) -> None:
+    """``--max-latency S`` (FusionConfig.max_latency_s) of ``oracle fuse`` and ``oracle serve``:
+    the one is the other's replay only with the same value."""
+    s.add_argument(
+        "--max-latency",
+        type=float,
+        default=0.1,
+        metavar="S",
+        help="a slot is fused this long after its end on the fusion center's clock (default "
+        "0.1); a track set that arrives later is late and not fused. Raise it for radars "
+        "whose messages take longer to arrive (Wi-Fi, a loaded machine); every slot comes "
+        "out that much later",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="oracle",
@@ -1283,6 +1313,7 @@ def build_parser() -> argparse.ArgumentParser:
         "log each change here (oracle fuse --pose-changes replays them)",
     )
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
+    _add_max_latency(s)
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
     s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")
     s.add_argument("-o", "--output", help="fused tracks CSV written at the end")
@@ -1418,6 +1449,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--slot", type=float, help="slot length T_c in s (default: the radars' median frame period)"
     )
+    _add_max_latency(s)
     s.add_argument(
         "--fusion",
         choices=("decorrelation", "ci"),

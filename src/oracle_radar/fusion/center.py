@@ -288,6 +288,8 @@ class FusionConfig:
             raise ValueError("gate_slot_s must be > 0 (None: fixed gates)")
         if not self.gate_floor > 0:
             raise ValueError("gate_floor must be > 0")
+        if not 0 <= self.max_latency_s < math.inf:
+            raise ValueError("max_latency_s must be a finite number of seconds >= 0")
         if self.unfed_report_s is not None and not self.unfed_report_s >= 0:
             raise ValueError("unfed_report_s must be >= 0 (None: report every track)")
         if self.boundary is not None:
