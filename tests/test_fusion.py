@@ -744,15 +744,16 @@ def test_bad_settings_are_refused_by_name(kw, what) -> None:
 
 def test_the_gates_shrink_in_long_slots_down_to_a_floor() -> None:
     """T_c <= 0.1 s keeps A_th 80 and the absorb gate 50; longer slots scale both by
-    0.1 s / T_c, but never so far that A_th drops below 12 (from 10 T_s on both by 12 / 80);
+    0.1 s / T_c, but never so far that A_th drops below 24 (from 5 T_s on both by 24 / 80);
     the paper's mode keeps its A_th 18 everywhere."""
     poses = {"a": Pose2D()}
     for slot_s, gate, absorb in [
         (1 / 15, 80, 50),
         (0.1, 80, 50),
         (0.2, 40, 25),
-        (2 / 3, 12, 7.5),
-        (5 / 3, 12, 7.5),
+        (1 / 3, 24, 15),
+        (2 / 3, 24, 15),
+        (5 / 3, 24, 15),
     ]:
         c = FusionCenter(poses, FusionConfig(slot_s=slot_s))
         assert (c.gate, c.absorb_gate) == pytest.approx((gate, absorb))
@@ -760,6 +761,8 @@ def test_the_gates_shrink_in_long_slots_down_to_a_floor() -> None:
         assert (p.gate, p.absorb_gate) == (18.0, 18.0)
     c = FusionCenter(poses, FusionConfig(slot_s=2 / 3, gate_slot_s=None))
     assert (c.gate, c.absorb_gate) == (80.0, 50.0)
+    c = FusionCenter(poses, FusionConfig(slot_s=2 / 3, gate_floor=12.0))
+    assert (c.gate, c.absorb_gate) == pytest.approx((12.0, 7.5))
 
 
 def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:

@@ -129,16 +129,17 @@ class FusionConfig:
     gate (80.0; paper: 18): the Mahalanobis acceptance threshold A_th in slots up to
         ``gate_slot_s`` (chosen on the tuning sequences of ``oracle bench tune-fusion``: 50
         gives the same MOTA and 2 points less IDF1).
-    gate_slot_s (0.1 s; paper mode None), gate_floor (12.0): in slots longer than
+    gate_slot_s (0.1 s; paper mode None), gate_floor (24.0): in slots longer than
         gate_slot_s, ``gate`` and ``absorb_gate`` shrink by one factor, gate_slot_s / T_c,
-        but never so far that ``gate`` drops below gate_floor (both gates are then 12 / 80
-        of theirs, from T_c = 10 T_s on). A central track predicted 0.67 s ahead has a
+        but never so far that ``gate`` drops below gate_floor (both gates are then 24 / 80
+        of theirs, from T_c = 5 T_s on). A central track predicted 0.67 s ahead has a
         position std of about 0.6 m, and a wide gate lets a sensor track join, or be
         absorbed by, a neighbour's track. Chosen on the tuning sequences: ``oracle bench
-        tune-fusion --slot-ratio 5`` and ``10`` prefer small gates, ``--slot-ratio 1``
-        prefers 80; a floor of 12 against the paper's 18 gains at 10 T_s and loses at
-        25 T_s. The sensor-to-sensor grouping of leftovers uses the same gate. None: fixed
-        gates.
+        tune-fusion --slot-ratio 5`` prefers small gates, ``--slot-ratio 1`` prefers 80;
+        the floor of 24 against 12 (the default until the radars' finer clustering) gains
+        1.6 points of IDF1 at 10 T_s and 0.8 of MOTA at 15 T_s there, and the
+        benchmark's slot sweep bears it out (docs/results.md, Association). The
+        sensor-to-sensor grouping of leftovers uses the same gate. None: fixed gates.
     t_th_slots (1.3): T_th = t_th_slots * T_c (paper: 1.3 T_c).
     q_accel (4.0; paper mode 1.5): white-noise acceleration PSD of the central CV model,
         m^2/s^3.
@@ -236,7 +237,7 @@ class FusionConfig:
     association: str = "gnn"
     gate: float = 80.0
     gate_slot_s: float | None = 0.1
-    gate_floor: float = 12.0
+    gate_floor: float = 24.0
     t_th_slots: float = 1.3
     q_accel: float = 4.0
     rule: str = "decorrelation"
