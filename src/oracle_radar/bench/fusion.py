@@ -366,6 +366,9 @@ FUSION_VARIANTS = {
         slot_s=T, unfed_report_s=None
     ),
     "GNN, the same gates in long slots": lambda T, room: FusionConfig(slot_s=T, gate_slot_s=None),
+    "GNN, gates in long slots down to A_th 12": lambda T, room: FusionConfig(
+        slot_s=T, gate_floor=12.0
+    ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),
