@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -576,6 +577,16 @@ def test_cli_fuse_max_latency_decides_what_is_late(tmp_path) -> None:
         late = int(p.stdout.split("dropped: late ")[1].split(",")[0])
         assert late == center.stats.late
         assert (late > 5) == (lat is None) and (late == 0) == (lat is not None)
+        # each radar's latest arrival after its slot's end, recomputed from rx and t
+        waits: dict[str, float] = {}
+        for m in slow:
+            w = m.rx - center.tau(center.slot_of(m.t))
+            waits[m.radar] = max(w, waits.get(m.radar, -np.inf))
+        line = next(x for x in p.stdout.splitlines() if x.startswith("latest arrival"))
+        shown = dict(re.findall(r"(r\d) (-?[\d.]+) s", line))
+        assert shown == {r: f"{w:.3f}" for r, w in sorted(waits.items())}
+        assert waits.pop("r2") > 0.2 and max(waits.values()) < 0.1  # r2's the late ones
+        assert f"fused {lat or 0.1:g} s after its end" in line
         got, ref = read_fused(d / "f.csv"), slots_to_table(want)
         assert np.array_equal(got.ids, ref.ids) and np.allclose(got.xy, ref.xy, atol=1e-4)
     for bad in ("-0.1", "nan"):

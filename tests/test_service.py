@@ -118,6 +118,11 @@ def test_live_service_output_is_reproduced_offline(walk, broker, tmp_path) -> No
     p = run_oracle(*cmd[1:], "-o", str(off))
     assert p.returncode == 0, p.stderr
     assert live.read_bytes() == off.read_bytes() and len(read_fused(live)) > 100
+    # each radar's latest arrival after its slot's end: the same live and offline, in budget
+    waits = [x for x in out.splitlines() if x.startswith("latest arrival")]
+    assert waits == [x for x in p.stdout.splitlines() if x.startswith("latest arrival")]
+    shown = [float(w) for w in re.findall(r"r\d (-?[\d.]+) s", waits[0])]
+    assert len(shown) == 4 and max(shown) < 0.5 and "fused 0.5 s after its end" in waits[0]
 
     # as good as offline: the node moved every timestamp by one offset; undo it
     sent = read_recording(walk / "recording.jsonl")

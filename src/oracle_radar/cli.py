@@ -432,6 +432,9 @@ def cmd_serve(a: argparse.Namespace) -> int:
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
         f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
     )
+    waits = _waits_line(service.waits, cfg.max_latency_s)
+    if waits:
+        print(waits)
     if watching:
         moved = ", ".join(sorted(watching[0].moved)) or "none"
         print(
@@ -709,6 +712,18 @@ def _consistency(a: argparse.Namespace) -> dict | None:
     return {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
 
 
+def _waits_line(waits: dict[str, float], max_latency_s: float) -> str | None:
+    """The per-radar longest wait of a track set after its slot's end, against the
+    budget (what --max-latency has to cover); None without arrival times."""
+    if not waits:
+        return None
+    each = ", ".join(f"{r} {w:.3f} s" for r, w in sorted(waits.items()))
+    return (
+        f"latest arrival of a track set after its slot's end: {each} "
+        f"(a slot is fused {max_latency_s:g} s after its end: --max-latency)"
+    )
+
+
 def _max_latency(a: argparse.Namespace) -> float:
     if not 0 <= a.max_latency < math.inf:
         raise CliError("--max-latency must be a finite number of seconds >= 0")
@@ -796,6 +811,9 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"{st.unknown_radar}; restarts {st.restarts}; silences that ended every track "
         f"{st.gaps}" + (f"; pose changes applied {st.pose_changes}" if changes else "")
     )
+    waits = _waits_line(center.waits, cfg.max_latency_s)
+    if waits:
+        print(waits)
     print(
         f"central tracks: started {st.started}, confirmed {st.confirmed}, merged {st.merged} "
         f"(vetoed {st.merges_vetoed}), deleted {st.deleted - st.merged}; "

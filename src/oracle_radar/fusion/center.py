@@ -404,6 +404,9 @@ class FusionCenter:
         self.m = 0  # index of the next slot to process
         self.clock: float | None = None  # the latest until_t given to step()
         self.last_busy = 0  # the last slot with a message
+        # per radar, the longest a track set arrived (rx) after its slot's end, late ones
+        # included: what max_latency_s must cover for none to be late
+        self.waits: dict[str, float] = {}
         self.max_gap_slots = (
             None if self.config.max_gap_s is None else int(np.ceil(self.config.max_gap_s / self.T))
         )
@@ -496,6 +499,10 @@ class FusionCenter:
                 self.stats.late += 1
             return False
         m = self.slot_of(message.t)
+        if message.rx is not None:
+            wait = message.rx - self.tau(m)
+            if wait > self.waits.get(message.radar, -math.inf):  # (NaN: not kept)
+                self.waits[message.radar] = wait
         if m < self.m:
             self.stats.late += 1
             return False

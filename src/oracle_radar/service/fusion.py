@@ -204,6 +204,11 @@ class FusionService:
         """The latest clock the center was stepped to (``oracle fuse --until``)."""
         return self.center.clock
 
+    @property
+    def waits(self) -> dict[str, float]:
+        """Per radar, the longest a track set arrived after its slot's end."""
+        return self.center.waits
+
 
 class CalibratingService:
     """A fusion service that first calibrates itself from the people walking by: it keeps
@@ -378,6 +383,10 @@ class CalibratingService:
     @property
     def until(self) -> float | None:
         return self.fusion.until if self.fusion is not None else None
+
+    @property
+    def waits(self) -> dict[str, float]:
+        return self.fusion.waits if self.fusion is not None else {}
 
 
 def run_service(
