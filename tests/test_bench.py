@@ -149,6 +149,17 @@ def test_accuracy_report_has_every_table_and_figure(quick_report) -> None:
     ]
     assert cell["runs"] == len(runs) == 4
     assert cell["mota"] == pytest.approx(sum(100 * r["mota"] for r in runs) / 4)
+    # and a slot-sweep row, IDF1 and switches too
+    row = res["fig10"]["GT"]["10.0"]
+    runs = [
+        r
+        for r in res["runs"]["sweep"]
+        if r["slot_ratio"] == 10.0 and r["poses"] == "GT" and r["rule"] == "decorrelation"
+    ]
+    assert row["runs"] == len(runs) == 2
+    assert row["idf1"] == pytest.approx(sum(100 * r["idf1"] for r in runs) / 2)
+    assert row["switches"] == pytest.approx(sum(r["switches"] for r in runs) / 2)
+    assert f"| {row['idf1']:.1f} | {row['switches']:.2f} | 2 |" in md
 
 
 @pytest.mark.parametrize(

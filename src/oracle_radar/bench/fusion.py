@@ -268,8 +268,8 @@ def run_slot_sweep(
 def summarize_sweep(
     scores: list[FusionScore], label: str = "GT", rule: str = "decorrelation"
 ) -> dict[float, dict[str, float]]:
-    """T_c / T_s -> mean/std MOTA (%) and MOTP (m) of the 3-radar runs of method ``rule``
-    with ``label`` poses."""
+    """T_c / T_s -> mean/std MOTA (%) and MOTP (m), mean IDF1 (%) and identity switches
+    per run of the 3-radar runs of method ``rule`` with ``label`` poses."""
     out = {}
     for ratio in sorted({s.slot_ratio for s in scores}):
         sel = select(scores, n_radars=3, poses=label, rule=rule, slot_ratio=ratio)
@@ -282,6 +282,8 @@ def summarize_sweep(
             "mota_std": float(mota.std()),
             "motp": float(motp.mean()),
             "motp_std": float(motp.std()),
+            "idf1": float(100 * np.nanmean([s.idf1 for s in sel])),
+            "switches": float(np.mean([s.switches for s in sel])),
             "runs": len(sel),
         }
     return out
@@ -290,13 +292,15 @@ def summarize_sweep(
 def format_sweep(summary: dict[float, dict[str, float]]) -> str:
     best = max(s["mota"] for s in summary.values())
     lines = [
-        "| T_c / T_s | MOTA % | MOTP m | below best MOTA (points) | runs |",
-        "|---|---|---|---|---|",
+        "| T_c / T_s | MOTA % | MOTP m | below best MOTA (points) | IDF1 % | switches per run "
+        "| runs |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r, s in summary.items():
         lines.append(
             f"| {r:g} | {s['mota']:.1f} ± {s['mota_std']:.1f} | {s['motp']:.3f} ± "
-            f"{s['motp_std']:.3f} | {best - s['mota']:.1f} | {s['runs']} |"
+            f"{s['motp_std']:.3f} | {best - s['mota']:.1f} | {s['idf1']:.1f} | "
+            f"{s['switches']:.2f} | {s['runs']} |"
         )
     return "\n".join(lines)
 
