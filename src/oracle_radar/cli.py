@@ -465,11 +465,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
         radars = "" if poses is not None else f" --radars {','.join(service.poses_.names)}"
         since = f" --since-rx {service.since_rx!r}" if dropped else ""
         changes = f" --pose-changes {a.adopt_poses}" if service.pose_changes else ""
-        lat = f" --max-latency {a.max_latency!r}" if a.max_latency != 0.1 else ""
         print(
             f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
-            f"--t0 {service.t0!r} --until {service.until!r}{since}{changes}{lat} gives the "
-            "same fused tracks"
+            f"--t0 {service.t0!r} --until {service.until!r}{since}{changes} "
+            f"--max-latency {a.max_latency!r} gives the same fused tracks"
         )
     return 0
 
