@@ -417,3 +417,63 @@ def test_corrupt_far_points_are_dropped_and_counted(rng) -> None:
     assert dirty.stats_.bad_points == 3 * len(frames) and clean.stats_.bad_points == 0
     np.testing.assert_array_equal(a.states, b.states)
     assert a.n_tracks == 1
+
+
+# --------------------------------------------------------------------------- other trackers
+
+
+def test_plain_tracker_confirms_on_3_of_5_follows_and_deletes(rng) -> None:
+    from oracle_radar.sensor.plain import PlainConfig, PlainTracker
+
+    cfg = PlainConfig()
+    trk = PlainTracker("r", cfg)
+    outs = []
+    for k in range(30):
+        t = k / 15
+        outs.append(trk.step(t, _person_points(rng, np.array([0.6 * t, 3.0]))))
+    assert [m.n_tracks for m in outs[:2]] == [0, 0] and outs[2].n_tracks == 1
+    assert len({int(m.track_ids[0]) for m in outs[2:]}) == 1
+    np.testing.assert_allclose(outs[-1].states[0], [0.6 * 29 / 15, 3.0, 0.6, 0.0], atol=0.15)
+    # its own covariance: the isotropic centroid std, not our range/azimuth model
+    P = outs[-1].covs[0]
+    assert P[0, 0] == pytest.approx(P[1, 1]) and P[0, 0] < cfg.sigma_m**2
+    counts = [trk.step((30 + k) / 15, np.zeros((0, 5))).n_tracks for k in range(cfg.max_misses)]
+    assert counts[: cfg.max_misses - 1] == [1] * (cfg.max_misses - 1) and counts[-1] == 0
+
+
+def test_plain_tracker_neither_splits_a_merged_cluster_nor_confirms_flicker(rng) -> None:
+    from oracle_radar.sensor.plain import PlainTracker
+
+    trk = PlainTracker("r")
+    for k in range(20):  # two people 0.45 m apart: one DBSCAN cluster, one track
+        pts = np.vstack([_person_points(rng, np.array([x, 3.0]), 12, 0.05) for x in (0, 0.45)])
+        out = trk.step(k / 15, pts)
+    assert out.n_tracks == 1
+    trk = PlainTracker("r")
+    for k in range(20):  # a cluster seen every third frame never reaches 3 of 5
+        pts = _person_points(rng, np.array([1.0, 2.0])) if k % 3 == 0 else np.zeros((0, 5))
+        assert trk.step(k / 15, pts).n_tracks == 0
+
+
+def test_firmware_tracks_fixed_covariance_and_ids_reused_from_a_pool() -> None:
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.sensor.plain import FirmwareConfig, firmware_tracks
+
+    cfg = FirmwareConfig(position_std_m=0.2, velocity_std_mps=0.5, id_pool=3)
+
+    def msg(t, ids):
+        n = len(ids)
+        covs = np.repeat(np.eye(4)[None] * 0.01, n, axis=0)
+        return RadarMessage.with_tracks("r", t, ids, np.ones((n, 4)) * t, covs)
+
+    frames = [msg(0, [7, 8]), msg(1, [7, 8, 9]), msg(2, [8, 9]), msg(3, [8, 9, 10]),
+              msg(4, [8, 9, 10, 11]), msg(5, [11])]  # fmt: skip
+    out = list(firmware_tracks(frames, cfg))
+    assert [m.track_ids.tolist() for m in out] == [
+        [0, 1], [0, 1, 2], [1, 2],
+        [1, 2, 0],  # 7's unit 0 is free again: 10 takes it
+        [1, 2, 0],  # no unit left for 11: not reported
+        [1],  # 8, 9, 10 ended and freed 1, 2, 0 in that order: 11 takes the first
+    ]  # fmt: skip
+    np.testing.assert_allclose(out[1].covs[2], np.diag([0.04, 0.04, 0.25, 0.25]))
+    np.testing.assert_array_equal(out[3].states, frames[3].states)

@@ -97,14 +97,25 @@ def _free_paths(
     dt = t[1] - t[0]
     lo = np.array([margin, margin])
     hi = np.array([room.width_m - margin, room.depth_m - margin])
+    bent = room.cut is not None  # an L-shaped room: places and routes inside it
+
+    def draw(k: int) -> np.ndarray:  # k places inside the room, at least margin from walls
+        p = rng.uniform(lo, hi, size=(k, 2))
+        while bent and not (ok := room.contains(p, margin)).all():
+            p[~ok] = rng.uniform(lo, hi, size=(int((~ok).sum()), 2))
+        return p
+
     pos = np.empty((n, 2))
     for i in range(n):  # start apart
         for _ in range(200):
-            p = rng.uniform(lo, hi)
+            p = draw(1)[0] if bent else rng.uniform(lo, hi)
             if i == 0 or np.min(np.linalg.norm(pos[:i] - p, axis=1)) > 1.2:
                 break
         pos[i] = p
-    goal = rng.uniform(lo, hi, size=(n, 2))
+    goal = draw(n)
+    # in an L-shaped room a walk from one arm to the other goes through the corner square
+    hub = None if not bent else np.asarray(room.cut) / 2
+    final = goal.copy()
     vel = np.zeros((n, 2))
     out = np.empty((n, len(t), 2))
     pause = np.zeros(n)
@@ -113,8 +124,18 @@ def _free_paths(
         to_goal = goal - pos
         dist = np.linalg.norm(to_goal, axis=1)
         reached = dist < 0.3
+        if bent and reached.any():  # a person at the hub walks on to the place beyond it
+            via = reached & np.any(goal != final, axis=1)
+            goal[via] = final[via]
+            reached &= ~via
         if reached.any():
-            goal[reached] = rng.uniform(lo, hi, size=(int(reached.sum()), 2))
+            goal[reached] = draw(int(reached.sum()))
+            if bent:
+                final[reached] = goal[reached]
+                for i in np.flatnonzero(reached):
+                    line = pos[i] + np.linspace(0, 1, 12)[:, None] * (goal[i] - pos[i])
+                    if not room.contains(line, 0.3).all():
+                        goal[i] = hub
             pause[reached] = rng.uniform(0.0, 1.0, size=int(reached.sum())) * (
                 rng.random(int(reached.sum())) < 0.3
             )
@@ -131,8 +152,76 @@ def _free_paths(
         vel = vel + (desired - vel) * min(1.0, dt / 0.5)  # relax to desired in ~0.5 s
         sp = np.linalg.norm(vel, axis=1)
         vel = vel * np.minimum(1.0, 1.5 / np.maximum(sp, 1e-9))[:, None]
-        pos = np.clip(pos + vel * dt, lo - 0.3, hi + 0.3)
+        nxt = np.clip(pos + vel * dt, lo - 0.3, hi + 0.3)
+        if bent:  # the inner corner's walls stop a person pushed against them
+            stuck = ~room.contains(nxt, margin - 0.3)
+            nxt[stuck] = pos[stuck]
+            vel[stuck] = 0.0
+        pos = nxt
     return out
+
+
+def _offset_polyline(points: np.ndarray, d: float) -> np.ndarray:
+    """An open polyline moved ``d`` to its left (mitred corners)."""
+    seg = np.diff(points, axis=0)
+    seg /= np.linalg.norm(seg, axis=1, keepdims=True)
+    nrm = np.column_stack([-seg[:, 1], seg[:, 0]])
+    out = points.astype(float).copy()
+    out[0] += d * nrm[0]
+    out[-1] += d * nrm[-1]
+    for k in range(1, len(points) - 1):
+        a, b = nrm[k - 1], nrm[k]
+        out[k] += d * (a + b) / (1.0 + a @ b)
+    return out
+
+
+def _bent_walks(
+    kind: str,
+    n: int,
+    t: np.ndarray,
+    room: Room,
+    rng: np.random.Generator,
+    base_speed: float,
+    lanes: np.ndarray,
+) -> np.ndarray:
+    """The walks of an L-shaped room (``room.cut``), along the line through the middle of
+    both arms (from the far end of the long arm, round the corner, to the far end of the
+    short arm), as the rectangle's walks are along its middle line: ``in-line`` in file on
+    a lap out on one side and back on the other, ``parallel`` and ``paral-diag`` abreast
+    (staggered), ``vs-in-line`` from opposite ends, ``circular`` spread along one lap round
+    the room."""
+    W, D = room.width_m, room.depth_m
+    cx, cy = room.cut
+    mid = np.array([[W - 1.0, cy / 2], [cx / 2, cy / 2], [cx / 2, D - 1.0]])
+    xy = np.empty((n, len(t), 2))
+
+    def lap(h: float) -> np.ndarray:  # out h to the left of the middle line, back h right
+        out = _offset_polyline(mid, h)
+        back = _offset_polyline(mid, -h)[::-1]
+        return np.vstack([out, back, out[:1]])
+
+    jitters = rng.uniform(0.95, 1.05, n)
+    for i in range(n):
+        if kind == "in-line":
+            xy[i] = _walk_polyline(lap(-0.25), base_speed, t, offset_m=1.1 * i, loop=True)
+        elif kind in ("parallel", "paral-diag"):
+            line = _offset_polyline(mid, lanes[i])
+            off = 1.0 * i if kind == "paral-diag" else 0.0
+            xy[i] = _walk_polyline(line, base_speed * jitters[i], t, offset_m=off)
+        elif kind == "circular":
+            d = 0.9  # one lap round the room, the walkers spread along it
+            ring = np.array(
+                [[d, d], [W - d, d], [W - d, cy - d], [cx - d, cy - d], [cx - d, D - d],
+                 [d, D - d], [d, d]]
+            )  # fmt: skip
+            L = np.linalg.norm(np.diff(ring, axis=0), axis=1).sum()
+            xy[i] = _walk_polyline(ring, base_speed, t, offset_m=i * L / n, loop=True)
+        else:  # vs-in-line
+            loop = lap(0.25)
+            L = np.linalg.norm(np.diff(loop, axis=0), axis=1).sum()
+            off = (0.0 if i % 2 == 0 else L / 2) - 1.2 * (i // 2)
+            xy[i] = _walk_polyline(loop, base_speed * jitters[i % 2], t, offset_m=off, loop=True)
+    return xy
 
 
 def make_motion(
@@ -170,6 +259,8 @@ def make_motion(
     if kind == "free":
         speeds = rng.uniform(0.7, 1.2, n_people)
         xy = _free_paths(n_people, t, room, rng, speeds)
+    elif room.cut is not None:
+        xy = _bent_walks(kind, n_people, t, room, rng, base_speed, lanes)
     else:
         jitters = []
         for i in range(n_people):

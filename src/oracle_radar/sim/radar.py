@@ -19,10 +19,20 @@ Per frame and person (all quantities in the radar's frame):
 - **Angular resolution**: people at nearly the same range (within ``merge_range_m``) and
   closer in azimuth than the array's resolution (``az_resolution_deg``, ~15 deg for the
   IWR1843's 8 virtual antennas) are not resolved: their points are pulled towards a common
-  azimuth, so their clusters blur into one.
+  azimuth, so their clusters blur into one: fully (a single peak) while both differences
+  are below ``merge_full`` times their limits, less and less from there to the limits (0:
+  the pull falls linearly from coincident people to the limits).
 - **Occlusion**: a point behind a nearer person (inside that person's angular shadow, widened
   by the shoulder width) is lost with probability ``occlusion_loss``.
-- **Multipath**: mirror images of people in the room's walls produce weak ghost clusters.
+- **Multipath**: mirror images of people in the room's walls produce weak ghost clusters,
+  frame by frame (``ghost_probability`` per wall and frame); with a
+  :class:`~oracle_radar.sim.multipath.MultipathModel`, also persistent ghosts that follow
+  their person for seconds, at the same point of the floor for every radar.
+- **Bounces between people** (``pair_ghost_strength``, 0: none): the path radar -> one
+  person -> another -> radar of two people closer than ``pair_ghost_range_m`` returns from
+  beyond both, at half the path's length and between their azimuths (a MIMO radar's angle
+  estimate averages the departure and arrival directions), as long as they stay close.
+- **Walls**: in an L-shaped room the inner corner hides people (and bounces) behind it.
 - **Clutter**: a few random points per frame anywhere in the field of view, and static
   reflectors (furniture) that leak a point now and then despite static-clutter removal.
 """
@@ -34,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import expit
 
+from oracle_radar.sim.multipath import GhostEpisode, MultipathModel, mirror, specular_points
 from oracle_radar.sim.scenario import RadarSite, Room
 
 
@@ -62,26 +73,21 @@ class RadarModel:
     occlusion_loss: float = 0.95
     ghost_strength: float = 0.3
     ghost_probability: float = 0.5
+    pair_ghost_strength: float = 0.0
+    pair_ghost_range_m: float = 1.5
     clutter_rate: float = 1.5
     n_static_reflectors: int = 3
     static_probability: float = 0.25
     frame_miss_probability: float = 0.01
     az_resolution_deg: float = 18.0
     merge_range_m: float = 0.8
+    merge_full: float = 0.0
     fading_db: float = 3.0
     fading_time_s: float = 1.0
     static_floor: float = 0.3
     static_speed_mps: float = 0.4
     limb_fraction: float = 0.25
     limb_reach_m: float = 0.45
-
-
-def _mirror(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Mirror points ``p`` (n, 2) across the line through ``a`` and ``b``."""
-    d = (b - a) / np.linalg.norm(b - a)
-    q = p - a
-    proj = q @ d
-    return a + 2 * proj[:, None] * d - q
 
 
 @dataclass
@@ -92,6 +98,8 @@ class RadarSimulator:
     room: Room
     model: RadarModel
     rng: np.random.Generator
+    multipath: MultipathModel | None = None
+    episodes: tuple[GhostEpisode, ...] = ()  # this radar's persistent ghosts
 
     def __post_init__(self) -> None:
         m = self.model
@@ -177,7 +185,9 @@ class RadarSimulator:
         dr = np.abs(r[:, None] - r[None, :])
         da = np.abs((az[:, None] - az[None, :] + np.pi) % (2 * np.pi) - np.pi)
         # overlap weight: 1 when coincident, 0 at the resolution / range limit
-        w = np.clip(1 - da / res, 0, 1) * np.clip(1 - dr / m.merge_range_m, 0, 1)
+        # (1 below merge_full times the limits: a single peak, as for coincident people)
+        f = 1.0 - m.merge_full
+        w = np.clip((1 - da / res) / f, 0, 1) * np.clip((1 - dr / m.merge_range_m) / f, 0, 1)
         np.fill_diagonal(w, 0.0)
         if not w.any():
             return body
@@ -194,8 +204,77 @@ class RadarSimulator:
         out[:, 1] = pr * np.cos(paz)
         return out
 
-    def frame(self, people_xy_world: np.ndarray, people_v_world: np.ndarray) -> np.ndarray:
-        """The point cloud ``(k, 5)`` ``[x, y, z, doppler, snr]`` of one frame, radar frame."""
+    def _persistent_ghosts(
+        self, t_s: float, xy: np.ndarray, v: np.ndarray, gain: np.ndarray
+    ) -> list[np.ndarray]:
+        """Points of the persistent ghosts active at true time ``t_s``: people at world
+        positions ``xy`` (n, 2) moving with ``v``, their return's ``gain`` (n,)."""
+        mp = self.multipath
+        if mp is None:
+            return []
+        active = [e for e in self.episodes if e.t0_s <= t_s < e.t1_s]
+        if not active:
+            return []
+        m = self.model
+        pose = self.site.pose
+        inv = pose.inverse()
+        walls = self.room.walls()
+        out = []
+        for e in active:
+            a, b = walls[e.wall]
+            g = mirror(xy[e.person : e.person + 1], a, b)
+            q, on_wall = specular_points(pose.t, g, a, b)
+            if not on_wall[0]:
+                continue
+            if self.room.blocked(pose.t, q)[0] or self.room.blocked(xy[e.person], q)[0]:
+                continue
+            d = (b - a) / np.linalg.norm(b - a)
+            gv = 2 * (v[e.person] @ d) * d - v[e.person]
+            g_loc = inv.apply_points(g)[0]
+            gr = float(np.linalg.norm(g_loc))
+            lam = (
+                mp.strength
+                * gain[e.person]
+                * float(self._expected_points(np.array([gr]))[0])
+                * float(self._az_gain(np.array([np.arctan2(g_loc[0], g_loc[1])]))[0])
+                * (gr > m.min_range_m)
+            )
+            if lam > 0.05:
+                p = self._body_points(g_loc, gv @ inv.R.T, lam)
+                p[:, 4] -= mp.snr_loss_db
+                out.append(p)
+        return out
+
+    def _pair_ghosts(self, c: np.ndarray, v: np.ndarray, r: np.ndarray, gain: np.ndarray):
+        """Points of the bounces between people (radar frame: positions ``c``, velocities
+        ``v``, ranges ``r``, return gains ``gain``) closer than ``pair_ghost_range_m``."""
+        m = self.model
+        out = []
+        for i in range(len(c)):
+            for j in range(i + 1, len(c)):
+                d = float(np.linalg.norm(c[i] - c[j]))
+                if d >= m.pair_ghost_range_m or min(gain[i], gain[j]) <= 0:
+                    continue
+                R = (r[i] + d + r[j]) / 2
+                u = c[i] / max(r[i], 1e-6) + c[j] / max(r[j], 1e-6)
+                g = R * u / max(float(np.linalg.norm(u)), 1e-6)
+                lam = (
+                    m.pair_ghost_strength
+                    * np.sqrt(gain[i] * gain[j])
+                    * float(self._expected_points(np.array([R]))[0])
+                    * float(self._az_gain(np.array([np.arctan2(g[0], g[1])]))[0])
+                )
+                if lam > 0.05:
+                    p = self._body_points(g, (v[i] + v[j]) / 2, lam)
+                    p[:, 4] -= 6.0
+                    out.append(p)
+        return out
+
+    def frame(
+        self, people_xy_world: np.ndarray, people_v_world: np.ndarray, t_s: float | None = None
+    ) -> np.ndarray:
+        """The point cloud ``(k, 5)`` ``[x, y, z, doppler, snr]`` of one frame, radar frame;
+        ``t_s``: the frame's true time (for the persistent ghosts)."""
         m = self.model
         rng = self.rng
         if rng.random() < m.frame_miss_probability:
@@ -208,7 +287,10 @@ class RadarSimulator:
         lam = self._expected_points(r) * self._az_gain(az) * (r > m.min_range_m)
         speed = np.linalg.norm(v, axis=1) if len(v) else np.zeros(0)
         moving = m.static_floor + (1 - m.static_floor) * np.minimum(1.0, speed / m.static_speed_mps)
-        lam = lam * moving * self._fading(len(c))
+        gain = moving * self._fading(len(c))
+        lam = lam * gain
+        if self.room.cut is not None and len(c):  # hidden behind the inner corner
+            lam = lam * ~self.room.blocked(self.site.pose.t, people_xy_world)
         chunks = []
         owner = []
         for i in range(len(c)):
@@ -219,6 +301,13 @@ class RadarSimulator:
         own = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
         if len(body) and len(c) > 1:
             body = self._unresolved(body, own, r, az, lam)
+        if t_s is not None and self.episodes:
+            body = np.vstack(
+                [body, *self._persistent_ghosts(t_s, people_xy_world, people_v_world, gain)]
+            )
+        if m.pair_ghost_strength > 0 and len(c) > 1:
+            seen = gain * (lam > 0.05)
+            body = np.vstack([body, *self._pair_ghosts(c, v, r, seen)])
         # occlusion: drop points in the shadow of a nearer person
         if len(body) and len(c) > 1:
             pr = np.linalg.norm(body[:, :2], axis=1)
@@ -234,7 +323,7 @@ class RadarSimulator:
         for a, b in self.walls_local_:
             if rng.random() >= m.ghost_probability or len(c) == 0:
                 continue
-            g = _mirror(c, a, b)
+            g = mirror(c, a, b)
             gr = np.linalg.norm(g, axis=1)
             gaz = np.arctan2(g[:, 0], g[:, 1])
             glam = (

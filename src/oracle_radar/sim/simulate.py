@@ -16,10 +16,12 @@ import numpy as np
 from oracle_radar.io.poses import PoseSet, write_poses
 from oracle_radar.io.recording import RadarMessage, write_recording
 from oracle_radar.io.tables import TrackTable, write_truth
+from oracle_radar.sensor.plain import TRACKER_KINDS, PlainTracker, firmware_tracks
 from oracle_radar.sensor.tracker import RadarTracker, TrackerConfig
+from oracle_radar.sim.multipath import GhostEpisode, MultipathModel, draw_episodes
 from oracle_radar.sim.people import PeopleMotion, make_motion
 from oracle_radar.sim.radar import RadarModel, RadarSimulator
-from oracle_radar.sim.scenario import RadarSite, Room, paper_setup
+from oracle_radar.sim.scenario import RadarSite, Room, paper_setup, setup_room
 from oracle_radar.sim.timing import RadarClock, TimingModel, arrival_delays, draw_clock, frame_times
 
 
@@ -29,13 +31,20 @@ class Scenario:
 
     Parameters
     ----------
-    setup : the paper's radar setup, 1 or 2 (ignored when ``sites`` is given).
+    setup : the radar setup, 1 or 2 (the paper's), 3 or 4 (:mod:`oracle_radar.sim.scenario`);
+        ignored when ``sites`` is given.
     trajectory : one of :data:`oracle_radar.sim.people.TRAJECTORY_KINDS`.
     n_people : number of people.
     duration_s : sequence length (the paper's sequences are 40 s).
     seed : seed of every random draw.
     truth_rate_hz : rate of the ground-truth table.
     sites, room : an explicit radar layout and room (e.g. :func:`grid_hall`).
+    tracker_kind : the per-radar tracker (:data:`oracle_radar.sensor.plain.TRACKER_KINDS`):
+        "ours" (:class:`~oracle_radar.sensor.tracker.RadarTracker` with ``tracker``),
+        "plain" (:class:`~oracle_radar.sensor.plain.PlainTracker`), or "firmware" (ours,
+        re-reported as TI's firmware does: :func:`~oracle_radar.sensor.plain.firmware_tracks`).
+    multipath : persistent ghosts (:mod:`oracle_radar.sim.multipath`); None: only the
+        radar model's frame-by-frame ghosts.
     """
 
     setup: int = 1
@@ -49,9 +58,17 @@ class Scenario:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     sites: tuple[RadarSite, ...] | None = None
     room: Room | None = None
+    multipath: MultipathModel | None = None
+    tracker_kind: str = "ours"
+
+    def __post_init__(self) -> None:
+        if self.tracker_kind not in TRACKER_KINDS:
+            raise ValueError(
+                f"tracker_kind must be one of {', '.join(TRACKER_KINDS)}, not {self.tracker_kind!r}"
+            )
 
     def layout(self) -> tuple[Room, list[RadarSite]]:
-        room = self.room or Room()
+        room = self.room or setup_room(self.setup)
         sites = list(self.sites) if self.sites is not None else paper_setup(self.setup, room)
         return room, sites
 
@@ -68,6 +85,7 @@ class Simulation:
     poses : the true radar poses in the world frame.
     motion : the underlying people motion (for any-time lookups).
     clocks : each radar's clock.
+    ghosts : the persistent ghost episodes (``scenario.multipath``).
     """
 
     scenario: Scenario
@@ -78,6 +96,7 @@ class Simulation:
     poses: PoseSet
     motion: PeopleMotion
     clocks: dict[str, RadarClock]
+    ghosts: tuple[GhostEpisode, ...] = ()
 
     def write(self, out_dir: str | Path) -> dict[str, Path]:
         """Write ``recording.jsonl``, ``truth.csv`` and ``poses.json`` into ``out_dir``."""
@@ -114,22 +133,45 @@ def simulate(scenario: Scenario, *, run_tracker: bool = True) -> Simulation:
         np.tile(t_truth, n), np.repeat(np.arange(1, n + 1), len(t_truth)), xy.reshape(-1, 2)
     ).sorted()  # xy is (person, time, 2)
 
+    episodes = []
+    if scenario.multipath is not None:  # a stream of its own: the rest is drawn as without
+        episodes = draw_episodes(
+            scenario.multipath,
+            motion.t_s,
+            motion.xy_m,
+            room.walls(),
+            [s.name for s in sites],
+            np.random.default_rng([scenario.seed, 7]),
+        )
+
     messages: list[RadarMessage] = []
     clocks: dict[str, RadarClock] = {}
     for site in sites:
         srng = np.random.default_rng(rng.integers(2**63))
         clock = draw_clock(scenario.timing, srng)
         clocks[site.name] = clock
-        radar = RadarSimulator(site, room, scenario.radar, srng)
-        tracker = RadarTracker(site.name, scenario.tracker)
+        radar = RadarSimulator(
+            site,
+            room,
+            scenario.radar,
+            srng,
+            scenario.multipath,
+            tuple(e for e in episodes if site.name in e.radars),
+        )
+        kind = scenario.tracker_kind
+        if kind == "plain":
+            tracker = PlainTracker(site.name)
+        else:
+            tracker = RadarTracker(site.name, scenario.tracker)
         t_true = frame_times(
             scenario.duration_s, scenario.radar.frame_rate_hz, scenario.timing, srng
         )
         t_radar = clock.read(t_true)
         delays = arrival_delays(len(t_true), scenario.timing, srng)
         pxy, pv = motion.at(t_true)  # (n, k, 2)
+        frames = []
         for k in range(len(t_true)):
-            pts = radar.frame(pxy[:, k], pv[:, k])
+            pts = radar.frame(pxy[:, k], pv[:, k], float(t_true[k]))
             pts = np.round(pts, 4)
             t_k = round(float(t_radar[k]), 6)
             if run_tracker:
@@ -137,6 +179,10 @@ def simulate(scenario: Scenario, *, run_tracker: bool = True) -> Simulation:
                 msg = msg.replace(points=pts)
             else:
                 msg = RadarMessage(site.name, t_k, frame=k + 1, points=pts)
+            frames.append(msg)
+        if run_tracker and kind == "firmware":
+            frames = list(firmware_tracks(frames))
+        for k, msg in enumerate(frames):
             if np.isfinite(delays[k]):  # lost frames still ran through the radar's tracker
                 messages.append(msg.replace(rx=round(float(t_true[k] + delays[k]), 6)))
     messages.sort(key=lambda m: (m.rx, m.radar))
@@ -145,4 +191,6 @@ def simulate(scenario: Scenario, *, run_tracker: bool = True) -> Simulation:
         reference="world",
         info={s.name: {"height_m": s.height_m} for s in sites},
     )
-    return Simulation(scenario, room, sites, messages, truth, poses, motion, clocks)
+    return Simulation(
+        scenario, room, sites, messages, truth, poses, motion, clocks, tuple(episodes)
+    )
