@@ -282,3 +282,102 @@ def test_fusion_settings_replace_our_methods_defaults_not_the_papers() -> None:
         assert method_config(m, 0.1, on).rule == m and method_config(m, 0.1, on).slot_s == 0.1
     assert method_config("paper", 0.1, {"slot_s": 9.0}) == FusionConfig.paper(slot_s=0.1)
     assert set(METHODS) == {"decorrelation", "ci", "paper"}
+
+
+# --------------------------------------------------------------------------- the protocol
+
+
+def test_the_three_splits_are_disjoint_from_each_other_and_the_old_sets() -> None:
+    """No seed in two splits, nor in the paper campaign's or the old tuning sequences';
+    every split holds the same cells (4 layouts x 6 walks x 1-3 people real, 3 people
+    ghost-heavy)."""
+    from oracle_radar.bench.accuracy import paper_dataset
+    from oracle_radar.bench.baselines import tuning_dataset
+    from oracle_radar.bench.splits import SPLITS, split_scenarios
+
+    old = {s.seed for s in paper_dataset()}
+    old |= {s.seed for rep in range(2) for n in (1, 2, 3) for s in tuning_dataset(n, rep=rep)}
+    seeds = {}
+    for split in SPLITS:
+        sc = split_scenarios(split)
+        seeds[split] = {s.seed for s in sc}
+        assert len(sc) == len(seeds[split]) == 4 * 6 * 3 + 4 * 6
+        cells = {(s.setup, s.trajectory, s.n_people, s.multipath.episode_rate_hz) for s in sc}
+        assert len(cells) == len(sc)
+        assert not seeds[split] & old
+    assert not seeds["tune"] & seeds["validate"]
+    assert not seeds["tune"] & seeds["test"]
+    assert not seeds["validate"] & seeds["test"]
+    # one sequence per tracker, the same otherwise
+    both = split_scenarios("test", trackers=("ours", "plain"), people=(1,), setups=(2,))
+    assert [s.tracker_kind for s in both[:2]] == ["ours", "plain"]
+    assert both[0].seed == both[1].seed
+
+
+def test_the_test_split_s_generator_settings_are_written_out_not_defaults() -> None:
+    """Every field of the radar, multipath and timing models is given explicitly, so that
+    changing a default in the code does not change the frozen split."""
+    import dataclasses
+
+    from oracle_radar.bench.splits import VARIANTS, split_scenarios, variant_of
+    from oracle_radar.sim.multipath import MultipathModel
+    from oracle_radar.sim.radar import RadarModel
+    from oracle_radar.sim.timing import TimingModel
+
+    for radar, multipath, timing in VARIANTS.values():
+        assert set(radar) == {f.name for f in dataclasses.fields(RadarModel)}
+        assert set(timing) == {f.name for f in dataclasses.fields(TimingModel)}
+        if multipath is not None:
+            assert set(multipath) == {f.name for f in dataclasses.fields(MultipathModel)}
+    # the classic variant is the simulator's defaults (today's model)
+    assert variant_of(Scenario()) == "classic"
+    names = {variant_of(s) for s in split_scenarios("test")}
+    assert names == {"real", "ghosts"}
+
+
+def test_a_placement_is_gross_or_honest_by_its_errors_and_stated_stds() -> None:
+    from oracle_radar.bench.protocol import Placement
+
+    head = (1, "free", 3, 0, "real", "ours", ("r1", "r2"), "r2")
+    good = Placement(*head, True, "", 0.05, 1.0, 0.02, 0.5)
+    assert not good.gross and good.honest  # 0.05 <= 3 * 0.02, 1.0 <= 3 * 0.5
+    over = Placement(*head, True, "", 0.07, 1.0, 0.02, 0.5)
+    assert not over.gross and not over.honest  # within 0.5 m, but beyond its own 3 stds
+    gross = Placement(*head, True, "", 0.2, 6.0, 1.0, 3.0)
+    assert gross.gross and gross.honest  # off, and saying so
+    refused = Placement(*head, False, "no pair")
+    assert not refused.gross and not refused.honest
+
+
+def test_split_campaign_records_agree_with_the_cli(tmp_path, monkeypatch) -> None:
+    """One short sequence of the tune split: its fusion score of r1-r3 with the true poses
+    is what `oracle fuse` + `oracle evaluate` give; every subset placement is accounted
+    for; the summary counts runs and wins as the records say."""
+    import dataclasses
+
+    from oracle_radar.bench.protocol import calibration_table, fusion_table, score_sequence
+    from oracle_radar.bench.splits import split_scenarios
+    from oracle_radar.sim.cache import cached_simulate
+
+    monkeypatch.setenv("ORACLE_CACHE", str(tmp_path / "cache"))
+    sc = dataclasses.replace(split_scenarios("tune", people=(2,), setups=(1,))[3], duration_s=8)
+    recs = score_sequence(sc)
+    places = [r for k, r in recs if k == "placement"]
+    fusion = [r for k, r in recs if k == "fusion"]
+    # subsets with r1: 1 of 4 radars (3 placements), 3 of 3 (2 each), 3 of 2 (1 each)
+    assert len(places) == 3 + 3 * 2 + 3 * 1
+    assert all(p.placed or p.reason for p in places)
+    assert {len(s.radars) for s in fusion} == {1, 2, 3, 4}
+    sim = cached_simulate(sc)
+    sim.write(tmp_path / "seq")
+    gt = next(s for s in fusion if s.radars == ("r1", "r2", "r3") and s.poses == "GT")
+    r = _fuse_and_evaluate(tmp_path / "seq", tmp_path / "f.csv", "--radars", "r1,r2,r3")
+    assert gt.mota == pytest.approx(r["mota"], abs=0.01)
+    rows = fusion_table(fusion)
+    row = next(r for r in rows if (r["method"], r["poses"], r["radars"]) == ("ours", "GT", 3))
+    sel = [s for s in fusion if s.rule == "ours" and s.poses == "GT" and len(s.radars) == 3]
+    assert row["runs"] == len(sel) == 3
+    own = {s.radars[0]: s.mota for s in fusion if s.rule == "single"}
+    assert row["beats_best_single"] == sum(s.mota > max(own[x] for x in s.radars) for s in sel)
+    cal = calibration_table(places)[-1]
+    assert cal["placements"] == len(places) and cal["placed"] + cal["refused"] == len(places)

@@ -906,10 +906,58 @@ def cmd_bench_fusion(a: argparse.Namespace) -> int:
     return 0
 
 
+def _int_list(text: str, option: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise CliError(f"{option}: not a comma-separated list of numbers: {text!r}") from None
+
+
+def cmd_bench_split(a: argparse.Namespace) -> int:
+    """`oracle bench accuracy --split NAME`: the held-out campaign on one split."""
+    from oracle_radar.bench.protocol import run_split, write_split_report
+    from oracle_radar.bench.splits import split_scenarios
+
+    baselines = () if a.no_stonesoup else ("stonesoup",)
+    if baselines:
+        _need_stonesoup()
+    try:
+        scen = split_scenarios(
+            a.split,
+            trackers=tuple(a.trackers.split(",")),
+            people=_int_list(a.people, "--people"),
+            setups=_int_list(a.setups, "--setups"),
+            variants=tuple(a.variants.split(",")),
+        )
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    bad = {s.tracker_kind for s in scen} - {"ours", "plain", "firmware"}
+    if not scen or bad:
+        raise CliError("--trackers / --people / --setups / --variants select no sequence")
+    fusion = {**(_consistency(a) or {}), **_fusion_settings(a.fusion_set)}
+    res = run_split(a.split, scen, a.workers, baselines, fusion=fusion or None)
+    data = write_split_report(res, a.output, shlex.join(["oracle", *a.argv]))
+    print("\n".join(data["targets"]))
+    print(f"wrote {Path(a.output) / 'report.md'} and results.json")
+    return 0
+
+
+def _need_stonesoup() -> None:
+    try:
+        import stonesoup  # noqa: F401
+    except ImportError:
+        raise CliError(
+            "the Stone Soup baseline needs Stone Soup: "
+            "pip install 'oracle-radar[bench]' (or pass --no-stonesoup)"
+        ) from None
+
+
 def cmd_bench_accuracy(a: argparse.Namespace) -> int:
     from oracle_radar.bench.accuracy import paper_dataset, quick_dataset, run_accuracy
     from oracle_radar.bench.report import write_report
 
+    if a.split is not None:
+        return cmd_bench_split(a)
     baselines = ("naive",) if a.no_stonesoup else ("naive", "stonesoup")
     if "stonesoup" in baselines:
         try:
@@ -1610,6 +1658,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="the paper's campaign (Tab. 1, 2, Fig. 8, 10, 11) and peer baselines: a report",
     )
     s.add_argument("-o", "--output", default="oracle-report", help="report folder (oracle-report)")
+    s.add_argument(
+        "--split",
+        choices=("tune", "validate", "test"),
+        help="the held-out campaign on one split of the evaluation protocol (docs/methodology.md): "
+        "four layouts, six walks, 1-3 people, the simulator's real and ghost-heavy variants, "
+        "each per-radar tracker; every headline figure comes from --split test. Without it: "
+        "the paper's campaign on the simulated lab",
+    )
+    s.add_argument(
+        "--trackers",
+        default="ours,plain,firmware",
+        help="with --split: the per-radar trackers (ours, plain, firmware; default all)",
+    )
+    s.add_argument("--people", default="1,2,3", help="with --split: numbers of people")
+    s.add_argument("--setups", default="1,2,3,4", help="with --split: radar layouts")
+    s.add_argument("--variants", default="real,ghosts", help="with --split: simulator variants")
     s.add_argument("--quick", action="store_true", help="two 20 s sequences (about a minute)")
     s.add_argument("--sequences", type=int, default=55, help="sequences (default: the paper's 55)")
     s.add_argument("--duration", type=float, help="seconds per sequence (40; with --quick 20)")

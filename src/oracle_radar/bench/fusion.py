@@ -58,6 +58,8 @@ class FusionScore:
     objects: int = 0  # person-frames of the truth in the run
     idf1: float = float("nan")
     duration_s: float = float("nan")
+    variant: str = ""  # the simulator's (bench.splits), where known
+    tracker: str = "ours"  # the per-radar tracker (Scenario.tracker_kind)
 
 
 def score_fusion(

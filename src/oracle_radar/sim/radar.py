@@ -204,6 +204,19 @@ class RadarSimulator:
         out[:, 1] = pr * np.cos(paz)
         return out
 
+    def _bounces(self, xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Whether this radar's signal can bounce off the wall ``a``-``b`` (world) to people
+        at ``xy`` (n, 2) and back: the specular point lies on the wall itself, and in an
+        L-shaped room the inner corner blocks neither leg of the path. (In a rectangle every
+        bounce to a person inside happens.)"""
+        s = self.site.pose.t
+        q, ok = specular_points(s, mirror(xy, a, b), a, b)
+        if self.room.cut is not None:
+            for i in np.flatnonzero(ok):
+                ok[i] = not (self.room.blocked(s, q[i : i + 1])[0]
+                             or self.room.blocked(xy[i], q[i : i + 1])[0])  # fmt: skip
+        return ok
+
     def _persistent_ghosts(
         self, t_s: float, xy: np.ndarray, v: np.ndarray, gain: np.ndarray
     ) -> list[np.ndarray]:
@@ -222,12 +235,9 @@ class RadarSimulator:
         out = []
         for e in active:
             a, b = walls[e.wall]
+            if not self._bounces(xy[e.person : e.person + 1], a, b)[0]:
+                continue
             g = mirror(xy[e.person : e.person + 1], a, b)
-            q, on_wall = specular_points(pose.t, g, a, b)
-            if not on_wall[0]:
-                continue
-            if self.room.blocked(pose.t, q)[0] or self.room.blocked(xy[e.person], q)[0]:
-                continue
             d = (b - a) / np.linalg.norm(b - a)
             gv = 2 * (v[e.person] @ d) * d - v[e.person]
             g_loc = inv.apply_points(g)[0]
@@ -320,7 +330,7 @@ class RadarSimulator:
             body = body[~lost]
         # multipath ghosts: mirror images of people in the walls
         ghosts = []
-        for a, b in self.walls_local_:
+        for (a, b), (aw, bw) in zip(self.walls_local_, self.room.walls(), strict=True):
             if rng.random() >= m.ghost_probability or len(c) == 0:
                 continue
             g = mirror(c, a, b)
@@ -331,6 +341,7 @@ class RadarSimulator:
                 * self._expected_points(gr)
                 * self._az_gain(gaz)
                 * (gr > m.min_range_m)
+                * self._bounces(people_xy_world, aw, bw)
             )
             d = (b - a) / np.linalg.norm(b - a)
             gv = 2 * (v @ d)[:, None] * d - v  # velocity mirrored with the image
