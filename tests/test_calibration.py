@@ -574,8 +574,9 @@ def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
     shared_data, tmp_path
 ) -> None:
     """'side' and 'top' report walls and furniture every frame (their radars were run
-    without static-clutter removal). With the zero-doppler bin dropped before tracking,
-    both are placed from each of the four recordings (without it, from two of the four),
+    without static-clutter removal). With the zero-doppler bin dropped before tracking (the
+    default for such radars, and the note says so), both are placed from each of the four
+    recordings (with their zero-doppler points kept, from two of the four),
     and the four placements agree: 'side' within 0.15 m and 4 deg, 'top' within 0.25 m and
     10 deg (a ceiling radar's floor projection is the weaker view). The clouds are 10
     stacked frames, so the tracker does not cluster them finer (with it, a walk drawn out
@@ -590,11 +591,11 @@ def test_cli_calibrates_every_bristol_file_once_static_clutter_is_dropped(
             str(out),
             "--reference",
             "ori",
-            "--static-doppler",
-            "0",
         )
         assert p.returncode == 0, p.stderr
-        assert "not calibrated" not in p.stderr and "zero doppler" not in p.stderr
+        assert "not calibrated" not in p.stderr
+        dropped = [n for n in p.stderr.splitlines() if "zero-doppler bin is dropped" in n]
+        assert len(dropped) == 3, p.stderr  # ori too has a fifth or more at zero doppler
         assert "stacked into each" in p.stderr  # the tracker's note: not clustered finer
         got[name] = json.loads(out.read_text())["radars"]
     for radar, max_m, max_deg in (("side", 0.15, 4.0), ("top", 0.25, 10.0)):

@@ -999,30 +999,37 @@ def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
 
 
 def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp_path) -> None:
-    """Real radars, two people, no ground truth. Without static-clutter removal every
+    """Real radars, two people, no ground truth. With their zero-doppler points kept every
     static reflector 'side' and 'top' see becomes a track, and the fused output holds 8 or
-    more tracks at a time; with the zero-doppler bin dropped it holds 1-3 at most times.
-    `oracle fuse` says which radars' clouds are mostly static when the option is off."""
+    more tracks at a time; by default their zero-doppler bin is dropped (no radar that
+    removes static clutter reports points there) and it holds 1-3 at most times. `oracle fuse` says
+    which radars' bin it dropped, or with --keep-static which radars' points are mostly
+    static; with --static-doppler given, neither."""
     from oracle_radar.bench.realdata import fuse_real
     from oracle_radar.io.poses import read_poses
-    from oracle_radar.sensor.tracker import TrackerConfig
 
     path = shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"
     poses = read_poses(shared_data / "bristol" / "poses-configured.json")
-    plain = fuse_real(path, poses)["fused"]
-    removed = fuse_real(path, poses, tracker=TrackerConfig(static_doppler_mps=0.0))["fused"]
-    assert plain["median_concurrent"] >= 8
+    kept = fuse_real(path, poses, keep_static=True)["fused"]
+    default = fuse_real(path, poses)
+    removed = default["fused"]
+    assert kept["median_concurrent"] >= 8
     assert 1 <= removed["median_concurrent"] <= 3
-    assert removed["tracks"] < plain["tracks"]
+    assert removed["tracks"] < kept["tracks"]
+    assert set(default["zero_doppler_dropped"]) == {"ori", "side", "top"}
 
     short = shared_data / "bristol" / "two-people-Apr-13-18-40-14.jsonl.gz"
     args = ("fuse", str(short), "--poses", str(shared_data / "bristol" / "poses-configured.json"))
-    p = run_oracle(*args, "-o", str(tmp_path / "a.csv"))
-    assert p.returncode == 0, p.stderr
-    notes = [line for line in p.stderr.splitlines() if "zero doppler" in line]
-    assert len(notes) == 2 and any("side" in n for n in notes) and any("top" in n for n in notes)
-    p = run_oracle(*args, "-o", str(tmp_path / "b.csv"), "--static-doppler", "0")
-    assert p.returncode == 0 and "zero doppler" not in p.stderr
+
+    def notes(*extra):
+        p = run_oracle(*args, "-o", str(tmp_path / "a.csv"), *extra)
+        assert p.returncode == 0, p.stderr
+        return [line for line in p.stderr.splitlines() if "zero doppler" in line]
+
+    for got, word in ((notes(), "dropped"), (notes("--keep-static"), "kept")):
+        assert len(got) == 3 and all(word in n for n in got)
+        assert {n.split("radar ")[1].split("'")[0] for n in got} == {"ori", "side", "top"}
+    assert notes("--static-doppler", "0") == []
 
 
 def test_a_radar_that_never_fed_two_tracks_does_not_veto_their_suppression() -> None:

@@ -381,25 +381,64 @@ def test_static_share_counts_zero_doppler_points() -> None:
 
 def test_static_clutter_removal_on_real_bristol_points(shared_data) -> None:
     """Real radars configured without static-clutter removal ('side' and 'top' report walls
-    and furniture every frame): with the zero-doppler bin dropped, each radar holds at most
-    as many concurrent tracks as without for most frames, and 'side' at most 2 (two people)
-    in most frames where it has any, against 6 or more without."""
+    and furniture every frame): by default their zero-doppler bin is dropped, as with
+    ``static_doppler_mps=0`` (the same tracks), and 'side' then holds at most 2 tracks (two
+    people) in most frames where it has any, against 5 or more when the points are kept.
+    'ori' too reports a fifth to a third of its points at zero doppler: no radar that
+    removes static clutter does, so its bin is dropped as well."""
     from oracle_radar.sensor.tracker import static_share
 
     path = shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"
     msgs = list(iter_recording(path))
     share = static_share(msgs)
     assert share["side"] > 0.5 and share["top"] > 0.5 and share["ori"] < 0.3
-    for cfg, expect_many in (
-        (TrackerConfig(), True),
-        (TrackerConfig(static_doppler_mps=0.0), False),
-    ):
-        out = [m for m in track_messages(msgs, cfg) if m.radar == "side"]
-        n = np.array([m.n_tracks for m in out])
-        if expect_many:
-            assert np.median(n) >= 5
-        else:
-            assert np.median(n[n > 0]) <= 2
+
+    def tracks(radar, **kw):
+        return [m for m in track_messages(msgs, **kw) if m.radar == radar]
+
+    dropped: dict = {}
+    auto = tracks("side", dropped_static=dropped)
+    assert set(dropped) == {"ori", "side", "top"}
+    assert dropped["side"] > 0.5 and 0.05 < dropped["ori"] < 0.5
+    n = np.array([m.n_tracks for m in auto])
+    assert np.median(n[n > 0]) <= 2
+    kept = np.array([m.n_tracks for m in tracks("side", keep_static=True)])
+    assert np.median(kept) >= 5
+    zero = tracks("side", config=TrackerConfig(static_doppler_mps=0.0))
+    assert [m.t for m in auto] == [m.t for m in zero]
+    for a, b in zip(auto, zero, strict=True):
+        np.testing.assert_array_equal(a.states, b.states)
+
+
+def test_the_static_probe_holds_a_radar_s_first_clouds_then_tracks_them_all(rng) -> None:
+    """The default rule looks at a radar's first clouds before tracking any: every cloud is
+    tracked once, each radar's in its own order; a radar with fewer clouds than the probe
+    is tracked at the end; with a static-clutter setting given nothing is held."""
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.sensor.tracker import STATIC_PROBE_CLOUDS
+
+    def cloud(radar, k):
+        pts = _person_points(rng, np.array([0.0, 3.0 + 0.05 * k]))
+        pts[:, 3] = 0.5
+        return RadarMessage(radar, k / 15, frame=k + 1, points=pts)
+
+    msgs = [cloud("a", k) for k in range(30)] + [cloud("b", k) for k in range(5)]
+    dropped: dict = {}
+    out = list(track_messages(msgs, dropped_static=dropped))
+    assert dropped == {}  # moving points only: nothing is dropped
+    assert [(m.radar, m.frame) for m in out if m.radar == "a"] == [("a", k + 1) for k in range(30)]
+    assert [m.radar for m in out[-5:]] == ["b"] * 5
+    assert len(out) == len(msgs)
+    a_alone = list(track_messages(msgs[:30], keep_static=True))
+    for x, y in zip([m for m in out if m.radar == "a"], a_alone, strict=True):
+        np.testing.assert_array_equal(x.states, y.states)
+    explicit = list(track_messages(msgs, TrackerConfig(static_doppler_mps=0.1)))
+    assert [m.radar for m in explicit] == [m.radar for m in msgs]
+    assert STATIC_PROBE_CLOUDS < 30
+    # a radar with a tenth of its points at exactly zero doppler removes no static clutter
+    wall = [m.replace(points=np.vstack([m.points, [[2.0, 4.0, 0.5, 0.0, 9.0]]])) for m in msgs]
+    list(track_messages(wall, dropped_static=dropped))
+    assert set(dropped) == {"a", "b"} and dropped["a"] == pytest.approx(1 / 13)
 
 
 def test_corrupt_far_points_are_dropped_and_counted(rng) -> None:

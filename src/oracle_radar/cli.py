@@ -51,7 +51,14 @@ def _add_tracker_options(s: argparse.ArgumentParser) -> None:
         type=float,
         metavar="MPS",
         help="drop points whose |doppler| is at most MPS m/s before tracking: static-clutter "
-        "removal for radars configured without it (0: the zero-doppler bin only)",
+        "removal for radars configured without it (0: the zero-doppler bin only; by default "
+        "that bin is dropped for a radar whose first points are mostly at zero doppler)",
+    )
+    s.add_argument(
+        "--keep-static",
+        action="store_true",
+        help="keep the zero-doppler points of a radar whose points are mostly at zero doppler "
+        "(by default its zero-doppler bin is dropped before tracking, and a note says so)",
     )
     s.add_argument(
         "--refine-eps",
@@ -114,15 +121,33 @@ def _tracker_config(a: argparse.Namespace, default: str = "cloud"):
     return base
 
 
-def _note_clouds(tally: dict[str, list], a: argparse.Namespace, tracker) -> None:
-    """A note per radar whose points are mostly static clutter (no removal on the radar),
+def _keep_static(a: argparse.Namespace, default: str = "cloud") -> bool:
+    """Whether a radar's zero-doppler points are kept however many they are: asked for, or
+    an HLK-LD2450 (its points are targets, and a person standing still has speed 0)."""
+    return a.keep_static or (a.tracker or default) == "ld2450"
+
+
+def _note_clouds(
+    tally: dict[str, list], a: argparse.Namespace, tracker, dropped: dict[str, float]
+) -> None:
+    """A note per radar whose zero-doppler bin was dropped (``dropped``: radar -> share of
+    zero-doppler points), or, with ``--keep-static``, that would have been,
     and, where ``tracker`` clusters finer, per radar whose clouds are stacked frames, from a
     :func:`~oracle_radar.sensor.tracker.count_static` tally."""
+    from oracle_radar.sensor.tracker import STATIC_AUTO_SHARE
+
+    for r, share in dropped.items():
+        print(
+            f"oracle: note: {100 * share:.0f} % of radar {r}'s first points have zero doppler "
+            "(static clutter the radar did not remove): its zero-doppler bin is dropped "
+            "before tracking (--keep-static keeps it)",
+            file=sys.stderr,
+        )
     for r, (n, zero, clouds, stacked) in tally.items():
-        if a.static_doppler is None and zero > 0.5 * n:
+        if a.static_doppler is None and a.keep_static and zero > STATIC_AUTO_SHARE * n:
             print(
                 f"oracle: note: {100 * zero / n:.0f} % of radar {r}'s points have zero doppler "
-                "(static clutter the radar did not remove); --static-doppler 0 drops them",
+                "(static clutter the radar did not remove); kept (--keep-static)",
                 file=sys.stderr,
             )
         if tracker.refine_eps_m is not None and stacked > 0.5 * clouds:
@@ -187,11 +212,13 @@ def cmd_track(a: argparse.Namespace) -> int:
 
     cfg = _tracker_config(a)
     tally: dict = {}
+    dropped: dict = {}
     msgs = count_static(iter_recording(a.recording, radars=_radars(a.radars)), tally)
-    n = write_recording(
-        a.output, track_messages(msgs, cfg, keep_points=a.keep_points), point_decimals=4
-    )  # streamed: the note on static clutter comes after
-    _note_clouds(tally, a, cfg)
+    tracked = track_messages(
+        msgs, cfg, keep_points=a.keep_points, keep_static=_keep_static(a), dropped_static=dropped
+    )
+    n = write_recording(a.output, tracked, point_decimals=4)  # streamed: notes come after
+    _note_clouds(tally, a, cfg, dropped)
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
 
@@ -271,7 +298,9 @@ def cmd_import_ld2450(a: argparse.Namespace) -> int:
         mirror_x=a.mirror_x,
     )
     if not a.points_only:
-        msgs = track_messages(msgs, _tracker_config(a, "ld2450"), keep_points=True)
+        msgs = track_messages(
+            msgs, _tracker_config(a, "ld2450"), keep_points=True, keep_static=True
+        )
     n = write_recording(a.output, msgs, point_decimals=4)
     print(f"{a.capture}: {stats.summary()}")
     if not stats.frames:
@@ -558,7 +587,12 @@ def cmd_node(a: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     tracker = _tracker_config(a, "ld2450" if is_ld else "cloud")
     try:
-        n = run_node(msgs, client.publish, tracker=tracker)
+        n = run_node(
+            msgs,
+            client.publish,
+            tracker=tracker,
+            keep_static=_keep_static(a, "ld2450" if is_ld else "cloud"),
+        )
     except KeyboardInterrupt:
         n = None
     finally:
@@ -612,17 +646,18 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     radars = _radars(a.radars)
     tally: dict = {}
     msgs = list(count_static(iter_recording(a.recording, radars=radars), tally))
-    _note_clouds(tally, a, tracker)
     try:
         cal = Calibrator(
             reference=a.reference,
             radars=radars,
             config=cfg,
             tracker=tracker,
+            keep_static=_keep_static(a),
             check_mirror=not a.no_mirror_check,
         ).fit(msgs)
     except CalibrationError as exc:
         raise CliError(str(exc)) from None
+    _note_clouds(tally, a, tracker, cal.static_dropped_)
     placed = [r for r in cal.poses_.names if r != cal.poses_.reference]
     if not placed:
         reasons = "; ".join(f"{r}: {why}" for r, why in cal.unreachable_.items())
@@ -753,10 +788,16 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     radars = _radars(a.radars)
     tracker = _tracker_config(a)
     tally: dict = {}
+    dropped: dict = {}
     msgs = list(
-        track_messages(count_static(iter_recording(a.recording, radars=radars), tally), tracker)
+        track_messages(
+            count_static(iter_recording(a.recording, radars=radars), tally),
+            tracker,
+            keep_static=_keep_static(a),
+            dropped_static=dropped,
+        )
     )
-    _note_clouds(tally, a, tracker)
+    _note_clouds(tally, a, tracker, dropped)
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
     if absent:
@@ -1140,6 +1181,7 @@ def cmd_bench_realdata(a: argparse.Namespace) -> int:
         a.picture,
         title=f"{Path(a.recording).name}: each radar's own tracks",
         tracker=_tracker_config(a),
+        keep_static=_keep_static(a),
     )
     print(json.dumps(res, indent=2))
     if a.picture:

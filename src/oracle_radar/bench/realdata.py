@@ -50,14 +50,20 @@ def fuse_real(
     picture: str | Path | None = None,
     title: str = "",
     tracker: TrackerConfig | None = None,
+    keep_static: bool = False,
 ) -> dict:
     """Each radar's own tracks (our tracker with ``tracker`` settings on its points) and
     the fused tracks of a recording with the given poses, summarised by
     :func:`describe_tracks`, with the fusion center's counters."""
-    msgs = list(track_messages(iter_recording(recording), tracker))
+    dropped: dict[str, float] = {}
+    msgs = list(
+        track_messages(
+            iter_recording(recording), tracker, keep_static=keep_static, dropped_static=dropped
+        )
+    )
     radars = [r for r in dict.fromkeys(m.radar for m in msgs) if r in poses.poses]
     frame_s = float(np.median(np.diff(sorted({m.t for m in msgs}))))
-    out: dict = {"radars": {}}
+    out: dict = {"radars": {}, "zero_doppler_dropped": dropped}
     world: dict[str, TrackTable] = {}
     for r in radars:
         rows = [m for m in msgs if m.radar == r and m.n_tracks]

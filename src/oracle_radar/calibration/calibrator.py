@@ -67,6 +67,9 @@ class Calibrator:
     radars : restrict to these radars (default: all).
     config : :class:`CalibrationConfig` (method, masking, thresholds, clock estimation).
     tracker : settings of the per-radar tracker, for recordings with points only.
+    keep_static : keep the zero-doppler points of radars whose points are mostly at zero
+        doppler (by default their zero-doppler bin is dropped before tracking:
+        :func:`~oracle_radar.sensor.tracker.track_messages`).
     all_pairs : calibrate every radar pair, not only pairs with the reference, and solve the
         network jointly (True), or place each radar only against the reference (False, the
         paper's procedure).
@@ -89,6 +92,8 @@ class Calibrator:
     mirrored_ : with ``check_mirror``, radar -> (points matched as it is, points matched
         with x flipped), for the radars that look mirrored.
     slot_s_ : the time-alignment tolerance used (T_c).
+    static_dropped_ : radar -> its share of zero-doppler points, for the radars whose
+        zero-doppler bin was dropped before tracking.
     trajectories_ : radar -> its trajectory pieces.
     """
 
@@ -96,12 +101,14 @@ class Calibrator:
     radars: list[str] | None = None
     config: CalibrationConfig = field(default_factory=CalibrationConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    keep_static: bool = False
     all_pairs: bool = True
     check_mirror: bool = False
 
     def fit(
         self, data: str | Path | Iterable[RadarMessage] | dict[str, list[Trajectory]]
     ) -> Calibrator:
+        self.static_dropped_ = {}
         if isinstance(data, dict):
             trajs = data
             order = list(trajs)
@@ -112,7 +119,14 @@ class Calibrator:
                 if isinstance(data, str | Path)
                 else (m for m in data if self.radars is None or m.radar in self.radars)
             )
-            msgs = list(track_messages(msgs, self.tracker))
+            msgs = list(
+                track_messages(
+                    msgs,
+                    self.tracker,
+                    keep_static=self.keep_static,
+                    dropped_static=self.static_dropped_,
+                )
+            )
             order = list(dict.fromkeys(m.radar for m in msgs))
             trajs = extract_trajectories(msgs)
             slot = self.config.slot_s or median_frame_period(msgs)

@@ -27,7 +27,7 @@ The tracker is a plain push object: ``tracker.step(t_s, points) -> RadarMessage`
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -61,7 +61,8 @@ class TrackerConfig:
             zero-doppler bin only, what the radar's own removal takes out). A person who
             stands still is lost with them, as with the radar's removal. None keeps all
             (radars that remove static clutter themselves, as TI's people-tracking chains
-            and the simulator do).
+            and the simulator do); :func:`track_messages` then sets 0 itself for a radar
+            whose points are mostly at zero doppler.
         max_height_m (None): points higher than this are dropped when z is meaningful.
         split_clusters (True): a cluster that holds the predicted positions of two or more
             confirmed tracks is split between them, each point to the nearest prediction
@@ -483,11 +484,22 @@ def static_share(messages: Iterable[RadarMessage]) -> dict[str, float]:
     return {r: t[1] / t[0] for r, t in tally.items() if t[0]}
 
 
+#: With the default static-clutter rule, a radar of whose first STATIC_PROBE_CLOUDS clouds
+#: the points more than STATIC_AUTO_SHARE have exactly zero doppler is one configured without
+#: static-clutter removal (a radar that removes static clutter reports next to no point in
+#: its zero-doppler bin: TI's removal subtracts each range bin's mean over the chirps, the
+#: simulator's doppler is never exactly 0): its zero-doppler bin is dropped before tracking.
+STATIC_PROBE_CLOUDS = 20
+STATIC_AUTO_SHARE = 0.05
+
+
 def track_messages(
     messages: Iterable[RadarMessage],
     config: TrackerConfig | None = None,
     *,
     keep_points: bool = False,
+    keep_static: bool = False,
+    dropped_static: dict[str, float] | None = None,
 ) -> Iterator[RadarMessage]:
     """Run one :class:`RadarTracker` per radar over messages that carry points.
 
@@ -495,16 +507,51 @@ def track_messages(
     the order given (each radar's own frames must come in timestamp order; a frame out of
     order is dropped by that radar's tracker). With ``keep_points`` the output keeps the
     points beside the tracks.
+
+    Static clutter: unless ``keep_static`` or ``config.static_doppler_mps`` is set, each
+    radar's first :data:`STATIC_PROBE_CLOUDS` clouds are looked at before any is tracked;
+    when more than :data:`STATIC_AUTO_SHARE` of their points have exactly zero doppler (a
+    radar without static-clutter removal reports walls and furniture every frame) that
+    radar's zero-doppler bin is dropped (``static_doppler_mps = 0``), and its share is put
+    in ``dropped_static``. Its first tracks come out that many frames late.
     """
+    cfg = config or TrackerConfig()
+    probe = not keep_static and cfg.static_doppler_mps is None
     trackers: dict[str, RadarTracker] = {}
+    held: dict[str, list[RadarMessage]] = {}  # radar -> clouds not tracked yet (probe)
+
+    def run(msg: RadarMessage) -> RadarMessage:
+        out = trackers[msg.radar].step(msg.t, msg.points, frame=msg.frame)
+        return out.replace(
+            rx=msg.rx, points=msg.points if keep_points else None, extra=dict(msg.extra)
+        )
+
+    def start(radar: str) -> Iterator[RadarMessage]:
+        clouds = held.pop(radar)
+        pts = [m.points for m in clouds if len(m.points) and m.points.shape[1] >= 4]
+        n = sum(len(p) for p in pts)
+        share = sum(int(np.count_nonzero(p[:, 3] == 0)) for p in pts) / n if n else 0.0
+        use = cfg
+        if share > STATIC_AUTO_SHARE:
+            use = replace(cfg, static_doppler_mps=0.0)
+            if dropped_static is not None:
+                dropped_static[radar] = share
+        trackers[radar] = RadarTracker(radar, use)
+        for m in clouds:
+            yield run(m)
+
     for msg in messages:
         if msg.has_tracks or msg.points is None:
             yield msg
             continue
-        trk = trackers.get(msg.radar)
-        if trk is None:
-            trk = trackers[msg.radar] = RadarTracker(msg.radar, config or TrackerConfig())
-        out = trk.step(msg.t, msg.points, frame=msg.frame)
-        yield out.replace(
-            rx=msg.rx, points=msg.points if keep_points else None, extra=dict(msg.extra)
-        )
+        if msg.radar not in trackers:
+            if not probe:
+                trackers[msg.radar] = RadarTracker(msg.radar, cfg)
+            else:
+                held.setdefault(msg.radar, []).append(msg)
+                if len(held[msg.radar]) >= STATIC_PROBE_CLOUDS:
+                    yield from start(msg.radar)
+                continue
+        yield run(msg)
+    for radar in list(held):  # radars with fewer clouds than the probe
+        yield from start(radar)

@@ -218,14 +218,16 @@ def run_node(
     publish: Callable[[str, bytes], None],
     *,
     tracker: TrackerConfig | None = None,
+    keep_static: bool = False,
 ) -> int:
-    """Publish each message (tracked first when it has only points) on
-    ``oracle/radar/<name>``; returns how many were published."""
+    """Publish each message (tracked first when it has only points; ``keep_static``: see
+    :func:`~oracle_radar.sensor.tracker.track_messages`) on ``oracle/radar/<name>``;
+    returns how many were published."""
     from oracle_radar.filters import kernels
 
     kernels.warm_up()  # now, not in the first frames: a paced replay would publish late
     n = 0
-    for msg in track_messages(messages, tracker):
+    for msg in track_messages(messages, tracker, keep_static=keep_static):
         if msg.has_tracks:
             publish(RADAR_TOPIC + msg.radar, encode(msg))
             n += 1

@@ -150,7 +150,7 @@ def module_recording(
         rx = {m.frame - 1: m.rx for m in sim.messages if m.radar == radar}  # index from 0
         out = ld2450_messages(frames, radar, t0=capture_t0(sim, radar))
         if tracker is not None:
-            out = track_messages(out, tracker, keep_points=True)
+            out = track_messages(out, tracker, keep_points=True, keep_static=True)
         # (a frame the parser numbered past the capture, after a false header, has no
         # simulated arrival: it is left out)
         msgs += [m.replace(rx=rx[m.frame]) for m in out if m.frame in rx]
