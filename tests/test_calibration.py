@@ -369,12 +369,12 @@ def test_network_places_a_radar_that_never_sees_the_reference_people(rng) -> Non
     assert "r3" in cal2.unreachable_
 
 
-def test_a_half_turn_ambiguity_is_refused_not_guessed(rng) -> None:
-    """Two people walk point-symmetrically about the room's centre (the simulator's
-    vs-in-line walks): the true pose and the one turned by half a turn about the centre
-    explain both radars' trajectories equally well. With two radars nothing can tell them
-    apart, so the radar is not placed and the reason says so; a third walker who breaks the
-    symmetry lets it be placed."""
+def test_a_half_turn_symmetric_walk_is_resolved_by_where_radars_can_stand(rng) -> None:
+    """Two people walk point-symmetrically about the room's centre in front of two radars
+    facing each other: the true pose and the half turn about the centre explain both radars'
+    trajectories equally well, and the half turn puts radar b at a's place. Two radars
+    cannot stand at one place, so the true pose is the answer (within 0.05 m); without
+    that rule it would be a coin toss between the two."""
     t = np.arange(0, 40, 1 / RATE)
     c = np.array([3.5, 2.0])
     f = np.column_stack([1.8 * np.sin(2 * np.pi * t / 17), 0.9 * np.sin(2 * np.pi * t / 11 + 0.4)])
@@ -382,11 +382,37 @@ def test_a_half_turn_ambiguity_is_refused_not_guessed(rng) -> None:
     poses = {"a": Pose2D(0.0, 2.0, -np.pi / 2), "b": Pose2D(7.0, 2.0, np.pi / 2)}
     cfg = CalibrationConfig(slot_s=1 / RATE, **NO_BIAS)
     cal = Calibrator(reference="a", config=cfg).fit(_trajs(poses, walks, t, 0.03, rng))
-    assert "b" in cal.unreachable_ and "equally well" in cal.unreachable_["b"]
-    third = _walk(rng, t, center=(4.5, 3.0), phase=1.3)
-    cal = Calibrator(reference="a", config=cfg).fit(_trajs(poses, [*walks, third], t, 0.03, rng))
     err = pose_errors(cal.poses_, PoseSet(poses))
     assert err["b"]["position_m"] < 0.05
+
+
+def test_radars_facing_each_other_across_a_symmetric_walk_are_refused_not_stacked(
+    monkeypatch,
+) -> None:
+    """Two people walk back and forth on one line in opposite directions at one pace
+    between two radars facing each other along it: each radar sees mostly the person
+    nearer to it, so the only pose the tracks support puts the far radar on top of the
+    reference, facing the same way (the half turn of the true pose: the scene is
+    symmetric). Two radars cannot stand at one place: the radar is refused, saying why,
+    instead of being placed 6.9 m off with a std of centimetres."""
+    import oracle_radar.sim.simulate as simmod
+    from oracle_radar.sim.people import PeopleMotion, _walk_polyline
+    from oracle_radar.sim.scenario import _site
+
+    def symmetric(kind, n, duration_s, room=None, rng=None, dt_s=0.01):
+        t = np.arange(0.0, duration_s + 1.0 + dt_s / 2, dt_s)
+        line = np.array([[1.0, 2.0], [6.0, 2.0]])
+        xy = np.stack([_walk_polyline(line, 1.0, t), _walk_polyline(line[::-1], 1.0, t)])
+        xy[0, :, 1] -= 0.2  # 0.4 m apart as they pass
+        xy[1, :, 1] += 0.2
+        return PeopleMotion(t, xy, np.gradient(xy, dt_s, axis=1))
+
+    monkeypatch.setattr(simmod, "make_motion", symmetric)
+    sites = (_site("r1", 0.05, 2.0, 1, 0), _site("r2", 6.95, 2.0, -1, 0))
+    sim = simmod.simulate(simmod.Scenario(n_people=2, sites=sites, seed=3, duration_s=30))
+    cal = Calibrator(reference="r1").fit(sim.messages)
+    assert "r2" not in cal.poses_.poses
+    assert "at one place" in cal.unreachable_["r2"]
 
 
 @pytest.mark.parametrize("case", ["short", "disjoint", "straight"])
@@ -868,3 +894,35 @@ def test_frames_at_another_phase_are_moved_to_the_reference_times() -> None:
     cal = Calibrator(reference="a", config=CalibrationConfig(slot_s=1 / RATE)).fit(trajs)
     err = pose_errors(cal.poses_, PoseSet(poses))["b"]
     assert err["position_m"] < 1e-3 and err["orientation_deg"] < 0.01
+
+
+def test_people_in_file_make_a_pose_ambiguous_and_a_pose_behind_a_radar_yields() -> None:
+    """The two priors of the consensus, on cases built for them: (1) a radar whose
+    trajectories repeat each other's path a second later (people walking in file) has
+    them as followers, and one that walks a free path has none; (2) a pose that puts the
+    other radar's tracks behind a forward-looking radar is flagged, unless those tracks are
+    mirror images of tracks in front of it (its wall's reflection), and a radar that sees
+    all round (on the ceiling) is not held to it."""
+    from oracle_radar.calibration.pairwise import MIN_SEPARATION_M
+
+    t = np.arange(0, 20, 1 / RATE)
+    path = np.column_stack([0.2 * np.sin(t), 1.0 + 0.2 * t])  # along the boresight
+    lead = Trajectory("a", 1, 0, t, path)
+    follow = Trajectory("a", 2, 0, t + 1.1, path)  # the same path, 1.1 s later
+    other = Trajectory("a", 3, 0, t, np.column_stack([2 * np.cos(t / 3), 3 + np.sin(t / 2)]))
+    m = SceneMatch({"a": [lead, follow, other]}, 1 / RATE)
+    assert m.followers("a") == {lead.label, follow.label}
+    assert SceneMatch({"a": [lead, other]}, 1 / RATE).followers("a") == set()
+
+    front = Trajectory("b", 1, 0, t, np.column_stack([np.sin(t / 4), 2 + np.cos(t / 5)]))
+    mirrored = replace(front, track_id=2, xy_m=front.xy_m * [1, -1])  # its image behind
+    m = SceneMatch({"a": [front], "b": [front]}, 1 / RATE)
+    R, tr = np.eye(2), np.array([0.0, -3.0])  # b's tracks 3 m behind a
+    assert "behind a" in m.behind_reason("a", "b", R, tr)
+    assert m.behind_reason("a", "b", R, np.zeros(2)) == ""
+    images = SceneMatch({"a": [front], "b": [mirrored]}, 1 / RATE)
+    assert images.behind_reason("a", "b", R, np.zeros(2)) == ""
+    ceiling = replace(front, radar="a", xy_m=front.xy_m - [0, 2.5])  # a sees all round
+    assert SceneMatch({"a": [ceiling], "b": [front]}, 1 / RATE).behind_reason("a", "b", R, tr) == ""
+    assert m.too_close(R, np.array([0.1, 0.1])) and not m.too_close(R, np.array([0.0, 0.4]))
+    assert MIN_SEPARATION_M == 0.3

@@ -161,6 +161,9 @@ class Calibrator:
             pairs,
             max_ambiguity=cfg.max_ambiguity if cfg.method == "consensus" else None,
         )
+        # what more samples do not average out (CalibrationConfig.systematic_std_m)
+        floor = np.diag([cfg.systematic_std_m**2] * 2 + [np.radians(cfg.systematic_std_deg) ** 2])
+        covs = {r: c if r == ref else c + floor for r, c in covs.items()}
         # where the network chose a pair's runner-up pose, report that one
         pairs = [next((a for a in p.alternatives if any(a is u for u in used)), p) for p in pairs]
         self.mirrored_ = self._mirrored(order, trajs, pairs, cfg, slot) if self.check_mirror else {}

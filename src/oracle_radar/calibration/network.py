@@ -116,11 +116,13 @@ def solve_network(
             for w in weak:
                 for r in (w.reference, w.other):
                     if r in unreachable:
+                        why = w.info.get("ambiguous") or (
+                            f"two poses explain the trajectories about equally well (runner-up"
+                            f" score {w.info['ambiguity']:.2f} of the best)"
+                        )
                         unreachable[r] = (
-                            f"two poses against {w.other if r == w.reference else w.reference}"
-                            f" explain the trajectories about equally well (runner-up score "
-                            f"{w.info['ambiguity']:.2f} of the best) and no other radar "
-                            "confirms either"
+                            f"against {w.other if r == w.reference else w.reference}: {why}, "
+                            "and no other radar confirms the pose"
                         )
     return X, covs, unreachable, dropped, ok
 

@@ -109,6 +109,12 @@ class CalibrationConfig:
         as many trajectory samples as the true pose, but leaves the head and the tail of
         the file unmatched). None: the consensus scores alone decide.
     match_gate_m (0.5): the gate of :class:`SceneMatch`, per axis.
+    systematic_std_m (0.05), systematic_std_deg (0.7): errors that more trajectory samples
+        do not average out (the range bias's uncertainty, the body-surface model, a clock
+        offset left in, people's lanes mixed up by a few centimetres), added to every
+        placement's covariance (x and y, theta) as independent terms. Chosen on the
+        protocol's tune split so that about 95 % of placements that are not gross failures
+        lie within 3 of their stated stds (docs/methodology.md).
     """
 
     method: str = "consensus"
@@ -134,6 +140,8 @@ class CalibrationConfig:
     max_ambiguity: float | None = 0.8
     match_margin: float | None = 0.1
     match_gate_m: float = 0.5
+    systematic_std_m: float = 0.05
+    systematic_std_deg: float = 0.7
 
     def __post_init__(self) -> None:
         if self.method not in ("consensus", "paper"):
@@ -383,6 +391,59 @@ def _select_consensus(
     return found
 
 
+def self_congruences(
+    trajs: list[Trajectory], slot_s: float, cfg: CalibrationConfig
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The rigid motions ``(R, t)`` that carry one of a radar's trajectories onto another
+    of its own at the same times, within ``max_rms_m`` over ``min_overlap_s`` (other than
+    the identity): symmetries of the scene it sees (people walking abreast: a shift by the
+    lanes' spacing; two people walking towards each other at one pace: half a turn). A
+    pose found from such a scene is only known up to them."""
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    for c in candidates(trajs, trajs, slot_s, cfg.min_overlap_s):
+        if c.i == c.j or c.rms_m > cfg.max_rms_m:
+            continue
+        if _same_transform(c.R, c.t, np.eye(2), np.zeros(2)):
+            continue  # one person tracked twice
+        if not any(_same_transform(c.R, c.t, R, t) for R, t in out):
+            out.append((c.R, c.t))
+    return out
+
+
+def _score(S: Stacked, R: np.ndarray, t: np.ndarray, b: float, cfg: CalibrationConfig):
+    """The consensus stage's soft score of the transform ``(R, t)`` (range bias ``b``) and
+    the samples it explains."""
+    m = _inliers(S, R, t, b, cfg.inlier_rms_m)
+    r = bias_residuals(S.p[m], S.q[m], R, t, b, S.up[m], S.uq[m])
+    return float(np.sum((1.0 - (r / cfg.inlier_rms_m) ** 2).clip(0.0) ** 2)), m
+
+
+def _with_symmetric(found, S: Stacked, ref, oth, cfg: CalibrationConfig, slot_s: float):
+    """The consensus transforms with, added, the best one composed with each symmetry of
+    either radar's scene (:func:`self_congruences`): ``x_a = S_a T x_b`` and ``x_a = T S_b
+    x_b`` explain the tracks about as well as ``T`` when the scene is symmetric, and the
+    trajectory pairs the consensus proposed may never have tried them (radars facing each
+    other across two people who walk towards each other at one pace). Each is refitted on
+    the samples it explains and scored as the consensus scores."""
+    _, _, R0, t0 = found[0]
+    sym = [(Ra @ R0, Ra @ t0 + ta) for Ra, ta in self_congruences(ref, slot_s, cfg)]
+    sym += [(R0 @ Rb, R0 @ tb + t0) for Rb, tb in self_congruences(oth, slot_s, cfg)]
+    out = list(found)
+    b = cfg.range_bias_prior_m or 0.0 if cfg.estimate_range_bias else 0.0
+    for R, t in sym:
+        if any(_same_transform(f[2], f[3], R, t) for f in out):
+            continue
+        _, m = _score(S, R, t, b, cfg)
+        if m.sum() < 5:
+            continue
+        R, t = fit_rigid(S.p[m], S.q[m], S.w[m])
+        score, m = _score(S, R, t, b, cfg)
+        if m.sum() >= 5 and not any(_same_transform(f[2], f[3], R, t) for f in out):
+            out.append((m, score, R, t))
+    out.sort(key=lambda f: -f[1])
+    return out
+
+
 def _bias_prior(cfg: CalibrationConfig) -> dict[str, float]:
     """The range-bias prior of :func:`fit_rigid_with_range_bias` (samples are correlated over
     ``residual_correlation_s``)."""
@@ -418,7 +479,9 @@ class SceneMatch:
     ) -> None:
         self.trajs = trajs
         self.scale = np.array([1.0 / gate_m, 1.0 / gate_m, 1.0 / (1.5 * slot_s)])
+        self.slot_s = slot_s
         self._cache: dict[str, tuple] = {}
+        self._followers: dict[str, set[str]] = {}
 
     def _radar(self, name: str) -> tuple[np.ndarray, cKDTree | None]:
         if name not in self._cache:
@@ -445,6 +508,99 @@ class SceneMatch:
     def matched(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> int:
         """Samples of either radar matched by the other, under ``x_a = R x_b + t``."""
         return self._one_way(a, b, R, t) + self._one_way(b, a, R.T, -R.T @ t)
+
+    def followers(self, radar: str) -> set[str]:
+        """Labels of ``radar``'s trajectories that another of its trajectories follows
+        along the same path :data:`FOLLOW_LAG_S` later (people walking in file): the
+        scene repeats itself shifted along the path, so a pose from them is known only up
+        to that shift (two radars that look along the file may see different people of
+        it, and a pose shifted by a person's spacing pairs them perfectly)."""
+        if radar not in self._followers:
+            self._followers[radar] = _followers(self.trajs.get(radar, []), self.slot_s)
+        return self._followers[radar]
+
+    def too_close(self, R: np.ndarray, t: np.ndarray) -> str:
+        """Why radar ``b`` cannot stand at ``x_a = R x_b + t`` because it would stand at
+        radar ``a``'s place (:data:`MIN_SEPARATION_M`), "" otherwise."""
+        if float(np.hypot(*t)) < MIN_SEPARATION_M:
+            return (
+                f"it would stand within {MIN_SEPARATION_M:g} m of the other radar: two radars "
+                "at one place see the same scene, whatever pose the walk suggests"
+            )
+        return ""
+
+    def behind_reason(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> str:
+        """Whether, under ``x_a = R x_b + t``, more than :data:`MAX_BEHIND_SHARE` of one
+        radar's track samples would lie more than :data:`BEHIND_MARGIN_M` behind the other,
+        where nobody stands for a radar mounted on a wall or in a corner, and are no mirror
+        images (across that radar's wall, the line through it across its boresight) of
+        samples in front of it at the same time: a person's image in the wall a radar hangs
+        on lies behind that radar, and other radars see it. Only a radar that looks forward
+        (next to none of its own samples lies behind it) is held to this: one on the
+        ceiling sees all round. Returns why ("" when neither does)."""
+        for into, frm, R_, t_ in ((a, b, R, t), (b, a, R.T, -R.T @ t)):
+            own, _ = self._radar(into)
+            if not len(own) or (own[:, 1] < -BEHIND_MARGIN_M).mean() > MAX_BEHIND_SHARE:
+                continue  # a radar that sees behind itself (one on the ceiling, say)
+            share = self._behind(into, frm, R_, t_)
+            if share > MAX_BEHIND_SHARE:
+                return f"{100 * share:.0f} % of {frm}'s tracks would lie behind {into}"
+        return ""
+
+    def _behind(self, into: str, frm: str, R: np.ndarray, t: np.ndarray) -> float:
+        """The share of ``frm``'s samples that, mapped into ``into``'s frame, lie behind it
+        and are no mirror image of a sample of either radar in front of it."""
+        own, _ = self._radar(into)
+        other, _ = self._radar(frm)
+        if not (len(own) and len(other)):
+            return 0.0
+        moved = np.column_stack([other[:, :2] @ R.T + t, other[:, 2]])
+        back = moved[moved[:, 1] < -BEHIND_MARGIN_M]
+        if not len(back):
+            return 0.0
+        both = np.vstack([own, moved]) * self.scale
+        d, _ = cKDTree(both).query(
+            back * np.array([1.0, -1.0, 1.0]) * self.scale, p=np.inf, distance_upper_bound=1.0
+        )
+        return float((~np.isfinite(d)).sum() / len(other))
+
+
+#: A trajectory that repeats another's path this long later (s), over at least
+#: FOLLOW_OVERLAP_S within FOLLOW_RMS_M while moving FOLLOW_SPAN_M or more, follows it.
+FOLLOW_LAG_S = (0.4, 3.0)
+FOLLOW_OVERLAP_S = 3.0
+FOLLOW_RMS_M = 0.3
+FOLLOW_SPAN_M = 1.5
+
+
+def _followers(trajs: list[Trajectory], slot_s: float) -> set[str]:
+    """:meth:`SceneMatch.followers` of one radar's trajectories."""
+    lags = np.arange(FOLLOW_LAG_S[0], FOLLOW_LAG_S[1] + 1e-9, 0.1)
+    out: set[str] = set()
+    for a, b in itertools.permutations(trajs, 2):
+        for d in lags:
+            ok = (b.t_s - d >= a.t_s[0]) & (b.t_s - d <= a.t_s[-1])
+            if ok.sum() * slot_s < FOLLOW_OVERLAP_S:
+                continue
+            t = b.t_s[ok] - d
+            xa = np.column_stack(
+                [np.interp(t, a.t_s, a.xy_m[:, 0]), np.interp(t, a.t_s, a.xy_m[:, 1])]
+            )
+            if np.ptp(b.xy_m[ok], axis=0).max() < FOLLOW_SPAN_M:
+                continue
+            if np.sqrt(np.mean(np.sum((xa - b.xy_m[ok]) ** 2, axis=1))) <= FOLLOW_RMS_M:
+                out |= {a.label, b.label}
+                break
+    return out
+
+
+#: Two radars' poses this close (m) are not believed; a pose that puts more than this share
+#: of a radar's track samples more than this far (m) behind the other radar (unless they
+#: are mirror images of samples in front of it) yields to a runner-up that does not
+#: (:meth:`SceneMatch.behind_reason`).
+MIN_SEPARATION_M = 0.3
+MAX_BEHIND_SHARE = 0.01
+BEHIND_MARGIN_M = 0.5
 
 
 def _pose_cov(
@@ -515,11 +671,33 @@ def calibrate_pair(
     scores: list[float] = []
     if cfg.method == "consensus":
         found = _select_consensus(cands, S, cfg)
+        if found:
+            found = _with_symmetric(found, S, ref, oth, cfg, slot_s)
+        # two radars cannot stand at one place: such a transform is no answer
+        if match is None:
+            match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
+        near = [match.too_close(f[2], f[3]) for f in found]
+        if found and all(near):
+            return PairResult(
+                **base,
+                status="insufficient",
+                candidates=len(cands),
+                reason=f"the best pose of {other} is impossible: {near[0]}",
+            )
+        found = [f for f, w in zip(found, near, strict=True) if not w]
         top = [
             f
             for f in found[: 1 + cfg.max_alternatives]
             if f[1] >= cfg.alternative_ratio * found[0][1]
         ]
+        if len(top) > 1:
+            # a runner-up goes first where the best would put one radar's tracks behind the
+            # other, and it would not (a prior, not a proof: radars on tripods have people
+            # behind them, so a best without a plausible runner-up is kept)
+            behind = [match.behind_reason(reference, other, f[2], f[3]) for f in top]
+            k = next((k for k, w in enumerate(behind) if not w), 0)
+            if behind[0] and k:
+                top.insert(0, top.pop(k))
         if len(top) > 1 and cfg.match_margin is not None:
             # runner-up transforms pair about as many trajectory samples (symmetric walks,
             # people in file): one that matches clearly more of all samples goes first
@@ -552,6 +730,17 @@ def calibrate_pair(
             rest = sorted((f[1] for f in found if not any(f is g for g in same)), reverse=True)
             ambiguity = rest[1] / rest[0] if len(rest) > 1 and rest[0] > 0 else 0.0
         res = replace(res, alternatives=tuple(x for x in alts if x.ok))
+    if res.ok and cfg.method == "consensus":
+        # people in file: the pose is known only up to a shift along their path
+        if match is None:
+            match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
+        fa, fb = match.followers(reference), match.followers(other)
+        if any(x in fa or y in fb for x, y, *_ in res.pairs):
+            ambiguity = 1.0
+            res.info["ambiguous"] = (
+                "people walk in file along one path, and a pose shifted along it by one of "
+                "them explains the trajectories as well"
+            )
     res.info["ambiguity"] = ambiguity
     if scores:
         res.info["matched_samples"] = scores[0]
