@@ -1000,7 +1000,7 @@ def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
 
 def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp_path) -> None:
     """Real radars, two people, no ground truth. With their zero-doppler points kept every
-    static reflector 'side' and 'top' see becomes a track, and the fused output holds 8 or
+    static reflector 'side' and 'top' see becomes a track, and the fused output holds 6 or
     more tracks at a time; by default their zero-doppler bin is dropped (no radar that
     removes static clutter reports points there) and it holds 1-3 at most times. `oracle fuse` says
     which radars' bin it dropped, or with --keep-static which radars' points are mostly
@@ -1013,7 +1013,7 @@ def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp
     kept = fuse_real(path, poses, keep_static=True)["fused"]
     default = fuse_real(path, poses)
     removed = default["fused"]
-    assert kept["median_concurrent"] >= 8
+    assert kept["median_concurrent"] >= 6
     assert 1 <= removed["median_concurrent"] <= 3
     assert removed["tracks"] < kept["tracks"]
     assert set(default["zero_doppler_dropped"]) == {"ori", "side", "top"}
@@ -1142,3 +1142,67 @@ def test_the_compiled_fusion_is_the_numpy_fusion_to_the_bit(monkeypatch, associa
         assert np.array_equal(a.states, b.states) and np.array_equal(a.covs, b.covs)
     assert c_fast.repairs.as_dict() == c_slow.repairs.as_dict()
     assert c_fast.stats == c_slow.stats
+
+
+def _seen_by(radars: dict[str, Pose2D], people, n_slots: int) -> list[RadarMessage]:
+    """Track sets of radars (poses in the central frame) that see people given as
+    ``(track id, radars that see them, first slot, last slot, position at t, velocity)``
+    (positions and velocities as functions of time, central frame)."""
+    C = np.diag([0.05**2, 0.05**2, 0.1**2, 0.1**2])
+    msgs = []
+    for k in range(n_slots):
+        for r, (name, pose) in enumerate(sorted(radars.items())):
+            t = (k + 0.3 + 0.2 * r) * T
+            inv = pose.inverse()
+            live = [(i, f(t), v(t)) for i, who, a, b, f, v in people if name in who and a <= k <= b]
+            states = np.array([inv.apply_states(np.r_[p, w]) for _i, p, w in live]).reshape(-1, 4)
+            covs = np.repeat(pose.inverse().apply_covs(C)[None], len(live), 0)
+            msgs.append(RadarMessage.with_tracks(name, t, [i for i, *_ in live], states, covs))
+    return msgs
+
+
+def test_a_wall_reflection_both_radars_see_is_not_reported_nor_widens_the_shared_area() -> None:
+    """A person walks along the left wall (x = 0) of a room; two radars in the room see
+    them, and from 2 s on both also see their mirror image across the wall (x = -1), which
+    moves with them. Two radars agree on the image, so only geometry tells it: after
+    mirror_s (0.5 s) it is not reported, and its places never join the area the radars
+    share. With the rule off it is reported throughout."""
+    radars = {"a": Pose2D(3.0, 0.05, 0.0), "b": Pose2D.from_deg(6.0, 2.0, 90.0)}
+    walk = lambda t: np.array([1.0, 1.0 + 0.6 * t])  # noqa: E731
+    image = lambda t: np.array([-1.0, 1.0 + 0.6 * t])  # noqa: E731
+    up = lambda t: np.array([0.0, 0.6])  # noqa: E731
+    msgs = _seen_by(radars, [(1, "ab", 0, 89, walk, up), (2, "ab", 30, 89, image, up)], 90)
+    slots, center = fuse_messages(msgs, radars, FusionConfig(slot_s=T))
+    lanes = _lane_errors_x(slots, (1.0, -1.0))
+    assert (lanes[1:, 0] < 0.05).all()  # the person, always (from the first slot with data)
+    assert (lanes[45:, 1] > 1.0).all()  # not the image, from half a second after it began
+    assert center.stats.mirrored > 30
+    from oracle_radar.filters.kernels import outside_by
+
+    assert outside_by(center._shared.equations, np.array([[-1.0, 3.0]]))[0] > 0.5
+    plain, _ = fuse_messages(msgs, radars, FusionConfig(slot_s=T, mirror_s=None))
+    assert (_lane_errors_x(plain, (-1.0,))[40:, 0] < 0.05).all()
+
+
+def test_two_people_abreast_between_radars_on_both_sides_are_both_reported() -> None:
+    """Two people walk abreast 2 m apart, the second's track 2 s younger: their bisector
+    is a line each is the other's mirror image across, with a mirrored velocity; but
+    radars stand on both sides of it, so it is no wall, and both are reported."""
+    radars = {"a": Pose2D(3.0, 0.05, 0.0), "b": Pose2D.from_deg(3.0, 3.95, 180.0)}
+    low = lambda t: np.array([0.5 + 0.8 * t, 1.0])  # noqa: E731
+    high = lambda t: np.array([0.5 + 0.8 * t, 3.0])  # noqa: E731
+    v = lambda t: np.array([0.8, 0.0])  # noqa: E731
+    msgs = _seen_by(radars, [(1, "ab", 0, 89, low, v), (2, "ab", 30, 89, high, v)], 90)
+    slots, center = fuse_messages(msgs, radars, FusionConfig(slot_s=T))
+    assert [len(s.ids) for s in slots[35:]] == [2] * len(slots[35:])
+    assert center.stats.mirrored == 0
+
+
+def _lane_errors_x(slots, lanes) -> np.ndarray:
+    """Per slot and lane x, the distance of the nearest reported track's x (inf if none)."""
+    return np.array(
+        [
+            [np.min(np.abs(s.states[:, 0] - x)) if len(s.ids) else np.inf for x in lanes]
+            for s in slots
+        ]
+    )

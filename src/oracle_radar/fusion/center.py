@@ -68,6 +68,7 @@ from scipy.spatial import ConvexHull
 from oracle_radar.association.assignment import assign
 from oracle_radar.filters import kernels
 from oracle_radar.filters.covariance import CovarianceRepairs, repair_segments
+from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.region import as_polygon, inside
 from oracle_radar.fusion.rules import fuse_ci, fuse_independent, precision, safe
 from oracle_radar.io.errors import FormatError
@@ -107,6 +108,7 @@ PAPER_SETTINGS = {
     "unfed_report_s": None,
     "gate_slot_s": None,
     "shared_margin_m": None,
+    "mirror_s": None,
 }
 
 
@@ -211,6 +213,12 @@ class FusionConfig:
         a bare prediction: a person whose radars' tracks all went to another central track,
         or who turned while no radar saw them. At T_c = 10 T_s this is any slot that no
         radar fed. None: report every confirmed track.
+    mirror_s (0.5; paper mode None): a confirmed central track that has been the mirror
+        image of an older track across one line for this long, with no radar that feeds
+        either beyond that line, is a wall reflection's ghost: it is not reported, and a
+        track counts towards the area the radars share only once it has gone this long
+        without being one (:class:`~oracle_radar.fusion.ghosts.MirrorWatch`). Chosen on the
+        protocol's tune split (docs/methodology.md). None: off.
     c_max (50.0): c*, the condition-number bound of the ridge regularisation (None: off).
     ridge ("correlation"): where the ridge acts: "correlation" (the correlation matrix, so
         variances are kept and the bound does not depend on units) or "raw" (the paper's
@@ -267,6 +275,7 @@ class FusionConfig:
     boundary: tuple[tuple[float, float], ...] | None = None
     shared_margin_m: float | None = 0.6
     unfed_report_s: float | None = 0.3
+    mirror_s: float | None = 0.5
 
     @classmethod
     def paper(cls, **overrides: Any) -> FusionConfig:
@@ -342,6 +351,7 @@ class FusionStats:
     outside: int = 0  # track-slots not reported (outside the boundary)
     outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
     unfed: int = 0  # track-slots not reported (no radar fed the track for unfed_report_s)
+    mirrored: int = 0  # track-slots not reported (a mirror image of another track: mirror_s)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -442,6 +452,11 @@ class FusionCenter:
         # the area radars share: the convex hull of the cells (SHARED_CELL_M) where two or
         # more radars fed one confirmed central track (None until they first do)
         self._shared: ConvexHull | None = None
+        # wall reflections' ghosts, told by geometry (mirror_s)
+        c = self.config
+        xy = self._tb[:, :2]
+        self._mirror = None if c.mirror_s is None else MirrorWatch(xy, self.T, c.mirror_s)
+        self._pending: list = []  # (slot, ids, cell corners) kept back from the shared area
 
     # ------------------------------------------------------------------ input
     def slot_of(self, t: float) -> int:
@@ -559,6 +574,8 @@ class FusionCenter:
                 self._Rb[r] = np.kron(np.eye(2), pose.R)
                 self._tb[r] = [pose.x_m, pose.y_m, 0.0, 0.0]
                 self._forget(r)
+                if self._mirror is not None:
+                    self._mirror.set_radars(self._tb[:, :2])
                 self.stats.pose_changes += 1
                 self.pose_log.append(PoseChange(self.m, radar, pose))
 
@@ -661,7 +678,8 @@ class FusionCenter:
         (Eq. 6-7 plus process noise): keys (n,), radar index (n,), x (n, 4), C (n, 4, 4),
         and the position variance (trace) each radar reported (n,), before propagation."""
         cfg = self.config
-        msgs = [msg for msg in self.buffer.pop(m, {}).values() if msg.n_tracks]
+        msgs = list(self.buffer.pop(m, {}).values())
+        msgs = [msg for msg in msgs if msg.n_tracks]
         if not msgs:
             return (
                 np.zeros(0, dtype=np.int64),
@@ -829,6 +847,14 @@ class FusionCenter:
         )
         self.stats.unfed += n_unfed
         self.stats.suppressed += n_shadow
+        since = max(0, self.m - self.keep_n)
+        if self._mirror is not None and c.any():
+            ghost = self._mirror.update(
+                m, self.cid, self.cx, self.cC, self.cage, self.cconf, self.cfed, since
+            )
+            if ghost.any():
+                self.stats.mirrored += int((ghost & c).sum())
+                c = c & ~ghost
         if cfg.shared_margin_m is not None and c.any():
             lone = self._outside_shared(c, cfg.shared_margin_m)
             self.stats.outside_shared += int(lone.sum())
@@ -1002,6 +1028,11 @@ class FusionCenter:
             SHARED_CELL_M,
             np.zeros((0, 3)) if hull is None else hull.equations,
         )
+        if self._mirror is not None and not warm:
+            # a track's places widen the area, and the track counts as shared, only once it
+            # has gone mirror_s without being a mirror image: two radars may see an image
+            # at once before it is recognised
+            pts, shared = self._delayed_cells(shared)
         if len(pts):  # a cell's corners always span an area; only those outside widen it
             if hull is not None:
                 pts = np.concatenate([hull.points[hull.vertices], pts])
@@ -1015,6 +1046,29 @@ class FusionCenter:
         xy = np.ascontiguousarray(self.cx[idx, :2])
         out[idx] = kernels.outside_by(self._shared.equations, xy) > margin_m
         return out
+
+    def _cells(self, idx: np.ndarray) -> np.ndarray:
+        """The corners (k, 2) of the grid cells (SHARED_CELL_M) of central tracks ``idx``."""
+        c = np.floor(self.cx[idx, :2] / SHARED_CELL_M)
+        return np.concatenate([c + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
+
+    def _delayed_cells(self, shared: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The shared tracks ``shared`` of this slot kept back for ``mirror_s``: returns the
+        cell corners of those kept back that long whose track has not been a mirror image
+        since, and which of the current tracks those are."""
+        mw = self._mirror
+        idx = np.flatnonzero(shared)
+        if len(idx):
+            self._pending.append((self.m, self.cid[idx].copy(), self._cells(idx)))
+        out, done = [], []
+        while self._pending and self._pending[0][0] <= self.m - mw.need:
+            _, ids, pts = self._pending.pop(0)
+            ok = np.array([int(i) not in mw.ever_ for i in ids])
+            if ok.any():
+                out.append(pts.reshape(4, len(ids), 2)[:, ok].reshape(-1, 2))
+                done.append(ids[ok])
+        now = np.isin(self.cid, np.concatenate(done)) if done else np.zeros_like(shared)
+        return (np.concatenate(out) if out else np.zeros((0, 2))), now
 
     def _start_tracks(self, rest, keys, ridx, xs, Cs, var, tau, hit):
         cfg = self.config
