@@ -511,10 +511,11 @@ class SceneMatch:
 
     def followers(self, radar: str) -> set[str]:
         """Labels of ``radar``'s trajectories that another of its trajectories follows
-        along the same path :data:`FOLLOW_LAG_S` later (people walking in file): the
-        scene repeats itself shifted along the path, so a pose from them is known only up
-        to that shift (two radars that look along the file may see different people of
-        it, and a pose shifted by a person's spacing pairs them perfectly)."""
+        along the same path :data:`FOLLOW_LAG_S` later, along the radar's line of sight
+        (people walking in file towards or away from it): the scene repeats itself shifted
+        along the path, and each such radar sees mostly the person of the file nearest to
+        it, so two radars that look along the file may see different people of it, and a
+        pose shifted by a person's spacing pairs them perfectly."""
         if radar not in self._followers:
             self._followers[radar] = _followers(self.trajs.get(radar, []), self.slot_s)
         return self._followers[radar]
@@ -571,6 +572,8 @@ FOLLOW_LAG_S = (0.4, 3.0)
 FOLLOW_OVERLAP_S = 3.0
 FOLLOW_RMS_M = 0.3
 FOLLOW_SPAN_M = 1.5
+#: ...walking within this angle (deg) of the radar's line of sight.
+FOLLOW_SIGHT_DEG = 35.0
 
 
 def _followers(trajs: list[Trajectory], slot_s: float) -> set[str]:
@@ -588,7 +591,12 @@ def _followers(trajs: list[Trajectory], slot_s: float) -> set[str]:
             )
             if np.ptp(b.xy_m[ok], axis=0).max() < FOLLOW_SPAN_M:
                 continue
-            if np.sqrt(np.mean(np.sum((xa - b.xy_m[ok]) ** 2, axis=1))) <= FOLLOW_RMS_M:
+            if np.sqrt(np.mean(np.sum((xa - b.xy_m[ok]) ** 2, axis=1))) > FOLLOW_RMS_M:
+                continue
+            # only a file along the radar's line of sight hides its people from it (a file
+            # seen from the side is seen whole, and its pose is no guess)
+            step = b.xy_m[ok][-1] - b.xy_m[ok][0]
+            if abs(step[1]) >= np.cos(np.radians(FOLLOW_SIGHT_DEG)) * np.hypot(*step):
                 out |= {a.label, b.label}
                 break
     return out
