@@ -959,7 +959,7 @@ def cmd_bench_split(a: argparse.Namespace) -> int:
     from oracle_radar.bench.protocol import run_split, write_split_report
     from oracle_radar.bench.splits import split_scenarios
 
-    baselines = () if a.no_stonesoup else ("stonesoup",)
+    baselines = () if a.no_stonesoup else ("stonesoup", "stonesoup-chernoff")
     if baselines:
         _need_stonesoup()
     try:
@@ -1042,7 +1042,7 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
 def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
     from oracle_radar.bench.baselines import tune_baselines
 
-    rows = tune_baselines(a.workers)
+    rows = tune_baselines(a.workers, split=a.split)
     print("| baseline | settings | MOTA % | MOTP m | IDF1 % | runs |")
     print("|---|---|---|---|---|---|")
     for r in rows:
@@ -1761,6 +1761,13 @@ def build_parser() -> argparse.ArgumentParser:
         s = b.add_parser(name, help=text)
         s.add_argument("--workers", type=int, default=2)
         s.add_argument("--json", help="also write the table as JSON to this file")
+        if name == "tune-baselines":
+            s.add_argument(
+                "--split",
+                choices=("tune", "validate"),
+                help="the protocol's split to tune on (3 people, the real variant, setups 1 "
+                "and 2); default: the older tuning sequences of the simulator's classic model",
+            )
         if name == "tune-fusion":
             s.add_argument(
                 "--slot-ratio",

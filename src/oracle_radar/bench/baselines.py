@@ -14,6 +14,9 @@
   correlation of a sensor track with its own past is ignored (the double counting ORACLE's
   decorrelation removes). Stone Soup is an optional extra (``pip install
   'oracle-radar[bench]'``).
+- ``stonesoup-chernoff``: the same pipeline in Stone Soup's track-fusion configuration:
+  its ``ChernoffUpdater`` fuses each sensor track into the prediction by covariance
+  intersection (weight ``omega``), which never counts a correlated track twice.
 
 Both are scored on the fusion center's slot grid (tau_m = tau_0 + m T_c, tau_0 one slot
 before the first timestamp): each output track's state is reported at every slot time.
@@ -33,13 +36,18 @@ from oracle_radar.io.recording import RadarMessage
 from oracle_radar.io.tables import TrackTable
 from oracle_radar.models.pose import Pose2D
 
-BASELINES = ("naive", "stonesoup")
+BASELINES = ("naive", "stonesoup", "stonesoup-chernoff")
 
 #: Stone Soup settings chosen by `oracle bench tune-baselines` on the tuning sequences (not
 #: the benchmark's): a squared-Mahalanobis gate of 400 (the fusion center's 18 makes Stone
 #: Soup start a duplicate track whenever a second radar's track of the person arrives: its
 #: tracks are over-confident because sensor tracks are counted as independent measurements).
 STONESOUP_DEFAULTS = {"q_accel": 1.5, "gate": 400.0, "min_points": 3, "delete_after_s": 0.7}
+#: Stone Soup in its track-fusion configuration (``ChernoffUpdater``: covariance
+#: intersection of the prediction and each sensor track, so no track counts twice), its
+#: settings chosen on the protocol's tune split (`oracle bench tune-baselines --split tune`).
+CHERNOFF_DEFAULTS = {"q_accel": 1.5, "gate": 50.0, "min_points": 3, "delete_after_s": 0.7,
+                     "omega": 0.5}  # fmt: skip
 NAIVE_DEFAULTS = {"merge_gate_m": 0.5, "id_gate_m": 1.0}
 
 
@@ -135,10 +143,13 @@ def stonesoup_tracker(
     gate: float = STONESOUP_DEFAULTS["gate"],
     min_points: int = STONESOUP_DEFAULTS["min_points"],
     delete_after_s: float = STONESOUP_DEFAULTS["delete_after_s"],
+    omega: float | None = None,
 ):
     """A Stone Soup ``MultiTargetTracker`` over ``scans`` (``(datetime, set of Track)``),
     with the settings of the module text. ``gate`` is on the squared Mahalanobis distance,
-    as the fusion center's A_th."""
+    as the fusion center's A_th. ``omega``: Stone Soup's ``ChernoffUpdater`` with this
+    weight instead of its Kalman updater (track-to-track fusion by covariance
+    intersection)."""
     try:
         from stonesoup.dataassociator.neighbour import GNNWith2DAssignment
         from stonesoup.deleter.time import UpdateTimeDeleter
@@ -153,6 +164,7 @@ def stonesoup_tracker(
         from stonesoup.predictor.kalman import KalmanPredictor
         from stonesoup.tracker.simple import MultiTargetTracker
         from stonesoup.types.state import GaussianState
+        from stonesoup.updater.chernoff import ChernoffUpdater
         from stonesoup.updater.kalman import KalmanUpdater
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise ImportError(
@@ -163,7 +175,10 @@ def stonesoup_tracker(
         [ConstantVelocity(q_accel), ConstantVelocity(q_accel)]
     )
     predictor = KalmanPredictor(transition)
-    updater = KalmanUpdater(measurement_model=None)
+    if omega is None:
+        updater = KalmanUpdater(measurement_model=None)
+    else:
+        updater = ChernoffUpdater(measurement_model=None, omega=omega)
     hypothesiser = DistanceHypothesiser(
         predictor, updater, measure=Mahalanobis(), missed_distance=float(np.sqrt(gate))
     )
@@ -254,6 +269,8 @@ def fuse_baseline(
         return fuse_naive(messages, poses, slot_s, **settings)
     if name == "stonesoup":
         return fuse_stonesoup(messages, poses, slot_s, **settings)
+    if name == "stonesoup-chernoff":
+        return fuse_stonesoup(messages, poses, slot_s, **{**CHERNOFF_DEFAULTS, **settings})
     raise ValueError(f"unknown baseline {name!r} (known: {', '.join(BASELINES)})")
 
 
@@ -267,6 +284,9 @@ TUNING_GRID = {
         for d in (0.3, 0.7)
     ],
     "naive": [{"merge_gate_m": g} for g in (0.3, 0.5, 0.8)],
+    "stonesoup-chernoff": [
+        {"gate": g, "omega": w} for g in (18.0, 50.0, 200.0) for w in (0.3, 0.5, 0.7)
+    ],
 }
 
 
@@ -317,12 +337,20 @@ def _tune_one(scenario) -> list[tuple[str, int, float, float, float]]:
     return out
 
 
-def tune_baselines(workers: int = 1, people: int = 3) -> list[dict]:
+def tune_baselines(workers: int = 1, people: int = 3, split: str | None = None) -> list[dict]:
     """Every setting of :data:`TUNING_GRID` on :func:`tuning_dataset` (radars r1-r3, true
-    poses): mean MOTA / MOTP / IDF1 per setting."""
+    poses), or with ``split`` on that split's sequences of ``people`` people of the
+    protocol's real variant in the paper's two setups (``split="tune"``: the 12 the
+    baselines' defaults are chosen on): mean MOTA / MOTP / IDF1 per setting."""
     from oracle_radar.bench.parallel import flat_map
 
-    rows = flat_map(_tune_one, tuning_dataset(people), workers, progress="sequences")
+    if split is None:
+        seqs = tuning_dataset(people)
+    else:
+        from oracle_radar.bench.splits import split_scenarios
+
+        seqs = split_scenarios(split, people=(people,), setups=(1, 2), variants=("real",))
+    rows = flat_map(_tune_one, seqs, workers, progress="sequences")
     out = []
     for name, grid in TUNING_GRID.items():
         for i, kw in enumerate(grid):

@@ -10,8 +10,9 @@ On every sequence of a split (:mod:`oracle_radar.bench.splits`), for each per-ra
   and with the poses self-calibrated from all four ("SF"), with the default settings and
   no boundary; each radar alone is its own tracker's output (the best of a combination's
   radars is what its fusion must beat);
-- optionally, Stone Soup's trackers on radars r1-r3 of the 3-person sequences (a second's
-  fusion there is several seconds of Stone Soup).
+- optionally, Stone Soup's trackers (its Kalman and its Chernoff track-fusion updaters) on
+  radars r1-r3 of the 3-person sequences (a second's fusion there is several seconds of
+  Stone Soup), beside ours without its reporting filters (the peers have none).
 
 Everything is scored against every person in the room (CLEAR-MOT, 0.5 m).
 """
@@ -28,6 +29,15 @@ from oracle_radar.bench.fusion import FusionScore
 from oracle_radar.bench.parallel import flat_map
 from oracle_radar.bench.splits import variant_of
 from oracle_radar.sim.simulate import Scenario
+
+#: Our fusion center without its reporting filters (mirror images, the shared area, tracks
+#: no radar feeds, duplicates), to set beside peers that have none.
+NO_FILTERS = {
+    "mirror_s": None,
+    "shared_margin_m": None,
+    "unfed_report_s": None,
+    "suppress_distance_m": None,
+}
 
 #: A placement off by more than this (m, deg) is a gross failure.
 GROSS_M, GROSS_DEG = 0.5, 5.0
@@ -164,7 +174,12 @@ def score_sequence(
             slots, _ = fuse_messages(msgs, sub, FusionConfig(slot_s=T_s, **(fusion or {})))
             res = evaluate_in_world(sim.truth, sim.poses.poses[ref], slots_to_table(slots))
             out.append(("fusion", score(combo, label, "ours", res, len(placed))))
-            if combo == ("r1", "r2", "r3") and scenario.n_people == 3:
+            if combo == ("r1", "r2", "r3") and scenario.n_people == 3 and baselines:
+                # the peers have no reporting filters: ours without its, beside them
+                bare = FusionConfig(slot_s=T_s, **(fusion or {}), **NO_FILTERS)
+                slots, _ = fuse_messages(msgs, sub, bare)
+                res = evaluate_in_world(sim.truth, sim.poses.poses[ref], slots_to_table(slots))
+                out.append(("fusion", score(combo, label, "ours-unfiltered", res, len(placed))))
                 for b in baselines:
                     tab = fuse_baseline(b, msgs, sub, T_s)
                     res = evaluate_in_world(sim.truth, sim.poses.poses[ref], tab)
