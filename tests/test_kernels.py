@@ -582,3 +582,65 @@ def test_predict_tracks_and_gnn_assign_are_their_parts(rng) -> None:
     assert len(c) > 1
     np.testing.assert_array_equal(c, c2)
     np.testing.assert_array_equal(s, s2)
+
+
+def _mirror_pairs_reference(x, P, age, idx, feeds, radar_xy, d_min, d_max, side_m, younger, chi2):
+    """Person / image pairs by the definition, pair by pair in NumPy."""
+    out = []
+    for u in range(len(idx)):
+        for w in range(u + 1, len(idx)):
+            a, b = idx[u], idx[w]
+            d = x[b, :2] - x[a, :2]
+            dist = np.linalg.norm(d)
+            if not d_min <= dist <= d_max:
+                continue
+            n = d / dist
+            c = n @ (x[a, :2] + x[b, :2]) / 2
+            who = feeds[a] | feeds[b]
+            side = radar_xy[who] @ n - c  # > 0: b's side
+            if not (feeds[a].any() and feeds[b].any()):
+                continue
+            if (side < -side_m).any() and not (side > side_m).any():
+                p, g, m = a, b, n
+            elif (side > side_m).any() and not (side < -side_m).any():
+                p, g, m = b, a, -n
+            else:
+                continue
+            if age[g] > age[p] - younger:
+                continue
+            M = np.eye(2) - 2 * np.outer(m, m)
+            dv = x[g, 2:] - M @ x[p, 2:]
+            S = M @ P[p, 2:, 2:] @ M + P[g, 2:, 2:]
+            if dv @ np.linalg.solve(S, dv) > chi2:
+                continue
+            Q = P[p, :2, :2] + P[g, :2, :2]
+            t = np.array([-m[1], m[0]])
+            out.append((p, g, *m, m @ (x[p, :2] + x[g, :2]) / 2,
+                        0.5 * np.sqrt(m @ Q @ m), np.sqrt(t @ Q @ t) / dist))  # fmt: skip
+    return out
+
+
+def test_mirror_pairs_match_the_definition(rng) -> None:
+    n, R = 40, 3
+    x = np.concatenate([rng.uniform(0, 7, (n, 2)), rng.normal(0, 1, (n, 2))], axis=1)
+    # half of the tracks the mirror images of the other half in the wall x = 7
+    x[n // 2 :, 0] = 14 - x[: n // 2, 0] + rng.normal(0, 0.05, n // 2)
+    x[n // 2 :, 1] = x[: n // 2, 1]
+    x[n // 2 :, 2] = -x[: n // 2, 2] + rng.normal(0, 0.1, n // 2)
+    x[n // 2 :, 3] = x[: n // 2, 3]
+    P = _cv_cov(rng, n) + 0.01 * np.eye(4)
+    age = rng.integers(0, 60, n)
+    age[: n // 2] += 40  # the people older than their images
+    idx = np.sort(rng.choice(n, 34, replace=False))
+    feeds = rng.random((n, R)) < 0.6
+    radar_xy = np.array([[0.0, 0.0], [0.0, 4.0], [3.5, 0.0]])
+    args = (x, P, age, idx, feeds, radar_xy, 0.6, 6.0, 0.4, 15, 9.21)
+    got = kernels.mirror_pairs(*args)
+    want = _mirror_pairs_reference(*args)
+    assert len(want) >= 3  # the test exercises the images, not only the rejections
+    assert len(got[0]) == len(want)
+    for k, row in enumerate(want):
+        assert (got[0][k], got[1][k]) == row[:2]
+        np.testing.assert_allclose(
+            [*got[2][k], got[3][k], got[4][k], got[5][k]], row[2:], rtol=1e-12, atol=1e-12
+        )

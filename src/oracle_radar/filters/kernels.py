@@ -1157,6 +1157,95 @@ def nearest_in_time(t_ref, t_other, tol_s):
     return oi[:k], oj[:k], od[:k]
 
 
+@njit(cache=True)
+def mirror_pairs(x, P, age, idx, feeds, radar_xy, d_min, d_max, side_m, younger, chi2_max):
+    """The fusion center's mirror-image candidates (:class:`~oracle_radar.fusion.ghosts.
+    MirrorWatch`) among the tracks ``idx`` (states ``x`` (n, 4), covariances ``P``, ages in
+    slots, ``feeds`` (n, R) which radars fed each lately, radars at ``radar_xy`` (R, 2)):
+    every pair ``d_min``-``d_max`` m apart such that no radar that feeds either stands more
+    than ``side_m`` beyond their perpendicular bisector on one track's side while one
+    stands further than that on the other's (that one is the person ``p``, the other the
+    image ``g``), the image at least ``younger`` slots younger, and the image's velocity
+    within ``chi2_max`` (squared Mahalanobis, ``M P_p M + P_g``) of the person's mirrored
+    in the line (``M = I - 2 n n^T``). Returns ``p``, ``g``, the unit normal ``n`` (k, 2)
+    from person to image, the line's offset ``c = n . (x_p + x_g) / 2`` and the standard
+    deviations of that offset and of the line's angle (rad)."""
+    K = idx.shape[0]
+    R = radar_xy.shape[0]
+    cap = K * (K - 1) // 2 if K > 1 else 0
+    po = np.empty(cap, dtype=np.int64)
+    go = np.empty(cap, dtype=np.int64)
+    no = np.empty((cap, 2))
+    co = np.empty(cap)
+    sc = np.empty(cap)
+    st = np.empty(cap)
+    k = 0
+    for u in range(K):
+        for w in range(u + 1, K):
+            a, b = idx[u], idx[w]
+            dx, dy = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1]
+            dist = np.sqrt(dx * dx + dy * dy)
+            if dist < d_min or dist > d_max:
+                continue
+            nx, ny = dx / dist, dy / dist  # from a to b
+            c = nx * (x[a, 0] + x[b, 0]) / 2 + ny * (x[a, 1] + x[b, 1]) / 2
+            seen_a = seen_b = False
+            a_side = b_side = False  # a radar clearly on a's / b's side
+            a_far = b_far = False  # a radar beyond the margin on a's / b's side
+            for r in range(R):
+                if feeds[a, r]:
+                    seen_a = True
+                if feeds[b, r]:
+                    seen_b = True
+                if not (feeds[a, r] or feeds[b, r]):
+                    continue
+                side = nx * radar_xy[r, 0] + ny * radar_xy[r, 1] - c  # > 0: b's side
+                if side < -side_m:
+                    a_side = True
+                    a_far = True
+                if side > side_m:
+                    b_side = True
+                    b_far = True
+            if not (seen_a and seen_b):
+                continue
+            if a_side and not b_far:
+                p, g, sgn = a, b, 1.0
+            elif b_side and not a_far:
+                p, g, sgn = b, a, -1.0
+            else:
+                continue
+            if age[g] > age[p] - younger:
+                continue
+            mx, my = sgn * nx, sgn * ny  # from the person to the image
+            M00, M01, M11 = 1 - 2 * mx * mx, -2 * mx * my, 1 - 2 * my * my
+            dvx = x[g, 2] - (M00 * x[p, 2] + M01 * x[p, 3])
+            dvy = x[g, 3] - (M01 * x[p, 2] + M11 * x[p, 3])
+            # S = M P_p M + P_g (velocity blocks)
+            A00, A01, A11 = P[p, 2, 2], P[p, 2, 3], P[p, 3, 3]
+            B00 = M00 * (M00 * A00 + M01 * A01) + M01 * (M00 * A01 + M01 * A11)
+            B01 = M00 * (M01 * A00 + M11 * A01) + M01 * (M01 * A01 + M11 * A11)
+            B11 = M01 * (M01 * A00 + M11 * A01) + M11 * (M01 * A01 + M11 * A11)
+            S00, S01, S11 = B00 + P[g, 2, 2], B01 + P[g, 2, 3], B11 + P[g, 3, 3]
+            det = S00 * S11 - S01 * S01
+            if det <= 0:
+                continue
+            chi2 = (S11 * dvx * dvx - 2 * S01 * dvx * dvy + S00 * dvy * dvy) / det
+            if chi2 > chi2_max:
+                continue
+            Q00 = P[p, 0, 0] + P[g, 0, 0]
+            Q01 = P[p, 0, 1] + P[g, 0, 1]
+            Q11 = P[p, 1, 1] + P[g, 1, 1]
+            vn = mx * mx * Q00 + 2 * mx * my * Q01 + my * my * Q11
+            vt = my * my * Q00 - 2 * mx * my * Q01 + mx * mx * Q11
+            po[k], go[k] = p, g
+            no[k, 0], no[k, 1] = mx, my
+            co[k] = sgn * c
+            sc[k] = 0.5 * np.sqrt(max(vn, 0.0))
+            st[k] = np.sqrt(max(vt, 0.0)) / dist
+            k += 1
+    return po[:k], go[:k], no[:k], co[:k], sc[:k], st[:k]
+
+
 @cache
 def warm_up() -> None:
     """Compile (in a fresh environment) or load from the disk cache every kernel now, once
@@ -1209,3 +1298,5 @@ def warm_up() -> None:
     )
     best_per_key(which, dt, which >= 0, 1)
     nearest_in_time(dt, dt, 0.1)
+    mirror_pairs(x, C, which, which, np.ones((2, 1), dtype=np.bool_), x[:1, :2].copy(),
+                 0.6, 6.0, 0.4, 15.0, 9.21)  # fmt: skip

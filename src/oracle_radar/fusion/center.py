@@ -1047,28 +1047,32 @@ class FusionCenter:
         out[idx] = kernels.outside_by(self._shared.equations, xy) > margin_m
         return out
 
-    def _cells(self, idx: np.ndarray) -> np.ndarray:
-        """The corners (k, 2) of the grid cells (SHARED_CELL_M) of central tracks ``idx``."""
-        c = np.floor(self.cx[idx, :2] / SHARED_CELL_M)
-        return np.concatenate([c + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
-
     def _delayed_cells(self, shared: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The shared tracks ``shared`` of this slot kept back for ``mirror_s``: returns the
-        cell corners of those kept back that long whose track has not been a mirror image
-        since, and which of the current tracks those are."""
+        corners of the grid cells (SHARED_CELL_M) of those kept back that long whose track
+        has not been a mirror image since and that lie outside the shared area, and which
+        of the current tracks have been kept back that long (they count as shared)."""
         mw = self._mirror
         idx = np.flatnonzero(shared)
         if len(idx):
-            self._pending.append((self.m, self.cid[idx].copy(), self._cells(idx)))
-        out, done = [], []
+            self._pending.append((self.m, self.cid[idx].tolist(), self.cx[idx, :2].copy()))
+        xy, done = [], set()
         while self._pending and self._pending[0][0] <= self.m - mw.need:
-            _, ids, pts = self._pending.pop(0)
-            ok = np.array([int(i) not in mw.ever_ for i in ids])
-            if ok.any():
-                out.append(pts.reshape(4, len(ids), 2)[:, ok].reshape(-1, 2))
-                done.append(ids[ok])
-        now = np.isin(self.cid, np.concatenate(done)) if done else np.zeros_like(shared)
-        return (np.concatenate(out) if out else np.zeros((0, 2))), now
+            _, ids, pos = self._pending.pop(0)
+            ok = [k for k, i in enumerate(ids) if i not in mw.ever_]
+            if ok:
+                xy.append(pos[ok])
+                done.update(ids[k] for k in ok)
+        now = np.zeros(len(shared), dtype=bool)
+        if not done:
+            return np.zeros((0, 2)), now
+        for k, i in enumerate(self.cid.tolist()):
+            now[k] = i in done
+        c = np.floor(np.concatenate(xy) / SHARED_CELL_M)
+        pts = np.concatenate([c + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
+        if self._shared is not None:  # only corners outside the area widen it
+            pts = pts[kernels.outside_by(self._shared.equations, pts) > 1e-9]
+        return pts, now
 
     def _start_tracks(self, rest, keys, ridx, xs, Cs, var, tau, hit):
         cfg = self.config

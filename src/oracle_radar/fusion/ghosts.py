@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from oracle_radar.filters import kernels
+
 #: The image's velocity may differ from its person's mirrored one by this squared
 #: Mahalanobis distance (chi-square 2 at 99 %); the line of one slot's pair may lie 3 of
 #: its standard deviations (from the two tracks' covariances) off the pair's running mean.
@@ -88,61 +90,28 @@ class MirrorWatch:
         return ghost
 
     def _pairs(self, m, ids, x, P, age, idx, feeds) -> None:
-        a, b = np.triu_indices(len(idx), 1)
-        a, b = idx[a], idx[b]
-        d = x[b, :2] - x[a, :2]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        ok = (dist >= MIRROR_MIN_M) & (dist <= MIRROR_MAX_M)
-        if not ok.any():
-            return
-        a, b, d, dist = a[ok], b[ok], d[ok], dist[ok]
-        nrm = d / dist[:, None]  # from a to b
-        c = np.einsum("ij,ij->i", nrm, (x[a, :2] + x[b, :2]) / 2)
-        side = (self.radar_xy @ nrm.T - c).T  # (pairs, R): > 0 on b's side
-        # b is a's image: no radar that sees either stands beyond the line on b's side (a
-        # radar sees an image through the wall, by a bounce, and hangs on the wall or in
-        # the room: the line's estimate is a few tenths of a metre off), and one stands
-        # clearly on a's side; and the other way round
-        who = feeds[a] | feeds[b]
-        b_image = np.where(who, side < MIRROR_SIDE_M, True).all(axis=1) & (
-            who & (side < -MIRROR_SIDE_M)
-        ).any(axis=1)
-        a_image = np.where(who, side > -MIRROR_SIDE_M, True).all(axis=1) & (
-            who & (side > MIRROR_SIDE_M)
-        ).any(axis=1)
-        seen = feeds[a].any(axis=1) & feeds[b].any(axis=1)
-        for k in np.flatnonzero((a_image | b_image) & seen):
-            p, g = (a[k], b[k]) if b_image[k] else (b[k], a[k])
-            if age[g] > age[p] - self.younger:
-                continue
-            n_pg = nrm[k] if b_image[k] else -nrm[k]  # from the person towards the image
-            t_pg = np.array([-n_pg[1], n_pg[0]])
-            # the image's velocity against the person's mirrored in the line
-            M = np.eye(2) - 2 * np.outer(n_pg, n_pg)  # the reflection (M = M^T = M^-1)
-            dv = x[g, 2:4] - M @ x[p, 2:4]
-            S = M @ P[p, 2:4, 2:4] @ M + P[g, 2:4, 2:4]
-            if dv @ np.linalg.solve(S, dv) > MIRROR_CHI2:
-                continue
-            # the line from this slot's pair, and how far it may be off the running mean:
-            # its offset c = n . (p + g) / 2 and its angle (tangent error over the distance)
-            Pp = P[p, :2, :2] + P[g, :2, :2]
-            s_c = 0.5 * math.sqrt(n_pg @ Pp @ n_pg)
-            s_th = math.sqrt(t_pg @ Pp @ t_pg) / dist[k]
-            key = (int(ids[p]), int(ids[g]))
-            cg = float(n_pg @ (x[p, :2] + x[g, :2]) / 2)
+        """The pairs of tracks ``idx`` that are person and image this slot (compiled:
+        :func:`~oracle_radar.filters.kernels.mirror_pairs`) hold on, or begin."""
+        p, g, n, c, s_c, s_th = kernels.mirror_pairs(
+            x, P, age, idx, np.ascontiguousarray(feeds), self.radar_xy,
+            MIRROR_MIN_M, MIRROR_MAX_M, MIRROR_SIDE_M, self.younger, MIRROR_CHI2,
+        )  # fmt: skip
+        for j in range(len(p)):
+            key = (int(ids[p[j]]), int(ids[g[j]]))
+            nx, ny, cg = float(n[j, 0]), float(n[j, 1]), float(c[j])
             st = self.pairs_.get(key)
             if (
                 st is not None
                 and m - st[4] <= self.gap
-                and math.acos(min(1.0, st[1] * n_pg[0] + st[2] * n_pg[1])) <= 3 * s_th
-                and abs(st[3] - cg) <= 3 * s_c
+                and math.acos(min(1.0, st[1] * nx + st[2] * ny)) <= 3 * s_th[j]
+                and abs(st[3] - cg) <= 3 * s_c[j]
             ):
                 # the wall as a running mean of the pair's lines
-                nx, ny = 0.8 * st[1] + 0.2 * n_pg[0], 0.8 * st[2] + 0.2 * n_pg[1]
-                h = math.hypot(nx, ny)
-                st[:] = [st[0] + m - st[4], nx / h, ny / h, 0.8 * st[3] + 0.2 * cg, m]
+                mx, my = 0.8 * st[1] + 0.2 * nx, 0.8 * st[2] + 0.2 * ny
+                h = math.hypot(mx, my)
+                st[:] = [st[0] + m - st[4], mx / h, my / h, 0.8 * st[3] + 0.2 * cg, m]
             else:
-                st = self.pairs_[key] = [1, n_pg[0], n_pg[1], cg, m]
+                st = self.pairs_[key] = [1, nx, ny, cg, m]
             if st[0] >= self.need:
                 self.ghost_until_[key[1]] = m + self.hold
                 self.ever_.add(key[1])
