@@ -926,3 +926,76 @@ def test_live_service_adopts_a_moved_radars_pose_and_replays_offline(broker, tmp
     assert p.returncode == 0, p.stderr
     assert "pose changes applied 1" in p.stdout
     assert (d / "off.csv").read_bytes() == live.read_bytes()
+
+
+def _set(radar: str, t: float, xy=(1.0, 2.0)) -> bytes:
+    return json.dumps({"radar": radar, "t": t, "tracks": [{"id": 1, "state": [*xy, 0, 0],
+                       "cov": (0.01 * np.eye(4)).tolist()}]}).encode()  # fmt: skip
+
+
+def test_the_topic_is_the_identity_and_only_known_radars_get_in(tmp_path) -> None:
+    """A set for r1 sent on another topic, a radar not in the poses, a flood of one radar's
+    sets: dropped before the recording, the view and the fusion, and counted."""
+    clock = iter(np.arange(100.0, 200.0, 0.001)).__next__
+    rec = tmp_path / "rec.jsonl"
+    svc = FusionService(
+        {"r1": read_poses_identity(), "r2": read_poses_identity()},
+        FusionConfig(slot_s=0.1),
+        clock=clock,
+        record=rec,
+    )
+    assert svc.receive(_set("r1", 100.0), RADAR_TOPIC + "r1")
+    assert not svc.receive(_set("r1", 100.05, (5.0, 5.0)), RADAR_TOPIC + "evil")
+    assert not svc.receive(_set("r9", 100.05), RADAR_TOPIC + "r9")
+    # r2 floods at 100 Hz: 1 / MAX_RATE_HZ (0.025 s) apart at the closest, no more
+    got = [svc.receive(_set("r2", 100.0 + 0.01 * k), RADAR_TOPIC + "r2") for k in range(40)]
+    assert got == [k % 3 == 0 for k in range(40)]
+    assert not svc.receive(_set("r2", 100.0), RADAR_TOPIC + "r2")  # a duplicate, as before
+    st_ = svc.stats
+    assert (st_.wrong_topic, st_.unknown_radar, st_.too_frequent) == (1, 1, 26)
+    assert st_.duplicate == 1 and st_.accepted == 15
+    assert set(svc.radar_status.as_dict(now=101.0)) == {"r1", "r2"}
+    svc.close()
+    kept = read_recording(rec)
+    assert [m.radar for m in kept].count("r1") == 1 and len(kept) == 16
+    # nobody fused at the forged spot
+    assert all(np.hypot(*(s.states[:, :2] - 5.0).T).min(initial=9) > 1 for s in svc.slots)
+
+
+def test_a_calibrating_service_lets_in_a_bounded_number_of_radar_names() -> None:
+    from oracle_radar.service.fusion import MAX_RADARS, CalibratingService
+
+    clock = iter(np.arange(100.0, 200.0, 0.001)).__next__
+    svc = CalibratingService(FusionConfig(slot_s=0.1), clock=clock, every_s=100.0)
+    got = [svc.receive(_set(f"r{k}", 100.0), RADAR_TOPIC + f"r{k}") for k in range(MAX_RADARS + 10)]
+    assert sum(got) == MAX_RADARS and svc.stats.unknown_radar == 10
+    assert len(svc.radar_status.as_dict(now=100.0)) == MAX_RADARS
+    only = CalibratingService(FusionConfig(slot_s=0.1), clock=clock, radars=["a", "b"])
+    assert only.receive(_set("a", 100.0), RADAR_TOPIC + "a")
+    assert not only.receive(_set("c", 100.0), RADAR_TOPIC + "c")
+    assert only.stats.unknown_radar == 1
+
+
+def test_through_a_real_broker_a_set_for_r1_on_another_topic_fuses_nobody(broker) -> None:
+    host, port = parse_address(broker)
+    svc = FusionService({"r1": read_poses_identity()}, FusionConfig(slot_s=0.1))
+    seen = {"r1": threading.Event(), "evil": threading.Event()}
+
+    def handler(topic: str, payload: bytes) -> None:
+        svc.receive(payload, topic)
+        seen[topic[len(RADAR_TOPIC) :]].set()
+
+    sub, pub = MqttBus(host, port), MqttBus(host, port)
+    sub.subscribe(RADAR_TOPIC + "#", handler)
+    t = time.time()
+    while not seen["r1"].is_set():  # until the subscription is live
+        pub.publish(RADAR_TOPIC + "r1", _set("r1", t))
+        seen["r1"].wait(0.2)
+        t += 0.05
+    pub.publish(RADAR_TOPIC + "evil", _set("r1", t + 0.05, (5.0, 5.0)))
+    assert seen["evil"].wait(5)
+    pub.close()
+    sub.close()
+    svc.close()
+    assert svc.stats.wrong_topic == 1
+    assert all(np.hypot(*(s.states[:, :2] - 5.0).T).min(initial=9) > 1 for s in svc.slots)

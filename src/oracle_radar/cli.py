@@ -458,7 +458,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
         write_fused(a.output, slots_to_table(service.slots))
     print(
         f"received {service.received} messages, accepted {st.accepted}; late {st.late}, "
-        f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}; "
+        f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}, "
+        f"on another radar's topic {st.wrong_topic}, too frequent {st.too_frequent}; "
         f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
     )
     waits = _waits_line(service.waits, cfg.max_latency_s)
@@ -1199,6 +1200,8 @@ def cmd_demo(a: argparse.Namespace) -> int:
 
 
 def cmd_bench_realism(a: argparse.Namespace) -> int:
+    import dataclasses
+
     from oracle_radar.bench.realism import (
         format_by_kind,
         format_table,
@@ -1206,8 +1209,10 @@ def cmd_bench_realism(a: argparse.Namespace) -> int:
         run_realism,
         summarize,
     )
+    from oracle_radar.bench.splits import variant
 
-    scen = realism_scenarios(seeds=range(a.seeds), duration_s=a.duration)
+    base = dataclasses.replace(variant(a.variant), tracker_kind=a.tracker)
+    scen = realism_scenarios(seeds=range(a.seeds), duration_s=a.duration, base=base)
     scores = run_realism(scen, workers=a.workers)
     summary = summarize(scores)
     print(format_table(summary))
@@ -1675,6 +1680,19 @@ def build_parser() -> argparse.ArgumentParser:
     s = b.add_parser("realism", help="per-radar tracker on the simulator vs the paper's 1R column")
     s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
     s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument(
+        "--variant",
+        choices=("classic", "real", "ghosts"),
+        default="classic",
+        help="the simulator's variant (oracle_radar.bench.splits.VARIANTS; default classic: the "
+        "model the earlier defaults were chosen on; real: the evaluation protocol's)",
+    )
+    s.add_argument(
+        "--tracker",
+        choices=("ours", "plain", "firmware"),
+        default="ours",
+        help="the per-radar tracker (plain: CV Kalman, GNN, 3-of-5; firmware: TI-like tracks)",
+    )
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write the summary as JSON to this file")
     s.set_defaults(func=cmd_bench_realism)

@@ -328,6 +328,8 @@ class FusionStats:
     duplicate: int = 0
     malformed: int = 0
     unknown_radar: int = 0
+    wrong_topic: int = 0  # (a live service) a radar message on another radar's topic
+    too_frequent: int = 0  # (a live service) within half a slot of the radar's last set
     no_tracks: int = 0
     bad_tracks: int = 0
     restarts: int = 0

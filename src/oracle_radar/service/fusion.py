@@ -95,11 +95,75 @@ class RadarStatus:
         return out
 
 
+#: A radar sends at most this many track sets per second (TI radars run at up to 30 frames
+#: per second, HLK-LD2450s at 10): sets closer in time than its inverse are a flood.
+MAX_RATE_HZ = 40.0
+
+#: A service that does not know its radars yet (calibrating, no ``--radars``) lets in at
+#: most this many radar names: a stranger cannot fill the view and the recording with names.
+MAX_RADARS = 64
+
+
+class Admission:
+    """What a service lets through to the recording, the live view and the fusion center.
+
+    - **The topic is the identity**: a message that came on ``oracle/radar/<name>`` must be
+      radar ``<name>``'s (``wrong_topic``); with a broker whose ACL lets each node publish
+      on its own topic only (docs/security.md), no client can speak for another radar.
+    - **Known radars only**: a radar not in ``radars`` (the poses, or ``--radars``) is
+      dropped (``unknown_radar``); with ``radars=None`` the first :data:`MAX_RADARS` names
+      are let in and no more.
+    - **A bounded rate per radar**: a set stamped within ``min_interval_s`` (1 /
+      :data:`MAX_RATE_HZ`; but not at the same time: that is a duplicate, counted by the
+      fusion center) of one already let in for its radar is dropped (``too_frequent``), so
+      a flooding node cannot push a set into every gap of the real radar's. A forger on
+      the radar's own topic is not stopped by this: only the broker's authentication and
+      ACL stop it.
+
+    Every drop is counted in the fusion center's stats; nothing dropped is recorded, so
+    the offline replay of the recording gives the service's output."""
+
+    def __init__(self, radars, min_interval_s: float, *, keep_s: float = 2.0) -> None:
+        from oracle_radar.service.bus import RADAR_TOPIC
+
+        self.prefix = RADAR_TOPIC
+        self.radars = None if radars is None else set(radars)
+        self.min_interval_s, self.keep_s = min_interval_s, keep_s
+        self._recent: dict[str, deque] = {}
+
+    def reason(self, msg: RadarMessage, source: str) -> str | None:
+        """Why ``msg`` (from topic ``source``) is dropped, or None (then it is let in)."""
+        if source.startswith(self.prefix) and source[len(self.prefix) :] != msg.radar:
+            return "wrong_topic"
+        if self.radars is not None and msg.radar not in self.radars:
+            return "unknown_radar"
+        recent = self._recent.get(msg.radar)
+        if recent is None:
+            if self.radars is None and len(self._recent) >= MAX_RADARS:
+                return "unknown_radar"
+            recent = self._recent[msg.radar] = deque()
+        if any(0 < abs(msg.t - t) < self.min_interval_s * (1 - 1e-9) for t in recent):
+            return "too_frequent"
+        recent.append(msg.t)
+        while len(recent) > 1 and recent[0] < msg.t - self.keep_s:
+            recent.popleft()
+        if len(recent) > 4 * self.keep_s / self.min_interval_s:  # (bounded whatever comes)
+            recent.popleft()
+        return None
+
+
 def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
-    """A message's arrival at a service (under its lock): stamped, counted, recorded."""
+    """A message's arrival at a service (under its lock): stamped, counted, let in or
+    dropped (:class:`Admission`), recorded."""
     msg = _parsed(payload, svc.clock(), source, stats)
     svc.received += 1
     svc.last_rx = svc.clock() if msg is None else msg.rx
+    if msg is not None:
+        why = svc.admission.reason(msg, source)
+        if why is not None:
+            stats.messages += 1
+            setattr(stats, why, getattr(stats, why) + 1)
+            return None
     if msg is not None:
         svc.radar_status.saw(msg)
         if svc.on_message is not None:
@@ -126,10 +190,12 @@ class FusionService:
         on_slot: Callable[[SlotOutput], None] | None = None,
         on_message: Callable[[RadarMessage], None] | None = None,
         pose_log: str | Path | None = None,
+        max_rate_hz: float = MAX_RATE_HZ,
     ) -> None:
         if config.slot_s is None:
             raise ValueError("a live service needs its slot length (config.slot_s)")
         self.center = FusionCenter(poses, config)
+        self.admission = Admission(poses, 1 / max_rate_hz)
         self.clock = clock
         self.on_slot, self.on_message = on_slot, on_message
         self.slots: list[SlotOutput] = []
@@ -238,6 +304,7 @@ class CalibratingService:
         on_slot: Callable[[SlotOutput], None] | None = None,
         on_poses: Callable | None = None,
         pose_log: str | Path | None = None,
+        max_rate_hz: float = MAX_RATE_HZ,
     ) -> None:
         from oracle_radar.filters import kernels
         from oracle_radar.fusion.center import FusionStats
@@ -249,6 +316,7 @@ class CalibratingService:
         if not keep_s >= every_s:
             raise ValueError("keep_s must be at least every_s")
         self.config, self.reference, self.radars = config, reference, radars
+        self.admission = Admission(radars, 1 / max_rate_hz)
         self.every_s, self.clock, self.on_slot, self.on_poses = every_s, clock, on_slot, on_poses
         self.fusion: FusionService | None = None
         self.poses_ = None  # the poses found (a PoseSet), once calibrated
@@ -325,8 +393,10 @@ class CalibratingService:
                 batch = self.kept[fused:]
                 last = len(batch) <= 8
                 if last:  # the few left, then live
-                    fusion.center.stats.messages += self._stats.messages
-                    fusion.center.stats.malformed += self._stats.malformed
+                    for what in ("messages", "malformed", "wrong_topic", "unknown_radar",
+                                 "too_frequent"):  # fmt: skip
+                        setattr(fusion.center.stats, what, getattr(fusion.center.stats, what)
+                                + getattr(self._stats, what))  # fmt: skip
                     with fusion._lock:
                         for msg in batch:
                             fusion._feed(msg)
