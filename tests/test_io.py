@@ -677,3 +677,27 @@ def test_ti_out_of_box_demo_points(tmp_path) -> None:
     p = run_oracle("import-ti", str(cap), "--radar", "r1", "--frame-period", "0.05", "-o",
                    str(tmp_path / "r.jsonl"))  # fmt: skip
     assert p.returncode == 2 and "out-of-box demo" in p.stderr and "--points-only" in p.stderr
+
+
+def test_line_writer_flushes_every_second_and_gz_members_read_as_one_stream(tmp_path) -> None:
+    import gzip
+
+    from oracle_radar.io.durable import LineWriter
+
+    now = [0.0]
+    for name in ("a.jsonl", "a.jsonl.gz"):
+        path, now[0] = tmp_path / name, 0.0
+        w = LineWriter(path, every_s=1.0, clock=lambda: now[0])
+        for k in range(30):
+            now[0] = 0.1 * k
+            w.write(f'{{"k": {k}}}')
+        # written out at 1.0, 2.0 (and 2.9 is not a second after 2.0): lines 0-20 are there
+        assert w.flushes == 2
+        text = (gzip.open if path.suffix == ".gz" else open)(path, "rt").read()
+        assert text.splitlines() == [f'{{"k": {k}}}' for k in range(21)]
+        now[0] = 3.0
+        w.tick()
+        w.close()
+        text = (gzip.open if path.suffix == ".gz" else open)(path, "rt").read()
+        assert text.splitlines() == [f'{{"k": {k}}}' for k in range(30)]
+    assert w.flushes == 3

@@ -999,3 +999,44 @@ def test_through_a_real_broker_a_set_for_r1_on_another_topic_fuses_nobody(broker
     svc.close()
     assert svc.stats.wrong_topic == 1
     assert all(np.hypot(*(s.states[:, :2] - 5.0).T).min(initial=9) > 1 for s in svc.slots)
+
+
+def test_after_kill_9_the_service_output_and_gz_recording_are_readable(walk, broker, tmp_path):
+    """The fused CSV and a .jsonl.gz recording are flushed each second as they grow (the
+    recording one gzip member per flush): a service killed with SIGKILL leaves both
+    readable, with everything that came more than a second before the kill."""
+    import signal
+
+    from oracle_radar.io.recording import iter_recording
+
+    rec, live = tmp_path / "received.jsonl.gz", tmp_path / "live.csv"
+    serve = _oracle_bg(
+        "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", broker,
+        "--record", str(rec), "-o", str(live), "--max-latency", "0.5",
+    )  # fmt: skip
+    assert "fusing radars" in serve.stdout.readline()
+    n = sum(m.has_tracks for m in read_recording(walk / "recording.jsonl"))
+    node = run_oracle("node", "--broker", broker, "--replay", str(walk / "recording.jsonl"))
+    assert node.returncode == 0, node.stderr
+
+    def recorded() -> int:
+        try:
+            return sum(1 for _ in iter_recording(rec))
+        except Exception:  # a gzip stream cut mid-member would land here
+            return -1
+
+    deadline = time.time() + 20
+    while recorded() < n and time.time() < deadline:  # until the service has flushed it all
+        time.sleep(0.1)
+    assert recorded() == n
+    rows = len(read_fused(live))
+    serve.send_signal(signal.SIGKILL)
+    serve.communicate(timeout=10)
+    assert serve.returncode == -signal.SIGKILL
+    assert recorded() == n  # readable by oracle fuse after the kill
+    assert len(read_fused(live)) >= rows > 100
+    p = run_oracle(
+        "fuse", str(rec), "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667",
+        "-o", str(tmp_path / "off.csv"),
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr

@@ -330,9 +330,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
     import signal
 
     bus = _live()
-    from oracle_radar.fusion import FusionConfig, slots_to_table
+    from oracle_radar.fusion import FusionConfig
     from oracle_radar.io.poses import poses_to_dict, read_poses, write_poses
-    from oracle_radar.io.tables import write_fused
     from oracle_radar.service.fusion import (
         CalibratingService,
         FusionService,
@@ -345,6 +344,13 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if not a.slot > 0:
         raise CliError("--slot must be a positive number of seconds")
     poses = read_poses(a.poses) if a.poses else None
+    for option, path in (
+        ("-o", a.output),
+        ("--record", a.record),
+        ("--adopt-poses", a.adopt_poses),
+    ):
+        if path and not Path(path).parent.is_dir():
+            raise CliError(f"{option} {path}: the folder {Path(path).parent} does not exist")
     host, port = bus.parse_address(a.broker)
     try:
         client = bus.MqttBus(host, port)
@@ -420,6 +426,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
             on_slot=on_slot,
             on_message=watching[0].saw if watching else None,
             pose_log=a.adopt_poses,
+            output=a.output,
+            keep_slots=False,
         )
         what = f"fusing radars {', '.join(poses.names)}"
     else:
@@ -434,6 +442,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
                 on_slot=on_slot,
                 on_poses=on_poses,
                 pose_log=a.adopt_poses,
+                output=a.output,
+                keep_slots=False,
             )
         except ValueError as exc:
             raise CliError(f"--calibrate: {exc}") from None
@@ -454,13 +464,11 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if view is not None:
         view.close()
     st = service.stats
-    if a.output:
-        write_fused(a.output, slots_to_table(service.slots))
     print(
         f"received {service.received} messages, accepted {st.accepted}; late {st.late}, "
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}, "
         f"on another radar's topic {st.wrong_topic}, too frequent {st.too_frequent}; "
-        f"{len(service.slots)} slots" + (f" -> {a.output}" if a.output else "")
+        f"{service.n_slots} slots" + (f" -> {a.output}" if a.output else "")
     )
     waits = _waits_line(service.waits, cfg.max_latency_s)
     if waits:

@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput
+from oracle_radar.io.durable import FusedWriter, LineWriter
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseChange
-from oracle_radar.io.recording import RadarMessage, _open_text, message_to_dict, parse_message
+from oracle_radar.io.recording import RadarMessage, message_to_dict, parse_message
 from oracle_radar.models.pose import Pose2D
 
 
@@ -170,7 +171,6 @@ def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
             svc.on_message(msg)
     if msg is not None and svc._record is not None:
         svc._record.write(json.dumps(message_to_dict(msg), separators=(",", ":")))
-        svc._record.write("\n")
     return msg
 
 
@@ -191,6 +191,8 @@ class FusionService:
         on_message: Callable[[RadarMessage], None] | None = None,
         pose_log: str | Path | None = None,
         max_rate_hz: float = MAX_RATE_HZ,
+        output: str | Path | None = None,
+        keep_slots: bool = True,
     ) -> None:
         if config.slot_s is None:
             raise ValueError("a live service needs its slot length (config.slot_s)")
@@ -198,12 +200,15 @@ class FusionService:
         self.admission = Admission(poses, 1 / max_rate_hz)
         self.clock = clock
         self.on_slot, self.on_message = on_slot, on_message
-        self.slots: list[SlotOutput] = []
+        self.slots: list[SlotOutput] = []  # (every slot, with keep_slots; else none)
+        self.keep_slots = keep_slots
+        self.n_slots = 0
         self.received = 0
         self.last_rx: float | None = None
         self.radar_status = RadarStatus()
         self._lock = threading.Lock()
-        self._record = _open_text(Path(record), "w") if record else None
+        self._record = LineWriter(record) if record else None
+        self._output = FusedWriter(output) if output else None
         self._pose_log = None if pose_log is None else open(pose_log, "w", encoding="utf-8")
         self.pose_changes: list[PoseChange] = []
 
@@ -222,9 +227,13 @@ class FusionService:
         return change
 
     def _emit(self, out: list[SlotOutput]) -> None:
-        self.slots += out
-        if self.on_slot is not None:
-            for s in out:
+        self.n_slots += len(out)
+        if self.keep_slots:
+            self.slots += out
+        for s in out:
+            if self._output is not None:
+                self._output.slot(s.t, s.ids, s.states)
+            if self.on_slot is not None:
                 self.on_slot(s)
 
     def receive(self, payload: bytes, source: str = "mqtt") -> bool:
@@ -243,14 +252,19 @@ class FusionService:
         """Process every slot whose deadline has passed on the service's clock."""
         with self._lock:
             self._emit(self.center.step(self.clock()))
+            for f in (self._record, self._output):
+                if f is not None:
+                    f.tick()
 
     def close(self) -> None:
-        """The end of the run: process the slots still buffered, close the recording."""
+        """The end of the run: process the slots still buffered, close the recording and
+        the output."""
         with self._lock:
             self._emit(self.center.flush())
-            if self._record is not None:
-                self._record.close()
-                self._record = None
+            for f in (self._record, self._output):
+                if f is not None:
+                    f.close()
+            self._record = self._output = None
             if self._pose_log is not None:
                 self._pose_log.close()
                 self._pose_log = None
@@ -305,6 +319,8 @@ class CalibratingService:
         on_poses: Callable | None = None,
         pose_log: str | Path | None = None,
         max_rate_hz: float = MAX_RATE_HZ,
+        output: str | Path | None = None,
+        keep_slots: bool = True,
     ) -> None:
         from oracle_radar.filters import kernels
         from oracle_radar.fusion.center import FusionStats
@@ -333,7 +349,8 @@ class CalibratingService:
         self._next: float | None = None
         self._busy: threading.Thread | None = None  # a calibration running
         self._lock = threading.Lock()
-        self._record = _open_text(Path(record), "w") if record else None
+        self._record = LineWriter(record) if record else None
+        self.output, self.keep_slots = output, keep_slots
         self.pose_log = pose_log
         self._adopt: list[tuple[str, Pose2D]] = []  # poses to adopt once fusing
 
@@ -385,7 +402,7 @@ class CalibratingService:
             self.on_poses(poses, cal)
         fusion = FusionService(
             poses.poses, self.config, clock=self.clock, on_slot=self.on_slot,
-            pose_log=self.pose_log,
+            pose_log=self.pose_log, output=self.output, keep_slots=self.keep_slots,
         )  # fmt: skip
         fused = 0
         while True:  # catch up with the kept messages, new ones still being kept meanwhile
@@ -427,6 +444,9 @@ class CalibratingService:
     def tick(self) -> None:
         if self.fusion is not None:
             self.fusion.tick()
+        with self._lock:
+            if self._record is not None:
+                self._record.tick()
 
     def close(self) -> None:
         if self._busy is not None:
@@ -441,6 +461,10 @@ class CalibratingService:
     @property
     def slots(self) -> list[SlotOutput]:
         return self.fusion.slots if self.fusion is not None else []
+
+    @property
+    def n_slots(self) -> int:
+        return self.fusion.n_slots if self.fusion is not None else 0
 
     @property
     def t0(self) -> float | None:
