@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from conftest import run_oracle
-from oracle_radar.io import TrackTable, read_poses, read_recording, read_truth, write_fused
+from oracle_radar.io import (
+    TrackTable,
+    read_fused,
+    read_poses,
+    read_recording,
+    read_truth,
+    write_fused,
+)
 
 
 def oracle(*args: str, check: bool = True) -> subprocess.CompletedProcess:
@@ -125,9 +132,48 @@ def test_malformed_recording_names_file_line_field(tmp_path) -> None:
     rec.write_text(
         '{"radar": "a", "t": 0, "points": []}\n{"radar": "a", "t": null, "points": []}\n'
     )
-    p = oracle("track", str(rec), "-o", str(tmp_path / "o.jsonl"), check=False)
+    p = oracle("track", str(rec), "--strict", "-o", str(tmp_path / "o.jsonl"), check=False)
     assert p.returncode == 2
     assert f"{rec}:2: field 't'" in p.stderr
+    p = oracle("track", str(rec), "-o", str(tmp_path / "o.jsonl"), check=False)
+    assert p.returncode == 0 and f"1 bad line(s) of {rec} skipped" in p.stderr
+    assert f"{rec}:2: field 't'" in p.stderr
+
+
+def test_fuse_goes_past_cut_deep_huge_and_damaged_lines_naming_them(simulated, tmp_path) -> None:
+    """What a crash or a bad disk leaves (a cut last line, a damaged .gz) and what an
+    attacker might write (nesting 100,000 deep, a number of 5,000 digits): skipped with a
+    warning naming each line, the rest fused; --strict stops at the first, naming it."""
+    import gzip
+
+    lines = (simulated / "recording.jsonl").read_text().splitlines()
+    n = len(lines)
+    bad = [*lines[:10], "[" * 100_000, *lines[10:20], '{"radar": "r1", "t": 1' + "0" * 5000 + "}"]
+    bad += [*lines[20:], lines[-1][: len(lines[-1]) // 2]]
+    rec = tmp_path / "bad.jsonl"
+    rec.write_text("\n".join(bad))
+    poses, out = str(simulated / "poses.json"), str(tmp_path / "f.csv")
+    p = oracle("fuse", str(rec), "--poses", poses, "-o", out, check=False)
+    assert p.returncode == 0, p.stderr
+    assert f"3 bad line(s) of {rec} skipped" in p.stderr
+    for k, why in (
+        (11, "invalid JSON (nested too deep)"),
+        (22, "invalid JSON ("),
+        (n + 3, "invalid"),
+    ):
+        assert f"{rec}:{k}: {why}" in p.stderr
+    assert "Traceback" not in p.stderr and len(read_fused(out)) > 50
+    p = oracle("fuse", str(rec), "--strict", "--poses", poses, "-o", out, check=False)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert f"{rec}:11: invalid JSON (nested too deep)" in p.stderr
+    # one flipped byte in the middle of a .gz: what comes before it is fused
+    gz = tmp_path / "bad.jsonl.gz"
+    data = bytearray(gzip.compress("\n".join(lines).encode()))
+    data[len(data) // 2] ^= 0xFF
+    gz.write_bytes(bytes(data))
+    p = oracle("fuse", str(gz), "--poses", poses, "-o", out, check=False)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert "unreadable from here on" in p.stderr and len(read_fused(out)) > 0
 
 
 def test_demo_writes_picture_and_summary(tmp_path) -> None:

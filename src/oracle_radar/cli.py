@@ -206,18 +206,42 @@ def cmd_simulate(a: argparse.Namespace) -> int:
     return 0
 
 
+def _recording(a: argparse.Namespace, radars=None):
+    """The messages of ``a.recording``: a bad line (cut, malformed, a damaged ``.gz``) is
+    skipped and named afterwards (:func:`_say_skipped`); with ``--strict`` the first one
+    stops the command with its file, line and field."""
+    from oracle_radar.io.recording import iter_recording
+
+    a.skipped_lines = []
+    mode = "raise" if getattr(a, "strict", False) else "skip"
+    return iter_recording(a.recording, radars=radars, on_error=mode, errors=a.skipped_lines)
+
+
+def _say_skipped(a: argparse.Namespace) -> None:
+    errs = getattr(a, "skipped_lines", [])
+    if errs:
+        some = errs if len(errs) <= 5 else [*errs[:4], "...", errs[-1]]  # (the last: why it ends)
+        shown = "; ".join(str(e) for e in some)
+        print(
+            f"oracle: warning: {len(errs)} bad line(s) of {a.recording} skipped (--strict "
+            f"stops at the first): {shown}",
+            file=sys.stderr,
+        )
+
+
 def cmd_track(a: argparse.Namespace) -> int:
-    from oracle_radar.io.recording import iter_recording, write_recording
+    from oracle_radar.io.recording import write_recording
     from oracle_radar.sensor.tracker import count_static, track_messages
 
     cfg = _tracker_config(a)
     tally: dict = {}
     dropped: dict = {}
-    msgs = count_static(iter_recording(a.recording, radars=_radars(a.radars)), tally)
+    msgs = count_static(_recording(a, _radars(a.radars)), tally)
     tracked = track_messages(
         msgs, cfg, keep_points=a.keep_points, keep_static=_keep_static(a), dropped_static=dropped
     )
     n = write_recording(a.output, tracked, point_decimals=4)  # streamed: notes come after
+    _say_skipped(a)
     _note_clouds(tally, a, cfg, dropped)
     print(f"wrote {n} messages with tracks to {a.output}")
     return 0
@@ -645,7 +669,6 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
 def cmd_calibrate(a: argparse.Namespace) -> int:
     from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator
     from oracle_radar.io.poses import write_poses
-    from oracle_radar.io.recording import iter_recording
     from oracle_radar.sensor.tracker import count_static
 
     cfg = CalibrationConfig(
@@ -654,7 +677,8 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     tracker = _tracker_config(a)
     radars = _radars(a.radars)
     tally: dict = {}
-    msgs = list(count_static(iter_recording(a.recording, radars=radars), tally))
+    msgs = list(count_static(_recording(a, radars), tally))
+    _say_skipped(a)
     try:
         cal = Calibrator(
             reference=a.reference,
@@ -778,7 +802,6 @@ def cmd_fuse(a: argparse.Namespace) -> int:
 
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
     from oracle_radar.io.poses import read_pose_changes, read_poses
-    from oracle_radar.io.recording import iter_recording
     from oracle_radar.io.tables import write_fused
     from oracle_radar.sensor.tracker import count_static, track_messages
 
@@ -800,12 +823,13 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     dropped: dict = {}
     msgs = list(
         track_messages(
-            count_static(iter_recording(a.recording, radars=radars), tally),
+            count_static(_recording(a, radars), tally),
             tracker,
             keep_static=_keep_static(a),
             dropped_static=dropped,
         )
     )
+    _say_skipped(a)
     _note_clouds(tally, a, tracker, dropped)
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
@@ -1346,6 +1370,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("track", help="run the per-radar tracker over a recording of points")
     s.add_argument("recording")
+    s.add_argument(
+        "--strict",
+        action="store_true",
+        help="stop at the first bad line of the recording (default: skip it, named in a warning)",
+    )
     s.add_argument("-o", "--output", required=True, help="output recording (.jsonl[.gz])")
     s.add_argument("--radars", help="comma-separated radar names to keep")
     s.add_argument("--keep-points", action="store_true", help="keep points beside tracks")
@@ -1501,6 +1530,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("calibrate", help="self-calibrate radar poses from people's trajectories")
     s.add_argument("recording", help="recording with tracks or points (.jsonl[.gz])")
+    s.add_argument(
+        "--strict",
+        action="store_true",
+        help="stop at the first bad line of the recording (default: skip it, named in a warning)",
+    )
     s.add_argument("-o", "--output", required=True, help="poses file to write")
     s.add_argument("--reference", help="reference radar (default: the first in the recording)")
     s.add_argument("--radars", help="comma-separated radars to calibrate (default: all)")
@@ -1536,6 +1570,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("fuse", help="fuse the radars' tracks into central tracks")
     s.add_argument("recording", help="recording with tracks or points (.jsonl[.gz])")
+    s.add_argument(
+        "--strict",
+        action="store_true",
+        help="stop at the first bad line of the recording (default: skip it, named in a warning)",
+    )
     s.add_argument("--poses", required=True, help="poses file (true or from oracle calibrate)")
     s.add_argument("-o", "--output", required=True, help="fused tracks CSV to write")
     s.add_argument("--radars", help="comma-separated radars to fuse (default: all)")

@@ -12,6 +12,7 @@ import gzip
 import io
 import json
 import math
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -316,8 +317,13 @@ def iter_recording(
         while True:
             try:
                 raw = fh.readline()
-            except (OSError, EOFError, UnicodeDecodeError) as exc:
-                err = FormatError(f"unreadable ({exc})", source=str(path), line=lineno + 1)
+            except (OSError, EOFError, UnicodeDecodeError, zlib.error) as exc:
+                # (a cut or damaged .gz cannot be read past the damage)
+                err = FormatError(
+                    f"unreadable from here on ({type(exc).__name__}: {exc})",
+                    source=str(path),
+                    line=lineno + 1,
+                )
                 if on_error == "raise":
                     raise err from None
                 if errors is not None:
@@ -336,6 +342,14 @@ def iter_recording(
                         f"invalid JSON ({exc.msg} at column {exc.colno})",
                         source=str(path),
                         line=lineno,
+                    ) from None
+                except RecursionError:
+                    raise FormatError(
+                        "invalid JSON (nested too deep)", source=str(path), line=lineno
+                    ) from None
+                except ValueError as exc:  # e.g. an integer of thousands of digits
+                    raise FormatError(
+                        f"invalid JSON ({exc})", source=str(path), line=lineno
                     ) from None
                 msg = parse_message(obj, source=str(path), line=lineno)
             except FormatError as err:
