@@ -310,3 +310,50 @@ def test_fusion_settings_for_a_study_are_parsed_and_checked() -> None:
         _fusion_settings(["association=nearest"])
     p = run_oracle("bench", "accuracy", "--fusion-set", "nokey=1", "-o", "unused")
     assert p.returncode != 0 and "nokey" in p.stderr
+
+
+def test_every_mistake_gets_a_clear_answer(simulated, tmp_path) -> None:
+    """A new user's mistakes: each one line on stderr, exit 2, naming what is wrong."""
+    rec, poses = str(simulated / "recording.jsonl"), str(simulated / "poses.json")
+    out = str(tmp_path / "f.csv")
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    text = tmp_path / "notes.txt"
+    text.write_text("hello\n")
+    late = tmp_path / "late.csv"
+    tab = read_truth(simulated / "truth.csv")
+    write_fused(late, TrackTable(tab.t + 1000.0, tab.ids, tab.xy, np.zeros_like(tab.xy)))
+    cases = [
+        (["fuse", rec, "--poses", poses, "--slot", "0", "-o", out], "--slot must be a positive"),
+        (["fuse", str(empty), "--poses", poses, "-o", out], "no track sets to fuse"),
+        (
+            ["import-ti", str(text), "--radar", "r1", "--frame-period", "0.05", "-o", out],
+            "no TI frame in it",
+        ),
+        (
+            [
+                "evaluate",
+                "--truth",
+                str(simulated / "truth.csv"),
+                "--truth-poses",
+                poses,
+                "--tracks",
+                str(late),
+            ],
+            "do not overlap the truth",
+        ),
+        (
+            ["serve", "--poses", poses, "--slot", "0.1", "-o", str(tmp_path / "no" / "f.csv")],
+            "does not exist",
+        ),
+    ]
+    for args, needle in cases:
+        p = oracle(*args, check=False)
+        assert p.returncode == 2 and needle in p.stderr, (args, p.stderr)
+        assert "Traceback" not in p.stderr
+    # a radar in the poses with no message: fused, with a warning that names it
+    more = json.loads(open(poses).read())
+    more["radars"]["r9"] = more["radars"]["r1"]
+    (tmp_path / "p9.json").write_text(json.dumps(more))
+    p = oracle("fuse", rec, "--poses", str(tmp_path / "p9.json"), "-o", out, check=False)
+    assert p.returncode == 0 and "radar(s) r9 have no message in" in p.stderr

@@ -1040,3 +1040,32 @@ def test_after_kill_9_the_service_output_and_gz_recording_are_readable(walk, bro
         "-o", str(tmp_path / "off.csv"),
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
+
+
+def test_a_busy_web_port_and_systemds_stop_get_clear_answers(walk, broker) -> None:
+    import signal
+    import socket
+
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    port = busy.getsockname()[1]
+    p = run_oracle(
+        "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.1", "--broker", broker,
+        "--web", str(port), "--web-host", "127.0.0.1",
+    )  # fmt: skip
+    busy.close()
+    assert p.returncode == 2 and f"--web {port}: cannot serve" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    # SIGTERM (systemd's stop) ends a node as Ctrl-C does: its summary, exit 0
+    host, port_ = parse_address(broker)
+    first = threading.Event()
+    sub = MqttBus(host, port_)
+    sub.subscribe(RADAR_TOPIC + "#", lambda topic, payload: first.set())
+    node = _oracle_bg("node", "--broker", broker, "--replay", str(walk / "recording.jsonl"))
+    assert first.wait(20)
+    node.send_signal(signal.SIGTERM)
+    out, err = node.communicate(timeout=20)
+    sub.close()
+    assert node.returncode == 0, err
+    assert "published some track sets" in out and "Traceback" not in err

@@ -287,6 +287,11 @@ def cmd_import_ti(a: argparse.Namespace) -> int:
     n = write_recording(a.output, count_static(msgs, tally), point_decimals=4)
     what = "points" if a.points_only else "TI's tracks"
     print(f"{a.capture}: {stats.summary()}")
+    if not stats.frames:
+        raise CliError(
+            f"{a.capture}: no TI frame in it (no magic word): is it a capture of the radar's "
+            "data UART?"
+        )
     if not a.points_only and stats.untracked and not n:
         raise CliError(
             f"{a.capture}: the radar runs the out-of-box demo (points, no tracker): "
@@ -343,7 +348,7 @@ def _live():
         import paho.mqtt.client  # noqa: F401
     except ImportError:
         raise CliError(
-            "the live service needs paho-mqtt: pip install 'oracle-radar[live]'"
+            "the live service needs paho-mqtt: pip install '.[live]' in the oracle-radar folder"
         ) from None
     from oracle_radar.service import bus
 
@@ -388,13 +393,17 @@ def cmd_serve(a: argparse.Namespace) -> int:
             ps = poses if poses is not None else service.poses_
             return {} if ps is None else poses_to_dict(ps)["radars"]
 
-        view = LiveView(
-            a.web_host,
-            a.web,
-            lambda: service.stats.as_dict(),
-            known_poses,
-            lambda: service.radar_status.as_dict(time.time()),
-        )
+        try:
+            view = LiveView(
+                a.web_host,
+                a.web,
+                lambda: service.stats.as_dict(),
+                known_poses,
+                lambda: service.radar_status.as_dict(time.time()),
+            )
+        except OSError as exc:
+            client.close()
+            raise CliError(f"--web {a.web}: cannot serve on {a.web_host}:{a.web}: {exc}") from None
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
 
     def on_slot(slot) -> None:
@@ -530,7 +539,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
         print(
             f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
             f"--t0 {service.t0!r} --until {service.until!r}{since}{changes} "
-            f"--max-latency {a.max_latency!r} gives the same fused tracks"
+            f"--max-latency {a.max_latency!r} -o FUSED.csv gives the same fused tracks"
         )
     return 0
 
@@ -586,7 +595,8 @@ def cmd_node(a: argparse.Namespace) -> int:
             read = serial_reader(device, baud, eof_idle_s=a.eof_idle)
         except ImportError:
             raise CliError(
-                f"--{kind.replace('_', '-')} needs pyserial: pip install 'oracle-radar[live]'"
+                f"--{kind.replace('_', '-')} needs pyserial: pip install '.[live]' in the "
+                "oracle-radar folder"
             ) from None
         except OSError as exc:
             raise CliError(str(exc)) from None
@@ -604,7 +614,7 @@ def cmd_node(a: argparse.Namespace) -> int:
                 stop_radar = configure_ti_radar(a.ti_cli, a.cfg, a.cli_baud)
             except ImportError:
                 raise CliError(
-                    "--ti-cli needs pyserial: pip install 'oracle-radar[live]'"
+                    "--ti-cli needs pyserial: pip install '.[live]' in the oracle-radar folder"
                 ) from None
             except (OSError, RadarConfigError) as exc:
                 raise CliError(str(exc)) from None
@@ -619,6 +629,13 @@ def cmd_node(a: argparse.Namespace) -> int:
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     tracker = _tracker_config(a, "ld2450" if is_ld else "cloud")
+
+    def stopped(*_) -> None:  # systemd's stop (SIGTERM) ends the node as Ctrl-C does
+        raise KeyboardInterrupt
+
+    import signal
+
+    signal.signal(signal.SIGTERM, stopped)
     try:
         n = run_node(
             msgs,
@@ -648,6 +665,13 @@ def cmd_evaluate(a: argparse.Namespace) -> int:
     truth = read_truth(a.truth)
     poses = read_poses(a.truth_poses)
     fused = read_fused(a.tracks)
+    if len(truth) and len(fused):
+        (t0, t1), (f0, f1) = (truth.t.min(), truth.t.max()), (fused.t.min(), fused.t.max())
+        if f1 < t0 or f0 > t1:
+            raise CliError(
+                f"the tracks of {a.tracks} ({f0:.3f}-{f1:.3f} s) do not overlap the truth of "
+                f"{a.truth} ({t0:.3f}-{t1:.3f} s): are they on one clock?"
+            )
     try:
         r = evaluate_fused(
             truth, poses, fused, reference=a.reference, max_distance_m=a.max_distance
@@ -841,6 +865,17 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             f"{a.poses}: no pose for radar(s) {', '.join(missing)} of the recording "
             "(restrict with --radars)"
         )
+    if not any(m.has_tracks for m in msgs):
+        raise CliError(f"{a.recording}: no track sets to fuse (no message with tracks)")
+    unused = sorted(set(poses.poses) - set(names))
+    if unused and radars is None:
+        print(
+            f"oracle: warning: {a.poses}: radar(s) {', '.join(unused)} have no message in "
+            f"{a.recording}",
+            file=sys.stderr,
+        )
+    if a.slot is not None and not a.slot > 0:
+        raise CliError("--slot must be a positive number of seconds")
     make = FusionConfig.paper if a.association == "paper" else FusionConfig
     try:
         kw = _consistency(a) or {}
@@ -859,7 +894,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             **kw,
         )
     except ValueError as exc:
-        raise CliError(f"--boundary: {exc}") from None
+        raise CliError(f"fusion settings: {exc}") from None
     slots, center = fuse_messages(
         msgs,
         {r: poses.poses[r] for r in names},
@@ -1022,7 +1057,7 @@ def _need_stonesoup() -> None:
     except ImportError:
         raise CliError(
             "the Stone Soup baseline needs Stone Soup: "
-            "pip install 'oracle-radar[bench]' (or pass --no-stonesoup)"
+            "pip install '.[bench]' in the oracle-radar folder (or pass --no-stonesoup)"
         ) from None
 
 
@@ -1039,7 +1074,7 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
         except ImportError:
             print(
                 "error: the Stone Soup baseline needs Stone Soup: "
-                "pip install 'oracle-radar[bench]' (or pass --no-stonesoup)",
+                "pip install '.[bench]' in the oracle-radar folder (or pass --no-stonesoup)",
                 file=sys.stderr,
             )
             return 2

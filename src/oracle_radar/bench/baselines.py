@@ -168,7 +168,8 @@ def stonesoup_tracker(
         from stonesoup.updater.kalman import KalmanUpdater
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise ImportError(
-            "the Stone Soup baseline needs Stone Soup: pip install 'oracle-radar[bench]'"
+            "the Stone Soup baseline needs Stone Soup: pip install '.[bench]' in the "
+            "oracle-radar folder"
         ) from e
 
     transition = CombinedLinearGaussianTransitionModel(

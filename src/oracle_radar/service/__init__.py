@@ -11,5 +11,5 @@
 - :mod:`~oracle_radar.service.broker`: a local broker (mosquitto or amqtt) for tests and
   benchmarks.
 
-Needs the ``live`` extra (``pip install 'oracle-radar[live]'``).
+Needs the ``live`` extra (``pip install '.[live]'`` in the oracle-radar folder).
 """
