@@ -701,3 +701,21 @@ def test_line_writer_flushes_every_second_and_gz_members_read_as_one_stream(tmp_
         text = (gzip.open if path.suffix == ".gz" else open)(path, "rt").read()
         assert text.splitlines() == [f'{{"k": {k}}}' for k in range(30)]
     assert w.flushes == 3
+
+
+def test_a_radar_message_with_mismatched_shapes_is_refused_naming_them() -> None:
+    from oracle_radar.io.recording import RadarMessage
+
+    ids = np.arange(2_000_000)
+    with pytest.raises(ValueError, match=r"states has shape \(1, 4\), expected \(2000000, 4\)"):
+        RadarMessage("r1", 0.0, track_ids=ids, states=np.zeros((1, 4)), covs=np.zeros((1, 4, 4)))
+    with pytest.raises(ValueError, match="covs has shape None"):
+        RadarMessage("r1", 0.0, track_ids=ids[:1], states=np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="without track_ids"):
+        RadarMessage("r1", 0.0, states=np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="points has shape"):
+        RadarMessage("r1", 0.0, points=np.zeros(5))
+    ok = RadarMessage(
+        "r1", 0.0, track_ids=ids[:2], states=np.zeros((2, 4)), covs=np.zeros((2, 4, 4))
+    )
+    assert ok.n_tracks == 2

@@ -61,6 +61,32 @@ class RadarMessage:
     rx: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        # the fusion center's compiled loops index these arrays by the ids' count: a shape
+        # that does not match would read out of bounds
+        if self.track_ids is not None:
+            n = np.shape(self.track_ids)
+            if len(n) != 1:
+                self._bad("track_ids", "(n,)", n)
+            n = n[0]
+            for name, want in (("states", (n, 4)), ("covs", (n, 4, 4))):
+                got = None if getattr(self, name) is None else np.shape(getattr(self, name))
+                if got != want:
+                    self._bad(name, str(want), got)
+        elif self.states is not None or self.covs is not None:
+            raise ValueError(f"RadarMessage of {self.radar!r} at t={self.t}: states or covs "
+                             "without track_ids")  # fmt: skip
+        if self.points is not None:
+            k = np.shape(self.points)
+            if len(k) != 2 or k[1] < 4:
+                self._bad("points", "(k, 5)", k)
+
+    def _bad(self, name: str, want: str, got) -> None:
+        raise ValueError(
+            f"RadarMessage of {self.radar!r} at t={self.t}: {name} has shape {got}, expected "
+            f"{want} (n = the number of track ids)"
+        )
+
     @property
     def has_tracks(self) -> bool:
         return self.track_ids is not None
