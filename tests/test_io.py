@@ -719,3 +719,24 @@ def test_a_radar_message_with_mismatched_shapes_is_refused_naming_them() -> None
         "r1", 0.0, track_ids=ids[:2], states=np.zeros((2, 4)), covs=np.zeros((2, 4, 4))
     )
     assert ok.n_tracks == 2
+
+
+@pytest.mark.parametrize(
+    "units",
+    [
+        (0.01, 0.01, 0.00028, 1e20, 0.04),  # range unit 1e20: points 1e24 m away
+        (0.01, 5.0, 0.00028, 0.00025, 0.04),  # azimuth past a half turn
+        (0.01, 0.01, 1e6, 0.00025, 0.04),  # faster than any person
+    ],
+)
+def test_a_ti_point_cloud_with_implausible_units_is_damaged_not_kept(units) -> None:
+    pts = [(0, 10, 5, 8000, 200), (1, -3, -5, 9000, 100)]
+    good = _ti_frame(1, pts, [])
+    body = struct.pack("<5f", *units) + b"".join(struct.pack("<2bh2H", *p) for p in pts)
+    at = good.index(struct.pack("<5f", *TI_UNITS))
+    bad = good[:at] + body[:20] + good[at + 20 :]
+    assert len(bad) == len(good)
+    assert not ti.parse_frame(good).damaged
+    stats = ti.TIStats()
+    f = ti.parse_frame(bad, stats)
+    assert f.damaged and f.points is None and stats.points_unknown == 1

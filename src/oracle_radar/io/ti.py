@@ -159,6 +159,12 @@ class TIFrame:
     damaged: bool = False
 
 
+#: No TI radar reports a point further than this, or this fast: a cloud whose units put its
+#: points there is garbled (a 1020 TLV with a range unit of 1e20 puts them 1e24 m away).
+MAX_POINT_RANGE_M = 300.0
+MAX_POINT_SPEED_MPS = 100.0
+
+
 def _points(payload: bytes, n_detected: int) -> tuple[np.ndarray | None, bool]:
     """The point cloud of a 1020 TLV (None when it cannot be one), and whether it is whole.
     A detection has a range and an SNR above zero; from the first point without them on,
@@ -176,11 +182,19 @@ def _points(payload: bytes, n_detected: int) -> tuple[np.ndarray | None, bool]:
         p = p[: bad[0]]
     el, az = p["el"] * units[0], p["az"] * units[1]
     r = p["range"] * units[3]
+    dop = p["doppler"] * units[2]
+    if len(p) and not (
+        (np.abs(el) <= np.pi).all()
+        and (np.abs(az) <= np.pi).all()
+        and (r <= MAX_POINT_RANGE_M).all()
+        and (np.abs(dop) <= MAX_POINT_SPEED_MPS).all()
+    ):
+        return None, False  # garbled units: angles past a half turn, points out of reach
     out = np.empty((len(p), 5))
     out[:, 0] = r * np.cos(el) * np.sin(az)
     out[:, 1] = r * np.cos(el) * np.cos(az)
     out[:, 2] = r * np.sin(el)
-    out[:, 3] = p["doppler"] * units[2]
+    out[:, 3] = dop
     out[:, 4] = p["snr"] * units[4]
     return out, whole
 
