@@ -264,3 +264,16 @@ def test_a_mixed_deployment_of_boards_and_modules_calibrates_and_fuses() -> None
     assert s.frames == 2 * 300  # the two modules' frames; the boards send no UART bytes
     assert s.placed == 4 and s.worst_position_m < 0.15 and s.worst_orientation_deg < 2.0
     assert s.fused_sf_mota > max(s.single_mota) + 0.05 and s.fused_sf_mota > 0.85
+
+
+def test_an_acknowledgement_cut_across_reads_keeps_the_frame_indices(rng) -> None:
+    """A command's acknowledgement between frames, the stream cut anywhere (also inside the
+    acknowledgement): the same frames with the same indices, the acknowledgement counted."""
+    want = _frames(rng, 6)
+    head = b"".join(encode_frame(t) for t in want[:3])
+    data = head + ACK + b"".join(encode_frame(t) for t in want[3:])
+    for cut in range(1, len(data)):
+        parser = LD2450Parser()
+        got = parser.feed(data[:cut]) + parser.feed(data[cut:]) + parser.close()
+        assert [f.index for f in got] == list(range(6)), cut
+        assert parser.stats.acks == 1 and parser.stats.lost == 0, cut

@@ -162,6 +162,30 @@ def parse_frame(
     return LD2450Frame(index, slots, targets)
 
 
+#: The longest command acknowledgement kept whole across chunks (the module's are < 40 bytes).
+MAX_ACK = 256
+
+
+def _unfinished(buf: bytearray) -> int:
+    """How many bytes at the end of ``buf`` may begin a frame or an acknowledgement that the
+    next chunk completes: kept, so that the acknowledgement's bytes are told from lost
+    frames' however the stream is cut."""
+    keep = 0
+    for mark in (HEADER, ACK_HEADER):  # the marker's first bytes may end the chunk
+        for n in range(len(mark) - 1, 0, -1):
+            if buf.endswith(mark[:n]):
+                keep = max(keep, n)
+                break
+    i = buf.rfind(ACK_HEADER, max(0, len(buf) - MAX_ACK))
+    if i >= 0:
+        whole = i + 6 <= len(buf) and (
+            i + 6 + int.from_bytes(buf[i + 4 : i + 6], "little") + len(ACK_FOOTER) <= len(buf)
+        )
+        if not whole:
+            keep = max(keep, len(buf) - i)
+    return keep
+
+
 @dataclass
 class LD2450Parser:
     """Frames from a byte stream, fed in chunks of any size (:meth:`feed`).
@@ -209,12 +233,7 @@ class LD2450Parser:
         while True:
             k = buf.find(HEADER)
             if k < 0:
-                keep = 0  # a header's first bytes may end the chunk
-                for n in range(len(HEADER) - 1, 0, -1):
-                    if buf.endswith(HEADER[:n]):
-                        keep = n
-                        break
-                self._skip(len(buf) - keep)
+                self._skip(len(buf) - _unfinished(buf))
                 return out
             if k:
                 self._skip(k)
