@@ -6,10 +6,12 @@ equal), the truth of the simulated walk, the offline import of the same TI bytes
 from __future__ import annotations
 
 import dataclasses
+import getpass
 import itertools
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import threading
@@ -1069,3 +1071,87 @@ def test_a_busy_web_port_and_systemds_stop_get_clear_answers(walk, broker) -> No
     sub.close()
     assert node.returncode == 0, err
     assert "published some track sets" in out and "Traceback" not in err
+
+
+def _tls_files(d) -> dict[str, str]:
+    """A CA, and a certificate it signed for the broker at 127.0.0.1 (openssl, made here)."""
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "ext").write_text("subjectAltName=IP:127.0.0.1\n")
+    for args in (
+        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem",
+         "-days", "2", "-subj", "/CN=oracle-test-ca"],
+        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "server.key", "-out", "server.csr",
+         "-subj", "/CN=127.0.0.1"],
+        ["x509", "-req", "-in", "server.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+         "-CAcreateserial", "-out", "server.pem", "-days", "2", "-extfile", "ext"],
+    ):  # fmt: skip
+        subprocess.run(["openssl", *args], cwd=d, check=True, capture_output=True)
+    return {k: str(d / f"{k}.pem") for k in ("ca", "server")} | {"key": str(d / "server.key")}
+
+
+@pytest.mark.skipif(
+    not (shutil.which("mosquitto") and shutil.which("openssl")),
+    reason="needs mosquitto (accounts, ACL, TLS) and openssl (the test's certificates)",
+)
+def test_a_site_broker_refuses_strangers_and_keeps_each_node_on_its_own_topic(tmp_path):
+    """oracle broker-setup's mosquitto setup, run for real with TLS: anonymous, wrong
+    password and plain-text clients are refused; a node's account cannot publish as another
+    radar; the service's account reads the nodes."""
+    from oracle_radar.service.broker import LocalBroker, free_port
+    from oracle_radar.service.bus import BusError, MqttAuth, read_password
+
+    tls = _tls_files(tmp_path / "tls")
+    port = free_port()
+    setup = tmp_path / "broker"
+    p = run_oracle(
+        "broker-setup", "--radars", "r1,r2", "-o", str(setup), "--port", str(port),
+        "--bind", "127.0.0.1", "--tls-cert", tls["server"], "--tls-key", tls["key"],
+        "--run-as", getpass.getuser(),  # (as root, mosquitto would become 'mosquitto')
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert "--username r2 --password-file" in p.stdout
+    assert (setup / "accounts" / "r1.password").stat().st_mode & 0o077 == 0
+    pw = {a: read_password(str(setup / "accounts" / f"{a}.password")) for a in ("fusion", "r2")}
+    with LocalBroker(tmp_path / "run", port=port, config=setup / "mosquitto.conf"):
+        for auth in (
+            MqttAuth(ca=tls["ca"]),  # anonymous
+            MqttAuth("r2", "not-its-password", ca=tls["ca"]),
+            MqttAuth("fusion", pw["r2"], ca=tls["ca"]),  # another account's password
+        ):
+            with pytest.raises(BusError, match=r"refused|not authori|bad user"):
+                MqttBus("127.0.0.1", port, auth=auth, timeout_s=5)
+        with pytest.raises(BusError):  # no TLS: the listener speaks nothing else
+            MqttBus("127.0.0.1", port, auth=MqttAuth("r2", pw["r2"]), timeout_s=2)
+        got: list[tuple[str, bytes]] = []
+        own = threading.Event()
+
+        def heard(topic: str, payload: bytes) -> None:
+            got.append((topic, payload))
+            if topic == RADAR_TOPIC + "r2":
+                own.set()
+
+        service = MqttBus("127.0.0.1", port, auth=MqttAuth("fusion", pw["fusion"], ca=tls["ca"]))
+        service.subscribe(RADAR_TOPIC + "#", heard)
+        node = MqttBus("127.0.0.1", port, auth=MqttAuth("r2", pw["r2"], ca=tls["ca"]))
+        t = 100.0
+        while not own.is_set():  # r2 as another radar, then as itself, until one arrives
+            node.publish(RADAR_TOPIC + "r1", _set("r1", t, (5.0, 5.0)))
+            node.publish(RADAR_TOPIC + "r2", _set("r2", t))
+            own.wait(0.3)
+            t += 0.1
+            assert t < 130, "r2's own messages never reached the service"
+        node.close()
+        service.close()
+        # the command line: the account's password from its file, TLS with the site's CA
+        poses = tmp_path / "p.json"
+        poses.write_text('{"reference": "r1", "radars": {"r1": {"x": 0, "y": 0, "theta_deg": 0}}}')
+        wrong = tmp_path / "wrong.password"
+        wrong.write_text("guess\n")
+        common = ["serve", "--poses", str(poses), "--slot", "0.1", "--broker",
+                  f"127.0.0.1:{port}", "--tls-ca", tls["ca"], "--username", "fusion"]  # fmt: skip
+        p = run_oracle(*common, "--password-file", str(wrong))
+        assert p.returncode == 2 and "refused the connection" in p.stderr, p.stderr
+        right = str(setup / "accounts" / "fusion.password")
+        p = run_oracle(*common, "--password-file", right, "--duration", "0.3")
+        assert p.returncode == 0, p.stderr
+    assert got and {topic for topic, _ in got} == {RADAR_TOPIC + "r2"}

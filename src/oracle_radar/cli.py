@@ -355,6 +355,61 @@ def _live():
     return bus
 
 
+def _add_bus_options(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--username", help="the MQTT account (oracle broker-setup writes one per node)")
+    s.add_argument(
+        "--password-file",
+        metavar="FILE",
+        help="the account's password, first line of FILE (else $ORACLE_MQTT_PASSWORD; never "
+        "on the command line)",
+    )
+    s.add_argument(
+        "--tls-ca", metavar="CA.pem", help="TLS: the CA that signed the broker's certificate"
+    )
+    s.add_argument("--tls-cert", metavar="CERT.pem", help="TLS: this client's certificate")
+    s.add_argument("--tls-key", metavar="KEY.pem", help="TLS: this client's key")
+
+
+def _bus_auth(a: argparse.Namespace, bus):
+    """The account and TLS settings of ``serve`` / ``node``."""
+    try:
+        password = bus.read_password(a.password_file)
+        if a.password_file and a.username is None:
+            raise bus.BusError("--password-file needs --username")
+        return bus.MqttAuth(
+            a.username, password if a.username else None, a.tls_ca, a.tls_cert, a.tls_key
+        )
+    except bus.BusError as exc:
+        raise CliError(str(exc)) from None
+
+
+def cmd_broker_setup(a: argparse.Namespace) -> int:
+    from oracle_radar.service.broker import FUSION_ACCOUNT, write_broker_setup
+
+    radars = _radars(a.radars) or []
+    try:
+        files = write_broker_setup(
+            a.output, radars, port=a.port, bind=a.bind, tls_cert=a.tls_cert,
+            tls_key=a.tls_key, tls_ca=a.tls_ca, require_certificate=a.require_certificate,
+            run_as=a.run_as,
+        )  # fmt: skip
+    except (ValueError, OSError) as exc:
+        raise CliError(f"broker-setup: {exc}") from None
+    out = Path(a.output)
+    tls = " --tls-ca CA.pem" if a.tls_cert else ""
+    print(f"wrote {out / 'mosquitto.conf'}, passwd, acl and {len(files)} accounts")
+    print(f"run the broker: mosquitto -c {out / 'mosquitto.conf'}")
+    print(
+        f"the service: oracle serve ... --username {FUSION_ACCOUNT} --password-file "
+        f"{files[FUSION_ACCOUNT]}{tls}"
+    )
+    for r in radars:
+        print(
+            f"node {r}: oracle node ... --radar {r} --username {r} --password-file {files[r]}{tls}"
+        )
+    return 0
+
+
 def cmd_serve(a: argparse.Namespace) -> int:
     import signal
 
@@ -382,7 +437,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
             raise CliError(f"{option} {path}: the folder {Path(path).parent} does not exist")
     host, port = bus.parse_address(a.broker)
     try:
-        client = bus.MqttBus(host, port)
+        client = bus.MqttBus(host, port, auth=_bus_auth(a, bus))
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     view = None
@@ -625,7 +680,7 @@ def cmd_node(a: argparse.Namespace) -> int:
             msgs = serial_ti_messages(read, a.radar, stats=stats, **ti_kw)
     host, port_ = bus.parse_address(a.broker)
     try:
-        client = bus.MqttBus(host, port_)
+        client = bus.MqttBus(host, port_, auth=_bus_auth(a, bus))
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     tracker = _tracker_config(a, "ld2450" if is_ld else "cloud")
@@ -1499,8 +1554,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
     _add_max_latency(s)
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
+    _add_bus_options(s)
     s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")
-    s.add_argument("-o", "--output", help="fused tracks CSV written at the end")
+    s.add_argument(
+        "-o",
+        "--output",
+        help="fused tracks CSV, written as the slots are fused (flushed each second)",
+    )
     s.add_argument("--web", type=int, metavar="PORT", help="serve the live view on PORT (0: any)")
     s.add_argument("--web-host", default="127.0.0.1", help="address of the live view")
     s.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
@@ -1508,6 +1568,35 @@ def build_parser() -> argparse.ArgumentParser:
         "--idle-exit", type=float, metavar="S", help="stop S seconds after the last message"
     )
     s.set_defaults(func=cmd_serve)
+
+    s = sub.add_parser(
+        "broker-setup",
+        help="write a mosquitto setup for a site: an account per radar node, an ACL, TLS",
+        description="Write mosquitto.conf, a hashed password file, an ACL that lets each "
+        "radar node publish only on its own topic (oracle/radar/NAME) and the fusion service "
+        "read them all and publish oracle/fused, and each account's password in "
+        "accounts/NAME.password (for --username NAME --password-file on that machine). "
+        "Anonymous clients are refused. docs/security.md walks through it.",
+    )
+    s.add_argument("--radars", required=True, help="comma-separated radar names (one account each)")
+    s.add_argument("-o", "--output", required=True, help="folder to write the setup to")
+    s.add_argument("--port", type=int, help="the listener's port (8883 with TLS, else 1883)")
+    s.add_argument("--bind", default="0.0.0.0", help="the listener's address (default all)")
+    s.add_argument("--tls-cert", metavar="CERT.pem", help="the broker's certificate (TLS on)")
+    s.add_argument("--tls-key", metavar="KEY.pem", help="the broker's key")
+    s.add_argument("--tls-ca", metavar="CA.pem", help="the CA that signs clients' certificates")
+    s.add_argument(
+        "--require-certificate",
+        action="store_true",
+        help="clients must also show a certificate signed by --tls-ca",
+    )
+    s.add_argument(
+        "--run-as",
+        metavar="USER",
+        help="the user mosquitto runs as (started as root it becomes 'mosquitto', which must "
+        "read passwd and acl)",
+    )
+    s.set_defaults(func=cmd_broker_setup)
 
     s = sub.add_parser(
         "node",
@@ -1518,6 +1607,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(oracle's per-radar tracker).",
     )
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
+    _add_bus_options(s)
     s.add_argument("--replay", metavar="RECORDING", help="replay a recording in real time")
     s.add_argument("--radars", help="with --replay: only these radars")
     s.add_argument("--ti-capture", metavar="BIN", help="replay a TI data-port capture")

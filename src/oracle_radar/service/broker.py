@@ -21,11 +21,24 @@ class LocalBroker:
     """``with LocalBroker(folder) as b: b.address`` (``"127.0.0.1:PORT"``, a free port unless
     ``port`` is given); ``b.kind`` is ``"mosquitto"`` or ``"amqtt"``."""
 
-    def __init__(self, folder: str | Path, timeout_s: float = 20.0, port: int | None = None):
+    def __init__(
+        self,
+        folder: str | Path,
+        timeout_s: float = 20.0,
+        port: int | None = None,
+        config: str | Path | None = None,
+    ):
+        """``config``: a mosquitto configuration of one's own (e.g. :func:`write_broker_setup`'s,
+        listening on ``port`` on loopback) instead of an anonymous listener."""
         d = Path(folder)
         d.mkdir(parents=True, exist_ok=True)
+        if config is not None and (port is None or not shutil.which("mosquitto")):
+            raise RuntimeError("a broker of one's own configuration needs mosquitto and its port")
         port = port or free_port()
-        if shutil.which("mosquitto"):
+        if config is not None:
+            self.kind = "mosquitto"
+            cmd = ["mosquitto", "-c", str(config)]
+        elif shutil.which("mosquitto"):
             self.kind = "mosquitto"
             conf = d / "mosquitto.conf"
             conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\n")
@@ -74,3 +87,96 @@ class LocalBroker:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+# --------------------------------------------------------------------------- a site's broker
+
+#: The account of the fusion service (it reads every radar and publishes the fused tracks).
+FUSION_ACCOUNT = "fusion"
+
+
+def mosquitto_hash(password: str, salt: bytes | None = None, iterations: int = 101) -> str:
+    """A password as mosquitto 2's password file holds it (what ``mosquitto_passwd``
+    writes): ``$7$ITERATIONS$SALT$HASH``, PBKDF2-HMAC-SHA512 with a 12-byte salt, both in
+    base64."""
+    import base64
+    import hashlib
+    import secrets
+
+    salt = secrets.token_bytes(12) if salt is None else salt
+    digest = hashlib.pbkdf2_hmac("sha512", password.encode(), salt, iterations)
+    b64 = base64.b64encode
+    return f"$7${iterations}${b64(salt).decode()}${b64(digest).decode()}"
+
+
+def write_broker_setup(
+    folder: str | Path,
+    radars: list[str],
+    *,
+    port: int | None = None,
+    bind: str = "0.0.0.0",
+    tls_cert: str | None = None,
+    tls_key: str | None = None,
+    tls_ca: str | None = None,
+    require_certificate: bool = False,
+    run_as: str | None = None,
+) -> dict[str, Path]:
+    """A mosquitto setup for a site: one account per radar node (allowed to publish on its
+    own topic ``oracle/radar/<name>`` and nothing else) and one for the fusion service
+    (reads every radar, publishes ``oracle/fused``); anonymous clients refused; with
+    ``tls_cert`` / ``tls_key`` (the broker's certificate; ``tls_ca`` the CA that signed the
+    clients' certificates where ``require_certificate``) a TLS listener (port 8883 unless
+    given), else plain (1883). Writes ``mosquitto.conf``, ``passwd`` (hashed), ``acl`` and
+    ``accounts/<name>.password`` (mode 0600: each account's password, for its machine's
+    ``--password-file``). mosquitto started as root runs as the user ``mosquitto``
+    (``run_as`` another): that user must be able to read ``passwd`` and ``acl`` (mode 0640:
+    ``chgrp mosquitto passwd acl``). Returns ``{account: password file}``."""
+    import os
+    import secrets
+
+    from oracle_radar.service.bus import FUSED_TOPIC, RADAR_TOPIC
+
+    d = Path(folder)
+    if (tls_cert is None) != (tls_key is None):
+        raise ValueError("a TLS listener needs the broker's certificate and its key")
+    if require_certificate and tls_ca is None:
+        raise ValueError("asking clients for certificates needs the CA that signs them")
+    names = list(dict.fromkeys(radars))
+    bad = [r for r in names if not r or any(c in r for c in "/#+ \t\n") or r == FUSION_ACCOUNT]
+    if bad:
+        raise ValueError(f"radar names that cannot be accounts and topics: {bad}")
+    (d / "accounts").mkdir(parents=True, exist_ok=True)
+    files, hashed = {}, []
+    for account in [FUSION_ACCOUNT, *names]:
+        password = secrets.token_urlsafe(18)
+        path = d / "accounts" / f"{account}.password"
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(password + "\n")
+        files[account] = path
+        hashed.append(f"{account}:{mosquitto_hash(password)}")
+    passwd = d / "passwd"
+    passwd.write_text("\n".join(hashed) + "\n")
+    passwd.chmod(0o640)
+    acl = [f"user {FUSION_ACCOUNT}", f"topic read {RADAR_TOPIC}#", f"topic write {FUSED_TOPIC}", ""]
+    for r in names:
+        acl += [f"user {r}", f"topic write {RADAR_TOPIC}{r}", f"topic read {FUSED_TOPIC}", ""]
+    (d / "acl").write_text("\n".join(acl))
+    tls = tls_cert is not None
+    conf = [
+        "# written by oracle broker-setup: one account per radar node, one for the service",
+        "per_listener_settings false",
+        *([f"user {run_as}"] if run_as else []),
+        "allow_anonymous false",
+        "max_packet_size 262144",  # (a track set of 100 tracks is about 30 kB)
+        f"password_file {(d / 'passwd').resolve()}",
+        f"acl_file {(d / 'acl').resolve()}",
+        f"listener {port or (8883 if tls else 1883)} {bind}",
+    ]
+    if tls:
+        conf += [f"certfile {Path(tls_cert).resolve()}", f"keyfile {Path(tls_key).resolve()}"]
+        if tls_ca is not None:
+            conf.append(f"cafile {Path(tls_ca).resolve()}")
+        conf.append(f"require_certificate {'true' if require_certificate else 'false'}")
+    (d / "mosquitto.conf").write_text("\n".join(conf) + "\n")
+    return files

@@ -8,8 +8,10 @@ the recording format, ``formats.md``); ``oracle/fused`` carries one fused slot p
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 
 RADAR_TOPIC = "oracle/radar/"
 FUSED_TOPIC = "oracle/fused"
@@ -28,11 +30,62 @@ def parse_address(text: str, default_port: int = 1883) -> tuple[str, int]:
         raise BusError(f"broker address {text!r}: the port is not a number") from None
 
 
+@dataclass(frozen=True)
+class MqttAuth:
+    """How a client proves who it is and protects what it sends: an account (``username``,
+    ``password``) and TLS (``ca``: the CA file that signed the broker's certificate, which
+    turns TLS on; ``cert`` / ``key``: a client certificate, where the broker asks for
+    one). Never put the password on a command line: read it from a file or the
+    environment (:func:`read_password`)."""
+
+    username: str | None = None
+    password: str | None = None
+    ca: str | None = None
+    cert: str | None = None
+    key: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.password is not None and self.username is None:
+            raise BusError("a password needs a username")
+        if (self.cert is None) != (self.key is None):
+            raise BusError("a client certificate needs its key, and a key its certificate")
+        if self.cert is not None and self.ca is None:
+            raise BusError("a client certificate needs TLS: give the broker's CA file too")
+
+    @property
+    def tls(self) -> bool:
+        return self.ca is not None
+
+
+#: The environment variable a client's password may come from (instead of a file).
+PASSWORD_ENV = "ORACLE_MQTT_PASSWORD"
+
+
+def read_password(path: str | None) -> str | None:
+    """The password in the file ``path`` (its first line), else in $ORACLE_MQTT_PASSWORD,
+    else None."""
+    if path is not None:
+        try:
+            with open(path, encoding="utf-8") as fh:
+                return fh.readline().rstrip("\r\n")
+        except OSError as exc:
+            raise BusError(f"password file {path}: {exc.strerror or exc}") from None
+    return os.environ.get(PASSWORD_ENV)
+
+
 class MqttBus:
     """A connected MQTT client: :meth:`publish` bytes, :meth:`subscribe` a handler
-    ``handler(topic, payload)`` (called on the client's network thread)."""
+    ``handler(topic, payload)`` (called on the client's network thread); ``auth``: the
+    account and TLS (:class:`MqttAuth`)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 1883, *, timeout_s: float = 5.0):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 1883,
+        *,
+        timeout_s: float = 5.0,
+        auth: MqttAuth | None = None,
+    ):
         import paho.mqtt.client as mqtt
 
         self._mqtt = mqtt
@@ -47,14 +100,28 @@ class MqttBus:
         self.client.on_message = self._on_message
         # a broker that restarts is reconnected to within a fraction of a second to 5 s
         self.client.reconnect_delay_set(min_delay=0.2, max_delay=5)
+        auth = auth or MqttAuth()
+        if auth.username is not None:
+            self.client.username_pw_set(auth.username, auth.password)
+        if auth.tls:
+            import ssl
+
+            try:
+                self.client.tls_set(ca_certs=auth.ca, certfile=auth.cert, keyfile=auth.key)
+            except (OSError, ssl.SSLError, ValueError) as exc:
+                raise BusError(f"TLS files ({auth.ca}, {auth.cert}, {auth.key}): {exc}") from None
         try:
             self.client.connect(host, port)
-        except OSError as exc:
+        except OSError as exc:  # (ssl.SSLError among them: a certificate not trusted)
             raise BusError(f"cannot reach the broker at {host}:{port}: {exc}") from None
         self.client.loop_start()
         if not self._ready.wait(timeout_s) or self._refused:
             self.client.loop_stop()
-            why = self._refused or f"no answer in {timeout_s:g} s"
+            why = (
+                f"refused the connection: {self._refused}"
+                if self._refused
+                else f"no answer in {timeout_s:g} s"
+            )
             raise BusError(f"broker at {host}:{port}: {why}")
 
     def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
