@@ -1155,3 +1155,26 @@ def test_a_site_broker_refuses_strangers_and_keeps_each_node_on_its_own_topic(tm
         p = run_oracle(*common, "--password-file", right, "--duration", "0.3")
         assert p.returncode == 0, p.stderr
     assert got and {topic for topic, _ in got} == {RADAR_TOPIC + "r2"}
+
+
+def test_messages_over_the_limits_are_dropped_before_parsing_and_counted() -> None:
+    from oracle_radar.service.fusion import MAX_MESSAGE_BYTES, MAX_NAME, MAX_POINTS, MAX_TRACKS
+
+    clock = iter(np.arange(100.0, 200.0, 0.01)).__next__
+    svc = FusionService({"r1": read_poses_identity()}, FusionConfig(slot_s=0.1), clock=clock)
+
+    def tracks(n: int, t: float) -> bytes:
+        return json.dumps({"radar": "r1", "t": t, "tracks": [
+            {"id": k, "state": [k * 0.01, 1, 0, 0], "cov": (0.01 * np.eye(4)).tolist()}
+            for k in range(n)]}).encode()  # fmt: skip
+
+    assert svc.receive(tracks(MAX_TRACKS, 100.0))
+    assert not svc.receive(tracks(MAX_TRACKS + 1, 100.1))
+    pts = {"radar": "r1", "t": 100.2, "points": [[1, 2, 0, 0, 1]] * (MAX_POINTS + 1)}
+    assert not svc.receive(json.dumps(pts).encode())
+    assert not svc.receive(b"{" + b" " * MAX_MESSAGE_BYTES + b"}")
+    assert not svc.receive(_set("r" * (MAX_NAME + 1), 100.3), "mqtt")
+    st_ = svc.stats
+    assert st_.too_large == 3 and st_.unknown_radar == 1 and st_.accepted == 1
+    assert st_.messages == 5
+    svc.close()

@@ -555,7 +555,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
     print(
         f"received {service.received} messages, accepted {st.accepted}; late {st.late}, "
         f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}, "
-        f"on another radar's topic {st.wrong_topic}, too frequent {st.too_frequent}; "
+        f"on another radar's topic {st.wrong_topic}, too frequent {st.too_frequent}, "
+        f"too large {st.too_large}; "
         f"{service.n_slots} slots" + (f" -> {a.output}" if a.output else "")
     )
     waits = _waits_line(service.waits, cfg.max_latency_s)

@@ -329,7 +329,8 @@ class FusionStats:
     malformed: int = 0
     unknown_radar: int = 0
     wrong_topic: int = 0  # (a live service) a radar message on another radar's topic
-    too_frequent: int = 0  # (a live service) within half a slot of the radar's last set
+    too_frequent: int = 0  # (a live service) within 1 / MAX_RATE_HZ of the radar's last set
+    too_large: int = 0  # (a live service) over its limits of bytes, tracks or points
     no_tracks: int = 0
     bad_tracks: int = 0
     restarts: int = 0

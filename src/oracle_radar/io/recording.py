@@ -201,6 +201,7 @@ def parse_message(
         if not isinstance(tracks, list):
             raise FormatError("expected a list", field="tracks", **where)
         ids: list[int] = []
+        seen: set[int] = set()
         st: list[np.ndarray] = []
         cv: list[np.ndarray] = []
         for i, tr in enumerate(tracks):
@@ -224,10 +225,11 @@ def parse_message(
                     dropped += 1
                     continue
                 raise
-            if tid in ids:
+            if tid in seen:  # (a set: the check's cost is linear in the tracks)
                 raise FormatError(
                     f"duplicate track id {tid} in one message", field=f"{f}.id", **where
                 )
+            seen.add(tid)
             ids.append(tid)
             st.append(s)
             cv.append(c)

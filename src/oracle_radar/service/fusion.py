@@ -39,13 +39,38 @@ def slot_json(slot: SlotOutput) -> bytes:
     return json.dumps({"t": slot.t, "tracks": tracks}, separators=(",", ":")).encode()
 
 
+#: What one message off the bus may hold (a deployment with bigger ones raises them):
+#: bytes, tracks (TI's tracker numbers its targets below 250) and points.
+MAX_MESSAGE_BYTES = 256 * 1024
+MAX_TRACKS = 250
+MAX_POINTS = 5000
+
+
+def _too_large(payload: bytes, stats) -> bool:
+    if len(payload) > MAX_MESSAGE_BYTES:
+        stats.messages += 1
+        stats.too_large += 1
+        return True
+    return False
+
+
 def _parsed(payload: bytes, rx: float, source: str, stats) -> RadarMessage | None:
-    """A radar message stamped ``rx``, or None (counted malformed in ``stats``)."""
+    """A radar message stamped ``rx``, or None (counted in ``stats``: malformed, or too
+    large, :data:`MAX_MESSAGE_BYTES`, :data:`MAX_TRACKS`, :data:`MAX_POINTS`)."""
+    if _too_large(payload, stats):
+        return None
     try:
         obj = json.loads(payload)
         if not isinstance(obj, dict):
             raise ValueError("not a JSON object")
         obj["rx"] = rx
+        tracks, points = obj.get("tracks"), obj.get("points")
+        if (isinstance(tracks, list) and len(tracks) > MAX_TRACKS) or (
+            isinstance(points, list) and len(points) > MAX_POINTS
+        ):
+            stats.messages += 1
+            stats.too_large += 1
+            return None
         return parse_message(obj, source=source, drop_bad_tracks=True)
     except (ValueError, FormatError, RecursionError):
         stats.messages += 1
@@ -100,6 +125,9 @@ class RadarStatus:
 #: per second, HLK-LD2450s at 10): sets closer in time than its inverse are a flood.
 MAX_RATE_HZ = 40.0
 
+#: A radar's name is at most this long (the view lists names; a topic carries one).
+MAX_NAME = 64
+
 #: A service that does not know its radars yet (calibrating, no ``--radars``) lets in at
 #: most this many radar names: a stranger cannot fill the view and the recording with names.
 MAX_RADARS = 64
@@ -136,6 +164,8 @@ class Admission:
         """Why ``msg`` (from topic ``source``) is dropped, or None (then it is let in)."""
         if source.startswith(self.prefix) and source[len(self.prefix) :] != msg.radar:
             return "wrong_topic"
+        if len(msg.radar) > MAX_NAME:
+            return "unknown_radar"
         if self.radars is not None and msg.radar not in self.radars:
             return "unknown_radar"
         recent = self._recent.get(msg.radar)
@@ -411,7 +441,7 @@ class CalibratingService:
                 last = len(batch) <= 8
                 if last:  # the few left, then live
                     for what in ("messages", "malformed", "wrong_topic", "unknown_radar",
-                                 "too_frequent"):  # fmt: skip
+                                 "too_frequent", "too_large"):  # fmt: skip
                         setattr(fusion.center.stats, what, getattr(fusion.center.stats, what)
                                 + getattr(self._stats, what))  # fmt: skip
                     with fusion._lock:
