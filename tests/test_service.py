@@ -659,18 +659,21 @@ def test_paced_replay_keeps_the_recorded_spacing_and_moves_time_to_now() -> None
     assert slept == pytest.approx([0.03, 0.02]) and now[0] == pytest.approx(1000.05)
 
 
-def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path) -> None:
-    """The broker stops for a second in the middle of a replay and comes back on its
-    port: node and service reconnect (and resubscribe) by themselves; what the outage
+@pytest.mark.parametrize("outage_s", [1.0, 5.0])
+def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path, outage_s) -> None:
+    """The broker stops (SIGTERM) in the middle of a replay and comes back on its port
+    (its persistence in the same folder): node and service reconnect by themselves, the
+    node sends what it could not, the broker delivers what came for the service's session
+    while it was away. At least 99 % of the track sets reach the service; what the outage
     delayed is counted late, never fused out of turn, and fusing goes on after it."""
     from oracle_radar.service.broker import LocalBroker
 
-    first = LocalBroker(tmp_path / "b1")
+    first = LocalBroker(tmp_path / "b")
     addr, port = first.address, parse_address(first.address)[1]
     live = tmp_path / "live.csv"
     serve = _oracle_bg(
         "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", addr,
-        "-o", str(live), "--idle-exit", "3",
+        "-o", str(live), "--idle-exit", str(outage_s + 3),
     )  # fmt: skip
     assert "fusing radars" in serve.stdout.readline()
     sub = MqttBus(parse_address(addr)[0], port)
@@ -682,8 +685,8 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path) -> None:
     sub.close()
     time.sleep(1.5)
     first.close()
-    time.sleep(1.0)
-    second = LocalBroker(tmp_path / "b2", port=port)
+    time.sleep(outage_s)
+    second = LocalBroker(tmp_path / "b", port=port)
     try:
         n_out, n_err = node.communicate(timeout=60)
         out, err = serve.communicate(timeout=60)
@@ -694,9 +697,12 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path) -> None:
     assert f"published {n} track sets" in n_out
     got = re.search(r"received (\d+) messages, accepted (\d+); late (\d+)", out)
     received, accepted, late = map(int, got.groups())
-    assert received > 0.6 * n and accepted + late <= received
-    tab = read_fused(live)
-    assert tab.t.max() > tab.t.min() + 4.0  # fused to the end of the 5 s walk
+    print(f"outage {outage_s} s: received {received} of {n}, accepted {accepted}, late {late}")
+    assert received >= 0.99 * n and accepted + late <= received
+    assert late >= 0.5 * (received - accepted)  # what the outage held back came late
+    if outage_s < 2:  # the broker back before the 5 s walk ends: fused to its end
+        tab = read_fused(live)
+        assert tab.t.max() > tab.t.min() + 4.0
 
 
 def test_pose_watch_reports_a_radar_turned_mid_run_and_no_other() -> None:
@@ -1178,3 +1184,39 @@ def test_messages_over_the_limits_are_dropped_before_parsing_and_counted() -> No
     assert st_.too_large == 3 and st_.unknown_radar == 1 and st_.accepted == 1
     assert st_.messages == 5
     svc.close()
+
+
+def test_a_session_keeps_what_came_while_away_but_not_what_an_earlier_run_left(broker):
+    host, port = parse_address(broker)
+    got: list[bytes] = []
+    fresh = threading.Event()
+
+    def heard(topic: str, payload: bytes) -> None:
+        got.append(payload)
+        if payload == b"now":
+            fresh.set()
+
+    first = MqttBus(host, port, session="oracle-test-session")
+    first.subscribe("oracle/test-session", lambda *_: None)
+    pub = MqttBus(host, port)
+    probe = threading.Event()
+    watcher = MqttBus(host, port)
+    watcher.subscribe("oracle/test-session", lambda t, p: probe.set())
+    while not probe.is_set():  # until the subscriptions are live
+        pub.publish("oracle/test-session", b"probe")
+        probe.wait(0.2)
+    first.client.disconnect()  # away (not closed: its session stays with the broker)
+    first.client.loop_stop()
+    for k in range(5):
+        pub.publish("oracle/test-session", f"stale {k}".encode())
+    pub.close()  # every one acknowledged: queued for the session by now
+    again = MqttBus(host, port, session="oracle-test-session")
+    again.subscribe("oracle/test-session", heard)
+    pub = MqttBus(host, port)
+    while not fresh.is_set():
+        pub.publish("oracle/test-session", b"now")
+        fresh.wait(0.2)
+    pub.close()
+    again.close()
+    watcher.close()
+    assert not any(p.startswith(b"stale") for p in got) and b"now" in got

@@ -355,7 +355,16 @@ def _live():
     return bus
 
 
-def _add_bus_options(s: argparse.ArgumentParser) -> None:
+def _add_bus_options(s: argparse.ArgumentParser, session: str | None = None) -> None:
+    s.add_argument(
+        "--session",
+        default=session,
+        metavar="ID",
+        help="the MQTT client id whose session the broker keeps while this client is away "
+        "(clean session off: subscriptions and QoS 1 messages wait for it)"
+        + (f" (default {session}; 'none': a fresh session)" if session else ""),
+        type=lambda v: None if v.lower() == "none" else v,
+    )
     s.add_argument("--username", help="the MQTT account (oracle broker-setup writes one per node)")
     s.add_argument(
         "--password-file",
@@ -437,7 +446,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
             raise CliError(f"{option} {path}: the folder {Path(path).parent} does not exist")
     host, port = bus.parse_address(a.broker)
     try:
-        client = bus.MqttBus(host, port, auth=_bus_auth(a, bus))
+        client = bus.MqttBus(host, port, auth=_bus_auth(a, bus), session=a.session)
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     view = None
@@ -681,7 +690,7 @@ def cmd_node(a: argparse.Namespace) -> int:
             msgs = serial_ti_messages(read, a.radar, stats=stats, **ti_kw)
     host, port_ = bus.parse_address(a.broker)
     try:
-        client = bus.MqttBus(host, port_, auth=_bus_auth(a, bus))
+        client = bus.MqttBus(host, port_, auth=_bus_auth(a, bus), session=a.session)
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     tracker = _tracker_config(a, "ld2450" if is_ld else "cloud")
@@ -706,7 +715,7 @@ def cmd_node(a: argparse.Namespace) -> int:
             stop_radar()
         if capture is not None:
             capture.close()
-    client.close()
+    client.close(timeout_s=15.0)  # (what a broker outage held back is sent first)
     if kind != "replay":
         print(f"{getattr(a, kind)}: {stats.summary()}")
     print(f"published {n if n is not None else 'some'} track sets to {host}:{port_}")
@@ -1555,7 +1564,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--slot", required=True, type=float, help="slot length T_c (s)")
     _add_max_latency(s)
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
-    _add_bus_options(s)
+    _add_bus_options(s, session="oracle-serve")
     s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")
     s.add_argument(
         "-o",

@@ -3,6 +3,7 @@ amqtt (a broker on PyPI), on loopback, on a free port. A deployment runs its own
 
 from __future__ import annotations
 
+import getpass
 import shutil
 import socket
 import subprocess
@@ -41,7 +42,14 @@ class LocalBroker:
         elif shutil.which("mosquitto"):
             self.kind = "mosquitto"
             conf = d / "mosquitto.conf"
-            conf.write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\n")
+            # persistence: the sessions that ask for it (and their queued messages) outlive
+            # a restart of the broker in the same folder
+            conf.write_text(
+                f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\n"
+                f"persistence_location {d.resolve()}/\nautosave_interval 1\n"
+                # (started as root, mosquitto would become 'mosquitto', who cannot write here)
+                f"user {getpass.getuser()}\n"
+            )
             cmd = ["mosquitto", "-c", str(conf)]
         else:
             self.kind = "amqtt"
@@ -169,6 +177,9 @@ def write_broker_setup(
         *([f"user {run_as}"] if run_as else []),
         "allow_anonymous false",
         "max_packet_size 262144",  # (a track set of 100 tracks is about 30 kB)
+        "persistence true",  # the service's session and its queued messages outlive a restart
+        f"persistence_location {d.resolve()}/",
+        "autosave_interval 1",
         f"password_file {(d / 'passwd').resolve()}",
         f"acl_file {(d / 'acl').resolve()}",
         f"listener {port or (8883 if tls else 1883)} {bind}",

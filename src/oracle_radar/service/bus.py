@@ -85,7 +85,12 @@ class MqttBus:
         *,
         timeout_s: float = 5.0,
         auth: MqttAuth | None = None,
+        session: str | None = None,
     ):
+        """``session``: a client id whose session the broker keeps across disconnections
+        (clean session off): its subscriptions, and the QoS 1 messages that arrive for it
+        while it is away, delivered when it is back (a broker with ``persistence true``
+        keeps them across its own restart too). None: a fresh session each time."""
         import paho.mqtt.client as mqtt
 
         self._mqtt = mqtt
@@ -94,22 +99,20 @@ class MqttBus:
         self._refused: str | None = None
         self.errors = 0  # messages whose handler raised (counted; the client goes on)
         self.last_error: str | None = None
-        self._last = None  # the last publish's handle, for close()
-        self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2)
+        self._unacked: set[int] = set()  # mids of messages the broker has not acknowledged
+        self._early: set[int] = set()  # mids acknowledged before publish() noted them
+        self._unacked_lock = threading.Lock()
+        self._all_acked = threading.Event()
+        self._all_acked.set()
+        self._auth = auth or MqttAuth()
+        if session is not None:  # what an earlier run left in its session is not this run's
+            self._clear(host, port, session, timeout_s)
+        self.client = self._client(session, clean=session is None)
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
+        self.client.on_publish = self._on_publish
         # a broker that restarts is reconnected to within a fraction of a second to 5 s
         self.client.reconnect_delay_set(min_delay=0.2, max_delay=5)
-        auth = auth or MqttAuth()
-        if auth.username is not None:
-            self.client.username_pw_set(auth.username, auth.password)
-        if auth.tls:
-            import ssl
-
-            try:
-                self.client.tls_set(ca_certs=auth.ca, certfile=auth.cert, keyfile=auth.key)
-            except (OSError, ssl.SSLError, ValueError) as exc:
-                raise BusError(f"TLS files ({auth.ca}, {auth.cert}, {auth.key}): {exc}") from None
         try:
             self.client.connect(host, port)
         except OSError as exc:  # (ssl.SSLError among them: a certificate not trusted)
@@ -123,6 +126,46 @@ class MqttBus:
                 else f"no answer in {timeout_s:g} s"
             )
             raise BusError(f"broker at {host}:{port}: {why}")
+
+    def _client(self, session: str | None, clean: bool):
+        mqtt, auth = self._mqtt, self._auth
+        kw = {} if session is None else {"client_id": session, "clean_session": clean}
+        client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, **kw)
+        if auth.username is not None:
+            client.username_pw_set(auth.username, auth.password)
+        if auth.tls:
+            import ssl
+
+            try:
+                client.tls_set(ca_certs=auth.ca, certfile=auth.cert, keyfile=auth.key)
+            except (OSError, ssl.SSLError, ValueError) as exc:
+                raise BusError(f"TLS files ({auth.ca}, {auth.cert}, {auth.key}): {exc}") from None
+        return client
+
+    def _clear(self, host: str, port: int, session: str, timeout_s: float) -> None:
+        """Connect once as ``session`` with a clean session, and leave: the broker forgets
+        what an earlier run of this client left waiting in the session."""
+        client = self._client(session, clean=True)
+        done = threading.Event()
+        why: list[str] = []
+
+        def on_connect(c, u, flags, reason_code, properties) -> None:
+            if reason_code.is_failure:
+                why.append(f"refused the connection: {reason_code}")
+            done.set()
+
+        client.on_connect = on_connect
+        try:
+            client.connect(host, port)
+        except OSError as exc:
+            raise BusError(f"cannot reach the broker at {host}:{port}: {exc}") from None
+        client.loop_start()
+        try:
+            if not done.wait(timeout_s) or why:
+                raise BusError(f"broker at {host}:{port}: {why[0] if why else 'no answer'}")
+            client.disconnect()
+        finally:
+            client.loop_stop()
 
     def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
         if reason_code.is_failure:
@@ -146,16 +189,36 @@ class MqttBus:
         self.client.subscribe(topic, qos=1)
 
     def publish(self, topic: str, payload: bytes) -> None:
-        self._last = self.client.publish(topic, payload, qos=1)
+        """Send ``payload`` (QoS 1). While the broker is away the client keeps it, and sends
+        it once it is back."""
+        # (not under the lock: paho calls on_publish holding its own, which publish takes)
+        mid = self.client.publish(topic, payload, qos=1).mid
+        with self._unacked_lock:
+            if mid in self._early:  # acknowledged before we got here
+                self._early.discard(mid)
+            else:
+                self._unacked.add(mid)
+                self._all_acked.clear()
+
+    def _on_publish(self, client, userdata, mid, reason_code, properties) -> None:
+        with self._unacked_lock:
+            if mid in self._unacked:
+                self._unacked.discard(mid)
+                if not self._unacked:
+                    self._all_acked.set()
+            else:
+                self._early.add(mid)
+
+    @property
+    def unacknowledged(self) -> int:
+        """Messages published that the broker has not acknowledged yet."""
+        with self._unacked_lock:
+            return len(self._unacked)
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Disconnect once the broker has acknowledged what was published (in order, so
-        the last acknowledgement stands for all)."""
-        last = self._last
-        if last is not None:
-            try:
-                last.wait_for_publish(timeout_s)
-            except (RuntimeError, ValueError):
-                pass  # not queued (the connection is gone): nothing to wait for
+        """Disconnect once the broker has acknowledged everything published (waiting up to
+        ``timeout_s``: a broker that is away may come back meanwhile, and the client sends
+        what it kept)."""
+        self._all_acked.wait(timeout_s)
         self.client.disconnect()
         self.client.loop_stop()
