@@ -357,3 +357,68 @@ def test_every_mistake_gets_a_clear_answer(simulated, tmp_path) -> None:
     (tmp_path / "p9.json").write_text(json.dumps(more))
     p = oracle("fuse", rec, "--poses", str(tmp_path / "p9.json"), "-o", out, check=False)
     assert p.returncode == 0 and "radar(s) r9 have no message in" in p.stderr
+
+
+def test_fuse_on_a_site_gives_floor_coordinates_and_zone_counts(simulated, tmp_path) -> None:
+    """Poses in r1's frame (as oracle calibrate writes them) put on the floor plan by the
+    site's anchor (r1's place in the room): the fused tracks are in room coordinates (scored
+    against the truth with no further transform), nobody is reported outside the floor, and
+    the zone counts match the people in each zone in most slots."""
+    from oracle_radar.io import write_poses
+    from oracle_radar.io.poses import PoseSet
+    from oracle_radar.metrics.evaluate import evaluate_fused
+    from oracle_radar.models.pose import Pose2D
+
+    world = read_poses(simulated / "poses.json")
+    rel = tmp_path / "poses-r1.json"
+    write_poses(rel, world.relative_to("r1"))
+    r1 = world.poses["r1"]
+    zones = {
+        "left": [[0, 0], [3.5, 0], [3.5, 4], [0, 4]],
+        "right": [[3.5, 0], [7, 0], [7, 4], [3.5, 4]],
+    }
+    site = tmp_path / "site.json"
+    anchor = {"radar": "r1", "x": r1.x_m, "y": r1.y_m, "theta_deg": r1.theta_deg}
+    room = [[0, 0], [7, 0], [7, 4], [0, 4]]
+    site.write_text(json.dumps({"name": "lab", "anchor": anchor, "floor": room, "zones": zones}))
+    out, zcsv = tmp_path / "f.csv", tmp_path / "zones.csv"
+    rec = str(simulated / "recording.jsonl")
+    oracle(
+        "fuse",
+        rec,
+        "--poses",
+        str(rel),
+        "--site",
+        str(site),
+        "-o",
+        str(out),
+        "--zones-out",
+        str(zcsv),
+    )
+    fused = read_fused(out)
+    floor = PoseSet({"floor": Pose2D(0.0, 0.0, 0.0)})
+    r = evaluate_fused(read_truth(simulated / "truth.csv"), floor, fused, reference="floor")
+    assert r.mota > 0.8, r
+    assert ((fused.xy >= -1e-9) & (fused.xy <= [7 + 1e-9, 4 + 1e-9])).all()
+    # the same fusion in the world frame of the simulation: the same tracks
+    world_out = tmp_path / "w.csv"
+    oracle("fuse", rec, "--poses", str(simulated / "poses.json"), "-o", str(world_out),
+           "--boundary", "0,0 7,0 7,4 0,4")  # fmt: skip
+    np.testing.assert_allclose(read_fused(world_out).xy, fused.xy, atol=2e-4)
+    lines = zcsv.read_text().splitlines()
+    assert lines[0] == "t,zone,count"
+    rows = [ln.split(",") for ln in lines[1:]]
+    slots = sorted({float(t) for t, _, _ in rows})
+    assert len(rows) == 2 * len(slots) and {z for _, z, _ in rows} == {"left", "right"}
+    truth = read_truth(simulated / "truth.csv")
+    exact = []
+    for t, zone, count in rows:
+        at = np.abs(truth.t - float(t)) < 0.011
+        xs = truth.xy[at][:, 0]
+        want = int(((xs < 3.5) if zone == "left" else (xs >= 3.5)).sum())
+        exact.append(int(count) == want)
+    assert np.mean(exact) > 0.85
+    p = oracle(
+        "fuse", rec, "--poses", str(rel), "-o", str(out), "--zones-out", str(zcsv), check=False
+    )
+    assert p.returncode == 2 and "--zones-out needs --site" in p.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 import json
 import math
+import re
 import struct
 
 import numpy as np
@@ -740,3 +741,47 @@ def test_a_ti_point_cloud_with_implausible_units_is_damaged_not_kept(units) -> N
     stats = ti.TIStats()
     f = ti.parse_frame(bad, stats)
     assert f.damaged and f.points is None and stats.points_unknown == 1
+
+
+def test_a_site_file_is_read_with_rooms_zones_and_an_anchor_and_errors_name_the_field(tmp_path):
+    from oracle_radar.io.poses import PoseSet
+    from oracle_radar.io.site import parse_site, read_site
+    from oracle_radar.models.pose import Pose2D
+
+    rooms = [[[0, 0], [4, 0], [4, 3], [0, 3]], [[4, 0], [9, 0], [9, 2], [4, 2]]]
+    p = tmp_path / "site.json"
+    p.write_text(json.dumps({"name": "flat", "anchor": {"radar": "a", "x": 1, "y": 2,
+                 "theta_deg": 90}, "floor": rooms, "zones": {"desk": rooms[0]}}))  # fmt: skip
+    site = read_site(p)
+    assert site.name == "flat" and len(site.floor) == 2 and set(site.zones) == {"desk"}
+    # the anchor carries any frame onto the plan: the same floor poses from a's or b's frame
+    world = PoseSet({"a": Pose2D.from_deg(1, 2, 90), "b": Pose2D.from_deg(5, 1, -30)})
+    for frame in ("a", "b"):
+        got = site.floor_poses(world.relative_to(frame)).poses
+        for r in ("a", "b"):
+            assert got[r].x_m == pytest.approx(world.poses[r].x_m, abs=1e-9)
+            assert got[r].y_m == pytest.approx(world.poses[r].y_m, abs=1e-9)
+            assert got[r].theta_deg == pytest.approx(world.poses[r].theta_deg, abs=1e-9)
+    assert site.counts([[1, 1], [2, 2], [6, 1]]) == {"desk": 2}
+    for obj, field in (
+        ({"zones": {"desk": [[0, 0], [1, 1]]}}, "zones.desk"),
+        ({"anchor": {"radar": "a", "x": 1}}, "anchor.y"),
+        ({"floor": [[0, 0], [1, 0], [1, float("nan")]]}, "floor"),
+        ({"name": "a/b"}, "name"),
+    ):
+        with pytest.raises(FormatError, match=f"field '{re.escape(field)}'"):
+            parse_site(obj, "s.json")
+
+
+def test_a_boundary_of_several_rooms_reports_tracks_in_any_of_them() -> None:
+    from oracle_radar.fusion import FusionConfig
+    from oracle_radar.fusion.center import boundary_polygons
+
+    rooms = [[[0, 0], [4, 0], [4, 3], [0, 3]], [[4, 0], [9, 0], [9, 2], [4, 2]]]
+    cfg = FusionConfig(slot_s=0.1, boundary=rooms)
+    polys = boundary_polygons(cfg.boundary)
+    assert len(polys) == 2 and polys[1].shape == (4, 2)
+    one = FusionConfig(slot_s=0.1, boundary=rooms[0])
+    assert len(boundary_polygons(one.boundary)) == 1
+    with pytest.raises(ValueError, match="boundary"):
+        FusionConfig(slot_s=0.1, boundary=[rooms[0], [[0, 0], [1, 1]]])

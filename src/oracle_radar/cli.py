@@ -886,6 +886,13 @@ def _max_latency(a: argparse.Namespace) -> float:
     return a.max_latency
 
 
+def _floor(site):
+    """A site's floor as the fusion center's boundary (None: no floor given)."""
+    if not site.floor:
+        return None
+    return tuple(tuple(map(tuple, p.tolist())) for p in site.floor)
+
+
 def cmd_fuse(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -906,6 +913,24 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         except KeyError as exc:
             raise CliError(str(exc.args[0])) from None
         changes = [dataclasses.replace(c, pose=into.compose(c.pose)) for c in changes]
+    site = None
+    if a.zones_out and not a.site:
+        raise CliError("--zones-out needs --site (the zones are in the site file)")
+    if a.site:
+        from oracle_radar.io.site import read_site
+
+        if a.frame or a.boundary:
+            raise CliError("--site gives the frame (the floor plan) and the boundary (its floor)")
+        site = read_site(a.site)
+        try:
+            floor = site.floor_poses(poses)
+        except KeyError as exc:
+            raise CliError(f"{a.site}: {exc.args[0]}") from None
+        if site.anchor is not None:
+            radar = site.anchor[0]
+            into = site.anchor[1].compose(poses.poses[radar].inverse())
+            changes = [dataclasses.replace(c, pose=into.compose(c.pose)) for c in changes]
+        poses = floor
     radars = _radars(a.radars)
     tracker = _tracker_config(a)
     tally: dict = {}
@@ -954,7 +979,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             slot_s=a.slot,
             rule=a.fusion,
             ridge=a.ridge,
-            boundary=_polygon(a.boundary),
+            boundary=_polygon(a.boundary) if site is None else _floor(site),
             max_latency_s=_max_latency(a),
             **kw,
         )
@@ -971,6 +996,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     )
     table = slots_to_table(slots)
     write_fused(a.output, table)
+    if a.zones_out:
+        from oracle_radar.io.tables import write_zone_counts
+
+        n_rows = write_zone_counts(a.zones_out, site, slots)
+        print(f"wrote {n_rows} zone counts ({len(site.zones)} zones) -> {a.zones_out}")
     st = center.stats
     rep = center.repairs
     print(
@@ -1774,6 +1804,17 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="'X,Y X,Y X,Y ...'",
         help="report only central tracks inside this polygon (m, in the output frame), e.g. "
         "the room's walls: drops the ghosts that wall reflections make behind them",
+    )
+    s.add_argument(
+        "--site",
+        metavar="SITE.json",
+        help="a site file (formats.md): fused tracks in floor-plan coordinates (the poses "
+        "carried onto the plan by its anchor), nobody reported outside its floor",
+    )
+    s.add_argument(
+        "--zones-out",
+        metavar="ZONES.csv",
+        help="with --site: the count of every zone in every slot (t,zone,count)",
     )
     _add_consistency_check(
         s,

@@ -235,8 +235,9 @@ class FusionConfig:
         would gate anyone) and the center jumps to the next message's slot instead of
         stepping through the silence; the skipped slots produce no output. Counted in
         ``gaps``. None: every slot is stepped through.
-    boundary (None): vertices ``((x, y), ...)`` of a polygon in the central frame (m): a
-        confirmed central track outside it is not reported (it is still tracked, so a person
+    boundary (None): vertices ``((x, y), ...)`` of a polygon in the central frame (m), or
+        several such polygons (the rooms of a floor plan): a confirmed central track outside
+        it (outside every one) is not reported (it is still tracked, so a person
         who steps back inside keeps the id). Set it to the room's walls to drop the ghosts
         that wall reflections make behind them (see :mod:`oracle_radar.fusion.region`).
     """
@@ -303,8 +304,27 @@ class FusionConfig:
         if self.unfed_report_s is not None and not self.unfed_report_s >= 0:
             raise ValueError("unfed_report_s must be >= 0 (None: report every track)")
         if self.boundary is not None:
-            poly = as_polygon(self.boundary)
-            object.__setattr__(self, "boundary", tuple((float(x), float(y)) for x, y in poly))
+            object.__setattr__(self, "boundary", _boundary(self.boundary))
+
+
+def _boundary(value):
+    """A polygon as a tuple of ``(x, y)``, or several (rooms: a tuple of such tuples)."""
+    try:
+        many = len(value) > 0 and len(value[0]) > 0 and hasattr(value[0][0], "__len__")
+    except TypeError:
+        many = False
+    if not many:
+        return tuple((float(x), float(y)) for x, y in as_polygon(value))
+    return tuple(tuple((float(x), float(y)) for x, y in as_polygon(p)) for p in value)
+
+
+def boundary_polygons(boundary) -> list[np.ndarray]:
+    """The polygons of a :attr:`FusionConfig.boundary` (validated), as arrays."""
+    if boundary is None:
+        return []
+    if isinstance(boundary[0][0], tuple):
+        return [np.asarray(p, dtype=float) for p in boundary]
+    return [np.asarray(boundary, dtype=float)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -404,7 +424,7 @@ class FusionCenter:
         self.gate = c.gate * f
         self.absorb_gate = None if c.absorb_gate is None else c.absorb_gate * f
         b = self.config.boundary  # validated by FusionConfig
-        self._boundary = None if b is None else np.asarray(b, dtype=float)
+        self._boundary = boundary_polygons(b) or None
         # per radar: blkdiag(R, R) and [t, 0, 0] of its pose, for batched transforms
         self._Rb = np.array([np.kron(np.eye(2), p.R) for p in self.poses.values()]).reshape(
             -1, 4, 4
@@ -864,7 +884,8 @@ class FusionCenter:
             c = c & ~lone
         if self._boundary is not None and c.any():
             shown = np.flatnonzero(c)
-            out = shown[~inside(self.cx[shown, :2], self._boundary)]
+            xy = self.cx[shown, :2]
+            out = shown[~np.any([inside(xy, p) for p in self._boundary], axis=0)]
             self.stats.outside += len(out)
             c = c.copy()  # c may be self.cconf itself
             c[out] = False

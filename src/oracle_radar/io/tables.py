@@ -146,3 +146,27 @@ def write_truth(path: str | Path, table: TrackTable, decimals: int = 4) -> None:
 
 def write_fused(path: str | Path, table: TrackTable, decimals: int = 4) -> None:
     _write(Path(path), FUSED_HEADER, table, decimals)
+
+
+ZONES_HEADER = ("t", "zone", "count")
+
+
+def zone_count_rows(site, slots):
+    """``(t, zone, count)`` for every zone in every slot: the reported tracks inside it."""
+    for s in slots:
+        counts = site.counts(s.states[:, :2])
+        for zone in site.zones:
+            yield s.t, zone, counts[zone]
+
+
+def write_zone_counts(path: str | Path, site, slots) -> int:
+    """The zone-counts CSV (formats.md: ``t,zone,count``, one row per zone per slot, 0
+    included); returns the number of rows."""
+    n = 0
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(ZONES_HEADER)
+        for t, zone, count in zone_count_rows(site, slots):
+            w.writerow([f"{t:.6f}", zone, count])
+            n += 1
+    return n
