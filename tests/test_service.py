@@ -1220,3 +1220,99 @@ def test_a_session_keeps_what_came_while_away_but_not_what_an_earlier_run_left(b
     again.close()
     watcher.close()
     assert not any(p.startswith(b"stale") for p in got) and b"now" in got
+
+
+def test_zone_presence_holds_through_a_dropped_slot_and_counts_entries_and_exits() -> None:
+    from oracle_radar.io.site import parse_site
+    from oracle_radar.service.zones import ZoneWatch
+
+    site = parse_site({"name": "lab", "zones": {"desk": [[0, 0], [2, 0], [2, 2], [0, 2]]}})
+    w = ZoneWatch(site, hold_s=1.0)
+    at = [[1.0, 1.0]]
+    assert w.update(0.0, [7], at) == ["desk"] and w.state["desk"].present
+    assert w.update(0.1, [], []) == ["desk"]  # count 0, still present (held)
+    assert w.state["desk"].present and w.state["desk"].count == 0
+    assert w.update(0.2, [7], at) == ["desk"]  # back within the hold: the same visit
+    assert w.state["desk"].entries == 2 and w.state["desk"].exits == 1
+    assert json.loads(w.payload("desk", 0.5))["dwell_s"] == 0.5
+    w.update(0.3, [], [])
+    assert w.update(1.2, [], []) == [] and w.state["desk"].present  # 0.9 s: held
+    assert w.update(1.3, [], []) == ["desk"] and not w.state["desk"].present
+    assert w.update(1.4, [3, 4], [[1, 1], [5, 5]]) == ["desk"] and w.state["desk"].count == 1
+
+
+def test_serve_on_a_site_publishes_zones_and_home_assistant_discovery(walk, broker, tmp_path):
+    """oracle serve --site through a real broker, read as Home Assistant reads it: the
+    discovery configs (retained) with the fields its MQTT binary_sensor and sensor need,
+    one device for the site, the zones' states as their templates read them, and the
+    availability online while the service runs, offline after."""
+    host, port = parse_address(broker)
+    world = read_poses(walk / "poses.json")
+    r1 = world.poses["r1"]
+    site = tmp_path / "site.json"
+    anchor = {"radar": "r1", "x": r1.x_m, "y": r1.y_m, "theta_deg": r1.theta_deg}
+    site.write_text(json.dumps({
+        "name": "lab", "anchor": anchor, "floor": [[0, 0], [7, 0], [7, 4], [0, 4]],
+        "zones": {"left": [[0, 0], [3.5, 0], [3.5, 4], [0, 4]],
+                  "right": [[3.5, 0], [7, 0], [7, 4], [3.5, 4]]}}))  # fmt: skip
+    got: dict[str, list[bytes]] = {}
+    seen_online = threading.Event()
+
+    def heard(topic: str, payload: bytes) -> None:
+        got.setdefault(topic, []).append(payload)
+        if topic == "oracle/lab/status" and payload == b"online":
+            seen_online.set()
+
+    ha = MqttBus(host, port)
+    ha.subscribe("homeassistant/#", heard)
+    ha.subscribe("oracle/lab/#", heard)
+    serve = _oracle_bg(
+        "serve", "--poses", str(walk / "poses-r1.json"), "--site", str(site), "--slot", "0.0667",
+        "--broker", broker, "--idle-exit", "1.5", "--max-latency", "0.5", "--session", "none",
+    )  # fmt: skip
+    assert "fusing radars" in serve.stdout.readline()
+    assert seen_online.wait(10)
+    node = run_oracle("node", "--broker", broker, "--replay", str(walk / "recording.jsonl"))
+    assert node.returncode == 0, node.stderr
+    _, err = serve.communicate(timeout=30)
+    assert serve.returncode == 0, err
+    late = MqttBus(host, port)  # a client that comes later gets the retained state
+    retained: dict[str, bytes] = {}
+    done = threading.Event()
+
+    def kept(topic: str, payload: bytes) -> None:
+        retained[topic] = payload
+        if len(retained) >= 4 + 2 + 1:
+            done.set()
+
+    late.subscribe("homeassistant/#", kept)
+    late.subscribe("oracle/lab/#", kept)
+    assert done.wait(10), retained.keys()
+    late.close()
+    ha.close()
+    assert retained["oracle/lab/status"] == b"offline"
+    configs = {t: json.loads(p) for t, p in retained.items() if t.startswith("homeassistant/")}
+    assert set(configs) == {
+        f"homeassistant/{kind}/oracle_lab/{z}_{what}/config"
+        for z in ("left", "right")
+        for kind, what in (("binary_sensor", "presence"), ("sensor", "count"))
+    }  # fmt: skip
+    for topic, cfg in configs.items():
+        # what HA's MQTT discovery needs: a state topic, a unique id (for the device registry),
+        # a device with identifiers, and an availability topic
+        assert cfg["state_topic"].startswith("oracle/lab/zones/")
+        assert cfg["unique_id"] and cfg["device"]["identifiers"] == ["oracle_lab"]
+        assert cfg["availability_topic"] == "oracle/lab/status"
+        if "/binary_sensor/" in topic:
+            assert cfg["device_class"] == "occupancy" and cfg["payload_on"] == "ON"
+        else:
+            assert cfg["state_class"] == "measurement"
+    assert len({c["unique_id"] for c in configs.values()}) == 4
+    # the zones over the walk: both visited, counts as the people (2 at most)
+    states = {
+        z: [json.loads(p) for p in got.get(f"oracle/lab/zones/{z}", [])] for z in ("left", "right")
+    }
+    assert all(len(v) >= 2 for v in states.values()), states
+    assert any(s["present"] for v in states.values() for s in v)
+    assert max(s["count"] for v in states.values() for s in v) <= 2
+    assert sum(v[-1]["entries"] for v in states.values()) >= 2

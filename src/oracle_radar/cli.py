@@ -437,6 +437,18 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if not a.slot > 0:
         raise CliError("--slot must be a positive number of seconds")
     poses = read_poses(a.poses) if a.poses else None
+    site = zones = None
+    if a.site:
+        from oracle_radar.io.site import read_site
+        from oracle_radar.service import zones as zones_mod
+
+        site = read_site(a.site)
+        if poses is not None:
+            try:
+                poses = site.floor_poses(poses)
+            except KeyError as exc:
+                raise CliError(f"{a.site}: {exc.args[0]}") from None
+        zones = zones_mod.ZoneWatch(site, hold_s=a.zone_hold)
     for option, path in (
         ("-o", a.output),
         ("--record", a.record),
@@ -446,7 +458,10 @@ def cmd_serve(a: argparse.Namespace) -> int:
             raise CliError(f"{option} {path}: the folder {Path(path).parent} does not exist")
     host, port = bus.parse_address(a.broker)
     try:
-        client = bus.MqttBus(host, port, auth=_bus_auth(a, bus), session=a.session)
+        client = bus.MqttBus(
+            host, port, auth=_bus_auth(a, bus), session=a.session,
+            will=None if site is None else (zones_mod.status_topic(site.name), b"offline"),
+        )  # fmt: skip
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     view = None
@@ -470,11 +485,25 @@ def cmd_serve(a: argparse.Namespace) -> int:
             raise CliError(f"--web {a.web}: cannot serve on {a.web_host}:{a.web}: {exc}") from None
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
 
+    if site is not None:  # Home Assistant finds the zones; every zone starts empty
+        for topic, body in zones_mod.discovery_messages(site):
+            client.publish(topic, body, retain=True)
+        for zone in site.zones:
+            client.publish(
+                zones_mod.zone_topic(site.name, zone), zones.payload(zone, time.time()), retain=True
+            )
+        client.publish(zones_mod.status_topic(site.name), b"online", retain=True)
+
     def on_slot(slot) -> None:
         body = slot_json(slot)
         client.publish(bus.FUSED_TOPIC, body)
         if view is not None:
             view.publish(body)
+        if zones is not None:
+            for zone in zones.update(slot.t, slot.ids, slot.states[:, :2]):
+                client.publish(
+                    zones_mod.zone_topic(site.name, zone), zones.payload(zone, slot.t), retain=True
+                )
 
     def on_poses(found, cal) -> None:
         if a.poses_out:
@@ -491,7 +520,11 @@ def cmd_serve(a: argparse.Namespace) -> int:
             start_watch(found)
             service.on_message = watching[0].saw
 
-    cfg = FusionConfig(slot_s=a.slot, max_latency_s=_max_latency(a))
+    cfg = FusionConfig(
+        slot_s=a.slot,
+        max_latency_s=_max_latency(a),
+        boundary=None if site is None else _floor(site),
+    )
     watching: list = []  # the pose watch, once there are poses to watch
     if a.watch_poses is not None and not a.watch_poses > 0:
         raise CliError("--watch-poses must be a positive number of seconds")
@@ -541,6 +574,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
                 pose_log=a.adopt_poses,
                 output=a.output,
                 keep_slots=False,
+                frame=None if site is None else site.floor_poses,
             )
         except ValueError as exc:
             raise CliError(f"--calibrate: {exc}") from None
@@ -557,6 +591,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if watching:
         watching[0].join()
     service.close()
+    if site is not None:
+        client.publish(zones_mod.status_topic(site.name), b"offline", retain=True)
     client.close()
     if view is not None:
         view.close()
@@ -1595,6 +1631,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_max_latency(s)
     s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
     _add_bus_options(s, session="oracle-serve")
+    s.add_argument(
+        "--site",
+        metavar="SITE.json",
+        help="a site file (formats.md): fuse on its floor plan (the poses carried onto it by "
+        "its anchor), nobody reported outside its floor, each zone's count and presence on "
+        "oracle/SITE/zones/ZONE and in Home Assistant (MQTT discovery)",
+    )
+    s.add_argument(
+        "--zone-hold",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="with --site: a zone's presence turns off S seconds after its last track (2)",
+    )
     s.add_argument("--record", help="write every message received, with rx (.jsonl[.gz])")
     s.add_argument(
         "-o",

@@ -86,11 +86,14 @@ class MqttBus:
         timeout_s: float = 5.0,
         auth: MqttAuth | None = None,
         session: str | None = None,
+        will: tuple[str, bytes] | None = None,
     ):
         """``session``: a client id whose session the broker keeps across disconnections
         (clean session off): its subscriptions, and the QoS 1 messages that arrive for it
         while it is away, delivered when it is back (a broker with ``persistence true``
-        keeps them across its own restart too). None: a fresh session each time."""
+        keeps them across its own restart too). None: a fresh session each time.
+        ``will``: ``(topic, payload)`` the broker publishes (retained) if this client
+        vanishes without saying goodbye."""
         import paho.mqtt.client as mqtt
 
         self._mqtt = mqtt
@@ -111,6 +114,8 @@ class MqttBus:
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
         self.client.on_publish = self._on_publish
+        if will is not None:
+            self.client.will_set(will[0], will[1], qos=1, retain=True)
         # a broker that restarts is reconnected to within a fraction of a second to 5 s
         self.client.reconnect_delay_set(min_delay=0.2, max_delay=5)
         try:
@@ -188,11 +193,11 @@ class MqttBus:
         self._handlers.append((topic, handler))
         self.client.subscribe(topic, qos=1)
 
-    def publish(self, topic: str, payload: bytes) -> None:
-        """Send ``payload`` (QoS 1). While the broker is away the client keeps it, and sends
-        it once it is back."""
+    def publish(self, topic: str, payload: bytes, *, retain: bool = False) -> None:
+        """Send ``payload`` (QoS 1; ``retain``: the broker keeps it for later subscribers).
+        While the broker is away the client keeps it, and sends it once it is back."""
         # (not under the lock: paho calls on_publish holding its own, which publish takes)
-        mid = self.client.publish(topic, payload, qos=1).mid
+        mid = self.client.publish(topic, payload, qos=1, retain=retain).mid
         with self._unacked_lock:
             if mid in self._early:  # acknowledged before we got here
                 self._early.discard(mid)

@@ -351,6 +351,7 @@ class CalibratingService:
         max_rate_hz: float = MAX_RATE_HZ,
         output: str | Path | None = None,
         keep_slots: bool = True,
+        frame: Callable | None = None,
     ) -> None:
         from oracle_radar.filters import kernels
         from oracle_radar.fusion.center import FusionStats
@@ -381,6 +382,7 @@ class CalibratingService:
         self._lock = threading.Lock()
         self._record = LineWriter(record) if record else None
         self.output, self.keep_slots = output, keep_slots
+        self.frame = frame  # poses found -> the frame to fuse in (e.g. the floor plan's)
         self.pose_log = pose_log
         self._adopt: list[tuple[str, Pose2D]] = []  # poses to adopt once fusing
 
@@ -425,8 +427,14 @@ class CalibratingService:
             return
         if len(cal.poses_.names) < 2:
             return  # nobody placed yet: keep waiting
+        found = cal.poses_
+        if self.frame is not None:
+            try:
+                found = self.frame(found)
+            except KeyError:
+                return  # (e.g. the site's anchor radar not placed yet): keep waiting
         # the poses as a poses file holds them, so that the file reproduces the fusion
-        poses = poses_from_dict(poses_to_dict(cal.poses_))
+        poses = poses_from_dict(poses_to_dict(found))
         self.calibrator_, self.poses_ = cal, poses
         if self.on_poses is not None:
             self.on_poses(poses, cal)
