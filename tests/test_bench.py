@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from conftest import run_oracle
@@ -381,3 +382,24 @@ def test_split_campaign_records_agree_with_the_cli(tmp_path, monkeypatch) -> Non
     assert row["beats_best_single"] == sum(s.mota > max(own[x] for x in s.radars) for s in sel)
     cal = calibration_table(places)[-1]
     assert cal["placements"] == len(places) and cal["placed"] + cal["refused"] == len(places)
+
+
+def test_zone_scores_count_the_people_in_each_zone_on_a_short_walk() -> None:
+    from dataclasses import replace
+
+    from oracle_radar.bench.splits import variant
+    from oracle_radar.bench.zones import _held, format_zones, score_zones, zones_for
+    from oracle_radar.sim.scenario import L_ROOM, Room
+
+    z = zones_for(Room())
+    assert set(z) == {"desk", "door", "corridor"} and z["door"].max(axis=0).tolist() == [7, 4]
+    assert L_ROOM.polygon().shape[0] == 6 and zones_for(L_ROOM)["door"].max(axis=0)[1] == 1.0
+    held = _held(np.array([1, 0, 0, 0, 1, 0]), np.arange(6) * 0.5, hold_s=1.0)
+    assert held.tolist() == [True, True, True, False, True, True]  # off 1 s after the last
+    sc = replace(variant("real"), setup=1, trajectory="circular", n_people=2, duration_s=12.0,
+                 seed=777)  # fmt: skip
+    scores = score_zones(sc)
+    assert {s.zone for s in scores} == set(z)
+    n = sum(s.slots for s in scores)
+    assert n > 3 * 100 and sum(s.exact for s in scores) > 0.6 * n
+    assert "| all |" in format_zones(scores)

@@ -1397,6 +1397,18 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_zones(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.zones import format_zones, run_zones
+
+    scores = run_zones(a.split, workers=a.workers)
+    print(f"{len({s.seed for s in scores})} sequences of the {a.split} split")
+    print(format_zones(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
 def cmd_bench_realism(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -1950,6 +1962,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write every sequence's scores as JSON to this file")
     s.set_defaults(func=cmd_bench_modules)
+    s = b.add_parser(
+        "zones",
+        help="zone counts and presence against the truth (3 people, radars r1-r3 "
+        "self-calibrated, on the floor plan by r1's place)",
+    )
+    s.add_argument("--split", choices=("tune", "validate", "test"), default="test")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every zone's scores as JSON to this file")
+    s.set_defaults(func=cmd_bench_zones)
     s = b.add_parser("realism", help="per-radar tracker on the simulator vs the paper's 1R column")
     s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
     s.add_argument("--duration", type=float, default=40.0)
