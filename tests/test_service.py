@@ -1316,3 +1316,14 @@ def test_serve_on_a_site_publishes_zones_and_home_assistant_discovery(walk, brok
     assert any(s["present"] for v in states.values() for s in v)
     assert max(s["count"] for v in states.values() for s in v) <= 2
     assert sum(v[-1]["entries"] for v in states.values()) >= 2
+
+
+def test_a_set_stamped_ahead_of_the_services_clock_is_dropped() -> None:
+    clock = iter(np.arange(100.0, 200.0, 0.01)).__next__
+    cfg = FusionConfig(slot_s=0.1, max_ahead_s=1.0)
+    svc = FusionService({"r1": read_poses_identity()}, cfg, clock=clock)
+    assert svc.receive(_set("r1", 100.0), RADAR_TOPIC + "r1")
+    assert not svc.receive(_set("r1", 105.0), RADAR_TOPIC + "r1")  # 5 s ahead
+    assert svc.receive(_set("r1", 100.5), RADAR_TOPIC + "r1")
+    assert svc.stats.future == 1
+    svc.close()

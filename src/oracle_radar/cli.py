@@ -520,10 +520,13 @@ def cmd_serve(a: argparse.Namespace) -> int:
             start_watch(found)
             service.on_message = watching[0].saw
 
+    if not a.max_ahead > 0:
+        raise CliError("--max-ahead must be a positive number of seconds")
     cfg = FusionConfig(
         slot_s=a.slot,
         max_latency_s=_max_latency(a),
         boundary=None if site is None else _floor(site),
+        max_ahead_s=a.max_ahead,
     )
     watching: list = []  # the pose watch, once there are poses to watch
     if a.watch_poses is not None and not a.watch_poses > 0:
@@ -1649,6 +1652,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a site file (formats.md): fuse on its floor plan (the poses carried onto it by "
         "its anchor), nobody reported outside its floor, each zone's count and presence on "
         "oracle/SITE/zones/ZONE and in Home Assistant (MQTT discovery)",
+    )
+    s.add_argument(
+        "--max-ahead",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="drop a track set stamped more than S seconds ahead of the service's clock (1.0; "
+        "radar nodes keep their clocks on NTP)",
     )
     s.add_argument(
         "--zone-hold",
