@@ -1327,3 +1327,59 @@ def test_a_set_stamped_ahead_of_the_services_clock_is_dropped() -> None:
     assert svc.receive(_set("r1", 100.5), RADAR_TOPIC + "r1")
     assert svc.stats.future == 1
     svc.close()
+
+
+def test_a_node_reads_a_serial_device_again_after_it_is_unplugged_and_plugged_back(
+    broker, tmp_path
+) -> None:
+    """A HLK-LD2450 on a real pseudo-terminal behind a stable device name (a symlink, as
+    udev makes one): the terminal goes away mid-stream and a new one comes up under the same
+    name; the node says so, reopens it and publishes the frames of both."""
+    import pty
+
+    from oracle_radar.io.ld2450 import FRAME_LEN
+    from oracle_radar.sim.ld2450 import LD2450_RADAR, ld2450_captures
+    from oracle_radar.sim.simulate import Scenario, simulate
+    from oracle_radar.sim.timing import TimingModel
+
+    sc = Scenario(n_people=1, duration_s=4.0, seed=6, radar=LD2450_RADAR,
+                  timing=TimingModel(loss_probability=0.0))  # fmt: skip
+    data = ld2450_captures(simulate(sc, run_tracker=False))["r2"]
+    chunks = [data[a : a + FRAME_LEN] for a in range(0, len(data), FRAME_LEN)]
+    half = len(chunks) // 2
+    host, port = parse_address(broker)
+    got: list[dict] = []
+    sub = MqttBus(host, port)
+    sub.subscribe(RADAR_TOPIC + "m3", lambda topic, payload: got.append(json.loads(payload)))
+    link = tmp_path / "ttyRADAR"
+    master, slave = pty.openpty()
+    link.symlink_to(os.ttyname(slave))
+    node = _oracle_bg(
+        "node", "--broker", broker, "--ld2450-serial", str(link), "--radar", "m3",
+        "--reopen", "20", "--eof-idle", "2.0",
+    )  # fmt: skip
+    assert node.stdout.readline().startswith(f"reading {link}")
+    for c in chunks[:half]:
+        os.write(master, c)
+        time.sleep(0.01)
+    time.sleep(0.3)  # (the node reads what came before the terminal goes)
+    link.unlink()
+    os.close(master)
+    os.close(slave)
+    assert "gone; waiting up to 20 s" in node.stdout.readline()
+    master, slave = pty.openpty()
+    link.symlink_to(os.ttyname(slave))
+    assert "back, reading again" in node.stdout.readline()
+    for c in chunks[half:]:
+        os.write(master, c)
+        time.sleep(0.01)
+    out, err = node.communicate(timeout=30)
+    os.close(master)
+    os.close(slave)
+    assert node.returncode == 0, err
+    n = int(re.search(r"published (\d+) track sets", out)[1])
+    deadline = time.time() + 10
+    while len(got) < n and time.time() < deadline:  # until the broker has delivered them
+        time.sleep(0.05)
+    sub.close()
+    assert n >= len(chunks) - 2 and len(got) == n  # the frames of both halves

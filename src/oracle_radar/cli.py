@@ -695,8 +695,22 @@ def cmd_node(a: argparse.Namespace) -> int:
     else:
         device = getattr(a, kind)
         baud = a.baud or (ld2450.BAUD if is_ld else 921600)
+
+        def configure_again() -> None:  # the radar came back (replugged, rebooted)
+            if not (a.ti_cli and a.cfg):
+                return
+            try:
+                configure_ti_radar(a.ti_cli, a.cfg, a.cli_baud)
+                print(f"configured the radar on {a.ti_cli} again", flush=True)
+            except (OSError, RadarConfigError) as exc:
+                print(f"oracle: warning: configuring it again: {exc}", file=sys.stderr, flush=True)
+
+        if a.reopen is not None and not a.reopen >= 0:
+            raise CliError("--reopen must be a number of seconds >= 0")
         try:
-            read = serial_reader(device, baud, eof_idle_s=a.eof_idle)
+            read = serial_reader(
+                device, baud, eof_idle_s=a.eof_idle, reopen_s=a.reopen, on_reopen=configure_again
+            )
         except ImportError:
             raise CliError(
                 f"--{kind.replace('_', '-')} needs pyserial: pip install '.[live]' in the "
@@ -1400,6 +1414,15 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_soak(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.soak import format_soak, run_soak
+
+    if not (a.hours > 0 and a.every > 0):
+        raise CliError("--hours and --every must be positive")
+    print(format_soak(run_soak(a.hours, a.every)))
+    return 0
+
+
 def cmd_bench_zones(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -1744,6 +1767,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--baud", type=int, help="serial baud rate (default: TI 921600, HLK-LD2450 256000)"
     )
     s.add_argument(
+        "--reopen",
+        type=float,
+        metavar="S",
+        help="a serial device that goes away (unplugged, the radar rebooting) is waited for up "
+        "to S seconds and read again when it is back (a TI radar configured again with "
+        "--ti-cli); default: the node ends",
+    )
+    s.add_argument(
         "--eof-idle",
         type=float,
         metavar="S",
@@ -1973,6 +2004,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write every sequence's scores as JSON to this file")
     s.set_defaults(func=cmd_bench_modules)
+    s = b.add_parser(
+        "soak", help="the live service's memory over hours of simulated messages (RSS)"
+    )
+    s.add_argument("--hours", type=float, default=2.0, help="simulated hours (2)")
+    s.add_argument("--every", type=float, default=10.0, metavar="MIN", help="read RSS every MIN")
+    s.set_defaults(func=cmd_bench_soak)
     s = b.add_parser(
         "zones",
         help="zone counts and presence against the truth (3 people, radars r1-r3 "

@@ -90,25 +90,63 @@ def serial_ld2450_messages(
 
 
 def serial_reader(
-    device: str, baud: int = 921600, *, eof_idle_s: float | None = None
+    device: str,
+    baud: int = 921600,
+    *,
+    eof_idle_s: float | None = None,
+    reopen_s: float | None = None,
+    on_reopen: Callable[[], None] | None = None,
+    say: Callable[[str], None] = lambda text: print(text, flush=True),
 ) -> Callable[[], bytes]:
     """A ``read()`` for :func:`serial_frames` on a serial device (pyserial): the
     bytes waiting (b"" after 0.1 s without any); EOFError when the device goes away or,
     with ``eof_idle_s``, once bytes have come and then none for that long. OSError when
-    the device cannot be opened."""
+    the device cannot be opened.
+
+    ``reopen_s``: a device that goes away (unplugged, the radar rebooting) is waited for
+    up to that long, reopened when it is back (``on_reopen()`` then, e.g. to configure a TI
+    radar again), and read on; ``say`` hears of both. Only after that long does the read
+    end (EOFError)."""
     import serial
 
+    def open_port():
+        return serial.Serial(device, baud, timeout=0.1)
+
     try:
-        port = serial.Serial(device, baud, timeout=0.1)
+        state = {"port": open_port()}
     except serial.SerialException as exc:
         raise OSError(f"{device}: {exc}") from None
     last: list[float | None] = [None]  # when bytes last came
 
+    def reopen() -> None:
+        try:
+            state["port"].close()
+        except (serial.SerialException, OSError):
+            pass
+        say(f"{device}: gone; waiting up to {reopen_s:g} s for it to come back")
+        deadline = time.monotonic() + reopen_s
+        while time.monotonic() < deadline:
+            try:
+                state["port"] = open_port()
+            except (serial.SerialException, OSError):
+                time.sleep(0.2)
+                continue
+            say(f"{device}: back, reading again")
+            last[0] = None
+            if on_reopen is not None:
+                on_reopen()
+            return
+        raise EOFError
+
     def read() -> bytes:
         try:
+            port = state["port"]
             data = port.read(max(1, port.in_waiting))
         except (serial.SerialException, OSError):
-            raise EOFError from None
+            if not reopen_s:
+                raise EOFError from None
+            reopen()
+            return b""
         now = time.monotonic()
         if data:
             last[0] = now
