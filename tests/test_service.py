@@ -1356,13 +1356,18 @@ def test_a_node_reads_a_serial_device_again_after_it_is_unplugged_and_plugged_ba
     link.symlink_to(os.ttyname(slave))
     node = _oracle_bg(
         "node", "--broker", broker, "--ld2450-serial", str(link), "--radar", "m3",
-        "--reopen", "20", "--eof-idle", "2.0",
+        "--reopen", "20", "--eof-idle", "2.0", "--save-bytes", str(tmp_path / "m3.bin"),
     )  # fmt: skip
     assert node.stdout.readline().startswith(f"reading {link}")
     for c in chunks[:half]:
         os.write(master, c)
         time.sleep(0.01)
-    time.sleep(0.3)  # (the node reads what came before the terminal goes)
+    saved = tmp_path / "m3.bin"
+    deadline = time.time() + 30
+    while time.time() < deadline and (
+        not saved.exists() or saved.stat().st_size < half * FRAME_LEN
+    ):
+        time.sleep(0.05)  # until the node has read the first half (what it saves, it read)
     link.unlink()
     os.close(master)
     os.close(slave)
@@ -1382,4 +1387,5 @@ def test_a_node_reads_a_serial_device_again_after_it_is_unplugged_and_plugged_ba
     while len(got) < n and time.time() < deadline:  # until the broker has delivered them
         time.sleep(0.05)
     sub.close()
+    assert saved.read_bytes() == data  # both halves read, nothing else
     assert n >= len(chunks) - 2 and len(got) == n  # the frames of both halves
