@@ -1389,3 +1389,41 @@ def test_a_node_reads_a_serial_device_again_after_it_is_unplugged_and_plugged_ba
     sub.close()
     assert saved.read_bytes() == data  # both halves read, nothing else
     assert n >= len(chunks) - 2 and len(got) == n  # the frames of both halves
+
+
+def test_forged_unknown_and_oversized_messages_change_no_fused_track(walk) -> None:
+    """The walk's track sets fed with their arrival times, once alone and once with, after
+    each, a set for r1 on another topic (a person where nobody is), a radar nobody placed,
+    300 kB of junk and 251 tracks: the same slots, to the bit."""
+    msgs = sorted(read_recording(walk / "recording.jsonl"), key=lambda m: m.rx)
+    poses = read_poses(walk / "poses-r1.json").poses
+    from oracle_radar.io.recording import message_to_dict
+
+    def run(with_junk: bool):
+        now = [0.0]
+        svc = FusionService(poses, FusionConfig(slot_s=0.0667, max_latency_s=0.5),
+                            clock=lambda: now[0])  # fmt: skip
+        for m in msgs:
+            if not m.has_tracks:
+                continue
+            now[0] = m.rx
+            obj = message_to_dict(m)
+            obj.pop("rx", None)
+            svc.receive(json.dumps(obj).encode(), RADAR_TOPIC + m.radar)
+            if with_junk:
+                svc.receive(_set("r1", m.t + 0.01, (2.0, 1.0)), RADAR_TOPIC + "evil")
+                svc.receive(_set("r9", m.t), RADAR_TOPIC + "r9")
+                svc.receive(b"[" + b"0," * 150_000 + b"0]", RADAR_TOPIC + m.radar)
+                big = {"radar": m.radar, "t": m.t + 0.001, "tracks": [
+                    {"id": k, "state": [1, 1, 0, 0], "cov": np.eye(4).tolist()}
+                    for k in range(251)]}  # fmt: skip
+                svc.receive(json.dumps(big).encode(), RADAR_TOPIC + m.radar)
+        svc.close()
+        return svc
+
+    clean, noisy = run(False), run(True)
+    assert noisy.stats.wrong_topic == noisy.stats.unknown_radar == noisy.stats.too_large // 2
+    assert noisy.stats.wrong_topic > 200 and noisy.stats.accepted == clean.stats.accepted
+    assert len(clean.slots) == len(noisy.slots) > 50
+    for a, b in zip(clean.slots, noisy.slots, strict=True):
+        assert a.t == b.t and np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
