@@ -1427,3 +1427,45 @@ def test_forged_unknown_and_oversized_messages_change_no_fused_track(walk) -> No
     assert len(clean.slots) == len(noisy.slots) > 50
     for a, b in zip(clean.slots, noisy.slots, strict=True):
         assert a.t == b.t and np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
+
+
+def test_the_live_view_draws_the_floor_plan_zones_and_their_counts_in_a_browser() -> None:
+    """With a site: the page fits the view to the floor plan, draws the rooms, each radar's
+    field of view and the zones, lists every zone with its count, and follows the counts."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    from oracle_radar.io.site import parse_site
+    from oracle_radar.service.zones import ZoneWatch, site_json
+
+    desk, door = [[0, 0], [2, 0], [2, 2], [0, 2]], [[6, 3], [7, 3], [7, 4], [6, 4]]
+    room = [[0, 0], [7, 0], [7, 4], [0, 4]]
+    site = parse_site({"name": "lab", "floor": room, "zones": {"desk": desk, "door": door}})
+    watch = ZoneWatch(site)
+    radars = {"r1": {"x": 0.05, "y": 2.0, "theta_deg": -90.0}}
+    view = LiveView("127.0.0.1", 0, dict, lambda: radars, dict,
+                    site=lambda: site_json(site), zones=watch.as_dict)  # fmt: skip
+    browser = _browser()
+    zone_items = "return [...document.querySelectorAll('li.zone')].map(li => [li.dataset.name, li.dataset.count])"  # noqa: E501
+    painted = "return [...document.getElementById('view').getContext('2d').getImageData(0, 0, 640, 480).data].filter((v, i) => i % 4 == 3 && v).length"  # noqa: E501
+    try:
+        browser.get(f"http://127.0.0.1:{view.port}/")
+        WebDriverWait(browser, 10).until(lambda b: b.execute_script(zone_items))
+        assert browser.execute_script(zone_items) == [["desk", "0"], ["door", "0"]]
+        WebDriverWait(browser, 10).until(
+            lambda b: b.execute_script("return (site.floor || []).length")
+        )
+        # the floor fills most of the canvas (the view is fitted to the plan)
+        assert browser.execute_script(painted) > 0.5 * 640 * 480
+        watch.update(1.0, [4, 5], [[1.0, 1.0], [1.5, 0.5]])
+        WebDriverWait(browser, 10).until(
+            lambda b: b.execute_script(zone_items) == [["desk", "2"], ["door", "0"]]
+        )
+        assert "desk: 2 people" in browser.find_element(By.ID, "zones").text
+        classes = browser.execute_script(
+            "return [...document.querySelectorAll('li.zone')].map(li => li.className)"
+        )
+        assert classes == ["zone present", "zone"]
+    finally:
+        browser.quit()
+        view.close()

@@ -479,6 +479,8 @@ def cmd_serve(a: argparse.Namespace) -> int:
                 lambda: service.stats.as_dict(),
                 known_poses,
                 lambda: service.radar_status.as_dict(time.time()),
+                site=(lambda: {}) if site is None else (lambda: zones_mod.site_json(site)),
+                zones=(lambda: {}) if zones is None else zones.as_dict,
             )
         except OSError as exc:
             client.close()

@@ -9,7 +9,11 @@
   ``/radars``: what each radar has sent (:class:`~oracle_radar.service.fusion.RadarStatus`:
   messages, rate, time since its last message, its latest tracks in its own frame), which
   the page lists in a table and draws, each radar's tracks as rings in the central frame
-  once its pose is known: a radar that went quiet, or sees what no other does, shows.
+  once its pose is known: a radar that went quiet, or sees what no other does, shows;
+- ``/site``: with a site file, the floor plan (``{"floor": [polygon, ...], "zones": {name:
+  polygon}}``), which the page draws under the tracks with each radar's field of view;
+  ``/zones``: each zone's count and presence (:class:`~oracle_radar.service.zones.
+  ZoneWatch`), listed and written in its zone.
 """
 
 from __future__ import annotations
@@ -28,13 +32,30 @@ PAGE = """<!doctype html>
 <p id="status">waiting for the first slot</p>
 <canvas id="view" width="640" height="480"></canvas>
 <ul id="tracks"></ul>
+<ul id="zones"></ul>
 <table id="radars"><thead><tr><th>radar</th><th>messages/s</th><th>last message s ago</th>
 <th>tracks</th></tr></thead><tbody></tbody></table>
 <script>
 const cv = document.getElementById("view"), g = cv.getContext("2d");
 const list = document.getElementById("tracks"), status = document.getElementById("status");
 const trail = new Map();  // id -> recent positions
-let slots = 0, radars = {}, seen = {}, last = {t: 0, tracks: []};
+let slots = 0, radars = {}, seen = {}, last = {t: 0, tracks: []}, site = {}, zones = {};
+const FOV = 60 * Math.PI / 180, REACH = 6;  // a radar's field of view drawn: +-60 deg, 6 m
+async function plan() {  // the floor plan and its zones (with a site file)
+  try { site = await (await fetch("site")).json(); } catch (e) {}
+  draw(last, false);
+}
+plan(); setInterval(plan, 10000);
+async function zone_counts() {
+  try { zones = await (await fetch("zones")).json(); } catch (e) { return; }
+  document.getElementById("zones").replaceChildren(...Object.entries(zones).map(([n, z]) => {
+    const li = document.createElement("li"); li.className = "zone"; li.dataset.name = n;
+    li.dataset.count = z.count; if (z.present) li.classList.add("present");
+    li.textContent = `${n}: ${z.count} ${z.count == 1 ? "person" : "people"}`; return li;
+  }));
+  draw(last, false);
+}
+zone_counts(); setInterval(zone_counts, 500);
 async function poses() {  // the radars (once calibrated, when the service calibrates)
   try { radars = await (await fetch("poses")).json(); } catch (e) {}
   draw(last, false);
@@ -71,7 +92,10 @@ function draw(slot, fresh = true) {
   const live = new Set(slot.tracks.map(t => t.id));
   for (const id of [...trail.keys()]) if (!live.has(id)) trail.delete(id);
   const rs = Object.entries(radars), own = own_tracks();
+  const floor = site.floor || [], zs = Object.entries(site.zones || {});
   let pts = [...trail.values()].flat().concat(rs.map(([, r]) => [r.x, r.y]), own);
+  if (floor.length) pts = floor.flat();  // a floor plan: its extent, not the tracks'
+  else pts = pts.concat(zs.map(([, z]) => z).flat());
   if (!pts.length) pts = [[0, 0]];
   const xs = pts.map(p => p[0]), ys = pts.map(p => p[1]);
   const x0 = Math.min(...xs, 0) - 1, x1 = Math.max(...xs, 0) + 1;
@@ -79,6 +103,26 @@ function draw(slot, fresh = true) {
   const s = Math.min(cv.width / (x1 - x0), cv.height / (y1 - y0));
   const X = x => (x - x0) * s, Y = y => cv.height - (y - y0) * s;
   g.clearRect(0, 0, cv.width, cv.height);
+  const poly = q => {
+    g.beginPath(); q.forEach(([x, y], k) => k ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y)));
+    g.closePath();
+  };
+  g.fillStyle = "#f2f2ee"; g.strokeStyle = "#555";
+  for (const room of floor) { poly(room); g.fill(); g.stroke(); }
+  for (const [name, r] of floor.length ? rs : []) {  // on a plan: each radar's view
+    const a = r.theta_deg * Math.PI / 180 + Math.PI / 2;  // its boresight (+y)
+    g.beginPath(); g.moveTo(X(r.x), Y(r.y));
+    g.arc(X(r.x), Y(r.y), REACH * s, -(a + FOV), -(a - FOV)); g.closePath();
+    g.fillStyle = "rgba(80,120,200,0.08)"; g.fill();
+  }
+  for (const [name, z] of zs) {  // each zone, with its count
+    const n = (zones[name] || {}).count || 0;
+    poly(z); g.fillStyle = n ? "rgba(230,150,30,0.25)" : "rgba(0,0,0,0.03)"; g.fill();
+    g.strokeStyle = "#c80"; g.stroke(); g.fillStyle = "#840";
+    const cx = z.reduce((a, p) => a + p[0], 0) / z.length;
+    const cy = z.reduce((a, p) => a + p[1], 0) / z.length;
+    g.fillText(`${name}: ${n}`, X(cx) - 12, Y(cy));
+  }
   g.fillStyle = g.strokeStyle = "#000";
   if (!rs.length) g.fillRect(X(0) - 4, Y(0) - 4, 8, 8);  // the frame's origin
   for (const [name, r] of rs) {  // each radar, its boresight (+y of its frame) drawn
@@ -121,6 +165,8 @@ class LiveView:
         stats: Callable[[], dict],
         poses: Callable[[], dict] = dict,
         radars: Callable[[], dict] = dict,
+        site: Callable[[], dict] = dict,
+        zones: Callable[[], dict] = dict,
     ) -> None:
         self._cond = threading.Condition()
         self._latest: bytes = b'{"t": null, "tracks": []}'
@@ -154,6 +200,10 @@ class LiveView:
                     self._send(200, "application/json", json.dumps(poses()).encode())
                 elif path == "/radars":
                     self._send(200, "application/json", json.dumps(radars()).encode())
+                elif path == "/site":
+                    self._send(200, "application/json", json.dumps(site()).encode())
+                elif path == "/zones":
+                    self._send(200, "application/json", json.dumps(zones()).encode())
                 elif path == "/events":
                     view._stream(self)
                 else:

@@ -76,6 +76,10 @@ class ZoneWatch:
                 changed.append(zone)
         return changed
 
+    def as_dict(self) -> dict[str, dict]:
+        """``{zone: {"count", "present"}}`` now (the live view's ``/zones``)."""
+        return {z: {"count": st.count, "present": st.present} for z, st in self.state.items()}
+
     def payload(self, zone: str, t: float) -> bytes:
         st = self.state[zone]
         dwell = 0.0 if st.since is None else round(t - st.since, 3)
@@ -84,6 +88,15 @@ class ZoneWatch:
              "exits": st.exits, "dwell_s": dwell},
             separators=(",", ":"),
         ).encode()  # fmt: skip
+
+
+def site_json(site) -> dict:
+    """The floor plan for the live view's ``/site``: ``{"floor": [...], "zones": {...}}``."""
+    return {
+        "name": site.name,
+        "floor": [p.tolist() for p in site.floor],
+        "zones": {z: p.tolist() for z, p in site.zones.items()},
+    }
 
 
 def zone_topic(site: str, zone: str) -> str:
