@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -1469,3 +1470,49 @@ def test_the_live_view_draws_the_floor_plan_zones_and_their_counts_in_a_browser(
     finally:
         browser.quit()
         view.close()
+
+
+def test_node_and_service_over_mqtt_over_websocket(walk, tmp_path) -> None:
+    """A broker listening for MQTT over WebSocket only (amqtt: this machine's mosquitto has
+    no WebSocket support), a node and the service both on --transport websockets: every
+    track set is fused."""
+    from oracle_radar.service.broker import free_port
+
+    port = free_port()
+    conf = tmp_path / "amqtt.yaml"
+    conf.write_text(
+        f"listeners:\n  default:\n    type: ws\n    bind: 127.0.0.1:{port}\n"
+        "plugins:\n  amqtt.plugins.authentication.AnonymousAuthPlugin:\n"
+        "    allow_anonymous: true\n"
+    )
+    broker = subprocess.Popen(
+        [str(Path(sys.executable).with_name("amqtt")), "-c", str(conf)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.time() + 20
+        while True:  # until it listens
+            try:
+                import socket
+
+                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+                break
+            except OSError:
+                assert time.time() < deadline and broker.poll() is None, "amqtt did not start"
+                time.sleep(0.1)
+        addr = f"127.0.0.1:{port}"
+        serve = _oracle_bg(
+            "serve", "--poses", str(walk / "poses-r1.json"), "--slot", "0.0667", "--broker", addr,
+            "--transport", "websockets", "--idle-exit", "1.5", "--max-latency", "0.5",
+        )  # fmt: skip
+        assert "fusing radars" in serve.stdout.readline()
+        n = sum(m.has_tracks for m in read_recording(walk / "recording.jsonl"))
+        node = run_oracle("node", "--broker", addr, "--transport", "websockets",
+                          "--replay", str(walk / "recording.jsonl"))  # fmt: skip
+        assert node.returncode == 0, node.stderr
+        out, err = serve.communicate(timeout=30)
+        assert serve.returncode == 0, err
+        assert f"received {n} messages" in out
+    finally:
+        broker.terminate()
+        broker.wait(10)

@@ -377,6 +377,12 @@ def _add_bus_options(s: argparse.ArgumentParser, session: str | None = None) -> 
     )
     s.add_argument("--tls-cert", metavar="CERT.pem", help="TLS: this client's certificate")
     s.add_argument("--tls-key", metavar="KEY.pem", help="TLS: this client's key")
+    s.add_argument(
+        "--transport",
+        choices=("tcp", "websockets"),
+        default="tcp",
+        help="MQTT over TCP (default) or over WebSocket (a broker behind a web proxy)",
+    )
 
 
 def _bus_auth(a: argparse.Namespace, bus):
@@ -459,7 +465,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
     host, port = bus.parse_address(a.broker)
     try:
         client = bus.MqttBus(
-            host, port, auth=_bus_auth(a, bus), session=a.session,
+            host, port, auth=_bus_auth(a, bus), session=a.session, transport=a.transport,
             will=None if site is None else (zones_mod.status_topic(site.name), b"offline"),
         )  # fmt: skip
     except bus.BusError as exc:
@@ -745,7 +751,9 @@ def cmd_node(a: argparse.Namespace) -> int:
             msgs = serial_ti_messages(read, a.radar, stats=stats, **ti_kw)
     host, port_ = bus.parse_address(a.broker)
     try:
-        client = bus.MqttBus(host, port_, auth=_bus_auth(a, bus), session=a.session)
+        client = bus.MqttBus(
+            host, port_, auth=_bus_auth(a, bus), session=a.session, transport=a.transport
+        )
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
     tracker = _tracker_config(a, "ld2450" if is_ld else "cloud")

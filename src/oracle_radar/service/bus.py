@@ -87,13 +87,18 @@ class MqttBus:
         auth: MqttAuth | None = None,
         session: str | None = None,
         will: tuple[str, bytes] | None = None,
+        transport: str = "tcp",
     ):
         """``session``: a client id whose session the broker keeps across disconnections
         (clean session off): its subscriptions, and the QoS 1 messages that arrive for it
         while it is away, delivered when it is back (a broker with ``persistence true``
         keeps them across its own restart too). None: a fresh session each time.
         ``will``: ``(topic, payload)`` the broker publishes (retained) if this client
-        vanishes without saying goodbye."""
+        vanishes without saying goodbye. ``transport``: ``"tcp"`` or ``"websockets"``
+        (MQTT over WebSocket, for brokers behind a web proxy)."""
+        if transport not in ("tcp", "websockets"):
+            raise BusError(f"transport must be tcp or websockets, not {transport!r}")
+        self._transport = transport
         import paho.mqtt.client as mqtt
 
         self._mqtt = mqtt
@@ -135,7 +140,7 @@ class MqttBus:
     def _client(self, session: str | None, clean: bool):
         mqtt, auth = self._mqtt, self._auth
         kw = {} if session is None else {"client_id": session, "clean_session": clean}
-        client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, **kw)
+        client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, transport=self._transport, **kw)
         if auth.username is not None:
             client.username_pw_set(auth.username, auth.password)
         if auth.tls:
