@@ -1080,22 +1080,6 @@ def test_a_busy_web_port_and_systemds_stop_get_clear_answers(walk, broker) -> No
     assert "published some track sets" in out and "Traceback" not in err
 
 
-def _tls_files(d) -> dict[str, str]:
-    """A CA, and a certificate it signed for the broker at 127.0.0.1 (openssl, made here)."""
-    d.mkdir(parents=True, exist_ok=True)
-    (d / "ext").write_text("subjectAltName=IP:127.0.0.1\n")
-    for args in (
-        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem",
-         "-days", "2", "-subj", "/CN=oracle-test-ca"],
-        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "server.key", "-out", "server.csr",
-         "-subj", "/CN=127.0.0.1"],
-        ["x509", "-req", "-in", "server.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
-         "-CAcreateserial", "-out", "server.pem", "-days", "2", "-extfile", "ext"],
-    ):  # fmt: skip
-        subprocess.run(["openssl", *args], cwd=d, check=True, capture_output=True)
-    return {k: str(d / f"{k}.pem") for k in ("ca", "server")} | {"key": str(d / "server.key")}
-
-
 @pytest.mark.skipif(
     not (shutil.which("mosquitto") and shutil.which("openssl")),
     reason="needs mosquitto (accounts, ACL, TLS) and openssl (the test's certificates)",
@@ -1104,15 +1088,15 @@ def test_a_site_broker_refuses_strangers_and_keeps_each_node_on_its_own_topic(tm
     """oracle broker-setup's mosquitto setup, run for real with TLS: anonymous, wrong
     password and plain-text clients are refused; a node's account cannot publish as another
     radar; the service's account reads the nodes."""
-    from oracle_radar.service.broker import LocalBroker, free_port
+    from oracle_radar.service.broker import LocalBroker, free_port, make_certificates
     from oracle_radar.service.bus import BusError, MqttAuth, read_password
 
-    tls = _tls_files(tmp_path / "tls")
+    tls = make_certificates(tmp_path / "tls")
     port = free_port()
     setup = tmp_path / "broker"
     p = run_oracle(
         "broker-setup", "--radars", "r1,r2", "-o", str(setup), "--port", str(port),
-        "--bind", "127.0.0.1", "--tls-cert", tls["server"], "--tls-key", tls["key"],
+        "--bind", "127.0.0.1", "--tls-cert", tls["cert"], "--tls-key", tls["key"],
         "--run-as", getpass.getuser(),  # (as root, mosquitto would become 'mosquitto')
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
@@ -1516,3 +1500,18 @@ def test_node_and_service_over_mqtt_over_websocket(walk, tmp_path) -> None:
     finally:
         broker.terminate()
         broker.wait(10)
+
+
+@pytest.mark.skipif(
+    not (shutil.which("mosquitto") and shutil.which("openssl")),
+    reason="needs mosquitto (accounts, ACL, TLS) and openssl (the test's certificates)",
+)
+def test_bench_live_through_a_broker_with_accounts_acl_and_tls() -> None:
+    """oracle bench live --secure: the lab through a broker as oracle broker-setup writes it,
+    each radar on its own account, TLS: every track set arrives and live equals offline."""
+    from oracle_radar.bench.live import live_latency
+    from oracle_radar.bench.speed import lab_scenario
+
+    r = live_latency(lab_scenario(4.0), secure=True)
+    assert "accounts, an ACL and TLS" in r.broker
+    assert r.same_output and r.messages > 200 and r.slots > 40

@@ -1315,7 +1315,7 @@ def cmd_bench_live(a: argparse.Namespace) -> int:
     lab = lab_scenario(a.duration)
     if a.calibrate is not None and not 0 < a.calibrate < a.duration:
         raise CliError("--calibrate must be positive and shorter than --duration")
-    r = live_latency(lab, calibrate_s=a.calibrate)
+    r = live_latency(lab, calibrate_s=a.calibrate, secure=a.secure)
     print(format_live(r))
     _write_json(a.json, dataclasses.asdict(r))
     return 0 if r.same_output else 1
@@ -2194,6 +2194,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="give the service no poses: it calibrates itself from the first S seconds",
     )
     s.add_argument("--json", help="also write the figures as JSON here")
+    s.add_argument(
+        "--secure",
+        action="store_true",
+        help="through a mosquitto set up as oracle broker-setup writes it: an account per "
+        "radar node, the ACL, TLS (needs mosquitto and openssl)",
+    )
     s.set_defaults(func=cmd_bench_live)
     return p
 

@@ -58,9 +58,37 @@ class LiveLatency:
     theta_err_max_deg: float = float("nan")
 
 
-def live_latency(scenario: Scenario, calibrate_s: float | None = None) -> LiveLatency:
+def _secure_broker(tmp: Path, radars: list[str]):
+    """A mosquitto as ``oracle broker-setup`` writes it (an account per radar node and for
+    the service, the ACL, a TLS listener with a CA made here), and each account's auth."""
+    import getpass
+
+    from oracle_radar.service.broker import (
+        FUSION_ACCOUNT,
+        free_port,
+        make_certificates,
+        write_broker_setup,
+    )
+    from oracle_radar.service.bus import MqttAuth, read_password
+
+    tls = make_certificates(tmp / "tls")
+    port = free_port()
+    files = write_broker_setup(
+        tmp / "setup", radars, port=port, bind="127.0.0.1", tls_cert=tls["cert"],
+        tls_key=tls["key"], run_as=getpass.getuser(),
+    )  # fmt: skip
+    auth = {a: MqttAuth(a, read_password(str(f)), ca=tls["ca"]) for a, f in files.items()}
+    broker = LocalBroker(tmp / "broker", port=port, config=tmp / "setup" / "mosquitto.conf")
+    return broker, auth, FUSION_ACCOUNT
+
+
+def live_latency(
+    scenario: Scenario, calibrate_s: float | None = None, secure: bool = False
+) -> LiveLatency:
     """The figures of the module docstring; with ``calibrate_s`` the service is given no
-    poses and calibrates itself from that many seconds of arrivals first."""
+    poses and calibrates itself from that many seconds of arrivals first; with ``secure``
+    through a broker with accounts, an ACL and TLS (``oracle broker-setup``), each radar
+    published by a client of its own account."""
     sim = cached_simulate(scenario)
     ref = sim.sites[0].name
     truth_poses = sim.poses.relative_to(ref)
@@ -70,106 +98,127 @@ def live_latency(scenario: Scenario, calibrate_s: float | None = None) -> LiveLa
     cfg = FusionConfig(slot_s=T)
     emitted: list[tuple[float, float]] = []  # (slot time, wall time when it came out)
     busy = [0.0]
-    with tempfile.TemporaryDirectory() as tmp, LocalBroker(Path(tmp) / "broker") as broker:
-        record = Path(tmp) / "received.jsonl"
-
-        def on_slot(s) -> None:
-            emitted.append((s.t, time.time()))
-
-        if calibrate_s is None:
-            service = FusionService(poses, cfg, record=record, on_slot=on_slot)
+    names = [site.name for site in sim.sites]
+    with tempfile.TemporaryDirectory() as tmp:
+        if secure:
+            broker, auth, fusion = _secure_broker(Path(tmp), names)
         else:
-            service = CalibratingService(
-                cfg, reference=ref, every_s=calibrate_s, record=record, on_slot=on_slot
-            )
+            broker, auth, fusion = LocalBroker(Path(tmp) / "broker"), {}, None
+        with broker:
+            return _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref,
+                        Path(tmp), broker, auth, fusion, emitted, busy)  # fmt: skip
 
-        def timed(f, *args):
-            t = time.perf_counter()
-            f(*args)
-            busy[0] += time.perf_counter() - t
 
-        host, port = parse_address(broker.address)
-        sub = MqttBus(host, port)
-        sub.subscribe(RADAR_TOPIC + "#", lambda topic, p: timed(service.receive, p))
-        pub = MqttBus(host, port)
-        done = threading.Event()
+def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp, broker,
+         auth, fusion, emitted, busy) -> LiveLatency:  # fmt: skip
+    record = tmp / "received.jsonl"
 
-        def ticker() -> None:
-            while not done.wait(T / 4):
-                timed(service.tick)
+    def on_slot(s) -> None:
+        emitted.append((s.t, time.time()))
 
-        th = threading.Thread(target=ticker, daemon=True)
-        th.start()
-        n = run_node(paced(msgs), pub.publish)
-        pub.close()
-        deadline = time.time() + 10
-        while service.received < n and time.time() < deadline:
-            time.sleep(0.01)
-        time.sleep(3 * cfg.max_latency_s + T)  # the last slots fall due
-        done.set()
-        th.join()
-        sub.close()
-        until = service.until
-        service.close()
-        got = read_recording(record)
-        used = poses if calibrate_s is None else service.poses_.poses
+    if calibrate_s is None:
+        service = FusionService(poses, cfg, record=record, on_slot=on_slot)
+    else:
+        service = CalibratingService(
+            cfg, reference=ref, every_s=calibrate_s, record=record, on_slot=on_slot
+        )
+
+    def timed(f, *args):
         t = time.perf_counter()
-        offline, _ = fuse_messages(
-            [m for m in got if m.radar in used], used, cfg, t0=service.t0, until=until
-        )
-        offline_s = time.perf_counter() - t
-        same = len(offline) == len(service.slots) and all(
-            a.t == b.t and np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
-            for a, b in zip(offline, service.slots, strict=True)
-        )
-        # the replay keeps the recording's own network delay (rx - t, simulated): take it off
-        sim_delay = {(m.radar, m.frame): m.rx - m.t for m in msgs}
-        transit = np.array([m.rx - m.t - sim_delay[(m.radar, m.frame)] for m in got]) * 1e3
-        # how late slots come out once the service fuses (a self-calibrating service first
-        # catches up with the slots of its calibration time, in a burst: left out here)
-        start, lat = emitted[0][1], cfg.max_latency_s
-        delay = np.array([w - (s + lat) for s, w in emitted if s + lat >= start]) * 1e3
-        # accuracy: the node moved every timestamp by one offset (undone here)
-        sent = {(m.radar, m.frame): m.t for m in msgs}
-        shift = float(np.median([m.t - sent[(m.radar, m.frame)] for m in got]))
-        tab = slots_to_table(service.slots)
-        tab = type(tab)(tab.t - shift, tab.ids, tab.xy, tab.v)
-        mota = score_in_world(sim, tab, ref).mota
-        base, _ = fuse_messages(msgs, poses, cfg)
-        offline_mota = score_in_world(sim, slots_to_table(base), ref).mota
-        extra = {"mota": mota, "offline_mota": offline_mota}
-        if calibrate_s is not None:
-            found = service.poses_.poses
-            err = [
-                (
-                    np.hypot(p.x_m - poses[r].x_m, p.y_m - poses[r].y_m),
-                    abs((p.theta_deg - poses[r].theta_deg + 180) % 360 - 180),
-                )
-                for r, p in found.items()
-            ]
-            extra.update(
-                calibrate_s=calibrate_s,
-                placed=len(found),
-                pos_err_max_m=float(max(e[0] for e in err)),
-                theta_err_max_deg=float(max(e[1] for e in err)),
+        f(*args)
+        busy[0] += time.perf_counter() - t
+
+    host, port = parse_address(broker.address)
+    sub = MqttBus(host, port, auth=auth.get(fusion))
+    sub.subscribe(RADAR_TOPIC + "#", lambda topic, p: timed(service.receive, p, topic))
+    if auth:  # one client per radar, each of its own account
+        pubs = {r: MqttBus(host, port, auth=auth[r]) for r in poses}
+    else:
+        one = MqttBus(host, port)
+        pubs = dict.fromkeys(poses, one)
+
+    def publish(topic: str, payload: bytes) -> None:
+        pubs[topic[len(RADAR_TOPIC) :]].publish(topic, payload)
+
+    done = threading.Event()
+
+    def ticker() -> None:
+        while not done.wait(T / 4):
+            timed(service.tick)
+
+    th = threading.Thread(target=ticker, daemon=True)
+    th.start()
+    n = run_node(paced(msgs), publish)
+    for p in set(pubs.values()):
+        p.close()
+    deadline = time.time() + 10
+    while service.received < n and time.time() < deadline:
+        time.sleep(0.01)
+    time.sleep(3 * cfg.max_latency_s + T)  # the last slots fall due
+    done.set()
+    th.join()
+    sub.close()
+    until = service.until
+    service.close()
+    got = read_recording(record)
+    used = poses if calibrate_s is None else service.poses_.poses
+    t = time.perf_counter()
+    offline, _ = fuse_messages(
+        [m for m in got if m.radar in used], used, cfg, t0=service.t0, until=until
+    )
+    offline_s = time.perf_counter() - t
+    same = len(offline) == len(service.slots) and all(
+        a.t == b.t and np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
+        for a, b in zip(offline, service.slots, strict=True)
+    )
+    # the replay keeps the recording's own network delay (rx - t, simulated): take it off
+    sim_delay = {(m.radar, m.frame): m.rx - m.t for m in msgs}
+    transit = np.array([m.rx - m.t - sim_delay[(m.radar, m.frame)] for m in got]) * 1e3
+    # how late slots come out once the service fuses (a self-calibrating service first
+    # catches up with the slots of its calibration time, in a burst: left out here)
+    start, lat = emitted[0][1], cfg.max_latency_s
+    delay = np.array([w - (s + lat) for s, w in emitted if s + lat >= start]) * 1e3
+    # accuracy: the node moved every timestamp by one offset (undone here)
+    sent = {(m.radar, m.frame): m.t for m in msgs}
+    shift = float(np.median([m.t - sent[(m.radar, m.frame)] for m in got]))
+    tab = slots_to_table(service.slots)
+    tab = type(tab)(tab.t - shift, tab.ids, tab.xy, tab.v)
+    mota = score_in_world(sim, tab, ref).mota
+    base, _ = fuse_messages(msgs, poses, cfg)
+    offline_mota = score_in_world(sim, slots_to_table(base), ref).mota
+    extra = {"mota": mota, "offline_mota": offline_mota}
+    if calibrate_s is not None:
+        found = service.poses_.poses
+        err = [
+            (
+                np.hypot(p.x_m - poses[r].x_m, p.y_m - poses[r].y_m),
+                abs((p.theta_deg - poses[r].theta_deg + 180) % 360 - 180),
             )
-        return LiveLatency(
-            broker.kind,
-            len(sim.sites),
-            scenario.n_people,
-            scenario.duration_s,
-            service.received,
-            service.stats.late,
-            len(service.slots),
-            float(np.percentile(transit, 50)),
-            float(np.percentile(transit, 99)),
-            float(np.percentile(delay, 50)),
-            float(np.percentile(delay, 99)),
-            busy[0],
-            offline_s,
-            same,
-            **extra,
+            for r, p in found.items()
+        ]
+        extra.update(
+            calibrate_s=calibrate_s,
+            placed=len(found),
+            pos_err_max_m=float(max(e[0] for e in err)),
+            theta_err_max_deg=float(max(e[1] for e in err)),
         )
+    return LiveLatency(
+        broker.kind + (" with accounts, an ACL and TLS" if auth else ""),
+        len(sim.sites),
+        scenario.n_people,
+        scenario.duration_s,
+        service.received,
+        service.stats.late,
+        len(service.slots),
+        float(np.percentile(transit, 50)),
+        float(np.percentile(transit, 99)),
+        float(np.percentile(delay, 50)),
+        float(np.percentile(delay, 99)),
+        busy[0],
+        offline_s,
+        same,
+        **extra,
+    )
 
 
 def format_live(r: LiveLatency) -> str:

@@ -191,3 +191,24 @@ def write_broker_setup(
         conf.append(f"require_certificate {'true' if require_certificate else 'false'}")
     (d / "mosquitto.conf").write_text("\n".join(conf) + "\n")
     return files
+
+
+def make_certificates(folder: str | Path, host: str = "127.0.0.1") -> dict[str, str]:
+    """A throw-away CA and a broker certificate it signed for ``host`` (an IP address), made
+    with the ``openssl`` command (for tests and benchmarks on loopback; a site uses its own
+    CA). Returns the paths ``{"ca", "cert", "key"}``."""
+    d = Path(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    if not shutil.which("openssl"):
+        raise RuntimeError("making certificates needs the openssl command")
+    (d / "ext").write_text(f"subjectAltName=IP:{host}\n")
+    for args in (
+        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out",
+         "ca.pem", "-days", "2", "-subj", "/CN=oracle-radar test CA"],
+        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "server.key", "-out",
+         "server.csr", "-subj", f"/CN={host}"],
+        ["x509", "-req", "-in", "server.csr", "-CA", "ca.pem", "-CAkey", "ca.key",
+         "-CAcreateserial", "-out", "server.pem", "-days", "2", "-extfile", "ext"],
+    ):  # fmt: skip
+        subprocess.run(["openssl", *args], cwd=d, check=True, capture_output=True)
+    return {"ca": str(d / "ca.pem"), "cert": str(d / "server.pem"), "key": str(d / "server.key")}
