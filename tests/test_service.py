@@ -1515,3 +1515,14 @@ def test_bench_live_through_a_broker_with_accounts_acl_and_tls() -> None:
     r = live_latency(lab_scenario(4.0), secure=True)
     assert "accounts, an ACL and TLS" in r.broker
     assert r.same_output and r.messages > 200 and r.slots > 40
+
+
+def test_bench_view_probes_a_page_that_keeps_up() -> None:
+    """oracle bench view, a few seconds of it: the page draws every slot published."""
+    _browser().quit()  # (skips, saying why, where there is no Chromium)
+    from oracle_radar.bench.view import format_view, run_view
+
+    points = run_view(minutes=0.1, rate_hz=15.0, every_s=2.0)
+    assert len(points) >= 3 and points[-1].published >= 80
+    assert points[-1].drawn == points[-1].published and points[-1].heap_mb > 0
+    assert "| behind |" in format_view(points)

@@ -1424,6 +1424,18 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_view(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.view import format_view, run_view
+
+    if not (a.minutes > 0 and a.rate > 0 and a.every > 0):
+        raise CliError("--minutes, --rate and --every must be positive")
+    try:
+        print(format_view(run_view(a.minutes, a.rate, a.every)))
+    except RuntimeError as exc:
+        raise CliError(str(exc)) from None
+    return 0
+
+
 def cmd_bench_soak(a: argparse.Namespace) -> int:
     from oracle_radar.bench.soak import format_soak, run_soak
 
@@ -2014,6 +2026,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write every sequence's scores as JSON to this file")
     s.set_defaults(func=cmd_bench_modules)
+    s = b.add_parser(
+        "view", help="the live view left open in headless Chromium: keeping up, memory"
+    )
+    s.add_argument("--minutes", type=float, default=10.0, help="how long (10)")
+    s.add_argument("--rate", type=float, default=15.0, help="slots per second (15)")
+    s.add_argument("--every", type=float, default=60.0, metavar="S", help="probe every S s")
+    s.set_defaults(func=cmd_bench_view)
     s = b.add_parser(
         "soak", help="the live service's memory over hours of simulated messages (RSS)"
     )
