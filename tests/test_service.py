@@ -660,8 +660,8 @@ def test_paced_replay_keeps_the_recorded_spacing_and_moves_time_to_now() -> None
     assert slept == pytest.approx([0.03, 0.02]) and now[0] == pytest.approx(1000.05)
 
 
-@pytest.mark.parametrize("outage_s", [1.0, 5.0])
-def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path, outage_s) -> None:
+@pytest.mark.parametrize(("outage_s", "how"), [(1.0, "stop"), (5.0, "stop"), (1.0, "kill")])
+def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path, outage_s, how) -> None:
     """The broker stops (SIGTERM) in the middle of a replay and comes back on its port
     (its persistence in the same folder): node and service reconnect by themselves, the
     node sends what it could not, the broker delivers what came for the service's session
@@ -685,7 +685,10 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path, outage_s) ->
     assert started.wait(30)
     sub.close()
     time.sleep(1.5)
-    first.close()
+    if how == "stop":
+        first.close()  # SIGTERM: mosquitto saves its sessions on the way out
+    else:
+        first.kill()  # SIGKILL: what its last autosave (each second) kept
     time.sleep(outage_s)
     second = LocalBroker(tmp_path / "b", port=port)
     try:
@@ -698,7 +701,9 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path, outage_s) ->
     assert f"published {n} track sets" in n_out
     got = re.search(r"received (\d+) messages, accepted (\d+); late (\d+)", out)
     received, accepted, late = map(int, got.groups())
-    print(f"outage {outage_s} s: received {received} of {n}, accepted {accepted}, late {late}")
+    print(
+        f"{how}, outage {outage_s} s: received {received} of {n}, accepted {accepted}, late {late}"
+    )
     assert received >= 0.99 * n and accepted + late <= received
     assert late >= 0.5 * (received - accepted)  # what the outage held back came late
     if outage_s < 2:  # the broker back before the 5 s walk ends: fused to its end

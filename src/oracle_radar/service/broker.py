@@ -82,6 +82,12 @@ class LocalBroker:
                     ) from None
                 time.sleep(0.1)
 
+    def kill(self) -> None:
+        """Stop the broker as a crash would (SIGKILL): it saves nothing on the way out."""
+        self.proc.kill()
+        self.proc.wait(10)
+        self._log.close()
+
     def close(self) -> None:
         self.proc.terminate()
         try:
