@@ -92,9 +92,14 @@ class MirrorWatch:
     def _pairs(self, m, ids, x, P, age, idx, feeds) -> None:
         """The pairs of tracks ``idx`` that are person and image this slot (compiled:
         :func:`~oracle_radar.filters.kernels.mirror_pairs`) hold on, or begin."""
+        # the types warm_up compiled it for (a view's layout or another dtype would make
+        # Numba compile it again, seconds, in the middle of a live run)
+        f8, i8 = np.float64, np.int64
         p, g, n, c, s_c, s_th = kernels.mirror_pairs(
-            x, P, age, idx, np.ascontiguousarray(feeds), self.radar_xy,
-            MIRROR_MIN_M, MIRROR_MAX_M, MIRROR_SIDE_M, self.younger, MIRROR_CHI2,
+            np.ascontiguousarray(x, f8), np.ascontiguousarray(P, f8),
+            np.ascontiguousarray(age, i8), np.ascontiguousarray(idx, i8),
+            np.ascontiguousarray(feeds, np.bool_), np.ascontiguousarray(self.radar_xy, f8),
+            MIRROR_MIN_M, MIRROR_MAX_M, MIRROR_SIDE_M, float(self.younger), MIRROR_CHI2,
         )  # fmt: skip
         for j in range(len(p)):
             key = (int(ids[p[j]]), int(ids[g[j]]))
