@@ -644,3 +644,31 @@ def test_mirror_pairs_match_the_definition(rng) -> None:
         np.testing.assert_allclose(
             [*got[2][k], got[3][k], got[4][k], got[5][k]], row[2:], rtol=1e-12, atol=1e-12
         )
+
+
+def test_warm_up_compiles_every_kernel_for_the_types_a_fusion_run_uses() -> None:
+    """After warm_up, a fusion run (wall images, shared area, repairs) compiles nothing
+    more: a kernel called with another dtype or array layout than warm_up's would be
+    compiled again in the middle of a live run, in a fresh environment, for seconds."""
+    from dataclasses import replace
+
+    from oracle_radar.bench.splits import variant
+    from oracle_radar.calibration.calibrator import median_frame_period
+    from oracle_radar.fusion import FusionConfig, fuse_messages
+    from oracle_radar.sim.simulate import simulate
+
+    kernels.warm_up()
+    compiled = {
+        name: len(f.signatures)
+        for name, f in vars(kernels).items()
+        if hasattr(f, "signatures") and hasattr(f, "py_func")
+    }
+    sim = simulate(replace(variant("ghosts"), n_people=3, duration_s=15.0, seed=31))
+    ref = sim.poses.relative_to("r1").poses
+    msgs = [m for m in sim.messages if m.has_tracks]
+    slots, center = fuse_messages(msgs, ref, FusionConfig(slot_s=median_frame_period(msgs)))
+    assert len(slots) > 100 and center.stats.confirmed > 0
+    after = {name: len(getattr(kernels, name).signatures) for name in compiled}
+    assert after == compiled, {
+        k: (compiled[k], after[k]) for k in compiled if after[k] != compiled[k]
+    }
