@@ -82,12 +82,13 @@ class MirrorWatch:
             self._pairs(m, ids, x, P, age, idx, fed >= since)
         if self.pairs_:  # pairs not seen for longer than a gap are over
             self.pairs_ = {k: v for k, v in self.pairs_.items() if m - v[4] <= self.gap}
-        ghost = np.zeros(n, dtype=bool)
         if self.ghost_until_:
             self.ghost_until_ = {i: u for i, u in self.ghost_until_.items() if u >= m}
-            for j in range(n):
-                ghost[j] = int(ids[j]) in self.ghost_until_
-        return ghost
+        if not self.ghost_until_:
+            return np.zeros(n, dtype=bool)
+        return np.isin(
+            ids, np.fromiter(self.ghost_until_, dtype=np.int64, count=len(self.ghost_until_))
+        )
 
     def _pairs(self, m, ids, x, P, age, idx, feeds) -> None:
         """The pairs of tracks ``idx`` that are person and image this slot (compiled:
