@@ -1424,6 +1424,16 @@ def cmd_demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_digest(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.digest import digest_scenarios, format_digest, run_digest
+
+    d = run_digest(workers=a.workers, duration_s=a.duration)
+    print(format_digest(d, len(digest_scenarios(a.duration))))
+    if a.json:
+        _write_json(a.json, d)
+    return 0
+
+
 def cmd_bench_view(a: argparse.Namespace) -> int:
     from oracle_radar.bench.view import format_view, run_view
 
@@ -2026,6 +2036,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=2)
     s.add_argument("--json", help="also write every sequence's scores as JSON to this file")
     s.set_defaults(func=cmd_bench_modules)
+    s = b.add_parser(
+        "digest",
+        help="fingerprints (SHA-256) of the fusion center's outputs under many settings: "
+        "a change that prints the same lines computed the same thing bit for bit",
+    )
+    s.add_argument("--duration", type=float, default=20.0, help="seconds per sequence (20)")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the digests as JSON to this file")
+    s.set_defaults(func=cmd_bench_digest)
     s = b.add_parser(
         "view", help="the live view left open in headless Chromium: keeping up, memory"
     )
