@@ -273,7 +273,7 @@ def test_fusion_settings_replace_our_methods_defaults_not_the_papers() -> None:
     """``oracle bench accuracy --consistency-check`` reaches our association's methods
     through ``method_config``; the paper's association keeps its own settings."""
     from oracle_radar.bench.fusion import METHODS, method_config
-    from oracle_radar.fusion.center import CONSISTENCY_GATE, FusionConfig
+    from oracle_radar.fusion.config import CONSISTENCY_GATE, FusionConfig
 
     assert FusionConfig().consistency_gate is None  # off by default
     on = {"consistency_gate": CONSISTENCY_GATE}

@@ -284,7 +284,7 @@ def test_the_consistency_check_is_off_unless_asked_for(command) -> None:
     turns on the check the fusion center leaves off by default, with its gate."""
     from oracle_radar.cli import _consistency, build_parser
     from oracle_radar.fusion import FusionConfig
-    from oracle_radar.fusion.center import CONSISTENCY_GATE
+    from oracle_radar.fusion.config import CONSISTENCY_GATE
 
     parser = build_parser()
     assert FusionConfig().consistency_gate is None

@@ -15,7 +15,7 @@ from scipy.stats import chi2
 from conftest import run_oracle
 from oracle_radar.filters.kalman import kf_predict, kf_update
 from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
-from oracle_radar.fusion.center import CONSISTENCY_GATE as CHECK
+from oracle_radar.fusion.config import CONSISTENCY_GATE as CHECK
 from oracle_radar.fusion.rules import fuse_ci, fuse_decorrelated, fuse_independent
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
@@ -430,7 +430,7 @@ def test_any_stream_of_broken_messages_never_crashes_or_corrupts_the_center(data
         if data.draw(st.booleans()):
             out += c.step(t + data.draw(st.floats(-0.1, 0.3)))
     out += c.flush()
-    for covs, states in [(o.covs, o.states) for o in out] + [(c.cC, c.cx)]:
+    for covs, states in [(o.covs, o.states) for o in out] + [(c.tracks.C, c.tracks.x)]:
         assert np.isfinite(states).all() and np.isfinite(covs).all()
         if len(covs):
             assert np.allclose(covs, covs.mT, atol=1e-9)
@@ -448,10 +448,10 @@ def test_radar_restart_with_reused_ids_forgets_its_memory(rng) -> None:
     center.push(_track("a", 17 * T - 0.02, 1, np.array([1.0, 2.0, 0, 0]), C, frame=116))
     assert center.stats.restarts == 0 and center.stats.late == 0
     center.step(20 * T)
-    assert len(center.mkey) == 1
+    assert len(center.memory.key) == 1
     # the frame counter starts again while the clock goes on: a restart
     center.push(_track("a", 20 * T - 0.005 + T, 1, np.array([4.0, 0.5, 0, 0]), C, frame=1))
-    assert center.stats.restarts == 1 and len(center.mkey) == 0
+    assert center.stats.restarts == 1 and len(center.memory.key) == 0
 
 
 def test_fusion_beats_the_best_single_radar_on_a_crowded_scene() -> None:
@@ -976,7 +976,7 @@ def test_a_track_only_one_radar_sees_outside_the_shared_area_is_not_reported() -
     assert errs[:, 0].max() < 0.05  # the person, also beyond x = 2 m
     assert (errs[:, 1] > 2).all()  # never the ghost
     assert center.stats.outside_shared > 40
-    assert 1 in center.cid and 2 in center.cid  # the ghost is still tracked
+    assert 1 in center.tracks.id and 2 in center.tracks.id  # the ghost is still tracked
     plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T, shared_margin_m=None))
     assert _lane_errors(plain[-10:], (-3.0,)).max() < 0.05
 
@@ -989,13 +989,14 @@ def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
     msgs = _three_abreast(50)
     poses = {r: Pose2D() for r in "abc"}
     _, center = fuse_messages(msgs, poses, FusionConfig(slot_s=10 * T, consistency_gate=CHECK))
-    assert center.strike_n == 3 and center.stats.ejected > 0
+    assert center.consistency.strike_n == 3 and center.stats.ejected > 0
     _, center = fuse_messages(
         msgs, poses, FusionConfig(slot_s=10 * T, consistency_gate=CHECK, consistency_s=10.0)
     )
-    assert center.strike_n == 6 and center.stats.ejected == 0
-    assert FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T)).strike_n == 6
-    assert FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=T / 5)).strike_n == 6
+    assert center.consistency.strike_n == 6 and center.stats.ejected == 0
+    for slot_s in (T, T / 5):
+        check = FusionCenter({"a": Pose2D()}, FusionConfig(slot_s=slot_s, consistency_gate=CHECK))
+        assert check.consistency.strike_n == 6
 
 
 def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp_path) -> None:
@@ -1097,17 +1098,17 @@ def test_a_pose_change_forgets_that_radars_memories_only() -> None:
     for m in sorted(sim.messages, key=lambda m: m.t)[:40]:
         center.push(m)
     center.step(max(m.t for m in sim.messages[:40]) - 2 * T)
-    radars = set((center.mkey >> 32).tolist())
+    radars = set((center.memory.key >> 32).tolist())
     assert {0, 2} <= radars
-    before = {k: t for k, t in zip(center.mkey.tolist(), center.mfused_t.tolist(), strict=True)}
+    before = {k: t for k, t in zip(center.memory.key.tolist(), center.memory.fused_t.tolist(), strict=True)}
     m = center.set_pose("r3", Pose2D(1.0, 2.0, 0.5))
     assert m == center.m
     center.step(center.tau(m) + center.config.max_latency_s)
     # r3's memories are only those its tracks of slot m made; the others' were kept
-    r3 = (center.mkey >> 32) == 2
-    assert (center.mfused_t[r3] == center.tau(m)).all()
+    r3 = (center.memory.key >> 32) == 2
+    assert (center.memory.fused_t[r3] == center.tau(m)).all()
     others = {k for k in before if k >> 32 != 2}
-    assert others <= set(center.mkey.tolist())
+    assert others <= set(center.memory.key.tolist())
     assert any(k >> 32 == 2 and t < center.tau(m) for k, t in before.items())
     assert center.poses["r3"] == Pose2D(1.0, 2.0, 0.5)
     with pytest.raises(ValueError, match="unknown radar 'r9'"):
@@ -1179,7 +1180,7 @@ def test_a_wall_reflection_both_radars_see_is_not_reported_nor_widens_the_shared
     assert center.stats.mirrored > 30
     from oracle_radar.filters.kernels import outside_by
 
-    assert outside_by(center._shared.equations, np.array([[-1.0, 3.0]]))[0] > 0.5
+    assert outside_by(center.shared_area.hull.equations, np.array([[-1.0, 3.0]]))[0] > 0.5
     plain, _ = fuse_messages(msgs, radars, FusionConfig(slot_s=T, mirror_s=None))
     assert (_lane_errors_x(plain, (-1.0,))[40:, 0] < 0.05).all()
 

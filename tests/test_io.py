@@ -775,7 +775,7 @@ def test_a_site_file_is_read_with_rooms_zones_and_an_anchor_and_errors_name_the_
 
 def test_a_boundary_of_several_rooms_reports_tracks_in_any_of_them() -> None:
     from oracle_radar.fusion import FusionConfig
-    from oracle_radar.fusion.center import boundary_polygons
+    from oracle_radar.fusion.config import boundary_polygons
 
     rooms = [[[0, 0], [4, 0], [4, 3], [0, 3]], [[4, 0], [9, 0], [9, 2], [4, 2]]]
     cfg = FusionConfig(slot_s=0.1, boundary=rooms)

@@ -926,7 +926,7 @@ def _fusion_settings(pairs: Sequence[str]) -> dict:
 
 def _consistency(a: argparse.Namespace) -> dict | None:
     """The FusionConfig settings of ``--consistency-check`` (None: the defaults)."""
-    from oracle_radar.fusion.center import CONSISTENCY_GATE
+    from oracle_radar.fusion.config import CONSISTENCY_GATE
 
     return {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
 

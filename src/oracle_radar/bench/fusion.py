@@ -19,7 +19,7 @@ from oracle_radar.bench.parallel import flat_map
 from oracle_radar.calibration import Calibrator
 from oracle_radar.calibration.calibrator import median_frame_period
 from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
-from oracle_radar.fusion.center import CONSISTENCY_GATE
+from oracle_radar.fusion.config import CONSISTENCY_GATE
 from oracle_radar.metrics.clear import clear_mot, frames_from_messages
 from oracle_radar.metrics.evaluate import evaluate_in_world
 from oracle_radar.sim.cache import cached_simulate

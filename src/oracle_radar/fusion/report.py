@@ -1,0 +1,170 @@
+"""Which confirmed central tracks a slot reports: a chain of filters, each taking some off.
+
+Every track stays tracked whatever the filters say (a track not reported in one slot keeps
+its id and is reported again once they let it through). In order:
+
+1. :class:`Unfed` and duplicates: a track no radar fed for ``unfed_report_s``; the younger
+   of two closer than ``suppress_distance_m`` that no radar fed both of (one person);
+2. :class:`MirrorImages`: a wall reflection's ghost, told by geometry (``mirror_s``);
+3. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
+   outside the area the radars share (learned as the run goes);
+4. :class:`Boundary`: a track outside the room's walls or the floor plan's rooms.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from oracle_radar.filters import kernels
+from oracle_radar.fusion.ghosts import MirrorWatch
+from oracle_radar.fusion.region import inside
+
+if TYPE_CHECKING:
+    from oracle_radar.fusion.center import FusionCenter
+
+#: The grid (m) on which the area the radars share is remembered.
+SHARED_CELL_M = 0.25
+
+
+class Unfed:
+    """The first filter: the confirmed tracks, less those unfed for ``unfed_s`` (None: no
+    limit) and the younger of two closer than ``suppress_m`` (0: none) unless one radar fed
+    both in the deletion window (``veto``)."""
+
+    def __init__(self, unfed_s: float | None, suppress_m: float | None, veto: bool) -> None:
+        self.unfed_s = -1.0 if unfed_s is None else float(unfed_s)
+        self.suppress_m = float(suppress_m or 0.0)
+        self.veto = bool(veto)
+
+    def __call__(self, fc: FusionCenter, m: int, c: np.ndarray | None) -> np.ndarray:
+        tr = fc.tracks
+        c, n_unfed, n_shadow = kernels.report_mask(
+            tr.conf,
+            tr.fed,
+            tr.age,
+            np.ascontiguousarray(tr.x[:, :2]),
+            m,
+            fc.T,
+            self.unfed_s,
+            max(0, fc.m - fc.keep_n),
+            self.suppress_m,
+            self.veto,
+        )
+        fc.stats.unfed += n_unfed
+        fc.stats.suppressed += n_shadow
+        return c
+
+
+class MirrorImages:
+    """Tracks that have been the mirror image of an older track across one line for
+    ``mirror_s``, with no radar feeding either beyond it (:class:`MirrorWatch`)."""
+
+    def __init__(self, watch: MirrorWatch) -> None:
+        self.watch = watch
+
+    def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
+        tr = fc.tracks
+        since = max(0, fc.m - fc.keep_n)
+        ghost = self.watch.update(m, tr.id, tr.x, tr.C, tr.age, tr.conf, tr.fed, since)
+        if ghost.any():
+            fc.stats.mirrored += int((ghost & c).sum())
+            c = c & ~ghost
+        return c
+
+
+class SharedArea:
+    """Tracks that only one radar has ever fed (in the deletion window of every slot) and
+    that lie further than ``margin_m`` outside the area the radars share: the convex hull of
+    the places (:data:`SHARED_CELL_M` cells) where two or more radars fed one confirmed
+    track, learned as the run goes (in its first deletion window from every confirmed
+    track: a warm-up). One radar alone sees a wall reflection's ghost behind the wall, where
+    no two radars ever agree on anyone. With a :class:`MirrorWatch` (``mirror``) a track's
+    places widen the area only once it has gone ``mirror_s`` without being a mirror image:
+    two radars may see an image at once before it is recognised."""
+
+    def __init__(self, margin_m: float, mirror: MirrorWatch | None) -> None:
+        self.margin_m, self.mirror = margin_m, mirror
+        self.hull: ConvexHull | None = None  # None until two radars first share a track
+        self._pending: list = []  # (slot, ids, positions) kept back from the area
+
+    def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
+        lone = self._outside(fc, c)
+        fc.stats.outside_shared += int(lone.sum())
+        return c & ~lone
+
+    def _outside(self, fc: FusionCenter, c: np.ndarray) -> np.ndarray:
+        tr = fc.tracks
+        # (fed is -1 for a radar that never fed the track: not recent in the first slots)
+        warm = fc.m < fc.keep_n and len(fc.poses) >= 2
+        hull = self.hull
+        shared, lone, pts = kernels.shared_cells(
+            np.ascontiguousarray(tr.x[:, :2]),
+            c,
+            tr.fed,
+            max(0, fc.m - fc.keep_n),
+            warm,
+            SHARED_CELL_M,
+            np.zeros((0, 3)) if hull is None else hull.equations,
+        )
+        if self.mirror is not None and not warm:
+            pts, shared = self._delayed_cells(fc, shared)
+        if len(pts):  # a cell's corners always span an area; only those outside widen it
+            if hull is not None:
+                pts = np.concatenate([hull.points[hull.vertices], pts])
+            self.hull = ConvexHull(pts)
+        tr.shared |= shared
+        lone &= ~tr.shared
+        if self.hull is None or not lone.any():
+            return np.zeros(len(c), dtype=bool)
+        idx = np.flatnonzero(lone)
+        out = np.zeros(len(c), dtype=bool)
+        xy = np.ascontiguousarray(tr.x[idx, :2])
+        out[idx] = kernels.outside_by(self.hull.equations, xy) > self.margin_m
+        return out
+
+    def _delayed_cells(self, fc: FusionCenter, shared: np.ndarray):
+        """The shared tracks ``shared`` of this slot kept back for ``mirror_s``: returns the
+        corners of the grid cells of those kept back that long whose track has not been a
+        mirror image since and that lie outside the shared area, and which of the current
+        tracks have been kept back that long (they count as shared)."""
+        tr, mw = fc.tracks, self.mirror
+        idx = np.flatnonzero(shared)
+        if len(idx):
+            self._pending.append((fc.m, tr.id[idx].tolist(), tr.x[idx, :2].copy()))
+        xy, done = [], set()
+        while self._pending and self._pending[0][0] <= fc.m - mw.need:
+            _, ids, pos = self._pending.pop(0)
+            ok = [k for k, i in enumerate(ids) if i not in mw.ever_]
+            if ok:
+                xy.append(pos[ok])
+                done.update(ids[k] for k in ok)
+        now = np.zeros(len(shared), dtype=bool)
+        if not done:
+            return np.zeros((0, 2)), now
+        for k, i in enumerate(tr.id.tolist()):
+            now[k] = i in done
+        g = np.floor(np.concatenate(xy) / SHARED_CELL_M)
+        pts = np.concatenate([g + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
+        if self.hull is not None:  # only corners outside the area widen it
+            pts = pts[kernels.outside_by(self.hull.equations, pts) > 1e-9]
+        return pts, now
+
+
+class Boundary:
+    """Tracks outside every polygon of ``polygons`` (the room's walls, a floor plan's
+    rooms; central frame)."""
+
+    def __init__(self, polygons: list[np.ndarray]) -> None:
+        self.polygons = polygons
+
+    def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
+        shown = np.flatnonzero(c)
+        xy = fc.tracks.x[shown, :2]
+        out = shown[~np.any([inside(xy, p) for p in self.polygons], axis=0)]
+        fc.stats.outside += len(out)
+        c = c.copy()  # c may be the tracks' own conf column
+        c[out] = False
+        return c
