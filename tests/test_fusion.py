@@ -1100,7 +1100,10 @@ def test_a_pose_change_forgets_that_radars_memories_only() -> None:
     center.step(max(m.t for m in sim.messages[:40]) - 2 * T)
     radars = set((center.memory.key >> 32).tolist())
     assert {0, 2} <= radars
-    before = {k: t for k, t in zip(center.memory.key.tolist(), center.memory.fused_t.tolist(), strict=True)}
+    before = {
+        k: t
+        for k, t in zip(center.memory.key.tolist(), center.memory.fused_t.tolist(), strict=True)
+    }
     m = center.set_pose("r3", Pose2D(1.0, 2.0, 0.5))
     assert m == center.m
     center.step(center.tau(m) + center.config.max_latency_s)
@@ -1122,7 +1125,7 @@ def test_the_compiled_fusion_is_the_numpy_fusion_to_the_bit(monkeypatch, associa
     """The compiled sensor-to-center fusion (kernels.fuse_and_remember) against the NumPy
     path it stands in for (taken when a repair is due; here forced for every slot): the same
     central tracks, states and covariances, bit for bit, and the same counters."""
-    from oracle_radar.filters import kernels
+    from oracle_radar.fusion import kernels
 
     sim, poses = _sim_messages(seed=4, n=3, duration=10.0)
     cfg = FusionConfig(slot_s=1 / 15, association=association)
@@ -1178,7 +1181,7 @@ def test_a_wall_reflection_both_radars_see_is_not_reported_nor_widens_the_shared
     assert (lanes[1:, 0] < 0.05).all()  # the person, always (from the first slot with data)
     assert (lanes[45:, 1] > 1.0).all()  # not the image, from half a second after it began
     assert center.stats.mirrored > 30
-    from oracle_radar.filters.kernels import outside_by
+    from oracle_radar.fusion.kernels import outside_by
 
     assert outside_by(center.shared_area.hull.equations, np.array([[-1.0, 3.0]]))[0] > 0.5
     plain, _ = fuse_messages(msgs, radars, FusionConfig(slot_s=T, mirror_s=None))

@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from oracle_radar.filters import kernels
+from oracle_radar.association import kernels as association_kernels
+from oracle_radar.calibration import kernels as calibration_kernels
+from oracle_radar.filters import linalg
 from oracle_radar.filters.kalman import kf_predict
+from oracle_radar.fusion import kernels as fusion_kernels
 from oracle_radar.models.motion import cv_process_noise, cv_transition
 
 
@@ -40,7 +43,7 @@ def test_eig_range_matches_lapack(rng) -> None:
     M[::11] = np.diag([1.0, 1.0, 1e-12, 3.0])  # nearly singular and already diagonal
     W = np.empty((4, 4))
     for A in M:
-        lo, hi = kernels.eig_range(A, W)
+        lo, hi = linalg.eig_range(A, W)
         w = scipy.linalg.eigvalsh(A)
         scale = np.abs(w).max()
         assert abs(lo - w[0]) <= 1e-13 * scale
@@ -49,7 +52,7 @@ def test_eig_range_matches_lapack(rng) -> None:
 
 def test_inverse_matches_numpy(rng) -> None:
     C = np.concatenate([_spd(rng, 200), _cv_cov(rng, 200)])
-    P = kernels.inv_sym(C)
+    P = linalg.inv_sym(C)
     ref = np.linalg.inv(C)
     ref = 0.5 * (ref + ref.mT)
     scale = np.abs(ref).max(axis=(1, 2), keepdims=True)
@@ -66,7 +69,7 @@ def test_repair_flags_match_eigvalsh(rng) -> None:
     C[5, 0, 0] = np.nan
     for scale_free in (True, False):
         for c_max in (50.0, -1.0):
-            Cs, bad_pd, bad_cond, n_bad = kernels.needs_repair(C, c_max, scale_free, 1e-9)
+            Cs, bad_pd, bad_cond, n_bad = linalg.needs_repair(C, c_max, scale_free, 1e-9)
             assert n_bad == (bad_pd | bad_cond).sum()
             np.testing.assert_array_equal(Cs, 0.5 * (C + C.mT))
             finite = np.isfinite(C).all(axis=(1, 2))
@@ -98,17 +101,17 @@ def test_the_shortcuts_past_the_eigenvalues_never_decide_otherwise(rng) -> None:
     for c_max in (50.0, 5.0, -1.0):
         for M in R:
             w = np.linalg.eigvalsh(M)
-            if kernels._surely_well_conditioned(M, c_max, 1e-9):
+            if linalg._surely_well_conditioned(M, c_max, 1e-9):
                 took_g += 1
                 assert w[0] > 1e-9 * max(np.abs(w).max(), 1.0)
                 assert c_max <= 0 or w[-1] <= c_max * w[0]
-            if c_max < 0 and kernels._cholesky_succeeds(M, W):
+            if c_max < 0 and linalg._cholesky_succeeds(M, W):
                 took_c += 1
                 assert w[0] >= -1e-9 * max(1.0, abs(w[-1]))
     assert took_g > 300 and took_c > 300
     w = np.linalg.eigvalsh(R)
     assert (w[:, 0] <= 0).sum() > 300 and (w[:, -1] > 50 * w[:, 0]).sum() > 300  # both sides
-    assert not kernels._cholesky_succeeds(np.diag([1.0, 1.0, -1e-3, 1.0]), W)
+    assert not linalg._cholesky_succeeds(np.diag([1.0, 1.0, -1e-3, 1.0]), W)
 
 
 def test_psd_mask_matches_its_definition(rng) -> None:
@@ -118,7 +121,7 @@ def test_psd_mask_matches_its_definition(rng) -> None:
     C[0, 1, 2] += 1e-3  # not symmetric
     C[1, 3, 3] = np.inf
     C[2] = 0.0  # positive semi-definite: accepted
-    ok = kernels.psd_mask(C, 1e-9)
+    ok = linalg.psd_mask(C, 1e-9)
     w = np.linalg.eigvalsh(np.where(np.isfinite(C), C, 0.0))
     ref = w[:, 0] >= -1e-9 * np.maximum(1.0, np.abs(w[:, -1]))
     ref[:2] = False
@@ -135,12 +138,12 @@ def test_valid_tracks_is_finite_bounded_and_psd(rng) -> None:
     C[3] = -C[3]
     C[4, 0, 1] += 1e-4  # not symmetric
     C[5, 1, 1] = np.inf
-    ok = kernels.valid_tracks(x, C, 1e6, 1e-9)
+    ok = linalg.valid_tracks(x, C, 1e6, 1e-9)
     ref = (
         np.isfinite(x).all(axis=1)
         & (np.abs(x) <= 1e6).all(axis=1)
         & (np.abs(C) <= 1e12).all(axis=(1, 2))
-        & kernels.psd_mask(C, 1e-9)
+        & linalg.psd_mask(C, 1e-9)
     )
     assert (ok == ref).all()
     assert not ok[:6].any() and ok[6:].all()
@@ -150,13 +153,13 @@ def test_pair_mahalanobis_matches_solve(rng) -> None:
     n = 300
     xa, xb = rng.normal(size=(n, 4)), rng.normal(size=(n, 4))
     Ca, Cb = _cv_cov(rng, n), _spd(rng, n, spread=1.0)
-    d = kernels.pair_mahalanobis(xa, Ca, xb, Cb)
+    d = linalg.pair_mahalanobis(xa, Ca, xb, Cb)
     dx = xa - xb
     ref = np.einsum("ni,ni->n", dx, np.linalg.solve(Ca + Cb, dx[..., None])[..., 0])
     np.testing.assert_allclose(d, ref, rtol=1e-9)
     # not positive definite: no distance
     bad = -np.tile(np.eye(4), (1, 1, 1))
-    assert kernels.pair_mahalanobis(xa[:1], bad, xb[:1], bad * 0.5)[0] == np.inf
+    assert linalg.pair_mahalanobis(xa[:1], bad, xb[:1], bad * 0.5)[0] == np.inf
 
 
 @pytest.mark.parametrize("dt", [0.0, 1 / 15, -0.4, 2.5])
@@ -164,7 +167,7 @@ def test_cv_predict_matches_the_textbook_kalman_prediction(rng, dt: float) -> No
     n = 40
     x, C = rng.normal(size=(n, 4)), _cv_cov(rng, n)
     steps = np.full(n, dt) * rng.uniform(0.5, 1.5, n)
-    xo, Co = kernels.cv_predict(x, C, steps, 0.7)
+    xo, Co = linalg.cv_predict(x, C, steps, 0.7)
     xr, Cr = kf_predict(x, C, cv_transition(steps), cv_process_noise(steps, 0.7))
     np.testing.assert_allclose(xo, xr, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(Co, Cr, rtol=1e-12, atol=1e-15)
@@ -180,7 +183,7 @@ def test_to_frame_and_predict_is_rotation_translation_then_prediction(rng) -> No
     t = np.column_stack([rng.normal(size=(m, 2)), np.zeros((m, 2))])
     which = rng.integers(0, m, n)
     dt = rng.uniform(0.0, 0.2, n)
-    xo, Co = kernels.to_frame_and_predict(x, C, R, t, which, dt, 0.3)
+    xo, Co = linalg.to_frame_and_predict(x, C, R, t, which, dt, 0.3)
     xr = np.einsum("nij,nj->ni", R[which], x) + t[which]
     Cr = R[which] @ C @ R[which].mT
     xr, Cr = kf_predict(xr, Cr, cv_transition(dt), cv_process_noise(dt, 0.3))
@@ -195,10 +198,10 @@ def test_scatter_add_and_matvec_match_numpy(rng) -> None:
     Pr, yr = P.copy(), y.copy()
     np.add.at(Pr, rows, dP)
     np.add.at(yr, rows, dy)
-    kernels.scatter_add(P, y, rows, dP, dy)
+    linalg.scatter_add(P, y, rows, dP, dy)
     np.testing.assert_allclose(P, Pr, rtol=1e-14)
     np.testing.assert_allclose(y, yr, rtol=1e-14)
-    np.testing.assert_allclose(kernels.matvec(P, y), (P @ y[..., None])[..., 0], rtol=1e-13)
+    np.testing.assert_allclose(linalg.matvec(P, y), (P @ y[..., None])[..., 0], rtol=1e-13)
 
 
 def _best_per_key_by_sort(keys, r, mask):
@@ -217,7 +220,7 @@ def test_best_per_key_matches_the_sort_with_ties(rng) -> None:
         keys = rng.integers(0, 30, n)
         r = rng.integers(0, 5, n).astype(float)  # many equal residuals: ties decide
         mask = rng.random(n) < 0.7
-        got = kernels.best_per_key(keys, r, mask, 30)
+        got = calibration_kernels.best_per_key(keys, r, mask, 30)
         np.testing.assert_array_equal(got, _best_per_key_by_sort(keys, r, mask))
         assert got.dtype == bool
 
@@ -241,7 +244,7 @@ def test_nearest_in_time_matches_the_sort_with_ties(rng) -> None:
         tr = np.sort(rng.integers(0, 300, int(rng.integers(1, 80)))) * 0.01
         to = np.sort(rng.integers(0, 300, int(rng.integers(1, 80)))) * 0.01
         tol = float(rng.choice([0.0, 0.01, 0.05, 1.0]))
-        got = kernels.nearest_in_time(tr, to, tol)
+        got = calibration_kernels.nearest_in_time(tr, to, tol)
         want = _nearest_in_time_by_sort(tr, to, tol)
         for g, w in zip(got, want, strict=True):
             np.testing.assert_array_equal(g, w)
@@ -265,7 +268,7 @@ def test_lsap_gives_scipys_pairs_ties_included(rng) -> None:
     for t in range(3000):
         c = _cost(rng, t - t % 3, *rng.integers(1, 7, 2))  # finite kinds only
         a, b = linear_sum_assignment(c)
-        a2, b2 = kernels.lsap(c)
+        a2, b2 = association_kernels.lsap(c)
         np.testing.assert_array_equal(a2, a)
         np.testing.assert_array_equal(b2, b)
 
@@ -299,14 +302,14 @@ def test_gated_assign_gives_the_pairs_of_scipys_assignment(rng) -> None:
 @pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 127, 128, 129, 300, 1001, 4097])
 def test_pairwise_sum_is_numpys_sum_to_the_bit(rng, n: int) -> None:
     x = np.exp(10 * rng.normal(size=n))
-    assert kernels._pairwise_sum(x, n) == x.sum()
+    assert linalg._pairwise_sum(x, n) == x.sum()
 
 
 def test_gated_costs_are_the_solved_distances_inside_the_bound(rng) -> None:
     xa, xb = rng.normal(size=(7, 4)), rng.normal(size=(9, 4))
     Ca, Cb = 0.05 * _spd(rng, 7, spread=0.5), 0.05 * _spd(rng, 9, spread=0.5)
     gate = 9.0
-    D = kernels.gated_costs(xa, Ca, xb, Cb, gate)
+    D = association_kernels.gated_costs(xa, Ca, xb, Cb, gate)
     for i in range(7):
         for j in range(9):
             dx = xa[i] - xb[j]
@@ -330,7 +333,7 @@ def test_assign_per_radar_is_an_optimal_assignment_of_each_radar(rng) -> None:
         D[rng.random((M, N)) < 0.5] = np.inf
         radar = rng.integers(0, R, N)
         taken = rng.random((M, R)) < 0.2
-        c, s = kernels.assign_per_radar(D, taken, radar, np.full(N, -1), 80.0, 0.0)
+        c, s = association_kernels.assign_per_radar(D, taken, radar, np.full(N, -1), 80.0, 0.0)
         assert len(set(s.tolist())) == len(s)
         assert len(set(zip(c.tolist(), radar[s].tolist(), strict=True))) == len(c)
         assert not taken[c, radar[s]].any() and (D[c, s] <= 80.0).all()
@@ -355,7 +358,9 @@ def test_fuse_information_is_the_information_sum(rng) -> None:
     same = np.array([True, False, True, True, False, False])
     mi = np.flatnonzero(same)  # rows of the older estimates, in pair order
     fx, fC, gx, gC = cx.copy(), cC.copy(), ax.copy(), aC.copy()
-    n = kernels.fuse_information(fx, fC, gx, gC, pc, xs, Cs, same, mx, mC, mi, -1.0, True, 1e-9)
+    n = fusion_kernels.fuse_information(
+        fx, fC, gx, gC, pc, xs, Cs, same, mx, mC, mi, -1.0, True, 1e-9
+    )
     u = np.unique(pc)
     assert n == len(u)
     inv = np.linalg.inv
@@ -377,7 +382,7 @@ def test_fuse_information_is_the_information_sum(rng) -> None:
     # an older estimate more certain than the new one leaves an indefinite precision: the
     # kernel changes nothing and says so (the caller repairs it)
     fx, fC, gx, gC = cx.copy(), cC.copy(), ax.copy(), aC.copy()
-    n = kernels.fuse_information(
+    n = fusion_kernels.fuse_information(
         fx, fC, gx, gC, pc, xs, Cs, same, mx, Cs / 50, mi, -1.0, True, 1e-9
     )
     assert n == -1
@@ -397,23 +402,23 @@ def test_sensor_tracks_is_validity_then_frame_and_prediction(rng) -> None:
     counts = np.array([3, 0, 4, 5])  # four track sets, one of them empty
     radar, lag = np.array([0, 1, 1, 0]), np.array([0.02, 0.5, 0.07, 0.0])
     which, dt = np.repeat(radar, counts), np.repeat(lag, counts)
-    ok, rk, keys, xp, Cp, var, n_bad = kernels.sensor_tracks(
+    ok, rk, keys, xp, Cp, var, n_bad = fusion_kernels.sensor_tracks(
         x, C, tids, radar, lag, counts, R, t, 1.5, 1e4, 1e-9, 50.0, True, 1e-9
     )
     np.testing.assert_array_equal(np.flatnonzero(~ok), [3, 5, 7])
     np.testing.assert_array_equal(rk, which[ok])
     np.testing.assert_array_equal(keys, (which[ok] << 32) | tids[ok])
-    xr, Cr = kernels.to_frame_and_predict(x[ok], C[ok], R, t, which[ok], dt[ok], 1.5)
+    xr, Cr = linalg.to_frame_and_predict(x[ok], C[ok], R, t, which[ok], dt[ok], 1.5)
     np.testing.assert_array_equal(xp, xr)
     np.testing.assert_array_equal(Cp, 0.5 * (Cr + Cr.mT))
     np.testing.assert_array_equal(var, C[ok, 0, 0] + C[ok, 1, 1])
-    assert n_bad == kernels.needs_repair(Cr, 50.0, True, 1e-9)[3]
+    assert n_bad == linalg.needs_repair(Cr, 50.0, True, 1e-9)[3]
 
 
 def test_close_pairs_match_numpy(rng) -> None:
     xy = rng.uniform(0, 2, size=(15, 2))
     fed = rng.integers(-1, 6, size=(15, 3))
-    a, b, both = kernels.close_pairs(xy, fed, 3, 0.5)
+    a, b, both = fusion_kernels.close_pairs(xy, fed, 3, 0.5)
     dd = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
     ii, jj = np.nonzero(dd < 0.5)
     up = ii < jj
@@ -429,7 +434,7 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
     xy = rng.uniform(-1, 5, size=(200, 2))
     eq = hull.equations
     ref = (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1)
-    np.testing.assert_allclose(kernels.outside_by(eq, xy), ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fusion_kernels.outside_by(eq, xy), ref, rtol=0, atol=1e-12)
     inside = ref <= 0
     assert inside.any() and (~inside).any()
     # shared: two or more radars fed the track since slot 5 (or warm: all); lone: exactly one
@@ -439,7 +444,7 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
     fed = rng.integers(0, 10, size=(n, 3))
     recent = (fed >= 5).sum(axis=1)
     for warm in (False, True):
-        shared, lone, pts = kernels.shared_cells(xy, c, fed, 5, warm, 0.25, eq)
+        shared, lone, pts = fusion_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, eq)
         np.testing.assert_array_equal(shared, c & ((recent >= 2) | warm))
         np.testing.assert_array_equal(lone, c & (recent == 1))
         cell = np.floor(xy[shared] / 0.25)
@@ -447,7 +452,7 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
         allc = (cell[:, None, :] + corners[None]).reshape(-1, 2) * 0.25
         out = allc[(allc @ eq[:, :2].T + eq[:, 2]).max(axis=1) > 1e-9]
         np.testing.assert_array_equal(pts, out)
-        every = kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
+        every = fusion_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
         np.testing.assert_array_equal(every, allc)
 
 
@@ -491,7 +496,7 @@ def test_manage_tracks_is_push_then_the_numpy_rules(rng) -> None:
     hits = rng.integers(0, 2**62, 300, dtype=np.int64).astype(np.uint64)
     hit = rng.random(300) < 0.5
     age, conf = rng.integers(0, 40, 300), rng.random(300) < 0.5
-    h, a, newly, dead = kernels.manage_tracks(hits, hit, age, conf, 2, 3, 2, 10)
+    h, a, newly, dead = fusion_kernels.manage_tracks(hits, hit, age, conf, 2, 3, 2, 10)
     np.testing.assert_array_equal(h, push_hits(hits, hit))
     np.testing.assert_array_equal(a, age + 1)
     ref = _mn_decide_numpy(h, a, conf, confirm_m=2, confirm_n=3, keep_m=2, keep_n=10)
@@ -501,7 +506,7 @@ def test_manage_tracks_is_push_then_the_numpy_rules(rng) -> None:
 
 
 def _report_mask_numpy(conf, fed, age, xy, m, T, unfed_s, since, dist, veto):
-    """The reporting rules in NumPy and Python (the reference of kernels.report_mask)."""
+    """The reporting rules in NumPy and Python (the reference of fusion_kernels.report_mask)."""
     c = conf.copy()
     n_unfed = 0
     if unfed_s >= 0 and c.any():
@@ -534,7 +539,7 @@ def test_report_mask_matches_the_numpy_rules(rng) -> None:
         age = rng.integers(0, 6, n)  # ties in age
         xy = rng.uniform(0, 1.5, size=(n, 2))
         args = (conf, fed, age, xy, 30, 1 / 15, [-1.0, 0.3][t % 2], 20, 0.35, bool(t % 3))
-        got, ref = kernels.report_mask(*args), _report_mask_numpy(*args)
+        got, ref = fusion_kernels.report_mask(*args), _report_mask_numpy(*args)
         np.testing.assert_array_equal(got[0], ref[0])
         assert got[1:] == ref[1:]
         held[0] += got[1]
@@ -548,7 +553,7 @@ def test_previous_associations_match_the_lookup(rng) -> None:
     mfused_t = rng.uniform(0, 1, len(mkey))
     cid = np.unique(rng.integers(0, 12, 8))
     keys = rng.integers(0, 70, 25)
-    idx, found, ci, recent = kernels.previous_associations(
+    idx, found, ci, recent = fusion_kernels.previous_associations(
         cid, mkey, mcentral, mfused_t, keys, 1.0, 0.5
     )
     for k in range(len(keys)):
@@ -567,18 +572,20 @@ def test_predict_tracks_and_gnn_assign_are_their_parts(rng) -> None:
     cx, ax, mx, xs = (rng.normal(size=(n, 4)) for n in (5, 5, 7, 6))
     cC, aC, mC, Cs = (0.05 * _spd(rng, n, spread=0.3) for n in (5, 5, 7, 6))
     mt = rng.uniform(0, 1, 7)
-    out = kernels.predict_tracks(cx, cC, ax, aC, mx, mC, mt, 0.1, 1.2, 1.5)
+    out = fusion_kernels.predict_tracks(cx, cC, ax, aC, mx, mC, mt, 0.1, 1.2, 1.5)
     ref = (
-        *kernels.cv_predict(cx, cC, np.full(5, 0.1), 1.5),
-        *kernels.cv_predict(ax, aC, np.full(5, 0.1), 1.5),
-        *kernels.cv_predict(mx, mC, 1.2 - mt, 1.5),
+        *linalg.cv_predict(cx, cC, np.full(5, 0.1), 1.5),
+        *linalg.cv_predict(ax, aC, np.full(5, 0.1), 1.5),
+        *linalg.cv_predict(mx, mC, 1.2 - mt, 1.5),
     )
     for a, b in zip(out, ref, strict=True):
         np.testing.assert_array_equal(a, b)
     radar, prev = rng.integers(0, 2, 6), rng.integers(-1, 5, 6)
-    c, s = kernels.gnn_assign(ax, aC, xs, Cs, radar, prev, 2, 80.0, 0.0)
-    D = kernels.gated_costs(ax, aC, xs, Cs, 80.0)
-    c2, s2 = kernels.assign_per_radar(D, np.zeros((5, 2), dtype=bool), radar, prev, 80.0, 0.0)
+    c, s = association_kernels.gnn_assign(ax, aC, xs, Cs, radar, prev, 2, 80.0, 0.0)
+    D = association_kernels.gated_costs(ax, aC, xs, Cs, 80.0)
+    c2, s2 = association_kernels.assign_per_radar(
+        D, np.zeros((5, 2), dtype=bool), radar, prev, 80.0, 0.0
+    )
     assert len(c) > 1
     np.testing.assert_array_equal(c, c2)
     np.testing.assert_array_equal(s, s2)
@@ -635,7 +642,7 @@ def test_mirror_pairs_match_the_definition(rng) -> None:
     feeds = rng.random((n, R)) < 0.6
     radar_xy = np.array([[0.0, 0.0], [0.0, 4.0], [3.5, 0.0]])
     args = (x, P, age, idx, feeds, radar_xy, 0.6, 6.0, 0.4, 15, 9.21)
-    got = kernels.mirror_pairs(*args)
+    got = fusion_kernels.mirror_pairs(*args)
     want = _mirror_pairs_reference(*args)
     assert len(want) >= 3  # the test exercises the images, not only the rejections
     assert len(got[0]) == len(want)
@@ -657,18 +664,22 @@ def test_warm_up_compiles_every_kernel_for_the_types_a_fusion_run_uses() -> None
     from oracle_radar.fusion import FusionConfig, fuse_messages
     from oracle_radar.sim.simulate import simulate
 
-    kernels.warm_up()
-    compiled = {
-        name: len(f.signatures)
-        for name, f in vars(kernels).items()
-        if hasattr(f, "signatures") and hasattr(f, "py_func")
+    fusion_kernels.warm_up()
+    modules = (linalg, association_kernels, fusion_kernels, calibration_kernels)
+    kernels = {
+        f"{mod.__name__}.{name}": f
+        for mod in modules
+        for name, f in vars(mod).items()
+        if hasattr(f, "signatures") and hasattr(f, "py_func") and f.__module__ == mod.__name__
     }
+    assert len(kernels) > 30
+    compiled = {name: len(f.signatures) for name, f in kernels.items()}
     sim = simulate(replace(variant("ghosts"), n_people=3, duration_s=15.0, seed=31))
     ref = sim.poses.relative_to("r1").poses
     msgs = [m for m in sim.messages if m.has_tracks]
     slots, center = fuse_messages(msgs, ref, FusionConfig(slot_s=median_frame_period(msgs)))
     assert len(slots) > 100 and center.stats.confirmed > 0
-    after = {name: len(getattr(kernels, name).signatures) for name in compiled}
+    after = {name: len(f.signatures) for name, f in kernels.items()}
     assert after == compiled, {
         k: (compiled[k], after[k]) for k in compiled if after[k] != compiled[k]
     }

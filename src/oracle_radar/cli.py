@@ -1336,7 +1336,7 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
         plot_speed,
         tracker_speed,
     )
-    from oracle_radar.filters import kernels
+    from oracle_radar.fusion import kernels
 
     # the compiled kernels load (or, in a fresh environment, compile) once per process,
     # when the first fusion center is made: timed here, never inside a fusion run

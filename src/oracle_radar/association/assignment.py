@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.association import kernels
 
 
 def assign(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -13,7 +13,7 @@ def assign(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
     Pairs above the gate (or non-finite) are infeasible. Among assignments this maximises the
     number of feasible pairs first and then minimises their total cost: infeasible entries get a
     cost larger than any sum of feasible ones, and pairs landing on them are dropped. Solved by
-    :func:`oracle_radar.filters.kernels.gated_assign`, SciPy's ``linear_sum_assignment``
+    :func:`oracle_radar.association.kernels.gated_assign`, SciPy's ``linear_sum_assignment``
     algorithm compiled (the same pairs, ties included; tested against it).
 
     Parameters

@@ -98,8 +98,8 @@ def _one(scenario) -> dict[str, str]:
         else:
             cfg = FusionConfig(slot_s=slot, **settings)
         if case.get("__boundary"):
-            corners = sim.poses.poses[ref].inverse().apply_points(
-                setup_room(scenario.setup).polygon()
+            corners = (
+                sim.poses.poses[ref].inverse().apply_points(setup_room(scenario.setup).polygon())
             )
             cfg = replace(cfg, boundary=tuple(map(tuple, corners.tolist())))
         changes = ()

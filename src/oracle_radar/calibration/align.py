@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from oracle_radar.filters.kernels import nearest_in_time
+from oracle_radar.calibration.kernels import nearest_in_time
 
 
 def align_times(

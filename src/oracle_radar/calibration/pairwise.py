@@ -48,6 +48,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from oracle_radar.calibration.align import align_times
+from oracle_radar.calibration.kernels import best_per_key
 from oracle_radar.calibration.rigid import (
     bias_residuals,
     fit_rigid,
@@ -58,7 +59,6 @@ from oracle_radar.calibration.rigid import (
     unit_vectors,
 )
 from oracle_radar.calibration.trajectories import Trajectory
-from oracle_radar.filters.kernels import best_per_key
 from oracle_radar.models.pose import Pose2D
 
 

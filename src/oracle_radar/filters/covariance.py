@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.filters import linalg
 
 
 @dataclass
@@ -130,7 +130,7 @@ def is_psd(P: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     (smallest eigenvalue >= ``-tol * max(1, |largest eigenvalue|)``) and finite."""
     P = np.asarray(P, dtype=float)
     flat = np.ascontiguousarray(P.reshape(-1, *P.shape[-2:]))
-    return kernels.psd_mask(flat, float(tol)).reshape(P.shape[:-2])
+    return linalg.psd_mask(flat, float(tol)).reshape(P.shape[:-2])
 
 
 def _needs_repair(
@@ -139,9 +139,9 @@ def _needs_repair(
     """A batch of matrices symmetrised, which of them are not positive definite (Eq. 16),
     which are PD but worse conditioned than ``c_max`` (Eq. 17-18), and how many need either:
     the extreme eigenvalues of each (of its correlation matrix when ``scale_free``), in
-    :func:`kernels.needs_repair`."""
+    :func:`linalg.needs_repair`."""
     c = -1.0 if c_max is None else float(c_max)
-    return kernels.needs_repair(np.ascontiguousarray(C, dtype=float), c, scale_free, eps)
+    return linalg.needs_repair(np.ascontiguousarray(C, dtype=float), c, scale_free, eps)
 
 
 def repair(

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.association import kernels
+from oracle_radar.filters import linalg
 from oracle_radar.fusion.rules import precision, safe
 from oracle_radar.fusion.slot import Pairs, SlotTracks
 
@@ -36,7 +37,7 @@ def gated_costs(xa, Ca, xb, Cb, gate: float) -> np.ndarray:
 def pair_mahalanobis(xa, Ca, xb, Cb) -> np.ndarray:
     """The squared Mahalanobis distance of each pair ``(xa[k], xb[k])`` on ``Ca[k] + Cb[k]``."""
     c = np.ascontiguousarray
-    return kernels.pair_mahalanobis(c(xa), c(Ca), c(xb), c(Cb))
+    return linalg.pair_mahalanobis(c(xa), c(Ca), c(xb), c(Cb))
 
 
 class GnnAssociation:

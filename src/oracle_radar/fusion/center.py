@@ -45,8 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from oracle_radar.filters import kernels
 from oracle_radar.filters.covariance import CovarianceRepairs
+from oracle_radar.fusion import kernels
 from oracle_radar.fusion.associate import GnnAssociation, PaperAssociation
 from oracle_radar.fusion.config import (
     ASSOCIATIONS,

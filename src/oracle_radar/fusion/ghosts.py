@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.fusion import kernels
 
 #: The image's velocity may differ from its person's mirrored one by this squared
 #: Mahalanobis distance (chi-square 2 at 99 %); the line of one slot's pair may lie 3 of
@@ -92,7 +92,7 @@ class MirrorWatch:
 
     def _pairs(self, m, ids, x, P, age, idx, feeds) -> None:
         """The pairs of tracks ``idx`` that are person and image this slot (compiled:
-        :func:`~oracle_radar.filters.kernels.mirror_pairs`) hold on, or begin."""
+        :func:`~oracle_radar.fusion.kernels.mirror_pairs`) hold on, or begin."""
         # the types warm_up compiled it for (a view's layout or another dtype would make
         # Numba compile it again, seconds, in the middle of a live run)
         f8, i8 = np.float64, np.int64

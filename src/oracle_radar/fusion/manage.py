@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.fusion import kernels
 
 if TYPE_CHECKING:
     from oracle_radar.fusion.center import FusionCenter

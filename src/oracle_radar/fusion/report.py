@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from oracle_radar.filters import kernels
+from oracle_radar.fusion import kernels
 from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.region import inside
 

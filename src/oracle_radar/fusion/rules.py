@@ -2,7 +2,7 @@
 
 All kernels take states ``x`` (n, 4) and covariances ``C`` (n, 4, 4) and return the fused
 ``(x, C)``. Precision ``P = C^-1`` everywhere is a compiled Gauss-Jordan inverse with partial
-pivoting (:func:`oracle_radar.filters.kernels.inv_sym`), and every result passes
+pivoting (:func:`oracle_radar.filters.linalg.inv_sym`), and every result passes
 through the PD repair and ridge regularisation of Sec. V-A when given a counter.
 
 - :func:`fuse_independent` (Eq. 12-13): ``C = (P_a + P_b)^-1``,
@@ -21,16 +21,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.filters import linalg
 from oracle_radar.filters.covariance import CovarianceRepairs, repair
 
 
 def precision(C: np.ndarray) -> np.ndarray:
     """``C^-1`` for a batch of symmetric positive-definite matrices, symmetrised (Gauss-Jordan
-    in :func:`kernels.inv_sym`)."""
+    in :func:`linalg.inv_sym`)."""
     C = np.asarray(C, dtype=float)
     flat = np.ascontiguousarray(C.reshape(-1, *C.shape[-2:]))
-    return kernels.inv_sym(flat).reshape(C.shape)
+    return linalg.inv_sym(flat).reshape(C.shape)
 
 
 def safe(

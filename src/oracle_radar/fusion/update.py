@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.filters import linalg
 from oracle_radar.filters.covariance import repair_segments
+from oracle_radar.fusion import kernels
 from oracle_radar.fusion.rules import fuse_ci, precision, safe
 from oracle_radar.fusion.slot import Pairs, SlotTracks
 
@@ -46,15 +47,15 @@ def fuse_pairs(fc: FusionCenter, s: SlotTracks, pairs: Pairs) -> None:
         mi = s.midx[ps[same]]
         Ps = precision(Cs_)
         dP = Ps.copy()
-        dy = kernels.matvec(Ps, xs_)
+        dy = linalg.matvec(Ps, xs_)
         if same.any():
             Pbar = precision(mem.C[mi])
             dP[same] -= Pbar
-            dy[same] -= kernels.matvec(Pbar, mem.x[mi])
+            dy[same] -= linalg.matvec(Pbar, mem.x[mi])
         jobs.append((tr.x, tr.C, dP, dy, "sc"))
     if tr.assoc:
         # the association filters: every pair fused as if independent
-        jobs.append((tr.ax, tr.aC, Ps, kernels.matvec(Ps, xs_), None))
+        jobs.append((tr.ax, tr.aC, Ps, linalg.matvec(Ps, xs_), None))
     if jobs:
         _add_information(fc, pc, jobs)
     _remember(fc, s, pairs)
@@ -130,10 +131,10 @@ def _add_information(fc: FusionCenter, pc, jobs) -> None:
     n = len(u)
     Pu = precision(np.concatenate([C[u] for _x, C, *_ in jobs]))
     P = Pu.copy()
-    y = kernels.matvec(Pu, np.concatenate([x[u] for x, *_ in jobs]))
+    y = linalg.matvec(Pu, np.concatenate([x[u] for x, *_ in jobs]))
     pos = np.searchsorted(u, pc)
     for k, (_x, _C, dP, dy, _site) in enumerate(jobs):
-        kernels.scatter_add(P, y, pos + k * n, np.ascontiguousarray(dP), dy)
+        linalg.scatter_add(P, y, pos + k * n, np.ascontiguousarray(dP), dy)
     for k, (*_, site) in enumerate(jobs):
         if site is not None:
             seg = slice(k * n, (k + 1) * n)
@@ -147,7 +148,7 @@ def _add_information(fc: FusionCenter, pc, jobs) -> None:
     )
     for k, (x, C, *_) in enumerate(jobs):
         Ck = Cn[k * n : (k + 1) * n]
-        x[u] = kernels.matvec(Ck, y[k * n : (k + 1) * n])
+        x[u] = linalg.matvec(Ck, y[k * n : (k + 1) * n])
         C[u] = Ck
 
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from oracle_radar.filters import kernels
+from oracle_radar.filters import linalg
 
-_MASK62 = np.uint64((1 << kernels.HISTORY_BITS) - 1)
+_MASK62 = np.uint64((1 << linalg.HISTORY_BITS) - 1)
 
 
 def push_hits(hits: np.ndarray, hit: np.ndarray) -> np.ndarray:
@@ -37,9 +37,9 @@ def mn_decide(
     keep_n: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(newly_confirmed, dead)`` masks of the m/n rules for tracks of the given ages
-    (compiled: :func:`oracle_radar.filters.kernels.mn_decide`; ``tests/test_kernels.py``
+    (compiled: :func:`oracle_radar.filters.linalg.mn_decide`; ``tests/test_kernels.py``
     holds the rules in NumPy, on :func:`count_hits`, as its reference)."""
-    return kernels.mn_decide(
+    return linalg.mn_decide(
         np.ascontiguousarray(hits, dtype=np.uint64),
         np.ascontiguousarray(age, dtype=np.int64),
         np.ascontiguousarray(confirmed, dtype=bool),

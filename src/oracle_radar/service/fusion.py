@@ -353,7 +353,7 @@ class CalibratingService:
         keep_slots: bool = True,
         frame: Callable | None = None,
     ) -> None:
-        from oracle_radar.filters import kernels
+        from oracle_radar.fusion import kernels
         from oracle_radar.fusion.center import FusionStats
 
         kernels.warm_up()  # now: its fusion center is made later, while messages arrive

@@ -261,7 +261,7 @@ def run_node(
     """Publish each message (tracked first when it has only points; ``keep_static``: see
     :func:`~oracle_radar.sensor.tracker.track_messages`) on ``oracle/radar/<name>``;
     returns how many were published."""
-    from oracle_radar.filters import kernels
+    from oracle_radar.fusion import kernels
 
     kernels.warm_up()  # now, not in the first frames: a paced replay would publish late
     n = 0

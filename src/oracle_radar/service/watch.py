@@ -80,7 +80,7 @@ def calibrate_packed(packed: dict, reference: str, radars: list[str]) -> dict | 
 def _ready_worker() -> None:
     """In the worker: import what a calibration needs and load the compiled kernels."""
     import oracle_radar.calibration  # noqa: F401
-    from oracle_radar.filters import kernels
+    from oracle_radar.fusion import kernels
 
     kernels.warm_up()
 

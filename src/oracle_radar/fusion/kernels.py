@@ -1,0 +1,554 @@
+"""Compiled steps of a fusion slot (Numba): sensor-track preparation, prediction, previous
+associations, the information-form fusion with the sensor-track memory, m/n management,
+reporting, the shared area and wall images; and :func:`warm_up`, which compiles or loads
+every kernel a fusion run uses before its first slot. The slot's steps do the NumPy path's
+arithmetic in its order (``tests/test_kernels.py``, ``oracle bench digest``)."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+from numba import njit
+
+from oracle_radar.association.kernels import assign_per_radar, gated_assign, gated_costs, gnn_assign
+from oracle_radar.calibration.kernels import best_per_key, nearest_in_time
+from oracle_radar.filters.linalg import (
+    HISTORY_BITS,
+    _stable_order,
+    cv_predict,
+    inv_sym,
+    matvec,
+    mn_decide,
+    needs_repair,
+    pair_mahalanobis,
+    psd_mask,
+    scatter_add,
+    to_frame_and_predict,
+    valid_tracks,
+)
+
+
+@njit(cache=True)
+def fuse_information(cx, cC, ax, aC, pc, xs, Cs, same, mx, mC, mi, c_max, scale_free, eps):
+    """A slot's sensor-to-center fusion in information form, all pairs at once, in place:
+    each central track ``pc[k]`` of ``(cx, cC)`` gains ``P_s - P_bar`` and ``P_s x_s -
+    P_bar x_bar`` of pair ``k`` (sensor track ``(xs[k], Cs[k])``; ``P_bar`` from the
+    sensor's previous estimate, rows ``mi`` of ``(mx, mC)`` in turn, only where
+    ``same[k]``), and, when ``ax`` has rows, the association filters ``pc[k]`` of ``(ax,
+    aC)`` gain ``P_s`` and ``P_s x_s``. The central precisions are symmetrised, inverted,
+    and the covariances symmetrised, exactly as the NumPy path of :class:`FusionCenter`
+    does. The repairs of Sec. V-A are left to that path: when a central precision or a
+    fused covariance needs PD repair or ridge regularisation (``c_max <= 0``: no ridge),
+    nothing is changed and -1 returned. Returns how many tracks were fused (of each
+    kind)."""
+    o = _stable_order(pc)  # u: the central tracks fused, ascending; pos: each pair's
+    u = np.empty(pc.shape[0], dtype=np.int64)
+    pos = np.empty(pc.shape[0], dtype=np.int64)
+    n = 0
+    for k in o:
+        if n == 0 or u[n - 1] != pc[k]:
+            u[n] = pc[k]
+            n += 1
+        pos[k] = n - 1
+    J = 2 if ax.shape[0] > 0 else 1
+    R = J * n
+    X = np.empty((R, 4))
+    C = np.empty((R, 4, 4))
+    for i in range(n):
+        for a in range(4):
+            X[i, a] = cx[u[i], a]
+            if J == 2:
+                X[n + i, a] = ax[u[i], a]
+            for b in range(4):
+                C[i, a, b] = cC[u[i], a, b]
+                if J == 2:
+                    C[n + i, a, b] = aC[u[i], a, b]
+    Pu = inv_sym(C)
+    P = Pu.copy()
+    y = matvec(Pu, X)
+    Ps = inv_sym(Cs)
+    dys = matvec(Ps, xs)
+    dP = Ps.copy()
+    dy = dys.copy()
+    S = mi.shape[0]
+    if S > 0:
+        mCs = np.empty((S, 4, 4))
+        mxs = np.empty((S, 4))
+        for k in range(S):
+            for a in range(4):
+                mxs[k, a] = mx[mi[k], a]
+                for b in range(4):
+                    mCs[k, a, b] = mC[mi[k], a, b]
+        Pbar = inv_sym(mCs)
+        ybar = matvec(Pbar, mxs)
+        b = 0
+        for k in range(pos.shape[0]):
+            if same[k]:
+                for i in range(4):
+                    dy[k, i] -= ybar[b, i]
+                    for j in range(4):
+                        dP[k, i, j] -= Pbar[b, i, j]
+                b += 1
+    scatter_add(P, y, pos, dP, dy)
+    if J == 2:
+        pos2 = np.empty_like(pos)
+        for k in range(pos.shape[0]):
+            pos2[k] = pos[k] + n
+        scatter_add(P, y, pos2, Ps, dys)
+    Pn = np.empty((n, 4, 4))
+    for i in range(n):
+        for a in range(4):
+            for b in range(4):
+                Pn[i, a, b] = P[i, a, b]
+    Pc, _, _, nb = needs_repair(Pn, c_max, scale_free, eps)
+    if nb:
+        return -1
+    for i in range(n):
+        for a in range(4):
+            for b in range(4):
+                P[i, a, b] = Pc[i, a, b]
+    Cn, _, _, nb = needs_repair(inv_sym(P), c_max, scale_free, eps)
+    if nb:
+        return -1
+    xn = matvec(Cn, y)
+    for i in range(n):
+        for a in range(4):
+            cx[u[i], a] = xn[i, a]
+            if J == 2:
+                ax[u[i], a] = xn[n + i, a]
+            for b in range(4):
+                cC[u[i], a, b] = Cn[i, a, b]
+                if J == 2:
+                    aC[u[i], a, b] = Cn[n + i, a, b]
+    return n
+
+
+@njit(cache=True)
+def fuse_and_remember(
+    cx, cC, ax, aC, cid, pc, ps, xs, Cs, var, strike, midx, found, recent,
+    mx, mC, mt, mcentral, mfused_t, mvar, mstrike, tau, c_max, scale_free, eps,
+):  # fmt: skip
+    """A slot's sensor-to-center fusion by the "decorrelation" rule, in place: pair ``k``
+    fuses sensor track ``ps[k]`` (of ``xs, Cs``) into central track ``pc[k]``, with the
+    sensor's previous estimate taken out (:func:`fuse_information`) where the memory row
+    ``midx`` of that track was ``found``, fused ``recent`` -ly and into this central track
+    (id ``cid[pc[k]]``); then each pair's memory row keeps the track's state, covariance,
+    reported variance, strike count and central id, at ``tau``, when every pair's row
+    exists. Returns how many central tracks were fused (-1: a repair is due, nothing
+    changed), how many pairs were decorrelated, and whether the memory was written."""
+    K = pc.shape[0]
+    same = np.zeros(K, dtype=np.bool_)
+    n_same = 0
+    all_found = True
+    for k in range(K):
+        s = ps[k]
+        if found[s]:
+            same[k] = recent[s] and mcentral[midx[s]] == cid[pc[k]]
+        else:
+            all_found = False
+        if same[k]:
+            n_same += 1
+    mi = np.empty(n_same, dtype=np.int64)
+    b = 0
+    for k in range(K):
+        if same[k]:
+            mi[b] = midx[ps[k]]
+            b += 1
+    xk = np.empty((K, 4))
+    Ck = np.empty((K, 4, 4))
+    for k in range(K):
+        for i in range(4):
+            xk[k, i] = xs[ps[k], i]
+            for j in range(4):
+                Ck[k, i, j] = Cs[ps[k], i, j]
+    n = fuse_information(cx, cC, ax, aC, pc, xk, Ck, same, mx, mC, mi, c_max, scale_free, eps)
+    if n < 0 or not all_found:
+        return n, n_same, False
+    for k in range(K):
+        r = midx[ps[k]]
+        for i in range(4):
+            mx[r, i] = xk[k, i]
+            for j in range(4):
+                mC[r, i, j] = Ck[k, i, j]
+        mt[r] = tau
+        mcentral[r] = cid[pc[k]]
+        mfused_t[r] = tau
+        mvar[r] = var[ps[k]]
+        mstrike[r] = strike[k]
+    return n, n_same, True
+
+
+@njit(cache=True)
+def sensor_tracks(x, C, tids, radar, dt, counts, R, t, q, bound, tol, c_max, scale_free, eps):
+    """A slot's sensor tracks made ready to associate, from track sets of ``counts`` tracks
+    each (the rows of ``x``, ``C``, ``tids`` in turn), set ``i`` from radar ``radar[i]``
+    and ``dt[i]`` s before the slot: those :func:`valid_tracks` passes with an id in ``[0,
+    2**32)`` (the rest are dropped: ``ok`` says which), moved into the central frame and
+    propagated (:func:`to_frame_and_predict`), their covariances symmetrised as
+    :func:`needs_repair` does. Returns ``ok``, and of the kept tracks the radar index, the
+    memory key ``radar << 32 | id``, the states, covariances, reported position variances
+    (trace of the position block, before the move), and how many covariances need a Sec.
+    V-A repair (the caller repairs them)."""
+    n = x.shape[0]
+    r_all = np.empty(n, dtype=np.int64)
+    dt_all = np.empty(n)
+    k = 0
+    for i in range(counts.shape[0]):
+        for _ in range(counts[i]):
+            r_all[k] = radar[i]
+            dt_all[k] = dt[i]
+            k += 1
+    ok = valid_tracks(x, C, bound, tol)
+    n_ok = 0
+    for k in range(n):
+        if tids[k] < 0 or tids[k] >= 4294967296:
+            ok[k] = False
+        if ok[k]:
+            n_ok += 1
+    xk = np.empty((n_ok, 4))
+    Ck = np.empty((n_ok, 4, 4))
+    rk = np.empty(n_ok, dtype=np.int64)
+    dk = np.empty(n_ok)
+    keys = np.empty(n_ok, dtype=np.int64)
+    var = np.empty(n_ok)
+    j = 0
+    for k in range(n):
+        if not ok[k]:
+            continue
+        for a in range(4):
+            xk[j, a] = x[k, a]
+            for b in range(4):
+                Ck[j, a, b] = C[k, a, b]
+        rk[j] = r_all[k]
+        dk[j] = dt_all[k]
+        keys[j] = (r_all[k] << 32) | tids[k]
+        var[j] = C[k, 0, 0] + C[k, 1, 1]
+        j += 1
+    xp, Cp = to_frame_and_predict(xk, Ck, R, t, rk, dk, q)
+    Cs, _, _, n_bad = needs_repair(Cp, c_max, scale_free, eps)
+    return ok, rk, keys, xp, Cs, var, n_bad
+
+
+@njit(cache=True)
+def close_pairs(xy, fed, since, dist):
+    """Pairs ``(a, b)``, ``a < b``, of points ``xy`` (n, 2) closer than ``dist`` (row-major
+    order), and whether some column of ``fed`` (n, radars) holds one slot ``>= since`` for
+    both (a radar fed both tracks in one slot of the window)."""
+    n = xy.shape[0]
+    a = np.empty(n * (n - 1) // 2 if n > 1 else 0, dtype=np.int64)
+    b = np.empty_like(a)
+    both = np.zeros(a.shape[0], dtype=np.bool_)
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = xy[i, 0] - xy[j, 0]
+            dy = xy[i, 1] - xy[j, 1]
+            if np.sqrt(dx * dx + dy * dy) < dist:
+                a[k], b[k] = i, j
+                for r in range(fed.shape[1]):
+                    if fed[i, r] == fed[j, r] and fed[i, r] >= since:
+                        both[k] = True
+                k += 1
+    return a[:k], b[:k], both[:k]
+
+
+@njit(cache=True)
+def _outside_one(eq, x, y):
+    """:func:`outside_by` of the one point ``(x, y)``."""
+    out = -np.inf
+    for f in range(eq.shape[0]):
+        out = max(out, x * eq[f, 0] + y * eq[f, 1] + eq[f, 2])
+    return out
+
+
+@njit(cache=True)
+def outside_by(eq, xy):
+    """How far each point ``xy`` (n, 2) lies outside a convex hull with facet equations
+    ``eq`` (F, 3), rows ``(nx, ny, c)`` with ``n . p + c <= 0`` inside (SciPy's
+    ``ConvexHull.equations``): the largest ``n . p + c`` (m; <= 0 inside; exact off the
+    corners)."""
+    out = np.empty(xy.shape[0])
+    for i in range(xy.shape[0]):
+        out[i] = _outside_one(eq, xy[i, 0], xy[i, 1])
+    return out
+
+
+@njit(cache=True)
+def shared_cells(xy, c, fed, since, warm, cell, eq):
+    """The fusion center's shared area, one slot: of the tracks ``c`` (mask), those two or
+    more radars fed in a slot ``>= since`` (columns of ``fed``; every one of them when
+    ``warm``) are ``shared``, those exactly one radar fed are ``lone``. Returns both masks
+    and the corners of the ``cell`` m grid cells of the shared tracks' positions ``xy``
+    that lie outside the hull ``eq`` (:func:`outside_by` ``> 1e-9``; no rows: every
+    corner)."""
+    n = xy.shape[0]
+    shared = np.zeros(n, dtype=np.bool_)
+    lone = np.zeros(n, dtype=np.bool_)
+    pts = np.empty((4 * n, 2))
+    k = 0
+    for i in range(n):
+        if not c[i]:
+            continue
+        recent = 0
+        for r in range(fed.shape[1]):
+            if fed[i, r] >= since:
+                recent += 1
+        lone[i] = recent == 1
+        if not (recent >= 2 or warm):
+            continue
+        shared[i] = True
+        cx = np.floor(xy[i, 0] / cell)
+        cy = np.floor(xy[i, 1] / cell)
+        for q in range(4):
+            px, py = (cx + (q % 2)) * cell, (cy + (q // 2)) * cell
+            if eq.shape[0] == 0 or _outside_one(eq, px, py) > 1e-9:
+                pts[k, 0], pts[k, 1] = px, py
+                k += 1
+    return shared, lone, pts[:k]
+
+
+@njit(cache=True)
+def previous_associations(cid, mkey, mcentral, mfused_t, keys, tau, t_th):
+    """For each sensor track ``keys`` (n,): its row in the memory (sorted ``mkey``; ``idx``
+    and whether ``found``), the index among the central ids ``cid`` (sorted) of the central
+    track it was last fused into (-1: none, or that track is gone), and whether that
+    fusion was within ``t_th`` of ``tau`` (``recent``)."""
+    n, L, M = keys.shape[0], mkey.shape[0], cid.shape[0]
+    idx = np.searchsorted(mkey, keys)
+    found = np.zeros(n, dtype=np.bool_)
+    ci = np.full(n, -1, dtype=np.int64)
+    recent = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        i = idx[k]
+        if i < L and mkey[i] == keys[k]:
+            found[k] = True
+            recent[k] = (tau - mfused_t[i]) <= t_th
+            prev = mcentral[i]
+            if prev >= 0:
+                c = np.searchsorted(cid, prev)
+                if c < M and cid[c] == prev:
+                    ci[k] = c
+    return idx, found, ci, recent
+
+
+@njit(cache=True)
+def predict_tracks(cx, cC, ax, aC, mx, mC, mt, T, tau, q):
+    """One slot's predictions: central tracks and association filters by the slot ``T``,
+    sensor-track memories from their times ``mt`` to ``tau`` (:func:`cv_predict`)."""
+    cx, cC = cv_predict(cx, cC, np.full(cx.shape[0], T), q)
+    ax, aC = cv_predict(ax, aC, np.full(ax.shape[0], T), q)
+    mx, mC = cv_predict(mx, mC, tau - mt, q)
+    return cx, cC, ax, aC, mx, mC
+
+
+@njit(cache=True)
+def manage_tracks(hits, hit, age, confirmed, confirm_m, confirm_n, keep_m, keep_n):
+    """One slot of m/n track management: this slot's ``hit`` shifted into the histories
+    (62 slots kept), every age one up, then :func:`mn_decide`. Returns the histories, the
+    ages, and the newly confirmed and dead masks."""
+    n = hits.shape[0]
+    h = np.empty(n, dtype=np.uint64)
+    a = np.empty(n, dtype=np.int64)
+    keep = np.uint64((1 << HISTORY_BITS) - 1)
+    for i in range(n):
+        h[i] = ((hits[i] << np.uint64(1)) | np.uint64(1 if hit[i] else 0)) & keep
+        a[i] = age[i] + 1
+    newly, dead = mn_decide(h, a, confirmed, confirm_m, confirm_n, keep_m, keep_n)
+    return h, a, newly, dead
+
+
+@njit(cache=True)
+def report_mask(conf, fed, age, xy, m, T, unfed_s, since, dist, veto):
+    """Which confirmed tracks (``conf``) a slot reports, before the shared-area rule:
+    not those no radar fed (``fed``: the last slot each radar fed each track, -1 never)
+    for more than ``unfed_s`` (< 0: no such rule), nor the younger (``age``) of two
+    confirmed tracks closer than ``dist`` (<= 0: no such rule) in ``xy`` that no radar fed
+    both of in one slot ``>= since`` (with ``veto``; without, any two), taken in order of
+    the older one's age, so that a chain of three reports only its oldest. Returns the mask
+    and how many tracks each rule held back (the second of all confirmed tracks)."""
+    n = conf.shape[0]
+    c = conf.copy()
+    n_unfed = 0
+    if unfed_s >= 0.0:
+        for i in range(n):
+            if c[i]:
+                last = fed[i, 0]
+                for r in range(1, fed.shape[1]):
+                    last = max(last, fed[i, r])
+                if (m - last) * T > unfed_s:
+                    c[i] = False
+                    n_unfed += 1
+    n_shadow = 0
+    if dist > 0.0:
+        idx = np.flatnonzero(conf)
+        a, b, both = close_pairs(
+            np.ascontiguousarray(xy[idx]), np.ascontiguousarray(fed[idx]), since, dist
+        )
+        old = np.empty(a.shape[0], dtype=np.int64)
+        young = np.empty(a.shape[0], dtype=np.int64)
+        k = 0
+        for t in range(a.shape[0]):
+            if both[t] and veto:
+                continue
+            i, j = idx[a[t]], idx[b[t]]
+            if age[i] >= age[j]:
+                old[k], young[k] = i, j
+            else:
+                old[k], young[k] = j, i
+            k += 1
+        old, young = old[:k], young[:k]
+        shadow = np.zeros(n, dtype=np.bool_)
+        for t in _stable_order(-age[old]):  # pair order on ties
+            if not shadow[old[t]]:
+                shadow[young[t]] = True
+        for i in range(n):
+            if shadow[i]:
+                n_shadow += 1
+                c[i] = False
+    return c, n_unfed, n_shadow
+
+
+@njit(cache=True)
+def mirror_pairs(x, P, age, idx, feeds, radar_xy, d_min, d_max, side_m, younger, chi2_max):
+    """The fusion center's mirror-image candidates (:class:`~oracle_radar.fusion.ghosts.
+    MirrorWatch`) among the tracks ``idx`` (states ``x`` (n, 4), covariances ``P``, ages in
+    slots, ``feeds`` (n, R) which radars fed each lately, radars at ``radar_xy`` (R, 2)):
+    every pair ``d_min``-``d_max`` m apart such that no radar that feeds either stands more
+    than ``side_m`` beyond their perpendicular bisector on one track's side while one
+    stands further than that on the other's (that one is the person ``p``, the other the
+    image ``g``), the image at least ``younger`` slots younger, and the image's velocity
+    within ``chi2_max`` (squared Mahalanobis, ``M P_p M + P_g``) of the person's mirrored
+    in the line (``M = I - 2 n n^T``). Returns ``p``, ``g``, the unit normal ``n`` (k, 2)
+    from person to image, the line's offset ``c = n . (x_p + x_g) / 2`` and the standard
+    deviations of that offset and of the line's angle (rad)."""
+    K = idx.shape[0]
+    R = radar_xy.shape[0]
+    cap = K * (K - 1) // 2 if K > 1 else 0
+    po = np.empty(cap, dtype=np.int64)
+    go = np.empty(cap, dtype=np.int64)
+    no = np.empty((cap, 2))
+    co = np.empty(cap)
+    sc = np.empty(cap)
+    st = np.empty(cap)
+    k = 0
+    for u in range(K):
+        for w in range(u + 1, K):
+            a, b = idx[u], idx[w]
+            dx, dy = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1]
+            dist = np.sqrt(dx * dx + dy * dy)
+            if dist < d_min or dist > d_max:
+                continue
+            nx, ny = dx / dist, dy / dist  # from a to b
+            c = nx * (x[a, 0] + x[b, 0]) / 2 + ny * (x[a, 1] + x[b, 1]) / 2
+            seen_a = seen_b = False
+            a_side = b_side = False  # a radar clearly on a's / b's side
+            a_far = b_far = False  # a radar beyond the margin on a's / b's side
+            for r in range(R):
+                if feeds[a, r]:
+                    seen_a = True
+                if feeds[b, r]:
+                    seen_b = True
+                if not (feeds[a, r] or feeds[b, r]):
+                    continue
+                side = nx * radar_xy[r, 0] + ny * radar_xy[r, 1] - c  # > 0: b's side
+                if side < -side_m:
+                    a_side = True
+                    a_far = True
+                if side > side_m:
+                    b_side = True
+                    b_far = True
+            if not (seen_a and seen_b):
+                continue
+            if a_side and not b_far:
+                p, g, sgn = a, b, 1.0
+            elif b_side and not a_far:
+                p, g, sgn = b, a, -1.0
+            else:
+                continue
+            if age[g] > age[p] - younger:
+                continue
+            mx, my = sgn * nx, sgn * ny  # from the person to the image
+            M00, M01, M11 = 1 - 2 * mx * mx, -2 * mx * my, 1 - 2 * my * my
+            dvx = x[g, 2] - (M00 * x[p, 2] + M01 * x[p, 3])
+            dvy = x[g, 3] - (M01 * x[p, 2] + M11 * x[p, 3])
+            # S = M P_p M + P_g (velocity blocks)
+            A00, A01, A11 = P[p, 2, 2], P[p, 2, 3], P[p, 3, 3]
+            B00 = M00 * (M00 * A00 + M01 * A01) + M01 * (M00 * A01 + M01 * A11)
+            B01 = M00 * (M01 * A00 + M11 * A01) + M01 * (M01 * A01 + M11 * A11)
+            B11 = M01 * (M01 * A00 + M11 * A01) + M11 * (M01 * A01 + M11 * A11)
+            S00, S01, S11 = B00 + P[g, 2, 2], B01 + P[g, 2, 3], B11 + P[g, 3, 3]
+            det = S00 * S11 - S01 * S01
+            if det <= 0:
+                continue
+            chi2 = (S11 * dvx * dvx - 2 * S01 * dvx * dvy + S00 * dvy * dvy) / det
+            if chi2 > chi2_max:
+                continue
+            Q00 = P[p, 0, 0] + P[g, 0, 0]
+            Q01 = P[p, 0, 1] + P[g, 0, 1]
+            Q11 = P[p, 1, 1] + P[g, 1, 1]
+            vn = mx * mx * Q00 + 2 * mx * my * Q01 + my * my * Q11
+            vt = my * my * Q00 - 2 * mx * my * Q01 + mx * mx * Q11
+            po[k], go[k] = p, g
+            no[k, 0], no[k, 1] = mx, my
+            co[k] = sgn * c
+            sc[k] = 0.5 * np.sqrt(max(vn, 0.0))
+            st[k] = np.sqrt(max(vt, 0.0)) / dist
+            k += 1
+    return po[:k], go[:k], no[:k], co[:k], sc[:k], st[:k]
+
+
+@cache
+def warm_up() -> None:
+    """Compile (in a fresh environment) or load from the disk cache every kernel now, once
+    per process, so that the first fusion slot does not pay for it (a live service would
+    otherwise be late with its first slots)."""
+    C = np.tile(np.eye(4), (2, 1, 1))
+    x = np.zeros((2, 4))
+    dt = np.ones(2)
+    which = np.zeros(2, dtype=np.int64)
+    inv_sym(C)
+    needs_repair(C, 50.0, True, 1e-9)
+    needs_repair(C, -1.0, False, 1e-9)
+    psd_mask(C, 1e-9)
+    valid_tracks(x, C, 1e6, 1e-9)
+    pair_mahalanobis(x, C, x, C)
+    pair_mahalanobis(x[:, :2].copy(), C[:, :2, :2].copy(), x[:, :2].copy(), C[:, :2, :2].copy())
+    cv_predict(x, C, dt, 0.5)
+    to_frame_and_predict(x, C, C[:1].copy(), x[:1].copy(), which, dt, 0.5)
+    scatter_add(C.copy(), x.copy(), which, C, x)
+    matvec(C, x)
+    same = np.ones(2, dtype=np.bool_)
+    fuse_information(x, C, x, C, which, x, C, same, x, C, which, 50.0, True, 1e-9)
+    fuse_information(x, C, x[:0], C[:0], which, x, C, same, x, C, which, -1.0, False, 1e-9)
+    tid = np.zeros(2, dtype=np.int64)
+    f2 = which >= 0
+    for ax, c_max in ((x, 50.0), (x[:0], -1.0)):  # with and without association filters
+        m = (x.copy(), C.copy(), dt.copy(), tid.copy(), dt.copy(), dt.copy(), tid.copy())
+        fuse_and_remember(
+            x, C, ax, C[: len(ax)], tid, which, which, x, C, dt, tid, which, f2, f2, *m,
+            0.5, c_max, c_max > 0, 1e-9,
+        )  # fmt: skip
+    sensor_tracks(
+        x, C, tid, which, dt, tid + 1, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
+    )
+    close_pairs(x[:, :2].copy(), tid.reshape(2, 1).copy(), 0, 0.35)
+    D = gated_costs(x, C, x, C, 80.0)
+    gated_assign(D, 80.0)
+    assign_per_radar(D, np.zeros((2, 1), dtype=np.bool_), which, which, 80.0, 0.0)
+    sh = shared_cells(
+        x[:, :2].copy(), which >= 0, tid.reshape(2, 1).copy(), 0, True, 0.25, x[:0, :3].copy()
+    )
+    outside_by(np.ones((3, 3)), sh[2])
+    mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
+    previous_associations(which, which, which, dt, which, 0.5, 0.1)
+    gnn_assign(x, C, x, C, which, which, 1, 80.0, 0.0)
+    predict_tracks(x, C, x, C, x, C, dt, 0.1, 0.5, 0.5)
+    manage_tracks(np.zeros(2, dtype=np.uint64), which >= 0, which, which >= 0, 1, 1, 1, 10)
+    report_mask(
+        which >= 0, tid.reshape(2, 1).copy(), which, x[:, :2].copy(), 3, 0.1, 1.0, 0, 0.35, True
+    )
+    best_per_key(which, dt, which >= 0, 1)
+    nearest_in_time(dt, dt, 0.1)
+    mirror_pairs(x, C, which, which, np.ones((2, 1), dtype=np.bool_), x[:1, :2].copy(),
+                 0.6, 6.0, 0.4, 15.0, 9.21)  # fmt: skip
