@@ -678,6 +678,12 @@ def test_node_and_service_ride_out_a_broker_restart(walk, tmp_path, outage_s, ho
     from oracle_radar.service.broker import LocalBroker
 
     first = LocalBroker(tmp_path / "b")
+    if first.kind != "mosquitto":
+        first.close()
+        pytest.skip(
+            "needs mosquitto (.ci/run installs it): its persistence keeps the service's "
+            "session across a restart; amqtt lost 3-13 of 295 track sets there"
+        )
     addr, port = first.address, parse_address(first.address)[1]
     live = tmp_path / "live.csv"
     serve = _oracle_bg(
