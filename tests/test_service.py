@@ -442,7 +442,13 @@ def test_live_view_serves_page_snapshot_stats_and_events() -> None:
     view = LiveView("127.0.0.1", 0, lambda: {"accepted": 7}, radars=lambda: {"r1": {"messages": 3}})
     base = f"http://127.0.0.1:{view.port}/"
     try:
-        assert b"EventSource" in _get(base)
+        page = _get(base)
+        assert b'<script src="view.js">' in page and b'href="view.css"' in page
+        with urllib.request.urlopen(base + "view.js", timeout=5) as r:
+            assert r.headers["Content-Type"].startswith("text/javascript")
+            assert b"EventSource" in r.read()
+        with urllib.request.urlopen(base + "view.css", timeout=5) as r:
+            assert r.headers["Content-Type"].startswith("text/css") and b"canvas" in r.read()
         assert json.loads(_get(base + "stats")) == {"accepted": 7}
         assert json.loads(_get(base + "poses")) == {}
         assert json.loads(_get(base + "radars")) == {"r1": {"messages": 3}}
