@@ -1,4 +1,4 @@
-"""Gating and assignment against brute force."""
+"""Assignment against brute force (the gated costs are tested in test_kernels.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from oracle_radar.association.assignment import assign
-from oracle_radar.association.gating import innovation_mahalanobis, mahalanobis_matrix
 
 
 def _brute(cost: np.ndarray, gate: float) -> tuple[int, float]:
@@ -49,27 +48,3 @@ def test_assign_handles_empty_and_infinite() -> None:
     assert len(r) == 0
     r, c = assign(np.array([[np.inf, 0.5], [np.nan, np.inf]]), 1.0)
     assert r.tolist() == [0] and c.tolist() == [1]
-
-
-def test_mahalanobis_matrix_matches_loops(rng) -> None:
-    xa, xb = rng.normal(size=(3, 4)), rng.normal(size=(5, 4))
-    A = rng.normal(size=(3, 4, 4))
-    B = rng.normal(size=(5, 4, 4))
-    Pa = A @ np.swapaxes(A, 1, 2) + np.eye(4)
-    Pb = B @ np.swapaxes(B, 1, 2) + np.eye(4)
-    D = mahalanobis_matrix(xa, Pa, xb, Pb)
-    for i in range(3):
-        for j in range(5):
-            d = xa[i] - xb[j]
-            assert abs(D[i, j] - d @ np.linalg.inv(Pa[i] + Pb[j]) @ d) < 1e-9
-
-
-def test_innovation_mahalanobis_matches_loops(rng) -> None:
-    z, zh = rng.normal(size=(4, 2)), rng.normal(size=(3, 2))
-    A = rng.normal(size=(3, 2, 2))
-    S = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(2)
-    D = innovation_mahalanobis(z, zh, S)
-    for i in range(3):
-        for j in range(4):
-            y = z[j] - zh[i]
-            assert abs(D[i, j] - y @ np.linalg.inv(S[i]) @ y) < 1e-9

@@ -16,7 +16,7 @@ from conftest import run_oracle
 from oracle_radar.filters.kalman import kf_predict, kf_update
 from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.fusion.config import CONSISTENCY_GATE as CHECK
-from oracle_radar.fusion.rules import fuse_ci, fuse_decorrelated, fuse_independent
+from oracle_radar.fusion.rules import fuse_ci, fuse_independent
 from oracle_radar.io.recording import RadarMessage
 from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transition
 from oracle_radar.models.pose import Pose2D
@@ -30,13 +30,24 @@ def _spd(rng, n, scale=0.1):
 
 
 def test_fusion_rules_match_textbook(rng) -> None:
-    """Oracle: the paper's Eq. 12-15 with explicit inverses, pair by pair."""
+    """Oracle: the paper's Eq. 12-15 with explicit inverses, pair by pair, against what the
+    fusion center runs: Eq. 12-13 (tracks started from two radars) and the compiled
+    information-form fusion with decorrelation (Eq. 14-15) and without (pairs not fused
+    within T_th), both in one call as a slot does."""
+    from oracle_radar.fusion import kernels
+
     n = 5
     xa, xb, xbar = rng.normal(size=(3, n, 4))
     Ca, Cb = _spd(rng, n), _spd(rng, n)
     Cbar = Cb + _spd(rng, n, 0.5)  # older sensor estimate: less certain than the new one
     x, C = fuse_independent(xa, Ca, xb, Cb)
-    xd, Cd = fuse_decorrelated(xa, Ca, xb, Cb, xbar, Cbar)
+    same = np.array([True, False, True, True, False])  # fused into this track within T_th
+    xd, Cd = xa.copy(), Ca.copy()
+    idx = np.arange(n, dtype=np.int64)
+    got = kernels.fuse_information(
+        xd, Cd, xd[:0], Cd[:0], idx, xb, Cb, same, xbar, Cbar, idx[same], -1.0, False, 1e-9
+    )
+    assert got == n  # (no repair was due)
     inv = np.linalg.inv
     for i in range(n):
         Ci = inv(inv(Ca[i]) + inv(Cb[i]))
@@ -44,13 +55,11 @@ def test_fusion_rules_match_textbook(rng) -> None:
         np.testing.assert_allclose(
             x[i], Ci @ (inv(Ca[i]) @ xa[i] + inv(Cb[i]) @ xb[i]), rtol=1e-9, atol=1e-12
         )
-        Cdi = inv(inv(Ca[i]) + inv(Cb[i]) - inv(Cbar[i]))
+        Pbar, ybar = (inv(Cbar[i]), inv(Cbar[i]) @ xbar[i]) if same[i] else (0.0, 0.0)
+        Cdi = inv(inv(Ca[i]) + inv(Cb[i]) - Pbar)
         np.testing.assert_allclose(Cd[i], Cdi, rtol=1e-8, atol=1e-12)
         np.testing.assert_allclose(
-            xd[i],
-            Cdi @ (inv(Ca[i]) @ xa[i] + inv(Cb[i]) @ xb[i] - inv(Cbar[i]) @ xbar[i]),
-            rtol=1e-8,
-            atol=1e-12,
+            xd[i], Cdi @ (inv(Ca[i]) @ xa[i] + inv(Cb[i]) @ xb[i] - ybar), rtol=1e-8, atol=1e-12
         )
 
 

@@ -1,6 +1,5 @@
-"""Gating and assignment."""
+"""Data association: gated assignment (Hungarian) and its compiled kernels."""
 
 from oracle_radar.association.assignment import assign
-from oracle_radar.association.gating import mahalanobis_matrix
 
-__all__ = ["assign", "mahalanobis_matrix"]
+__all__ = ["assign"]

@@ -8,10 +8,11 @@ through the PD repair and ridge regularisation of Sec. V-A when given a counter.
 - :func:`fuse_independent` (Eq. 12-13): ``C = (P_a + P_b)^-1``,
   ``x = C (P_a x_a + P_b x_b)``: two estimates with independent errors (two sensor tracks; a
   central and a sensor track whose last fusion is older than ``T_th``).
-- :func:`fuse_decorrelated` (Eq. 14-15, information decorrelation): the central track already
-  contains the sensor's earlier estimate ``(x_bar, C_bar)``; only the new information is
-  added: ``C = (P_c + P_s - P_bar)^-1``, ``x = C (P_c x_c + P_s x_s - P_bar x_bar)``. The
-  difference of precisions can be indefinite, hence the repair.
+- information decorrelation (Eq. 14-15) is the slot's batched update
+  (:mod:`oracle_radar.fusion.update`): the central track already contains the sensor's
+  earlier estimate ``(x_bar, C_bar)``; only the new information is added: ``C = (P_c + P_s
+  - P_bar)^-1``, ``x = C (P_c x_c + P_s x_s - P_bar x_bar)``. The difference of precisions
+  can be indefinite, hence the repair.
 - :func:`fuse_ci` (covariance intersection, Julier & Uhlmann 1997): ``P = w P_a + (1-w) P_b``,
   ``x = P^-1 (w P_a x_a + (1-w) P_b x_b)`` with ``w`` minimising ``trace(P^-1)``; consistent for
   any unknown correlation between the two.
@@ -60,20 +61,6 @@ def fuse_independent(
     Pa, Pb = precision(Ca), precision(Cb)
     y = (Pa @ xa[..., None])[..., 0] + (Pb @ xb[..., None])[..., 0]
     return _from_information(Pa + Pb, y, counters, site, c_max, scale_free)
-
-
-def fuse_decorrelated(
-    xc, Cc, xs, Cs, xbar, Cbar, *, counters=None, c_max=None, site="decorrelated", scale_free=True
-):
-    """Eq. (14)-(15): central ``(xc, Cc)`` predicted to now, sensor ``(xs, Cs)`` now, and the
-    sensor's previously fused estimate ``(xbar, Cbar)`` predicted to now."""
-    Pc, Ps, Pbar = precision(Cc), precision(Cs), precision(Cbar)
-    y = (
-        (Pc @ xc[..., None])[..., 0]
-        + (Ps @ xs[..., None])[..., 0]
-        - (Pbar @ xbar[..., None])[..., 0]
-    )
-    return _from_information(Pc + Ps - Pbar, y, counters, site, c_max, scale_free)
 
 
 #: Candidate weights of covariance intersection (then refined around the best).
