@@ -1,0 +1,792 @@
+"""``oracle bench ...``: the benchmarks' commands (the reports are in :mod:`oracle_radar.bench`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from oracle_radar.cli.common import (
+    CliError,
+    _add_consistency_check,
+    _add_tracker_options,
+    _consistency,
+    _keep_static,
+    _live,
+    _refine_eps,
+    _tracker_config,
+)
+
+
+def _write_json(path: str | None, obj: object) -> None:
+    """The benchmarks' ``--json FILE``: write ``obj`` there when asked."""
+    if path:
+        Path(path).write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+
+
+def _fusion_settings(pairs: Sequence[str]) -> dict:
+    """``KEY=VALUE`` strings as :class:`FusionConfig` settings: ``none`` is None, ``true`` /
+    ``false`` booleans, then an int, a float or the text; unknown keys, and the slot and
+    rule the benchmark sets itself, are refused."""
+    import dataclasses
+
+    from oracle_radar.fusion import FusionConfig
+
+    names = {f.name for f in dataclasses.fields(FusionConfig)} - {"slot_s", "rule"}
+    out: dict = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or key not in names:
+            raise CliError(
+                f"--fusion-set {pair!r}: not KEY=VALUE with KEY a FusionConfig setting "
+                f"({', '.join(sorted(names))})"
+            )
+        low = text.strip().lower()
+        if low == "none":
+            value = None
+        elif low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        out[key] = value
+    try:
+        FusionConfig(**out)
+    except (TypeError, ValueError) as exc:
+        raise CliError(f"--fusion-set: {exc}") from None
+    return out
+
+
+def cmd_bench_calibration(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.calibration import (
+        calibration_scenarios,
+        format_calibration,
+        format_clock,
+        run_calibration_bench,
+        summarize_calibration,
+    )
+
+    scores = run_calibration_bench(
+        calibration_scenarios(
+            seeds=range(a.first_seed, a.first_seed + a.seeds), duration_s=a.duration
+        ),
+        a.workers,
+    )
+    summary = summarize_calibration(scores)
+    print(format_calibration(summary))
+    print(format_clock(summary))
+    _write_json(a.json, summary)
+    return 0
+
+
+def cmd_bench_fusion(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.calibration import calibration_scenarios
+    from oracle_radar.bench.fusion import (
+        METHODS,
+        best_single_check,
+        error_mix,
+        format_sweep,
+        format_tab2,
+        run_fusion_bench,
+        run_slot_sweep,
+        summarize_sweep,
+        summarize_tab2,
+    )
+
+    scen = calibration_scenarios(seeds=range(a.seeds), duration_s=a.duration)
+    report = {}
+    if not a.sweep_only:
+        scores = run_fusion_bench(scen, a.workers, rules=METHODS)
+        for rule in METHODS:
+            summary = summarize_tab2(scores, rule)
+            print(f"fusion rule: {rule}")
+            print(format_tab2(summary))
+            report[rule] = {f"{n}p-{k}r-{lab}": v for (n, k, lab), v in summary.items()}
+        for lab in ("GT", "SF"):
+            wins, runs = best_single_check(scores, label=lab)
+            print(
+                f"3 people, 3 radars, {lab} poses: fused MOTA above the best single radar of "
+                f"the combination in {wins} of {runs} runs"
+            )
+            report[f"beats_best_single_{lab}"] = [wins, runs]
+            mix = error_mix(scores, label=lab)
+            print(
+                f"3 people, 3 radars, {lab} poses, % of person-frames: "
+                + ", ".join(f"{k} {v:.1f}" for k, v in mix.items())
+            )
+            report[f"error_mix_{lab}"] = mix
+    if not a.no_sweep:
+        sweep = summarize_sweep(run_slot_sweep(scen, a.workers))
+        print("slot length sweep (radars r1, r2, r3, true poses):")
+        print(format_sweep(sweep))
+        report["sweep"] = {str(k): v for k, v in sweep.items()}
+    _write_json(a.json, report)
+    return 0
+
+
+def _int_list(text: str, option: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise CliError(f"{option}: not a comma-separated list of numbers: {text!r}") from None
+
+
+def cmd_bench_split(a: argparse.Namespace) -> int:
+    """`oracle bench accuracy --split NAME`: the held-out campaign on one split."""
+    from oracle_radar.bench.protocol import run_split, write_split_report
+    from oracle_radar.bench.splits import split_scenarios
+
+    baselines = () if a.no_stonesoup else ("stonesoup", "stonesoup-chernoff")
+    if baselines:
+        _need_stonesoup()
+    try:
+        scen = split_scenarios(
+            a.split,
+            trackers=tuple(a.trackers.split(",")),
+            people=_int_list(a.people, "--people"),
+            setups=_int_list(a.setups, "--setups"),
+            variants=tuple(a.variants.split(",")),
+        )
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    bad = {s.tracker_kind for s in scen} - {"ours", "plain", "firmware"}
+    if not scen or bad:
+        raise CliError("--trackers / --people / --setups / --variants select no sequence")
+    fusion = {**(_consistency(a) or {}), **_fusion_settings(a.fusion_set)}
+    res = run_split(a.split, scen, a.workers, baselines, fusion=fusion or None)
+    data = write_split_report(res, a.output, shlex.join(["oracle", *a.argv]))
+    print("\n".join(data["targets"]))
+    print(f"wrote {Path(a.output) / 'report.md'} and results.json")
+    return 0
+
+
+def _need_stonesoup() -> None:
+    try:
+        import stonesoup  # noqa: F401
+    except ImportError:
+        raise CliError(
+            "the Stone Soup baseline needs Stone Soup: "
+            "pip install '.[bench]' in the oracle-radar folder (or pass --no-stonesoup)"
+        ) from None
+
+
+def cmd_bench_accuracy(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.accuracy import paper_dataset, quick_dataset, run_accuracy
+    from oracle_radar.bench.report import write_report
+
+    if a.split is not None:
+        return cmd_bench_split(a)
+    baselines = ("naive",) if a.no_stonesoup else ("naive", "stonesoup")
+    if "stonesoup" in baselines:
+        try:
+            import stonesoup  # noqa: F401
+        except ImportError:
+            print(
+                "error: the Stone Soup baseline needs Stone Soup: "
+                "pip install '.[bench]' in the oracle-radar folder (or pass --no-stonesoup)",
+                file=sys.stderr,
+            )
+            return 2
+    if a.duration is not None and not a.duration > 0:
+        print(f"error: --duration must be > 0 s, not {a.duration:g}", file=sys.stderr)
+        return 2
+    if a.quick:
+        scen = quick_dataset(a.duration or 20.0)
+    else:
+        scen = paper_dataset(a.sequences, a.duration or 40.0)
+    if a.refine_eps is not None:
+        import dataclasses
+
+        try:
+            scen = [
+                dataclasses.replace(
+                    s,
+                    tracker=dataclasses.replace(s.tracker, refine_eps_m=_refine_eps(a.refine_eps)),
+                )
+                for s in scen
+            ]
+        except ValueError as exc:
+            print(f"error: --refine-eps: {exc}", file=sys.stderr)
+            return 2
+    fusion = {**(_consistency(a) or {}), **_fusion_settings(a.fusion_set)}
+    res = run_accuracy(scen, a.workers, baselines, fusion=fusion or None)
+    data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
+    print("\n".join(data["targets"]))
+    print(f"wrote {Path(a.output) / 'report.md'} and results.json, figures beside it")
+    return 0
+
+
+def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.baselines import tune_baselines
+
+    rows = tune_baselines(a.workers, split=a.split)
+    print("| baseline | settings | MOTA % | MOTP m | IDF1 % | runs |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        kw = ", ".join(f"{k}={v:g}" for k, v in r["settings"].items())
+        print(
+            f"| {r['baseline']} | {kw} | {r['mota']:.1f} | {r['motp_m']:.3f} | "
+            f"{r['idf1']:.1f} | {r['runs']} |"
+        )
+    _write_json(a.json, rows)
+    return 0
+
+
+def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.fusion import tune_fusion
+
+    try:
+        people = tuple(int(n) for n in a.people.split(","))
+    except ValueError:
+        raise CliError(f"--people: not a comma-separated list of numbers: {a.people!r}") from None
+    try:
+        rows = tune_fusion(a.workers, a.slot_ratio, people, a.seeds)
+    except ValueError as exc:
+        raise CliError(f"--slot-ratio / --people / --seeds: {exc}") from None
+    print("| fusion center | MOTA % | MOTP m | IDF1 % | reported ids | started | runs |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['variant']} | {r['mota']:.1f} | {r['motp_m']:.3f} | {r['idf1']:.1f} | "
+            f"{r['ids']:.1f} | {r['started']:.1f} | {r['runs']} |"
+        )
+    _write_json(a.json, rows)
+    return 0
+
+
+def cmd_bench_live(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    _live()
+    from oracle_radar.bench.live import format_live, live_latency
+    from oracle_radar.bench.speed import lab_scenario
+
+    if not a.duration > 0:
+        raise CliError("--duration must be positive")
+    lab = lab_scenario(a.duration)
+    if a.calibrate is not None and not 0 < a.calibrate < a.duration:
+        raise CliError("--calibrate must be positive and shorter than --duration")
+    r = live_latency(lab, calibrate_s=a.calibrate, secure=a.secure)
+    print(format_live(r))
+    _write_json(a.json, dataclasses.asdict(r))
+    return 0 if r.same_output else 1
+
+
+def cmd_bench_speed(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.speed import (
+        HALL_GRID,
+        calibration_speed,
+        format_fusion_speed,
+        format_peer,
+        fusion_speed,
+        hall_scenario,
+        lab_scenario,
+        peer_speed,
+        plot_speed,
+        tracker_speed,
+    )
+    from oracle_radar.fusion import kernels
+
+    # the compiled kernels load (or, in a fresh environment, compile) once per process,
+    # when the first fusion center is made: timed here, never inside a fusion run
+    t = time.perf_counter()
+    kernels.warm_up()
+    warm_s = time.perf_counter() - t
+    lab = lab_scenario()
+    rows = [fusion_speed(lab, a.repeats)]
+    for n_radars, n_people in () if a.quick else HALL_GRID:
+        rows.append(fusion_speed(hall_scenario(n_radars, n_people, a.hall_duration), a.repeats))
+    trk = tracker_speed(lab, repeats=a.repeats)
+    cal = calibration_speed(lab, a.repeats)
+    peer = None
+    if not a.no_stonesoup:
+        peer = peer_speed(lab, data_s=10.0 if a.quick else None, repeats=a.repeats)
+    lines = [
+        "## Fusion center",
+        "",
+        format_fusion_speed(rows),
+        "",
+        f"Compiled kernels ({kernels.__name__}) made ready in {warm_s:.2f} s, once per "
+        "process, before any run is timed (compiled on the first run in an environment, "
+        "loaded from its disk cache after that).",
+        "",
+        "## Per-radar tracker and calibration (the lab: 4 radars, 3 people, 40 s)",
+        "",
+        f"- per-radar tracker (DBSCAN + Kalman + m/n), radar r1: {trk.frames} frames, "
+        f"{trk.points} points in {trk.total_s:.3f} s: {trk.frames_per_s:.0f} frames/s "
+        f"({trk.frames_per_s / lab.radar.frame_rate_hz:.0f}x the radar's "
+        f"{lab.radar.frame_rate_hz:g} Hz)",
+        f"- calibration of 4 radars from 40 s of 3-person tracks: {cal:.3f} s "
+        f"(median of {a.repeats}; target <= 0.2 s)",
+    ]
+    if peer is not None:
+        lines += ["", "## The same fusion work in Stone Soup", "", format_peer(peer)]
+    text = "\n".join(lines)
+    print(text)
+    if a.output:
+        out = Path(a.output)
+        out.mkdir(parents=True, exist_ok=True)
+        command = shlex.join(["oracle", *a.argv])
+        (out / "speed.md").write_text(
+            f"# oracle-radar speed\n\nCommand: `{command}`\n\n{text}\n\n![speed](speed.png)\n"
+        )
+        plot_speed(rows, out / "speed.png")
+        from oracle_radar.bench.report import _clean, machine
+
+        data = {
+            "command": command,
+            "machine": machine(),
+            "fusion": [dataclasses.asdict(r) for r in rows],
+            "tracker": dataclasses.asdict(trk),
+            "calibration_s": cal,
+            "stonesoup": dataclasses.asdict(peer) if peer else None,
+        }
+        (out / "speed.json").write_text(json.dumps(_clean(data), indent=1))
+        print(f"wrote {out / 'speed.md'}, speed.json and speed.png", file=sys.stderr)
+    return 0
+
+
+def cmd_bench_realdata(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.realdata import fuse_real
+    from oracle_radar.io.poses import read_poses
+
+    res = fuse_real(
+        a.recording,
+        read_poses(a.poses),
+        a.picture,
+        title=f"{Path(a.recording).name}: each radar's own tracks",
+        tracker=_tracker_config(a),
+        keep_static=_keep_static(a),
+    )
+    print(json.dumps(res, indent=2))
+    if a.picture:
+        print(f"wrote {a.picture}", file=sys.stderr)
+    return 0
+
+
+def cmd_bench_digest(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.digest import digest_scenarios, format_digest, run_digest
+
+    d = run_digest(workers=a.workers, duration_s=a.duration)
+    print(format_digest(d, len(digest_scenarios(a.duration))))
+    if a.json:
+        _write_json(a.json, d)
+    return 0
+
+
+def cmd_bench_view(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.view import format_view, run_view
+
+    if not (a.minutes > 0 and a.rate > 0 and a.every > 0):
+        raise CliError("--minutes, --rate and --every must be positive")
+    try:
+        print(format_view(run_view(a.minutes, a.rate, a.every)))
+    except RuntimeError as exc:
+        raise CliError(str(exc)) from None
+    return 0
+
+
+def cmd_bench_soak(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.soak import format_soak, run_soak
+
+    if not (a.hours > 0 and a.every > 0):
+        raise CliError("--hours and --every must be positive")
+    print(format_soak(run_soak(a.hours, a.every)))
+    return 0
+
+
+def cmd_bench_zones(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.zones import format_zones, run_zones
+
+    scores = run_zones(a.split, workers=a.workers)
+    print(f"{len({s.seed for s in scores})} sequences of the {a.split} split")
+    print(format_zones(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
+def cmd_bench_realism(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.realism import (
+        format_by_kind,
+        format_table,
+        realism_scenarios,
+        run_realism,
+        summarize,
+    )
+    from oracle_radar.bench.splits import variant
+
+    base = dataclasses.replace(variant(a.variant), tracker_kind=a.tracker)
+    scen = realism_scenarios(seeds=range(a.seeds), duration_s=a.duration, base=base)
+    scores = run_realism(scen, workers=a.workers)
+    summary = summarize(scores)
+    print(format_table(summary))
+    print()
+    print(format_by_kind(scores))
+    _write_json(a.json, summary)
+    return 0
+
+
+def cmd_bench_watch(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.watch import format_watch, run_watch, watch_scenarios
+
+    scores = run_watch(
+        watch_scenarios(seeds=range(a.seeds)), workers=a.workers, turn_deg=a.turn, shift_m=a.shift
+    )
+    print(format_watch(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
+def cmd_bench_mirror(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.calibration import calibration_scenarios
+    from oracle_radar.bench.mirror import format_mirror, run_mirror
+
+    scores = run_mirror(calibration_scenarios(seeds=range(a.seeds)), workers=a.workers)
+    print(format_mirror(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
+def cmd_bench_modules(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.modules import format_modules, module_scenarios, run_modules
+
+    people = [int(v) for v in a.people.split(",")]
+    scen = module_scenarios(seeds=range(a.seeds), people=people, duration_s=a.duration)
+    if not 0 <= a.mixed <= 4:
+        raise CliError("--mixed: 0 to 4 of the setups' four radars")
+    scores = run_modules(
+        scen,
+        workers=a.workers,
+        byte_error_rate=a.byte_errors,
+        mixed=a.mixed,
+        fusion=_consistency(a),
+    )
+    print(format_modules(scores))
+    _write_json(a.json, [dataclasses.asdict(s) for s in scores])
+    return 0
+
+
+def add_watch(b) -> None:
+    """``oracle bench watch``."""
+    s = b.add_parser(
+        "watch", help="the live service's pose watch on the simulator: false alarms, a moved radar"
+    )
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x walk x people")
+    s.add_argument("--turn", type=float, default=10.0, metavar="DEG", help="r3's turn")
+    s.add_argument("--shift", type=float, default=0.2, metavar="M", help="r3's shift")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every sequence's result as JSON to this file")
+    s.set_defaults(func=cmd_bench_watch)
+
+
+def add_mirror(b) -> None:
+    """``oracle bench mirror``."""
+    s = b.add_parser(
+        "mirror",
+        help="self-calibration's check for a radar whose x axis is mirrored, on the simulator",
+    )
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x walk x people")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every calibration's result as JSON to this file")
+    s.set_defaults(func=cmd_bench_mirror)
+
+
+def add_modules(b) -> None:
+    """``oracle bench modules``."""
+    s = b.add_parser(
+        "modules",
+        help="the pipeline on simulated HLK-LD2450 modules: UART bytes to fused tracks",
+        description="Setups 1 and 2, free and parallel walks: each radar is a simulated "
+        "HLK-LD2450 (three targets a frame, 10 Hz) whose UART bytes are parsed, tracked, "
+        "self-calibrated and fused; MOTA of each module against the fused tracks.",
+    )
+    s.add_argument("--seeds", type=int, default=2, help="seeds per setup x walk x people")
+    s.add_argument("--people", default="1,2,3", help="comma-separated numbers of people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument(
+        "--byte-errors", type=float, default=1e-4, metavar="P", help="UART byte error rate"
+    )
+    s.add_argument(
+        "--mixed",
+        type=int,
+        default=0,
+        metavar="K",
+        help="the first K radars of each setup are TI-class boards (15 Hz point clouds) "
+        "among the modules",
+    )
+    _add_consistency_check(
+        s,
+        "fuse with the consistency check (as oracle fuse --consistency-check; a module "
+        "blurs two people at one range into one target, which the check is for)",
+    )
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every sequence's scores as JSON to this file")
+    s.set_defaults(func=cmd_bench_modules)
+
+
+def add_digest(b) -> None:
+    """``oracle bench digest``."""
+    s = b.add_parser(
+        "digest",
+        help="fingerprints (SHA-256) of the fusion center's outputs under many settings: "
+        "a change that prints the same lines computed the same thing bit for bit",
+    )
+    s.add_argument("--duration", type=float, default=20.0, help="seconds per sequence (20)")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the digests as JSON to this file")
+    s.set_defaults(func=cmd_bench_digest)
+
+
+def add_view(b) -> None:
+    """``oracle bench view``."""
+    s = b.add_parser(
+        "view", help="the live view left open in headless Chromium: keeping up, memory"
+    )
+    s.add_argument("--minutes", type=float, default=10.0, help="how long (10)")
+    s.add_argument("--rate", type=float, default=15.0, help="slots per second (15)")
+    s.add_argument("--every", type=float, default=60.0, metavar="S", help="probe every S s")
+    s.set_defaults(func=cmd_bench_view)
+
+
+def add_soak(b) -> None:
+    """``oracle bench soak``."""
+    s = b.add_parser(
+        "soak", help="the live service's memory over hours of simulated messages (RSS)"
+    )
+    s.add_argument("--hours", type=float, default=2.0, help="simulated hours (2)")
+    s.add_argument("--every", type=float, default=10.0, metavar="MIN", help="read RSS every MIN")
+    s.set_defaults(func=cmd_bench_soak)
+
+
+def add_zones(b) -> None:
+    """``oracle bench zones``."""
+    s = b.add_parser(
+        "zones",
+        help="zone counts and presence against the truth (3 people, radars r1-r3 "
+        "self-calibrated, on the floor plan by r1's place)",
+    )
+    s.add_argument("--split", choices=("tune", "validate", "test"), default="test")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write every zone's scores as JSON to this file")
+    s.set_defaults(func=cmd_bench_zones)
+
+
+def add_realism(b) -> None:
+    """``oracle bench realism``."""
+    s = b.add_parser("realism", help="per-radar tracker on the simulator vs the paper's 1R column")
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument(
+        "--variant",
+        choices=("classic", "real", "ghosts"),
+        default="classic",
+        help="the simulator's variant (oracle_radar.bench.splits.VARIANTS; default classic: the "
+        "model the earlier defaults were chosen on; real: the evaluation protocol's)",
+    )
+    s.add_argument(
+        "--tracker",
+        choices=("ours", "plain", "firmware"),
+        default="ours",
+        help="the per-radar tracker (plain: CV Kalman, GNN, 3-of-5; firmware: TI-like tracks)",
+    )
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the summary as JSON to this file")
+    s.set_defaults(func=cmd_bench_realism)
+
+
+def add_calibration(b) -> None:
+    """``oracle bench calibration``."""
+    s = b.add_parser("calibration", help="the paper's Tab. 1 on the simulator (old/new/ours)")
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument(
+        "--first-seed", type=int, default=0, help="repetition index of the first seed (default 0)"
+    )
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--json", help="also write the summary as JSON to this file")
+    s.set_defaults(func=cmd_bench_calibration)
+
+
+def add_fusion(b) -> None:
+    """``oracle bench fusion``."""
+    s = b.add_parser("fusion", help="the paper's Tab. 2 / Fig. 8 and Fig. 10 on the simulator")
+    s.add_argument("--seeds", type=int, default=1, help="seeds per setup x trajectory x people")
+    s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument("--no-sweep", action="store_true", help="skip the T_c / T_s sweep")
+    s.add_argument("--sweep-only", action="store_true", help="only the T_c / T_s sweep")
+    s.add_argument("--json", help="also write the results as JSON to this file")
+    s.set_defaults(func=cmd_bench_fusion)
+
+
+def add_accuracy(b) -> None:
+    """``oracle bench accuracy``."""
+    s = b.add_parser(
+        "accuracy",
+        help="the paper's campaign (Tab. 1, 2, Fig. 8, 10, 11) and peer baselines: a report",
+    )
+    s.add_argument("-o", "--output", default="oracle-report", help="report folder (oracle-report)")
+    s.add_argument(
+        "--split",
+        choices=("tune", "validate", "test"),
+        help="the held-out campaign on one split of the evaluation protocol (docs/methodology.md): "
+        "four layouts, six walks, 1-3 people, the simulator's real and ghost-heavy variants, "
+        "each per-radar tracker; every headline figure comes from --split test. Without it: "
+        "the paper's campaign on the simulated lab",
+    )
+    s.add_argument(
+        "--trackers",
+        default="ours,plain,firmware",
+        help="with --split: the per-radar trackers (ours, plain, firmware; default all)",
+    )
+    s.add_argument("--people", default="1,2,3", help="with --split: numbers of people")
+    s.add_argument("--setups", default="1,2,3,4", help="with --split: radar layouts")
+    s.add_argument("--variants", default="real,ghosts", help="with --split: simulator variants")
+    s.add_argument("--quick", action="store_true", help="two 20 s sequences (about a minute)")
+    s.add_argument("--sequences", type=int, default=55, help="sequences (default: the paper's 55)")
+    s.add_argument("--duration", type=float, help="seconds per sequence (40; with --quick 20)")
+    s.add_argument("--workers", type=int, default=2)
+    s.add_argument(
+        "--no-stonesoup", action="store_true", help="skip the Stone Soup baseline (an extra)"
+    )
+    s.add_argument(
+        "--refine-eps",
+        type=float,
+        metavar="M",
+        help="the simulated radars' tracker clusters again with this radius every cluster "
+        "wider than one person (TrackerConfig.refine_eps_m; default 0.25; 0: off)",
+    )
+    _add_consistency_check(
+        s,
+        "fuse with the check that takes a sensor track off a central track another "
+        "radar disagrees with (as oracle fuse --consistency-check; default: off; the "
+        "paper's association never has it)",
+    )
+    s.add_argument(
+        "--fusion-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a FusionConfig setting for our association's methods (repeatable; none for "
+        "None), e.g. --fusion-set gate=50 --fusion-set gate_slot_s=none: a study of a "
+        "setting on the whole campaign (the paper's association keeps its own)",
+    )
+    s.set_defaults(func=cmd_bench_accuracy)
+    for name, func, text in (
+        (
+            "tune-baselines",
+            cmd_bench_tune_baselines,
+            "choose the baselines' settings on tuning sequences (not the benchmark's)",
+        ),
+        (
+            "tune-fusion",
+            cmd_bench_tune_fusion,
+            "the fusion center's association variants on the baselines' tuning sequences",
+        ),
+    ):
+        s = b.add_parser(name, help=text)
+        s.add_argument("--workers", type=int, default=2)
+        s.add_argument("--json", help="also write the table as JSON to this file")
+        if name == "tune-baselines":
+            s.add_argument(
+                "--split",
+                choices=("tune", "validate"),
+                help="the protocol's split to tune on (3 people, the real variant, setups 1 "
+                "and 2); default: the older tuning sequences of the simulator's classic model",
+            )
+        if name == "tune-fusion":
+            s.add_argument(
+                "--slot-ratio",
+                type=float,
+                default=1.0,
+                help="slot length T_c in radar frame periods (default 1)",
+            )
+            s.add_argument(
+                "--people",
+                default="3",
+                help="numbers of people, comma-separated: 12 sequences each (default 3)",
+            )
+            s.add_argument(
+                "--seeds",
+                type=int,
+                default=1,
+                help="seeds of each: 5000+, 6000+, ... (default 1; the benchmark's are 0-1999)",
+            )
+        s.set_defaults(func=func)
+
+
+def add_realdata(b) -> None:
+    """``oracle bench realdata``."""
+    s = b.add_parser("realdata", help="fuse a real recording (no truth): track counts, picture")
+    s.add_argument("recording")
+    s.add_argument("--poses", required=True, help="poses of the recording's radars")
+    s.add_argument("--picture", help="write a PNG of per-radar and fused tracks")
+    _add_tracker_options(s)
+    s.set_defaults(func=cmd_bench_realdata)
+
+
+def add_speed(b) -> None:
+    """``oracle bench speed``."""
+    s = b.add_parser(
+        "speed", help="tracker, calibration and fusion speed, 1 to 64 radars; vs Stone Soup"
+    )
+    s.add_argument("--repeats", type=int, default=5)
+    s.add_argument(
+        "--hall-duration",
+        type=float,
+        default=10.0,
+        help="seconds simulated for the large halls (default 10)",
+    )
+    s.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the lab (4 radars, 3 people); Stone Soup on its first 10 s",
+    )
+    s.add_argument("--no-stonesoup", action="store_true", help="skip the Stone Soup comparison")
+    s.add_argument("-o", "--output", help="also write speed.md, speed.json, speed.png here")
+    s.set_defaults(func=cmd_bench_speed)
+
+
+def add_live(b) -> None:
+    """``oracle bench live``."""
+    s = b.add_parser(
+        "live", help="latency of nodes -> MQTT broker -> fusion service, lab replayed live"
+    )
+    s.add_argument(
+        "--duration", type=float, default=20.0, help="seconds of the lab replayed (default 20)"
+    )
+    s.add_argument(
+        "--calibrate",
+        type=float,
+        metavar="S",
+        help="give the service no poses: it calibrates itself from the first S seconds",
+    )
+    s.add_argument("--json", help="also write the figures as JSON here")
+    s.add_argument(
+        "--secure",
+        action="store_true",
+        help="through a mosquitto set up as oracle broker-setup writes it: an account per "
+        "radar node, the ACL, TLS (needs mosquitto and openssl)",
+    )
+    s.set_defaults(func=cmd_bench_live)
