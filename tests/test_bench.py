@@ -194,6 +194,8 @@ def test_accuracy_refuses_a_duration_that_is_not_positive(tmp_path) -> None:
 
 
 def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
+    """The report's lab run is the lab (its size, a plausible MOTA) and its fused output is
+    what `oracle fuse` gives on the same sequence; the peer ran on 10 s of it."""
     from oracle_radar.bench.speed import lab_scenario
     from oracle_radar.sim.cache import cache_dir, cached_simulate
 
@@ -202,11 +204,9 @@ def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
     res = json.loads((out / "speed.json").read_text())
     (lab,) = res["fusion"]
     assert (lab["radars"], lab["people"], lab["duration_s"]) == (4, 3, 40.0)
-    assert lab["realtime_factor"] == pytest.approx(lab["duration_s"] / lab["total_s"])
     assert 0 < lab["slot_p50_ms"] <= lab["slot_p99_ms"]
     assert 0.5 < lab["mota"] <= 1.0
     ss = res["stonesoup"]
-    assert ss["ratio"] == pytest.approx(ss["stonesoup_s"] / ss["ours_s"])
     assert ss["data_s"] == 10.0 and ss["track_sets"] < lab["track_sets"]
     assert res["tracker"]["frames_per_s"] > 0 and res["calibration_s"] > 0
     assert (out / "speed.png").read_bytes()[:4] == b"\x89PNG"

@@ -268,3 +268,76 @@ def plot_speed(rows: list[FusionSpeed], path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def speed_report(
+    *,
+    repeats: int,
+    quick: bool,
+    hall_duration_s: float,
+    stonesoup: bool,
+    output: str | None,
+    command: str,
+) -> str:
+    """``oracle bench speed``: the fusion center on the lab and (unless ``quick``) the
+    halls of :data:`HALL_GRID`, the per-radar tracker, the calibration and (with
+    ``stonesoup``) the same fusion work in Stone Soup. Returns the report (Markdown);
+    with ``output``, also writes speed.md, speed.json and speed.png there."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    from oracle_radar.fusion import kernels
+
+    # the compiled kernels load (or, in a fresh environment, compile) once per process,
+    # when the first fusion center is made: timed here, never inside a fusion run
+    t = time.perf_counter()
+    kernels.warm_up()
+    warm_s = time.perf_counter() - t
+    lab = lab_scenario()
+    rows = [fusion_speed(lab, repeats)]
+    for n_radars, n_people in () if quick else HALL_GRID:
+        rows.append(fusion_speed(hall_scenario(n_radars, n_people, hall_duration_s), repeats))
+    trk = tracker_speed(lab, repeats=repeats)
+    cal = calibration_speed(lab, repeats)
+    peer = peer_speed(lab, data_s=10.0 if quick else None, repeats=repeats) if stonesoup else None
+    lines = [
+        "## Fusion center",
+        "",
+        format_fusion_speed(rows),
+        "",
+        f"Compiled kernels made ready in {warm_s:.2f} s, once per process, before any run is "
+        "timed (compiled on the first run in an environment, loaded from its disk cache "
+        "after that).",
+        "",
+        "## Per-radar tracker and calibration (the lab: 4 radars, 3 people, 40 s)",
+        "",
+        f"- per-radar tracker (DBSCAN + Kalman + m/n), radar r1: {trk.frames} frames, "
+        f"{trk.points} points in {trk.total_s:.3f} s: {trk.frames_per_s:.0f} frames/s "
+        f"({trk.frames_per_s / lab.radar.frame_rate_hz:.0f}x the radar's "
+        f"{lab.radar.frame_rate_hz:g} Hz)",
+        f"- calibration of 4 radars from 40 s of 3-person tracks: {cal:.3f} s "
+        f"(median of {repeats}; target <= 0.2 s)",
+    ]
+    if peer is not None:
+        lines += ["", "## The same fusion work in Stone Soup", "", format_peer(peer)]
+    text = "\n".join(lines)
+    if output:
+        from oracle_radar.bench.report import _clean, machine
+
+        out = Path(output)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "speed.md").write_text(
+            f"# oracle-radar speed\n\nCommand: `{command}`\n\n{text}\n\n![speed](speed.png)\n"
+        )
+        plot_speed(rows, out / "speed.png")
+        data = {
+            "command": command,
+            "machine": machine(),
+            "fusion": [dataclasses.asdict(r) for r in rows],
+            "tracker": dataclasses.asdict(trk),
+            "calibration_s": cal,
+            "stonesoup": dataclasses.asdict(peer) if peer else None,
+        }
+        (out / "speed.json").write_text(json.dumps(_clean(data), indent=1))
+    return text

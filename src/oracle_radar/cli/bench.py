@@ -6,7 +6,6 @@ import argparse
 import json
 import shlex
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -282,77 +281,19 @@ def cmd_bench_live(a: argparse.Namespace) -> int:
 
 
 def cmd_bench_speed(a: argparse.Namespace) -> int:
-    import dataclasses
+    from oracle_radar.bench.speed import speed_report
 
-    from oracle_radar.bench.speed import (
-        HALL_GRID,
-        calibration_speed,
-        format_fusion_speed,
-        format_peer,
-        fusion_speed,
-        hall_scenario,
-        lab_scenario,
-        peer_speed,
-        plot_speed,
-        tracker_speed,
+    text = speed_report(
+        repeats=a.repeats,
+        quick=a.quick,
+        hall_duration_s=a.hall_duration,
+        stonesoup=not a.no_stonesoup,
+        output=a.output,
+        command=shlex.join(["oracle", *a.argv]),
     )
-    from oracle_radar.fusion import kernels
-
-    # the compiled kernels load (or, in a fresh environment, compile) once per process,
-    # when the first fusion center is made: timed here, never inside a fusion run
-    t = time.perf_counter()
-    kernels.warm_up()
-    warm_s = time.perf_counter() - t
-    lab = lab_scenario()
-    rows = [fusion_speed(lab, a.repeats)]
-    for n_radars, n_people in () if a.quick else HALL_GRID:
-        rows.append(fusion_speed(hall_scenario(n_radars, n_people, a.hall_duration), a.repeats))
-    trk = tracker_speed(lab, repeats=a.repeats)
-    cal = calibration_speed(lab, a.repeats)
-    peer = None
-    if not a.no_stonesoup:
-        peer = peer_speed(lab, data_s=10.0 if a.quick else None, repeats=a.repeats)
-    lines = [
-        "## Fusion center",
-        "",
-        format_fusion_speed(rows),
-        "",
-        f"Compiled kernels ({kernels.__name__}) made ready in {warm_s:.2f} s, once per "
-        "process, before any run is timed (compiled on the first run in an environment, "
-        "loaded from its disk cache after that).",
-        "",
-        "## Per-radar tracker and calibration (the lab: 4 radars, 3 people, 40 s)",
-        "",
-        f"- per-radar tracker (DBSCAN + Kalman + m/n), radar r1: {trk.frames} frames, "
-        f"{trk.points} points in {trk.total_s:.3f} s: {trk.frames_per_s:.0f} frames/s "
-        f"({trk.frames_per_s / lab.radar.frame_rate_hz:.0f}x the radar's "
-        f"{lab.radar.frame_rate_hz:g} Hz)",
-        f"- calibration of 4 radars from 40 s of 3-person tracks: {cal:.3f} s "
-        f"(median of {a.repeats}; target <= 0.2 s)",
-    ]
-    if peer is not None:
-        lines += ["", "## The same fusion work in Stone Soup", "", format_peer(peer)]
-    text = "\n".join(lines)
     print(text)
     if a.output:
         out = Path(a.output)
-        out.mkdir(parents=True, exist_ok=True)
-        command = shlex.join(["oracle", *a.argv])
-        (out / "speed.md").write_text(
-            f"# oracle-radar speed\n\nCommand: `{command}`\n\n{text}\n\n![speed](speed.png)\n"
-        )
-        plot_speed(rows, out / "speed.png")
-        from oracle_radar.bench.report import _clean, machine
-
-        data = {
-            "command": command,
-            "machine": machine(),
-            "fusion": [dataclasses.asdict(r) for r in rows],
-            "tracker": dataclasses.asdict(trk),
-            "calibration_s": cal,
-            "stonesoup": dataclasses.asdict(peer) if peer else None,
-        }
-        (out / "speed.json").write_text(json.dumps(_clean(data), indent=1))
         print(f"wrote {out / 'speed.md'}, speed.json and speed.png", file=sys.stderr)
     return 0
 
