@@ -1,4 +1,4 @@
-"""The docs are checked: the README's commands are what CI runs, its CLI reference is the
+"""The docs are checked: the README's commands are what CI runs, the CLI reference is the
 parser's, and the results page carries a command for its numbers."""
 
 from __future__ import annotations
@@ -27,9 +27,10 @@ def test_readme_demo_command_runs_the_demo() -> None:
 
 def test_cli_reference_is_current() -> None:
     sys.path.insert(0, str(ROOT / "tools"))
-    from update_readme import updated
+    from update_docs import updated
 
-    assert updated(README) == README, "run: python tools/update_readme.py"
+    page = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    assert updated(page) == page, "run: python tools/update_docs.py"
 
 
 def test_results_page_has_commands_for_its_tables() -> None:

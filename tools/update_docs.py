@@ -1,6 +1,6 @@
-"""Regenerate the CLI reference in README.md from the parser (``python tools/update_readme.py``).
+"""Regenerate docs/cli.md, the CLI reference, from the parser (``python tools/update_docs.py``).
 
-tests/test_docs.py fails when the README's reference and ``oracle --help`` disagree.
+tests/test_docs.py fails when the page and ``oracle --help`` disagree.
 """
 
 from __future__ import annotations
@@ -19,5 +19,5 @@ def updated(text: str) -> str:
 
 
 if __name__ == "__main__":
-    readme = Path(__file__).resolve().parents[1] / "README.md"
-    readme.write_text(updated(readme.read_text(encoding="utf-8")), encoding="utf-8")
+    page = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
+    page.write_text(updated(page.read_text(encoding="utf-8")), encoding="utf-8")

@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def reference_markdown(width: int = 100) -> str:
-    """The CLI reference of the README: every command's ``--help``, at a fixed width."""
+    """The CLI reference (docs/cli.md): every command's ``--help``, at a fixed width."""
     import os
 
     old = os.environ.get("COLUMNS")
