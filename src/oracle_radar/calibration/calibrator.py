@@ -255,3 +255,13 @@ def _clock_offsets(order, ref, pairs, poses) -> dict[str, float]:
     A, y, w = np.array(A), np.array(y), np.array(w)
     c, *_ = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)
     return {ref: 0.0, **{r: float(c[k]) for r, k in idx.items()}}
+
+
+def mirror_warnings(cal) -> list[str]:
+    """One line per radar the calibration found mirrored (``Calibrator.check_mirror``)."""
+    return [
+        f"{r}'s x axis looks mirrored against the other radars: its tracks with x flipped "
+        f"match {flipped} points of theirs, as they are {as_is}; its pose is not to be "
+        "trusted: check how the radar reports x (--mirror-x for an HLK-LD2450)"
+        for r, (as_is, flipped) in cal.mirrored_.items()
+    ]

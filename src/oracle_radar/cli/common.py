@@ -191,33 +191,11 @@ def _live():
     return bus
 
 
-def _mirror_warnings(cal) -> list[str]:
-    """One line per radar the calibration found mirrored (``Calibrator.check_mirror``)."""
-    return [
-        f"{r}'s x axis looks mirrored against the other radars: its tracks with x flipped "
-        f"match {flipped} points of theirs, as they are {as_is}; its pose is not to be "
-        "trusted: check how the radar reports x (--mirror-x for an HLK-LD2450)"
-        for r, (as_is, flipped) in cal.mirrored_.items()
-    ]
-
-
 def _consistency(a: argparse.Namespace) -> dict | None:
     """The FusionConfig settings of ``--consistency-check`` (None: the defaults)."""
     from oracle_radar.fusion.config import CONSISTENCY_GATE
 
     return {"consistency_gate": CONSISTENCY_GATE} if a.consistency_check else None
-
-
-def _waits_line(waits: dict[str, float], max_latency_s: float) -> str | None:
-    """The per-radar longest wait of a track set after its slot's end, against the
-    budget (what --max-latency has to cover); None without arrival times."""
-    if not waits:
-        return None
-    each = ", ".join(f"{r} {w:.3f} s" for r, w in sorted(waits.items()))
-    return (
-        f"latest arrival of a track set after its slot's end: {each} "
-        f"(a slot is fused {max_latency_s:g} s after its end: --max-latency)"
-    )
 
 
 def _max_latency(a: argparse.Namespace) -> float:

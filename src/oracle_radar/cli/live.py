@@ -17,11 +17,9 @@ from oracle_radar.cli.common import (
     _keep_static,
     _live,
     _max_latency,
-    _mirror_warnings,
     _radars,
     _ti_settings,
     _tracker_config,
-    _waits_line,
 )
 
 
@@ -100,18 +98,19 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig
-    from oracle_radar.io.poses import poses_to_dict, read_poses, write_poses
-    from oracle_radar.service.fusion import (
-        CalibratingService,
-        FusionService,
-        run_service,
-        slot_json,
-    )
+    from oracle_radar.io.poses import read_poses
+    from oracle_radar.service.serve import Serve, ServeSettings
 
     if (a.poses is None) == (a.calibrate is None):
         raise CliError("give --poses POSES.json, or --calibrate SECONDS to calibrate live")
     if not a.slot > 0:
         raise CliError("--slot must be a positive number of seconds")
+    if not a.max_ahead > 0:
+        raise CliError("--max-ahead must be a positive number of seconds")
+    if a.watch_poses is not None and not a.watch_poses > 0:
+        raise CliError("--watch-poses must be a positive number of seconds")
+    if a.adopt_poses and a.watch_poses is None:
+        raise CliError("--adopt-poses needs --watch-poses SECONDS (what finds the new pose)")
     poses = read_poses(a.poses) if a.poses else None
     site = zones = None
     if a.site:
@@ -132,6 +131,12 @@ def cmd_serve(a: argparse.Namespace) -> int:
     ):
         if path and not Path(path).parent.is_dir():
             raise CliError(f"{option} {path}: the folder {Path(path).parent} does not exist")
+    cfg = FusionConfig(
+        slot_s=a.slot,
+        max_latency_s=_max_latency(a),
+        boundary=None if site is None else _floor(site),
+        max_ahead_s=a.max_ahead,
+    )
     host, port = bus.parse_address(a.broker)
     try:
         client = bus.MqttBus(
@@ -140,21 +145,18 @@ def cmd_serve(a: argparse.Namespace) -> int:
         )  # fmt: skip
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
+    served: list[Serve] = []  # (the view may be asked before the service exists)
     view = None
     if a.web is not None:
         from oracle_radar.service.web import LiveView
-
-        def known_poses() -> dict:
-            ps = poses if poses is not None else service.poses_
-            return {} if ps is None else poses_to_dict(ps)["radars"]
 
         try:
             view = LiveView(
                 a.web_host,
                 a.web,
-                lambda: service.stats.as_dict(),
-                known_poses,
-                lambda: service.radar_status.as_dict(time.time()),
+                lambda: served[0].service.stats.as_dict() if served else {},
+                lambda: served[0].known_poses() if served else {},
+                lambda: served[0].service.radar_status.as_dict(time.time()) if served else {},
                 site=(lambda: {}) if site is None else (lambda: zones_mod.site_json(site)),
                 zones=(lambda: {}) if zones is None else zones.as_dict,
             )
@@ -162,167 +164,41 @@ def cmd_serve(a: argparse.Namespace) -> int:
             client.close()
             raise CliError(f"--web {a.web}: cannot serve on {a.web_host}:{a.web}: {exc}") from None
         print(f"live view on http://{a.web_host}:{view.port}/", flush=True)
-
-    if site is not None:  # Home Assistant finds the zones; every zone starts empty
-        for topic, body in zones_mod.discovery_messages(site):
-            client.publish(topic, body, retain=True)
-        for zone in site.zones:
-            client.publish(
-                zones_mod.zone_topic(site.name, zone), zones.payload(zone, time.time()), retain=True
-            )
-        client.publish(zones_mod.status_topic(site.name), b"online", retain=True)
-
-    def on_slot(slot) -> None:
-        body = slot_json(slot)
-        client.publish(bus.FUSED_TOPIC, body)
-        if view is not None:
-            view.publish(body)
-        if zones is not None:
-            for zone in zones.update(slot.t, slot.ids, slot.states[:, :2]):
-                client.publish(
-                    zones_mod.zone_topic(site.name, zone), zones.payload(zone, slot.t), retain=True
-                )
-
-    def on_poses(found, cal) -> None:
-        if a.poses_out:
-            write_poses(a.poses_out, found)
-        lost = "; ".join(f"{r} not placed: {why}" for r, why in cal.unreachable_.items())
-        print(
-            f"calibrated: radars {', '.join(found.names)} in the frame of {found.reference}"
-            + (f"; {lost}" if lost else ""),
-            flush=True,
-        )
-        for line in _mirror_warnings(cal):
-            print(f"oracle: warning: {line}", file=sys.stderr, flush=True)
-        if a.watch_poses is not None:  # from now on, watch the poses found
-            start_watch(found)
-            service.on_message = watching[0].saw
-
-    if not a.max_ahead > 0:
-        raise CliError("--max-ahead must be a positive number of seconds")
-    cfg = FusionConfig(
-        slot_s=a.slot,
-        max_latency_s=_max_latency(a),
-        boundary=None if site is None else _floor(site),
-        max_ahead_s=a.max_ahead,
+    settings = ServeSettings(
+        record=a.record,
+        output=a.output,
+        poses_out=a.poses_out,
+        pose_log=a.adopt_poses,
+        watch_s=a.watch_poses,
+        calibrate_s=a.calibrate,
+        reference=a.reference,
+        radars=_radars(a.radars),
+        keep_s=a.keep,
     )
-    watching: list = []  # the pose watch, once there are poses to watch
-    if a.watch_poses is not None and not a.watch_poses > 0:
-        raise CliError("--watch-poses must be a positive number of seconds")
-
-    if a.adopt_poses and a.watch_poses is None:
-        raise CliError("--adopt-poses needs --watch-poses SECONDS (what finds the new pose)")
-
-    def start_watch(p) -> None:
-        from oracle_radar.service.watch import PoseWatch
-
-        def said(drift) -> None:
-            then = "using it from the next slot" if a.adopt_poses else "recalibrate to use it"
-            print(f"oracle: warning: {drift}; {then}", file=sys.stderr, flush=True)
-            if not a.adopt_poses:
-                return
-            # the pose found is in the watch's reference radar's frame: into the service's
-            service.adopt_pose(drift.radar, p.poses[watching[0].reference].compose(drift.pose))
-            watching[0].adopt(drift)
-
-        watching.append(PoseWatch(p, every_s=a.watch_poses, on_drift=said, in_process=False))
-
-    if a.watch_poses is not None and poses is not None:
-        start_watch(poses)
-    if poses is not None:
-        service = FusionService(
-            poses.poses,
-            cfg,
-            record=a.record,
-            on_slot=on_slot,
-            on_message=watching[0].saw if watching else None,
-            pose_log=a.adopt_poses,
-            output=a.output,
-            keep_slots=False,
-        )
-        what = f"fusing radars {', '.join(poses.names)}"
-    else:
-        try:
-            service = CalibratingService(
-                cfg,
-                reference=a.reference,
-                radars=_radars(a.radars),
-                every_s=a.calibrate,
-                keep_s=a.keep,
-                record=a.record,
-                on_slot=on_slot,
-                on_poses=on_poses,
-                pose_log=a.adopt_poses,
-                output=a.output,
-                keep_slots=False,
-                frame=None if site is None else site.floor_poses,
-            )
-        except ValueError as exc:
-            raise CliError(f"--calibrate: {exc}") from None
-        what = f"calibrating from the first {a.calibrate:g} s of messages, then fusing"
-    client.subscribe(bus.RADAR_TOPIC + "#", lambda topic, payload: service.receive(payload, topic))
+    try:
+        serve = Serve(client, cfg, poses, settings, site=site, zones=zones)
+    except ValueError as exc:  # (settings the calibration refuses)
+        client.close()
+        if view is not None:
+            view.close()
+        if poses is not None:
+            raise
+        raise CliError(f"--calibrate: {exc}") from None
+    served.append(serve)
+    serve.attach_view(view)
+    serve.start()
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.append(True))
-    print(f"{what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
-    run_service(
-        service, tick_s=min(a.slot / 2, 0.05), duration_s=a.duration, idle_exit_s=a.idle_exit,
-        stop=lambda: bool(stop), on_tick=lambda now: watching and watching[0].poll(now),
-    )  # fmt: skip
-    if watching:
-        watching[0].join()
-    service.close()
-    if site is not None:
-        client.publish(zones_mod.status_topic(site.name), b"offline", retain=True)
-    client.close()
-    if view is not None:
-        view.close()
-    st = service.stats
-    print(
-        f"received {service.received} messages, accepted {st.accepted}; late {st.late}, "
-        f"duplicate {st.duplicate}, malformed {st.malformed}, unknown radar {st.unknown_radar}, "
-        f"on another radar's topic {st.wrong_topic}, too frequent {st.too_frequent}, "
-        f"too large {st.too_large}; "
-        f"{service.n_slots} slots" + (f" -> {a.output}" if a.output else "")
+    print(f"{serve.what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
+    serve.run(
+        tick_s=min(a.slot / 2, 0.05),
+        duration_s=a.duration,
+        idle_exit_s=a.idle_exit,
+        stop=lambda: bool(stop),
     )
-    waits = _waits_line(service.waits, cfg.max_latency_s)
-    if waits:
-        print(waits)
-    if watching:
-        moved = ", ".join(sorted(watching[0].moved)) or "none"
-        print(
-            f"poses watched: {watching[0].checks} checks; radars that look moved: {moved}"
-            + "".join(
-                f"; {c.radar}'s new pose used from slot {c.slot}" for c in service.pose_changes
-            )
-        )
-    if client.errors:
-        print(
-            f"oracle: warning: {client.errors} messages failed in the service "
-            f"(last: {client.last_error})",
-            file=sys.stderr,
-        )
-    if poses is None and service.fusion is None:
-        print(
-            f"oracle: warning: no radar could be calibrated in {service.tries} tries",
-            file=sys.stderr,
-        )
-    dropped = service.dropped if poses is None else 0
-    if dropped:
-        print(
-            f"kept the last {service.keep_s:g} s of messages while waiting for a calibration: "
-            f"{dropped} older ones not fused"
-        )
-    used = a.poses or a.poses_out
-    if a.record and used and service.t0 is not None:
-        radars = "" if poses is not None else f" --radars {','.join(service.poses_.names)}"
-        since = f" --since-rx {service.since_rx!r}" if dropped else ""
-        changes = f" --pose-changes {a.adopt_poses}" if service.pose_changes else ""
-        print(
-            f"oracle fuse {a.record} --poses {used}{radars} --slot {a.slot!r} "
-            f"--t0 {service.t0!r} --until {service.until!r}{since}{changes} "
-            f"--max-latency {a.max_latency!r} -o FUSED.csv gives the same fused tracks"
-        )
+    serve.close()
+    serve.summary(slot_s=a.slot, max_latency_s=a.max_latency, poses_file=a.poses or a.poses_out)
     return 0
 
 

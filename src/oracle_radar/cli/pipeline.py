@@ -14,18 +14,17 @@ from oracle_radar.cli.common import (
     _floor,
     _keep_static,
     _max_latency,
-    _mirror_warnings,
     _note_clouds,
     _radars,
     _recording,
     _say_skipped,
     _tracker_config,
-    _waits_line,
 )
 
 
 def cmd_calibrate(a: argparse.Namespace) -> int:
     from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator
+    from oracle_radar.calibration.calibrator import mirror_warnings
     from oracle_radar.io.poses import write_poses
     from oracle_radar.sensor.tracker import count_static
 
@@ -64,7 +63,7 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
         )
     for r, why in cal.unreachable_.items():
         print(f"oracle: warning: {r} not calibrated: {why}", file=sys.stderr)
-    for line in _mirror_warnings(cal):
+    for line in mirror_warnings(cal):
         print(f"oracle: warning: {line}", file=sys.stderr)
     print(f"wrote {a.output} (frame of {cal.poses_.reference})")
     return 0
@@ -86,6 +85,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     import dataclasses
 
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+    from oracle_radar.fusion.center import lateness_line
     from oracle_radar.io.poses import read_pose_changes, read_poses
     from oracle_radar.io.tables import write_fused
     from oracle_radar.sensor.tracker import count_static, track_messages
@@ -203,7 +203,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         f"{st.unknown_radar}; restarts {st.restarts}; silences that ended every track "
         f"{st.gaps}" + (f"; pose changes applied {st.pose_changes}" if changes else "")
     )
-    waits = _waits_line(center.waits, cfg.max_latency_s)
+    waits = lateness_line(center.waits, cfg.max_latency_s)
     if waits:
         print(waits)
     print(

@@ -82,6 +82,7 @@ __all__ = [
     "SlotOutput",
     "boundary_polygons",
     "fuse_messages",
+    "lateness_line",
     "slots_to_table",
 ]
 
@@ -568,4 +569,16 @@ def slots_to_table(slots: list[SlotOutput]):
         np.concatenate([s.ids for s in rows]),
         np.vstack([s.states[:, :2] for s in rows]),
         np.vstack([s.states[:, 2:4] for s in rows]),
+    )
+
+
+def lateness_line(waits: dict[str, float], max_latency_s: float) -> str | None:
+    """The per-radar longest wait of a track set after its slot's end, against the
+    budget (what --max-latency has to cover); None without arrival times."""
+    if not waits:
+        return None
+    each = ", ".join(f"{r} {w:.3f} s" for r, w in sorted(waits.items()))
+    return (
+        f"latest arrival of a track set after its slot's end: {each} "
+        f"(a slot is fused {max_latency_s:g} s after its end: --max-latency)"
     )
