@@ -388,26 +388,34 @@ def _tune_fusion_one(
 
     sim, poses, msgs, T = tuning_inputs(scenario)
     T = T * slot_ratio
-    W, D = sim.room.width_m, sim.room.depth_m
-    room = sim.poses.poses["r1"].inverse().apply_points(np.array([[0, 0], [W, 0], [W, D], [0, D]]))
+    room = sim.poses.poses["r1"].inverse().apply_points(sim.room.polygon())
     out = []
     for name, make in FUSION_VARIANTS.items():
         slots, center = fuse_messages(msgs, poses, make(T, tuple(map(tuple, room))))
         tab = slots_to_table(slots)
         r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], tab)
         ids = len(np.unique(tab.ids)) if len(tab) else 0
-        out.append((name, r.mota, r.motp_m, r.idf1, ids, center.stats.started))
+        fp = r.num_false_positives / max(r.num_objects, 1)
+        out.append((name, r.mota, r.motp_m, r.idf1, ids, center.stats.started, fp))
     return out
 
 
 def tune_fusion(
-    workers: int = 1, slot_ratio: float = 1.0, people: tuple[int, ...] = (3,), seeds: int = 1
+    workers: int = 1,
+    slot_ratio: float = 1.0,
+    people: tuple[int, ...] = (3,),
+    seeds: int = 1,
+    split: str | None = None,
+    variants: tuple[str, ...] = ("real",),
 ) -> list[dict]:
-    """Every variant of :data:`FUSION_VARIANTS` on the baselines' tuning sequences (radars
-    r1-r3, true poses, T_c = ``slot_ratio`` T_s): 12 per number of ``people`` and seed
+    """Every variant of :data:`FUSION_VARIANTS` on radars r1-r3 with their true poses, T_c =
+    ``slot_ratio`` T_s. Without ``split``: the baselines' tuning sequences of the classic
+    simulator, 12 per number of ``people`` and seed
     (:func:`~oracle_radar.bench.baselines.tuning_dataset`; by default the 12 of 3 people and
-    seeds 5000+). Mean MOTA, MOTP, IDF1, reported central ids and central tracks started per
-    sequence."""
+    seeds 5000+). With ``split`` (the protocol's, :mod:`~oracle_radar.bench.splits`): its
+    sequences of those people and simulator ``variants``, each with every per-radar tracker.
+    Mean MOTA, MOTP, IDF1, reported central ids, central tracks started per sequence, and
+    false positives as a share of person-frames."""
     import functools
 
     from oracle_radar.bench.baselines import tuning_dataset
@@ -417,7 +425,15 @@ def tune_fusion(
     if not people or any(n < 1 for n in people) or seeds < 1:
         raise ValueError("need at least one number of people (each >= 1) and seeds >= 1")
     one = functools.partial(_tune_fusion_one, slot_ratio=slot_ratio)
-    seqs = [sc for rep in range(seeds) for n in people for sc in tuning_dataset(n, rep=rep)]
+    if split is not None:
+        from oracle_radar.bench.splits import split_scenarios
+        from oracle_radar.sensor.plain import TRACKER_KINDS
+
+        seqs = split_scenarios(
+            split, trackers=TRACKER_KINDS, people=people, variants=variants, reps=seeds
+        )
+    else:
+        seqs = [sc for rep in range(seeds) for n in people for sc in tuning_dataset(n, rep=rep)]
     rows = flat_map(one, seqs, workers, progress="sequences")
     out = []
     for name in FUSION_VARIANTS:
@@ -430,6 +446,7 @@ def tune_fusion(
                 "idf1": float(100 * np.nanmean(sel[:, 2])),
                 "ids": float(sel[:, 3].mean()),
                 "started": float(sel[:, 4].mean()),
+                "false_positives": float(100 * sel[:, 5].mean()),
                 "runs": len(sel),
             }
         )

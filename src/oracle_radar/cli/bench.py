@@ -248,15 +248,25 @@ def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
     except ValueError:
         raise CliError(f"--people: not a comma-separated list of numbers: {a.people!r}") from None
     try:
-        rows = tune_fusion(a.workers, a.slot_ratio, people, a.seeds)
+        rows = tune_fusion(
+            a.workers,
+            a.slot_ratio,
+            people,
+            a.seeds,
+            split=a.split,
+            variants=tuple(a.variants.split(",")),
+        )
     except ValueError as exc:
-        raise CliError(f"--slot-ratio / --people / --seeds: {exc}") from None
-    print("| fusion center | MOTA % | MOTP m | IDF1 % | reported ids | started | runs |")
-    print("|---|---|---|---|---|---|---|")
+        raise CliError(f"--slot-ratio / --people / --seeds / --split / --variants: {exc}") from None
+    print(
+        "| fusion center | MOTA % | MOTP m | IDF1 % | false positives % | reported ids "
+        "| started | runs |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['variant']} | {r['mota']:.1f} | {r['motp_m']:.3f} | {r['idf1']:.1f} | "
-            f"{r['ids']:.1f} | {r['started']:.1f} | {r['runs']} |"
+            f"{r['false_positives']:.1f} | {r['ids']:.1f} | {r['started']:.1f} | {r['runs']} |"
         )
     _write_json(a.json, rows)
     return 0
@@ -657,6 +667,18 @@ def add_accuracy(b) -> None:
                 "and 2); default: the older tuning sequences of the simulator's classic model",
             )
         if name == "tune-fusion":
+            s.add_argument(
+                "--split",
+                choices=("tune", "validate"),
+                help="the protocol's split instead (its sequences of --people with every "
+                "per-radar tracker; the test split chooses nothing); default: the older "
+                "tuning sequences of the simulator's classic model",
+            )
+            s.add_argument(
+                "--variants",
+                default="real",
+                help="with --split: the simulator variants, comma-separated (default real)",
+            )
             s.add_argument(
                 "--slot-ratio",
                 type=float,
