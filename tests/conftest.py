@@ -7,6 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+#: Property-based tests draw the same examples on every run (seeded by each test's name):
+#: a failure is one every run sees, not a draw of one CI run.
+settings.register_profile("seeded", derandomize=True)
+settings.load_profile("seeded")
 
 #: The shared folder beside the repository (override with ORACLE_SHARED=/path/to/shared).
 SHARED = Path(os.environ.get("ORACLE_SHARED", Path(__file__).resolve().parents[2] / "shared"))

@@ -7,13 +7,18 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
-from oracle_radar.calibration.pairwise import SceneMatch, _select_paper, candidates
+from oracle_radar.calibration.pairwise import (
+    MIN_SEPARATION_M,
+    SceneMatch,
+    _select_paper,
+    candidates,
+)
 from oracle_radar.calibration.rigid import (
     bias_residuals,
     fit_rigid_with_range_bias,
@@ -70,7 +75,10 @@ def _trajs(
 @given(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.1, 3.1), st.floats(-3.1, 3.1))
 def test_exact_recovery_on_noiseless_trajectories(x, y, th, th1) -> None:
     """Property: noiseless trajectories of two people give the exact relative pose, for any
-    rigid placement of the radars (oracle: the construction; tolerance 1e-6)."""
+    rigid placement of two radars that do not stand on each other (oracle: the
+    construction; tolerance 1e-6). Two radars closer than MIN_SEPARATION_M are refused
+    (test_two_radars_at_one_place_are_refused)."""
+    assume(np.hypot(x - 1.0, y + 2.0) >= MIN_SEPARATION_M)
     t = np.arange(0, 30, 1 / RATE)
     walks = [_walk(None, t), _walk(None, t, phase=2.0)]
     poses = {"a": Pose2D(1.0, -2.0, th1), "b": Pose2D(x, y, th)}
@@ -82,6 +90,19 @@ def test_exact_recovery_on_noiseless_trajectories(x, y, th, th1) -> None:
     assert est.x_m == pytest.approx(truth.x_m, abs=1e-6)
     assert est.y_m == pytest.approx(truth.y_m, abs=1e-6)
     assert np.cos(est.theta_rad - truth.theta_rad) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_two_radars_at_one_place_are_refused() -> None:
+    """Two boards cannot stand on each other: noiseless trajectories that two radars at one
+    place see alike place the second nowhere, and say why (not at the first's place)."""
+    t = np.arange(0, 30, 1 / RATE)
+    walks = [_walk(None, t), _walk(None, t, phase=2.0)]
+    poses = {"a": Pose2D(1.0, -2.0, 0.3), "b": Pose2D(1.1, -2.0, 0.3)}
+    cal = Calibrator(reference="a", config=CalibrationConfig(slot_s=1 / RATE)).fit(
+        _trajs(poses, walks, t)
+    )
+    assert "b" not in cal.poses_.poses
+    assert f"within {MIN_SEPARATION_M:g} m of the other radar" in cal.unreachable_["b"]
 
 
 def test_invariant_to_a_global_rigid_motion() -> None:

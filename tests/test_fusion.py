@@ -805,7 +805,7 @@ def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
 def test_a_radar_swapping_its_ids_does_not_drag_the_central_tracks() -> None:
     """Two people walk abreast 0.25 m apart; radar a swaps its two track ids between them
     at slot 20 (a per-radar identity switch), radar b does not. Re-solving the association
-    every slot ("gnn", also with a bonus for the previous pair) follows the people; keeping
+    every slot ("gnn") follows the people; keeping
     previous pairs while they stay inside the gate (the paper's order) fuses a's tracks
     into the wrong central tracks and drags them off their lanes."""
     msgs = _walkers(
@@ -826,7 +826,6 @@ def test_a_radar_swapping_its_ids_does_not_drag_the_central_tracks() -> None:
         return err
 
     assert lane_error() < 0.03
-    assert lane_error(id_bonus=9.0) < 0.03
     assert lane_error(paper=True) > 0.06
 
 
@@ -965,11 +964,6 @@ def test_a_radar_track_that_moves_to_the_next_person_joins_that_persons_track() 
     assert center.stats.started == 2
     assert max(len(s.ids) for s in slots) == 2
     assert _lane_errors(slots[-15:], (0.0, 1.0)).max() < 0.05
-    alone, center = fuse_messages(
-        msgs, poses, FusionConfig(slot_s=T, consistency_gate=CHECK, rejoin=False)
-    )
-    assert center.stats.ejected >= 1 and center.stats.rejoined == 0
-    assert center.stats.started >= 3 and max(len(s.ids) for s in alone) == 3
 
 
 def test_a_track_only_one_radar_sees_outside_the_shared_area_is_not_reported() -> None:

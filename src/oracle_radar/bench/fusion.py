@@ -352,12 +352,8 @@ FUSION_VARIANTS = {
         slot_s=T, merge_distance_m=0.35, suppress_distance_m=None
     ),
     "GNN, q 1.5": lambda T, room: FusionConfig(slot_s=T, q_accel=1.5),
-    "GNN, bonus 2 for the previous pair": lambda T, room: FusionConfig(slot_s=T, id_bonus=2.0),
     "GNN, consistency check": lambda T, room: FusionConfig(
         slot_s=T, consistency_gate=CONSISTENCY_GATE
-    ),
-    "GNN, consistency check, a track taken off never joins another": lambda T, room: FusionConfig(
-        slot_s=T, consistency_gate=CONSISTENCY_GATE, rejoin=False
     ),
     "GNN, lone tracks outside the shared area reported": lambda T, room: FusionConfig(
         slot_s=T, shared_margin_m=None

@@ -43,14 +43,12 @@ def pair_mahalanobis(xa, Ca, xb, Cb) -> np.ndarray:
 class GnnAssociation:
     """Global nearest neighbour on the association filters, one Hungarian per radar."""
 
-    def __init__(self, gate: float, id_bonus: float = 0.0) -> None:
-        self.gate, self.id_bonus = gate, id_bonus
+    def __init__(self, gate: float) -> None:
+        self.gate = gate
 
     def __call__(self, fc: FusionCenter, s: SlotTracks) -> Pairs:
         ax, aC = fc.tracks.associating()
-        pc, ps = kernels.gnn_assign(
-            ax, aC, s.xs, s.Cs, s.ridx, s.ci, len(fc.poses), self.gate, self.id_bonus
-        )
+        pc, ps = kernels.gnn_assign(ax, aC, s.xs, s.Cs, s.ridx, s.ci, len(fc.poses), self.gate, 0.0)
         s.used[ps] = True
         fc.stats.sc_assigned += len(ps)
         return Pairs(pc, ps)

@@ -203,7 +203,7 @@ class FusionCenter:
         self.memory = Memory()
         # the slot's parts
         if c.association == "gnn":
-            self.associate = GnnAssociation(self.gate, c.id_bonus)
+            self.associate = GnnAssociation(self.gate)
         else:
             self.associate = PaperAssociation(self.gate, c.rule == "decorrelation")
         self.consistency = None
@@ -212,7 +212,7 @@ class FusionCenter:
             strike_n = min(
                 c.consistency_slots, max(c.consistency_min_slots, round(c.consistency_s / self.T))
             )
-            self.consistency = ConsistencyCheck(c.consistency_gate, strike_n, c.rejoin, self.gate)
+            self.consistency = ConsistencyCheck(c.consistency_gate, strike_n, self.gate)
         self.absorb = (
             None if self.absorb_gate is None else Absorb(self.absorb_gate, c.second_person_gate)
         )

@@ -74,16 +74,16 @@ class FusionConfig:
             ``gate`` and ``absorb_gate`` shrink by gate_slot_s / T_c, ``gate`` never below
             gate_floor (a track predicted far ahead would gate its neighbours). None: fixed.
         t_th_slots (1.3): T_th = t_th_slots * T_c, the window of decorrelation.
-        id_bonus (0.0): "gnn" only: cost taken off the pair associated in the last slot.
         consistency_gate (None), consistency_slots (6), consistency_s (0.4),
-            consistency_min_slots (3), rejoin (True): the consistency check
+            consistency_min_slots (3): the consistency check
             (:mod:`~oracle_radar.fusion.consistency`): two radars' tracks of one central
             track further apart than this squared distance for min(consistency_slots,
             max(consistency_min_slots, consistency_s / T_c)) slots in a row see two
-            people; the one further from the prediction is taken off (and, with rejoin,
-            joins another central track first). Off: since the radars' finer clustering it
-            costs MOTA on the tuning sequences (docs/results.md); ``oracle fuse
-            --consistency-check`` turns it on.
+            people; the one further from the prediction is taken off (and joins another
+            central track first, if one takes it). Off: it costs MOTA on the tuning
+            sequences and on the tune split (docs/methodology.md); ``oracle fuse
+            --consistency-check`` turns it on (HLK-LD2450 modules blur two people into
+            one target, which the check is for).
 
     Fusion
         rule ("decorrelation"): "decorrelation" (the paper) or "ci" (covariance
@@ -145,13 +145,11 @@ class FusionConfig:
     suppress_distance_m: float | None = 0.35
     absorb_gate: float | None = 50.0
     skip_empty_slots: bool = True
-    id_bonus: float = 0.0
     consistency_gate: float | None = None
     second_person_gate: float | None = 9.2
     consistency_slots: int = 6
     consistency_s: float = 0.4
     consistency_min_slots: int = 3
-    rejoin: bool = True
     boundary: tuple[tuple[float, float], ...] | None = None
     shared_margin_m: float | None = 0.6
     unfed_report_s: float | None = 0.3

@@ -27,12 +27,11 @@ if TYPE_CHECKING:
 class ConsistencyCheck:
     """``gate``: the squared Mahalanobis distance (on the two tracks' own covariances) past
     which two tracks disagree; ``strike_n``: slots in a row of disagreement that take a
-    track off; ``rejoin``: a track taken off (not coasting) first joins another central
-    track its radar does not feed, if none of that track's members disagrees with it;
-    ``join_gate``: the gate of that join."""
+    track off. A track taken off (not coasting) first joins another central track its radar
+    does not feed, inside ``join_gate``, if none of that track's members disagrees with it."""
 
-    def __init__(self, gate: float, strike_n: int, rejoin: bool, join_gate: float) -> None:
-        self.gate, self.strike_n, self.rejoin, self.join_gate = gate, strike_n, rejoin, join_gate
+    def __init__(self, gate: float, strike_n: int, join_gate: float) -> None:
+        self.gate, self.strike_n, self.join_gate = gate, strike_n, join_gate
 
     def __call__(self, fc: FusionCenter, s: SlotTracks, pairs: Pairs) -> Pairs:
         """The slot's pairs after the check and the join; the sensor tracks left free are
@@ -41,7 +40,7 @@ class ConsistencyCheck:
             return pairs
         pc, ps, strike, gone, gone_c, coasting = self._eject(fc, s, pairs)
         moved, moved_c = gone[~coasting], gone_c[~coasting]
-        if len(moved) and self.rejoin:
+        if len(moved):
             jc, js = self._rejoin(fc, s, pc, ps, moved, moved_c)
             if len(js):
                 pc, ps = np.concatenate([pc, jc]), np.concatenate([ps, js])
