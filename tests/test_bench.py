@@ -238,6 +238,13 @@ def test_the_paper_dataset_has_55_sequences_over_every_cell() -> None:
     assert {s.seed for s in ds[:36]} == {s.seed for s in calibration_scenarios()}
 
 
+def test_tune_fusion_never_chooses_on_the_test_split() -> None:
+    from oracle_radar.bench.fusion import tune_fusion
+
+    with pytest.raises(ValueError, match="test split chooses nothing"):
+        tune_fusion(split="test")
+
+
 def test_tune_fusion_rejects_a_slot_ratio_that_is_not_positive() -> None:
     from oracle_radar.bench.fusion import tune_fusion
 

@@ -345,6 +345,9 @@ FUSION_VARIANTS = {
     "GNN, A_th 50 at every slot length": lambda T, room: FusionConfig(
         slot_s=T, gate=50.0, gate_slot_s=None
     ),
+    "GNN, A_th 50, narrowed in long slots as the default's": lambda T, room: FusionConfig(
+        slot_s=T, gate=50.0
+    ),
     "GNN, A_th 150 at every slot length": lambda T, room: FusionConfig(
         slot_s=T, gate=150.0, gate_slot_s=None
     ),
@@ -420,6 +423,8 @@ def tune_fusion(
         raise ValueError("slot_ratio must be > 0")
     if not people or any(n < 1 for n in people) or seeds < 1:
         raise ValueError("need at least one number of people (each >= 1) and seeds >= 1")
+    if split == "test":
+        raise ValueError("the test split chooses nothing: tune on 'tune', confirm on 'validate'")
     one = functools.partial(_tune_fusion_one, slot_ratio=slot_ratio)
     if split is not None:
         from oracle_radar.bench.splits import split_scenarios
