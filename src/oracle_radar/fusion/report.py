@@ -141,11 +141,9 @@ class SharedArea:
             if ok:
                 xy.append(pos[ok])
                 done.update(ids[k] for k in ok)
-        now = np.zeros(len(shared), dtype=bool)
         if not done:
-            return np.zeros((0, 2)), now
-        for k, i in enumerate(tr.id.tolist()):
-            now[k] = i in done
+            return np.zeros((0, 2)), np.zeros(len(shared), dtype=bool)
+        now = np.isin(tr.id, np.fromiter(done, dtype=np.int64, count=len(done)))
         g = np.floor(np.concatenate(xy) / SHARED_CELL_M)
         pts = np.concatenate([g + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
         if self.hull is not None:  # only corners outside the area widen it
