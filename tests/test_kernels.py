@@ -333,7 +333,7 @@ def test_assign_per_radar_is_an_optimal_assignment_of_each_radar(rng) -> None:
         D[rng.random((M, N)) < 0.5] = np.inf
         radar = rng.integers(0, R, N)
         taken = rng.random((M, R)) < 0.2
-        c, s = association_kernels.assign_per_radar(D, taken, radar, np.full(N, -1), 80.0, 0.0)
+        c, s = association_kernels.assign_per_radar(D, taken, radar, 80.0)
         assert len(set(s.tolist())) == len(s)
         assert len(set(zip(c.tolist(), radar[s].tolist(), strict=True))) == len(c)
         assert not taken[c, radar[s]].any() and (D[c, s] <= 80.0).all()
@@ -580,12 +580,10 @@ def test_predict_tracks_and_gnn_assign_are_their_parts(rng) -> None:
     )
     for a, b in zip(out, ref, strict=True):
         np.testing.assert_array_equal(a, b)
-    radar, prev = rng.integers(0, 2, 6), rng.integers(-1, 5, 6)
-    c, s = association_kernels.gnn_assign(ax, aC, xs, Cs, radar, prev, 2, 80.0, 0.0)
+    radar, _prev = rng.integers(0, 2, 6), rng.integers(-1, 5, 6)
+    c, s = association_kernels.gnn_assign(ax, aC, xs, Cs, radar, 2, 80.0)
     D = association_kernels.gated_costs(ax, aC, xs, Cs, 80.0)
-    c2, s2 = association_kernels.assign_per_radar(
-        D, np.zeros((5, 2), dtype=bool), radar, prev, 80.0, 0.0
-    )
+    c2, s2 = association_kernels.assign_per_radar(D, np.zeros((5, 2), dtype=bool), radar, 80.0)
     assert len(c) > 1
     np.testing.assert_array_equal(c, c2)
     np.testing.assert_array_equal(s, s2)

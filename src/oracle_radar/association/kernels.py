@@ -146,15 +146,15 @@ def gated_assign(cost, gate):
 
 
 @njit(cache=True)
-def assign_per_radar(D, taken, radar, prev, gate, bonus):
+def assign_per_radar(D, taken, radar, gate):
     """One slot's sensor-to-center assignment: costs ``D`` (central tracks x sensor
-    tracks), ``taken`` (central tracks x radars: already fed this slot), each sensor
-    track's radar and previous central track (``prev``, -1: none). A pair is feasible
+    tracks), ``taken`` (central tracks x radars: already fed this slot) and each sensor
+    track's radar. A pair is feasible
     inside ``gate`` where its radar has not fed the central track yet. A track with one
     feasible central track that no other track of its radar can take is assigned as is
     (in row-major order); the rest are solved per radar, in radar order, by
-    :func:`gated_assign` on the rows any of them can reach (with ``bonus`` taken off each
-    track's previous central track). Returns central and sensor indices of the pairs."""
+    :func:`gated_assign` on the rows any of them can reach. Returns central and sensor
+    indices of the pairs."""
     M, N = D.shape[0], D.shape[1]
     R = taken.shape[1]
     feas = np.zeros((M, N), dtype=np.bool_)
@@ -191,12 +191,8 @@ def assign_per_radar(D, taken, radar, prev, gate, bonus):
         sub = np.empty((rows.shape[0], cols.shape[0]))
         for a in range(rows.shape[0]):
             for b in range(cols.shape[0]):
-                v = D[rows[a], cols[b]]
-                if bonus != 0.0:
-                    same = 1.0 if prev[cols[b]] == rows[a] else 0.0
-                    v = (v - bonus * same if v <= gate else np.inf) + bonus
-                sub[a, b] = v
-        a, b = gated_assign(sub, gate + bonus)
+                sub[a, b] = D[rows[a], cols[b]]
+        a, b = gated_assign(sub, gate)
         for t in range(a.shape[0]):
             oc[k], os_[k] = rows[a[t]], cols[b[t]]
             k += 1
@@ -204,10 +200,10 @@ def assign_per_radar(D, taken, radar, prev, gate, bonus):
 
 
 @njit(cache=True)
-def gnn_assign(ax, aC, xs, Cs, radar, prev, n_radars, gate, bonus):
+def gnn_assign(ax, aC, xs, Cs, radar, n_radars, gate):
     """Global-nearest-neighbour association of one slot: :func:`gated_costs` of the
     association filters ``(ax, aC)`` to the sensor tracks, then :func:`assign_per_radar`
     with no central track fed yet."""
     D = gated_costs(ax, aC, xs, Cs, gate)
     taken = np.zeros((ax.shape[0], n_radars), dtype=np.bool_)
-    return assign_per_radar(D, taken, radar, prev, gate, bonus)
+    return assign_per_radar(D, taken, radar, gate)

@@ -48,7 +48,7 @@ class GnnAssociation:
 
     def __call__(self, fc: FusionCenter, s: SlotTracks) -> Pairs:
         ax, aC = fc.tracks.associating()
-        pc, ps = kernels.gnn_assign(ax, aC, s.xs, s.Cs, s.ridx, s.ci, len(fc.poses), self.gate, 0.0)
+        pc, ps = kernels.gnn_assign(ax, aC, s.xs, s.Cs, s.ridx, len(fc.poses), self.gate)
         s.used[ps] = True
         fc.stats.sc_assigned += len(ps)
         return Pairs(pc, ps)
@@ -89,7 +89,7 @@ class PaperAssociation:
             taken[kept_c, ridx[kept_s]] = True
             # a track with one feasible central track that no other track of its radar can
             # take is assigned as is; one Hungarian per radar solves the contested rest
-            c, j = kernels.assign_per_radar(D, taken, ridx[rs], ci[rs], self.gate, 0.0)
+            c, j = kernels.assign_per_radar(D, taken, ridx[rs], self.gate)
             if len(c):
                 new_c, new_s = c, rs[j]
                 s.used[new_s] = True

@@ -495,7 +495,7 @@ class FusionCenter:
         if not (len(tr) or len(mem)):
             return
         c = np.ascontiguousarray
-        ax, aC = (tr.ax, tr.aC) if tr.assoc else (tr.x[:0], tr.C[:0])
+        ax, aC = tr.filters()
         tr.x, tr.C, ax, aC, mem.x, mem.C = kernels.predict_tracks(
             tr.x, tr.C, c(ax), c(aC), mem.x, mem.C, mem.t, self.T, tau, self.config.q_accel
         )

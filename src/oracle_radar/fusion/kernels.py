@@ -535,14 +535,14 @@ def warm_up() -> None:
     close_pairs(x[:, :2].copy(), tid.reshape(2, 1).copy(), 0, 0.35)
     D = gated_costs(x, C, x, C, 80.0)
     gated_assign(D, 80.0)
-    assign_per_radar(D, np.zeros((2, 1), dtype=np.bool_), which, which, 80.0, 0.0)
+    assign_per_radar(D, np.zeros((2, 1), dtype=np.bool_), which, 80.0)
     sh = shared_cells(
         x[:, :2].copy(), which >= 0, tid.reshape(2, 1).copy(), 0, True, 0.25, x[:0, :3].copy()
     )
     outside_by(np.ones((3, 3)), sh[2])
     mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
     previous_associations(which, which, which, dt, which, 0.5, 0.1)
-    gnn_assign(x, C, x, C, which, which, 1, 80.0, 0.0)
+    gnn_assign(x, C, x, C, which, 1, 80.0)
     predict_tracks(x, C, x, C, x, C, dt, 0.1, 0.5, 0.5)
     manage_tracks(np.zeros(2, dtype=np.uint64), which >= 0, which, which >= 0, 1, 1, 1, 10)
     report_mask(

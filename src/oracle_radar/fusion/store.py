@@ -41,6 +41,11 @@ class Tracks:
         filters if kept, else the estimates."""
         return (self.ax, self.aC) if self.assoc else (self.x, self.C)
 
+    def filters(self) -> tuple[np.ndarray, np.ndarray]:
+        """The association filters, or no rows when they are not kept (the compiled
+        kernels take an empty pair for "none")."""
+        return (self.ax, self.aC) if self.assoc else (self.x[:0], self.C[:0])
+
     def append(self, x: np.ndarray, C: np.ndarray, ids: np.ndarray, fed: np.ndarray) -> None:
         """New tentative tracks ``(x, C)`` with ids ``ids`` and feeds ``fed``; their
         association filters start as their estimates."""

@@ -83,7 +83,7 @@ def _fuse_compiled(fc: FusionCenter, s: SlotTracks, pairs: Pairs) -> bool:
     """The "decorrelation" rule's fusion and memory, compiled. False (nothing changed) when
     a precision or covariance needs a Sec. V-A repair."""
     cfg, tr, mem = fc.config, fc.tracks, fc.memory
-    ax, aC = (tr.ax, tr.aC) if tr.assoc else (tr.x[:0], tr.C[:0])
+    ax, aC = tr.filters()
     n, n_same, stored = kernels.fuse_and_remember(
         tr.x,
         tr.C,
