@@ -763,26 +763,29 @@ def test_bad_settings_are_refused_by_name(kw, what) -> None:
 
 
 def test_the_gates_shrink_in_long_slots_down_to_a_floor() -> None:
-    """T_c <= 0.1 s keeps A_th 80 and the absorb gate 50; longer slots scale both by
-    0.1 s / T_c, but never so far that A_th drops below 24 (from 5 T_s on both by 24 / 80);
+    """T_c <= 0.1 s keeps A_th 50 and the absorb gate 50; longer slots scale both by
+    0.1 s / T_c, but never so far that A_th drops below 24 (from 5 T_s on both by 24 / 50);
     the paper's mode keeps its A_th 18 everywhere."""
     poses = {"a": Pose2D()}
     for slot_s, gate, absorb in [
-        (1 / 15, 80, 50),
-        (0.1, 80, 50),
-        (0.2, 40, 25),
-        (1 / 3, 24, 15),
-        (2 / 3, 24, 15),
-        (5 / 3, 24, 15),
+        (1 / 15, 50, 50),
+        (0.1, 50, 50),
+        (0.2, 25, 25),
+        (1 / 3, 24, 24),
+        (2 / 3, 24, 24),
+        (5 / 3, 24, 24),
     ]:
         c = FusionCenter(poses, FusionConfig(slot_s=slot_s))
         assert (c.gate, c.absorb_gate) == pytest.approx((gate, absorb))
         p = FusionCenter(poses, FusionConfig.paper(slot_s=slot_s))
         assert (p.gate, p.absorb_gate) == (18.0, 18.0)
     c = FusionCenter(poses, FusionConfig(slot_s=2 / 3, gate_slot_s=None))
-    assert (c.gate, c.absorb_gate) == (80.0, 50.0)
+    assert (c.gate, c.absorb_gate) == (50.0, 50.0)
     c = FusionCenter(poses, FusionConfig(slot_s=2 / 3, gate_floor=12.0))
-    assert (c.gate, c.absorb_gate) == pytest.approx((12.0, 7.5))
+    assert (c.gate, c.absorb_gate) == pytest.approx((12.0, 12.0))
+    # a wider A_th is held at the floor by a smaller factor, which the absorb gate shares
+    c = FusionCenter(poses, FusionConfig(slot_s=2 / 3, gate=80.0))
+    assert (c.gate, c.absorb_gate) == pytest.approx((24.0, 15.0))
 
 
 def test_slots_shorter_than_the_frames_do_not_starve_confirmation() -> None:
@@ -1004,7 +1007,7 @@ def test_long_slots_take_a_disagreeing_track_off_after_fewer_slots() -> None:
 
 def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp_path) -> None:
     """Real radars, two people, no ground truth. With their zero-doppler points kept every
-    static reflector 'side' and 'top' see becomes a track, and the fused output holds 6 or
+    static reflector 'side' and 'top' see becomes a track, and the fused output holds 5 or
     more tracks at a time; by default their zero-doppler bin is dropped (no radar that
     removes static clutter reports points there) and it holds 1-3 at most times. `oracle fuse` says
     which radars' bin it dropped, or with --keep-static which radars' points are mostly
@@ -1017,7 +1020,7 @@ def test_fusing_real_bristol_radars_with_static_clutter_dropped(shared_data, tmp
     kept = fuse_real(path, poses, keep_static=True)["fused"]
     default = fuse_real(path, poses)
     removed = default["fused"]
-    assert kept["median_concurrent"] >= 6
+    assert kept["median_concurrent"] >= 5
     assert 1 <= removed["median_concurrent"] <= 3
     assert removed["tracks"] < kept["tracks"]
     assert set(default["zero_doppler_dropped"]) == {"ori", "side", "top"}

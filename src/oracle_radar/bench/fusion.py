@@ -345,8 +345,8 @@ FUSION_VARIANTS = {
     "GNN, A_th 50 at every slot length": lambda T, room: FusionConfig(
         slot_s=T, gate=50.0, gate_slot_s=None
     ),
-    "GNN, A_th 50, narrowed in long slots as the default's": lambda T, room: FusionConfig(
-        slot_s=T, gate=50.0
+    "GNN, A_th 80, narrowed in long slots as the default's": lambda T, room: FusionConfig(
+        slot_s=T, gate=80.0
     ),
     "GNN, A_th 150 at every slot length": lambda T, room: FusionConfig(
         slot_s=T, gate=150.0, gate_slot_s=None

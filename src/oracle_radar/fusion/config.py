@@ -69,7 +69,7 @@ class FusionConfig:
             every slot, one gated Hungarian per radar on those filters. "paper": the
             paper's order (previous associations inside the gate kept, the rest assigned
             on decorrelated costs).
-        gate (80.0; paper 18): A_th, the squared Mahalanobis acceptance threshold.
+        gate (50.0; paper 18): A_th, the squared Mahalanobis acceptance threshold.
         gate_slot_s (0.1; paper None), gate_floor (24.0): in slots longer than gate_slot_s,
             ``gate`` and ``absorb_gate`` shrink by gate_slot_s / T_c, ``gate`` never below
             gate_floor (a track predicted far ahead would gate its neighbours). None: fixed.
@@ -123,7 +123,7 @@ class FusionConfig:
 
     slot_s: float | None = None
     association: str = "gnn"
-    gate: float = 80.0
+    gate: float = 50.0
     gate_slot_s: float | None = 0.1
     gate_floor: float = 24.0
     t_th_slots: float = 1.3
