@@ -81,6 +81,18 @@ class RadarMessage:
             if len(k) != 2 or k[1] < 4:
                 self._bad("points", "(k, 5)", k)
 
+    @classmethod
+    def _checked_by_decoder(cls, radar, t, frame, track_ids, states, covs, points, rx):
+        """A message whose fields :mod:`~oracle_radar.io.decode` built with the shapes that
+        ``__post_init__`` checks (ids (n,), states (n, 4), covs (n, 4, 4), points (k, 5)),
+        without checking them again (a fifth of a recording's reading time)."""
+        msg = object.__new__(cls)
+        msg.__dict__.update(
+            radar=radar, t=t, frame=frame, track_ids=track_ids, states=states, covs=covs,
+            points=points, rx=rx, extra={},
+        )  # fmt: skip
+        return msg
+
     def _bad(self, name: str, want: str, got) -> None:
         raise ValueError(
             f"RadarMessage of {self.radar!r} at t={self.t}: {name} has shape {got}, expected "
@@ -322,8 +334,10 @@ def iter_recording(
     radars: Iterable[str] | None = None,
     on_error: str = "raise",
     errors: list[FormatError] | None = None,
+    batch: int = 512,
 ) -> Iterator[RadarMessage]:
-    """Stream the messages of a recording (``.jsonl`` or ``.jsonl.gz``), one line at a time.
+    """Stream the messages of a recording (``.jsonl`` or ``.jsonl.gz``), ``batch`` lines at a
+    time (:mod:`~oracle_radar.io.decode`: the messages and errors of :func:`parse_message`).
 
     Parameters
     ----------
@@ -332,62 +346,59 @@ def iter_recording(
     on_error : ``"raise"`` (default) stops at the first malformed line with a
         :class:`FormatError`; ``"skip"`` drops it and appends the error to ``errors``.
     """
+    from oracle_radar.io.decode import decode_batch
+
     path = Path(path)
     keep = set(radars) if radars is not None else None
     if on_error not in ("raise", "skip"):
         raise ValueError("on_error must be 'raise' or 'skip'")
     try:
-        fh = _open_text(path, "r")
+        fh = gzip.open(path, "rb") if path.suffix == ".gz" else open(path, "rb")
     except OSError as exc:
         raise FormatError(f"cannot open: {exc.strerror or exc}", source=str(path)) from None
+
+    def emit(raws: list[bytes], nums: list[int]) -> Iterator[RadarMessage]:
+        for got in decode_batch(raws, source=str(path), lines=nums):
+            if isinstance(got, FormatError):
+                if on_error == "raise":
+                    raise got
+                if errors is not None:
+                    errors.append(got)
+            elif keep is None or got.radar in keep:
+                yield got
+
     with fh:
         lineno = 0
+        raws: list[bytes] = []
+        nums: list[int] = []
+        unreadable = None
         while True:
             try:
                 raw = fh.readline()
-            except (OSError, EOFError, UnicodeDecodeError, zlib.error) as exc:
+            except (OSError, EOFError, zlib.error) as exc:
                 # (a cut or damaged .gz cannot be read past the damage)
-                err = FormatError(
+                unreadable = FormatError(
                     f"unreadable from here on ({type(exc).__name__}: {exc})",
                     source=str(path),
                     line=lineno + 1,
                 )
-                if on_error == "raise":
-                    raise err from None
-                if errors is not None:
-                    errors.append(err)
-                return
+                break
             if not raw:
-                return
+                break
             lineno += 1
             if not raw.strip():
                 continue
-            try:
-                try:
-                    obj = json.loads(raw)
-                except json.JSONDecodeError as exc:
-                    raise FormatError(
-                        f"invalid JSON ({exc.msg} at column {exc.colno})",
-                        source=str(path),
-                        line=lineno,
-                    ) from None
-                except RecursionError:
-                    raise FormatError(
-                        "invalid JSON (nested too deep)", source=str(path), line=lineno
-                    ) from None
-                except ValueError as exc:  # e.g. an integer of thousands of digits
-                    raise FormatError(
-                        f"invalid JSON ({exc})", source=str(path), line=lineno
-                    ) from None
-                msg = parse_message(obj, source=str(path), line=lineno)
-            except FormatError as err:
-                if on_error == "raise":
-                    raise
-                if errors is not None:
-                    errors.append(err)
-                continue
-            if keep is None or msg.radar in keep:
-                yield msg
+            raws.append(raw)
+            nums.append(lineno)
+            if len(raws) >= batch:
+                yield from emit(raws, nums)
+                raws, nums = [], []
+        yield from emit(raws, nums)
+        if unreadable is not None:
+            if on_error == "raise":
+                raise unreadable
+            if errors is not None:
+                errors.append(unreadable)
 
 
 def read_recording(path: str | Path, **kw: Any) -> list[RadarMessage]:

@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput
+from oracle_radar.io.decode import decode_message
 from oracle_radar.io.durable import FusedWriter, LineWriter
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseChange
-from oracle_radar.io.recording import RadarMessage, message_to_dict, parse_message
+from oracle_radar.io.recording import RadarMessage, message_to_dict
 from oracle_radar.models.pose import Pose2D
 
 
@@ -60,22 +61,17 @@ def _parsed(payload: bytes, rx: float, source: str, stats) -> RadarMessage | Non
     if _too_large(payload, stats):
         return None
     try:
-        obj = json.loads(payload)
-        if not isinstance(obj, dict):
-            raise ValueError("not a JSON object")
-        obj["rx"] = rx
-        tracks, points = obj.get("tracks"), obj.get("points")
-        if (isinstance(tracks, list) and len(tracks) > MAX_TRACKS) or (
-            isinstance(points, list) and len(points) > MAX_POINTS
-        ):
-            stats.messages += 1
-            stats.too_large += 1
-            return None
-        return parse_message(obj, source=source, drop_bad_tracks=True)
-    except (ValueError, FormatError, RecursionError):
+        msg = decode_message(payload, source=source, drop_bad_tracks=True)
+    except FormatError:
         stats.messages += 1
         stats.malformed += 1
         return None
+    tracks = msg.n_tracks + int(msg.extra.get("dropped_tracks", 0))
+    if tracks > MAX_TRACKS or (msg.points is not None and len(msg.points) > MAX_POINTS):
+        stats.messages += 1
+        stats.too_large += 1
+        return None
+    return msg.replace(rx=rx)
 
 
 class RadarStatus:
