@@ -227,9 +227,23 @@ def test_import_ti_capture_then_fuse_it(shared_data, tmp_path) -> None:
 def test_the_cli_starts_without_the_heavy_modules() -> None:
     """`oracle --help` and argument errors come back fast: the CLI imports Numba, SciPy's
     signal and image modules and the simulator only in the commands that need them."""
-    heavy = ("numba", "scipy.signal", "scipy.ndimage", "oracle_radar.sim.simulate")
+    heavy = ("numba", "numpy", "scipy.signal", "scipy.ndimage", "oracle_radar.sim.simulate")
     code = (
         "import sys, oracle_radar.cli as c; c.build_parser(); "
+        f"print([m for m in {heavy!r} if m in sys.modules])"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert p.stdout.strip() == "[]", p.stdout
+
+
+def test_fusing_tracks_imports_neither_the_optimisers_nor_the_clustering() -> None:
+    """The fusion center and the recording reader, all `oracle fuse` needs for radars that
+    send tracks, leave out SciPy's optimisers (calibration), its k-d trees and sparse graphs
+    (clustering points) and its convex hulls (until two radars first share a track)."""
+    heavy = ("scipy.optimize", "scipy.spatial", "scipy.sparse", "oracle_radar.calibration.pairwise")
+    code = (
+        "import sys; import oracle_radar.fusion, oracle_radar.sensor.tracker, "
+        "oracle_radar.io.decode, oracle_radar.calibration; "
         f"print([m for m in {heavy!r} if m in sys.modules])"
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

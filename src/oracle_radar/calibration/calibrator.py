@@ -23,19 +23,8 @@ from oracle_radar.calibration.pairwise import (
 )
 from oracle_radar.calibration.trajectories import Trajectory, extract_trajectories
 from oracle_radar.io.poses import PoseSet
-from oracle_radar.io.recording import RadarMessage, iter_recording
+from oracle_radar.io.recording import RadarMessage, iter_recording, median_frame_period
 from oracle_radar.sensor.tracker import TrackerConfig, track_messages
-
-
-def median_frame_period(messages: Iterable[RadarMessage]) -> float:
-    """The median interval between consecutive frames of each radar (s)."""
-    last: dict[str, float] = {}
-    gaps: list[float] = []
-    for m in messages:
-        if m.radar in last and m.t > last[m.radar]:
-            gaps.append(m.t - last[m.radar])
-        last[m.radar] = max(m.t, last.get(m.radar, -np.inf))
-    return float(np.median(gaps)) if gaps else 1.0 / 15.0
 
 
 class CalibrationError(ValueError):

@@ -19,7 +19,7 @@ from oracle_radar.cli.common import (
     _ti_settings,
     _tracker_config,
 )
-from oracle_radar.sim.people import TRAJECTORY_KINDS
+from oracle_radar.sim.kinds import TRAJECTORY_KINDS
 
 
 def cmd_simulate(a: argparse.Namespace) -> int:

@@ -68,7 +68,7 @@ from oracle_radar.fusion.store import Memory, Tracks
 from oracle_radar.fusion.update import fuse_pairs
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseChange, PoseSet
-from oracle_radar.io.recording import RadarMessage, parse_message
+from oracle_radar.io.recording import RadarMessage, median_frame_period, parse_message
 from oracle_radar.models.pose import Pose2D
 
 __all__ = [
@@ -535,8 +535,6 @@ def fuse_messages(
     ]
     cfg = config or FusionConfig()
     if cfg.slot_s is None:
-        from oracle_radar.calibration.calibrator import median_frame_period
-
         cfg = FusionConfig(**{**cfg.__dict__, "slot_s": median_frame_period(msgs)})
     live = bool(msgs) and all(m.rx is not None for m in msgs)
     order = sorted(msgs, key=(lambda m: m.rx) if live else (lambda m: m.t))

@@ -16,13 +16,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from oracle_radar.fusion import kernels
 from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.region import inside
 
 if TYPE_CHECKING:
+    from scipy.spatial import ConvexHull
+
     from oracle_radar.fusion.center import FusionCenter
 
 #: The grid (m) on which the area the radars share is remembered.
@@ -114,6 +115,10 @@ class SharedArea:
         if len(pts):  # a cell's corners always span an area; only those outside widen it
             if hull is not None:
                 pts = np.concatenate([hull.points[hull.vertices], pts])
+            from scipy.spatial import (
+                ConvexHull,  # (on first use: SciPy's spatial is slow to import)
+            )
+
             self.hull = ConvexHull(pts)
         tr.shared |= shared
         lone &= ~tr.shared

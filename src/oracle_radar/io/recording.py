@@ -322,6 +322,17 @@ def message_to_dict(msg: RadarMessage, *, point_decimals: int | None = None) -> 
 # --------------------------------------------------------------------------- files
 
 
+def median_frame_period(messages: Iterable[RadarMessage]) -> float:
+    """The median interval between consecutive frames of each radar (s)."""
+    last: dict[str, float] = {}
+    gaps: list[float] = []
+    for m in messages:
+        if m.radar in last and m.t > last[m.radar]:
+            gaps.append(m.t - last[m.radar])
+        last[m.radar] = max(m.t, last.get(m.radar, -np.inf))
+    return float(np.median(gaps)) if gaps else 1.0 / 15.0
+
+
 def _open_text(path: Path, mode: str) -> IO[str]:
     if path.suffix == ".gz":
         return io.TextIOWrapper(gzip.open(path, mode + "b"), encoding="utf-8")

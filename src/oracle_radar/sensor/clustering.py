@@ -12,9 +12,6 @@ overhead of a general estimator dominates there.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 #: Below this many points the dense path (an n x n distance matrix) is faster.
 DENSE_MAX_POINTS = 300
@@ -60,6 +57,11 @@ def dbscan(X: np.ndarray, eps: float, min_samples: int) -> np.ndarray:
         return labels
     if n <= DENSE_MAX_POINTS:
         return _dense_dbscan(X, eps, min_samples)
+    # (imported here: a command that fuses the radars' own tracks never clusters points)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(X)
     pairs = tree.query_pairs(eps, output_type="ndarray")  # (m, 2), i < j, dist <= eps
     degree = np.ones(n, dtype=np.int64)

@@ -6,7 +6,7 @@ from oracle_radar._lazy import lazy_exports
 #: Where each name of the package lives: imported on first use, so that a command that
 #: needs one part does not pay for the others (SciPy's image filters, Numba's kernels).
 _WHERE = {
-    "TRAJECTORY_KINDS": "oracle_radar.sim.people",
+    "TRAJECTORY_KINDS": "oracle_radar.sim.kinds",
     "make_motion": "oracle_radar.sim.people",
     "RadarModel": "oracle_radar.sim.radar",
     "RadarSite": "oracle_radar.sim.scenario",

@@ -20,9 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oracle_radar.sim.kinds import TRAJECTORY_KINDS
 from oracle_radar.sim.scenario import Room
-
-TRAJECTORY_KINDS = ("in-line", "parallel", "circular", "free", "paral-diag", "vs-in-line")
 
 
 @dataclass(frozen=True)
