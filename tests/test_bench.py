@@ -209,6 +209,11 @@ def test_speed_quick_writes_a_consistent_report(tmp_path) -> None:
     ss = res["stonesoup"]
     assert ss["data_s"] == 10.0 and ss["track_sets"] < lab["track_sets"]
     assert res["tracker"]["frames_per_s"] > 0 and res["calibration_s"] > 0
+    whole = res["commands"]  # whole processes on 20 and 40 s of the lab
+    assert (whole["short_s"], whole["long_s"]) == (20.0, 40.0) and whole["track_sets"] > 500
+    assert 0 < whole["bare_decode_s"] and 0 < whole["reader_s"] < whole["fuse_short_s"]
+    assert whole["per_short_s"] + whole["startup_s"] == pytest.approx(whole["fuse_short_s"])
+    assert "## Whole commands" in (out / "speed.md").read_text()
     assert (out / "speed.png").read_bytes()[:4] == b"\x89PNG"
     assert "x real time" in (out / "speed.md").read_text()
     # the timed run's output is what `oracle fuse` gives on the same sequence (the lab,

@@ -278,10 +278,13 @@ def speed_report(
     stonesoup: bool,
     output: str | None,
     command: str,
+    commands: bool = True,
 ) -> str:
     """``oracle bench speed``: the fusion center on the lab and (unless ``quick``) the
     halls of :data:`HALL_GRID`, the per-radar tracker, the calibration and (with
-    ``stonesoup``) the same fusion work in Stone Soup. Returns the report (Markdown);
+    ``stonesoup``) the same fusion work in Stone Soup, and (with ``commands``) whole
+    commands (:mod:`~oracle_radar.bench.command`: 300 and 600 s, or 20 and 40 s when
+    ``quick``). Returns the report (Markdown);
     with ``output``, also writes speed.md, speed.json and speed.png there."""
     import dataclasses
     import json
@@ -301,6 +304,11 @@ def speed_report(
     trk = tracker_speed(lab, repeats=repeats)
     cal = calibration_speed(lab, repeats)
     peer = peer_speed(lab, data_s=10.0 if quick else None, repeats=repeats) if stonesoup else None
+    whole = None
+    if commands:
+        from oracle_radar.bench.command import command_speed, format_command_speed
+
+        whole = command_speed((20.0, 40.0) if quick else (300.0, 600.0), repeats)
     lines = [
         "## Fusion center",
         "",
@@ -321,6 +329,8 @@ def speed_report(
     ]
     if peer is not None:
         lines += ["", "## The same fusion work in Stone Soup", "", format_peer(peer)]
+    if whole is not None:
+        lines += ["", "## Whole commands", "", format_command_speed(whole)]
     text = "\n".join(lines)
     if output:
         from oracle_radar.bench.report import _clean, machine
@@ -338,6 +348,13 @@ def speed_report(
             "tracker": dataclasses.asdict(trk),
             "calibration_s": cal,
             "stonesoup": dataclasses.asdict(peer) if peer else None,
+            "commands": None
+            if whole is None
+            else {
+                **dataclasses.asdict(whole),
+                "per_short_s": whole.per_short_s,
+                "startup_s": whole.startup_s,
+            },
         }
         (out / "speed.json").write_text(json.dumps(_clean(data), indent=1))
     return text

@@ -300,6 +300,7 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
         stonesoup=not a.no_stonesoup,
         output=a.output,
         command=shlex.join(["oracle", *a.argv]),
+        commands=not a.no_commands,
     )
     print(text)
     if a.output:
@@ -724,9 +725,16 @@ def add_speed(b) -> None:
     s.add_argument(
         "--quick",
         action="store_true",
-        help="only the lab (4 radars, 3 people); Stone Soup on its first 10 s",
+        help="only the lab (4 radars, 3 people); Stone Soup on its first 10 s; whole "
+        "commands on 20 and 40 s",
     )
     s.add_argument("--no-stonesoup", action="store_true", help="skip the Stone Soup comparison")
+    s.add_argument(
+        "--no-commands",
+        action="store_true",
+        help="skip the whole commands (oracle fuse on 300 and 600 s of the lab as processes, "
+        "beside a bare typed decode of the same recording)",
+    )
     s.add_argument("-o", "--output", help="also write speed.md, speed.json, speed.png here")
     s.set_defaults(func=cmd_bench_speed)
 
