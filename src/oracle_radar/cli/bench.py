@@ -309,6 +309,21 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_commands(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.command import command_speed, format_command_speed
+
+    if not (0 < a.duration and a.repeats >= 1):
+        raise CliError("--duration must be > 0 and --repeats >= 1")
+    c = command_speed((a.duration, 2 * a.duration), a.repeats)
+    print(format_command_speed(c))
+    _write_json(
+        a.json, {**dataclasses.asdict(c), "per_short_s": c.per_short_s, "startup_s": c.startup_s}
+    )
+    return 0
+
+
 def cmd_bench_realdata(a: argparse.Namespace) -> int:
     from oracle_radar.bench.realdata import fuse_real
     from oracle_radar.io.poses import read_poses
@@ -737,6 +752,22 @@ def add_speed(b) -> None:
     )
     s.add_argument("-o", "--output", help="also write speed.md, speed.json, speed.png here")
     s.set_defaults(func=cmd_bench_speed)
+
+
+def add_commands(b) -> None:
+    """``oracle bench commands``."""
+    s = b.add_parser(
+        "commands",
+        help="whole commands as processes: oracle fuse on the lab beside a bare decode",
+        description="oracle fuse on DURATION and 2 x DURATION seconds of the lab (4 radars, "
+        "3 people, tracks only) as whole processes, beside a bare typed decode of the same "
+        "recording, the package's reader, the full check per line, oracle --help and "
+        "import oracle_radar (the section 'Whole commands' of oracle bench speed)",
+    )
+    s.add_argument("--duration", type=float, default=300.0, help="seconds (default 300)")
+    s.add_argument("--repeats", type=int, default=3, help="processes per figure (median)")
+    s.add_argument("--json", help="also write the figures as JSON to this file")
+    s.set_defaults(func=cmd_bench_commands)
 
 
 def add_live(b) -> None:
