@@ -170,15 +170,25 @@ def _feed_serial(node, master: int, slave: int, chunks: list[bytes], gap_s: floa
     out, err = node.communicate(timeout=30)
     os.close(master)
     os.close(slave)
-    time.sleep(0.5)  # the last messages reach the subscriber
     return out, err
+
+
+def _until_delivered(got: list, out: str, timeout_s: float = 10.0) -> int:
+    """Wait until the subscriber holds as many messages as the node says it published
+    (its "published N track sets"); returns N."""
+    n = int(re.search(r"published (\d+) track sets", out)[1])
+    deadline = time.time() + timeout_s
+    while len(got) < n and time.time() < deadline:
+        time.sleep(0.01)
+    return n
 
 
 class _TICliFirmware(threading.Thread):
     """What a TI radar's CLI does on its UART, on the master side of a pseudo-terminal: the
     prompt, each command echoed, then ``Done`` (or ``Error -1`` for the command named
     ``refuse``). The radar's firmware cannot run here, so this stands in for it; the
-    serial devices are real. ``started`` is set on ``sensorStart``."""
+    serial devices are real. ``started`` is set on ``sensorStart``, ``done`` on the
+    ``sensorStop`` after it."""
 
     def __init__(self, fd: int, slave: int, refuse: str | None = None) -> None:
         import tty
@@ -188,6 +198,7 @@ class _TICliFirmware(threading.Thread):
         self.fd, self.refuse = fd, refuse
         self.commands: list[str] = []
         self.started = threading.Event()
+        self.done = threading.Event()
 
     def run(self) -> None:
         buf = b""
@@ -210,6 +221,8 @@ class _TICliFirmware(threading.Thread):
                 os.write(self.fd, f"{cmd}\r\n{answer}\r\nmmwDemo:/>".encode())
                 if cmd == "sensorStart":
                     self.started.set()
+                elif cmd == "sensorStop" and self.started.is_set():
+                    self.done.set()
 
 
 def test_node_configures_a_ti_radar_and_reads_it_on_serial_devices(
@@ -229,7 +242,9 @@ def test_node_configures_a_ti_radar_and_reads_it_on_serial_devices(
     got: list[dict] = []
     host, port = parse_address(broker)
     sub = MqttBus(host, port)
-    sub.subscribe(RADAR_TOPIC + "ti", lambda topic, payload: got.append(json.loads(payload)))
+    assert sub.subscribe(
+        RADAR_TOPIC + "ti", lambda topic, payload: got.append(json.loads(payload)), wait_s=10
+    )
     master, slave = pty.openpty()
     cli_master, cli_slave = pty.openpty()
     radar = _TICliFirmware(cli_master, cli_slave)
@@ -246,9 +261,10 @@ def test_node_configures_a_ti_radar_and_reads_it_on_serial_devices(
     frames = [m.start() for m in re.finditer(re.escape(bytes.fromhex("0201040306050807")), data)]
     chunks = [data[a:b] for a, b in itertools.pairwise([*frames, len(data)])]
     out, err = _feed_serial(node, master, slave, chunks, 0.0055)
-    sub.close()
     assert node.returncode == 0, err
-    time.sleep(0.2)
+    _until_delivered(got, out)
+    sub.close()
+    assert radar.done.wait(10)  # the node's last command (sensorStop) answered
     sent = [c for _, c in ti_commands(cfg)]
     assert radar.commands == [*sent, "sensorStop"] and sent[0] == "sensorStop"
     lines = [t for t in cfg.read_text().splitlines() if t.strip() and not t.startswith("%")]
@@ -298,7 +314,9 @@ def test_node_reads_an_ld2450_on_a_serial_device(broker, tmp_path) -> None:
     got: list[dict] = []
     host, port = parse_address(broker)
     sub = MqttBus(host, port)
-    sub.subscribe(RADAR_TOPIC + "m2", lambda topic, payload: got.append(json.loads(payload)))
+    assert sub.subscribe(
+        RADAR_TOPIC + "m2", lambda topic, payload: got.append(json.loads(payload)), wait_s=10
+    )
     master, slave = pty.openpty()
     node = _oracle_bg(
         "node", "--broker", broker, "--ld2450-serial", os.ttyname(slave), "--radar", "m2",
@@ -307,8 +325,9 @@ def test_node_reads_an_ld2450_on_a_serial_device(broker, tmp_path) -> None:
     assert node.stdout.readline().startswith(f"reading {os.ttyname(slave)} at 256000 baud")
     chunks = [data[a : a + FRAME_LEN] for a in range(0, len(data), FRAME_LEN)]
     out, err = _feed_serial(node, master, slave, chunks, 0.01)
-    sub.close()
     assert node.returncode == 0, err
+    _until_delivered(got, out)
+    sub.close()
     assert (tmp_path / "m2.bin").read_bytes() == data  # the capture, byte for byte
     n = len(data) // FRAME_LEN
     assert f"published {n} track sets" in out and f"{n} of {n} frames kept" in out
@@ -638,8 +657,7 @@ def test_a_failing_handler_does_not_stop_the_bus(broker) -> None:
         got.append(payload)
 
     sub, pub = MqttBus(host, port), MqttBus(host, port)
-    sub.subscribe("oracle/test", handler)
-    time.sleep(0.3)
+    assert sub.subscribe("oracle/test", handler, wait_s=10)
     for p in (b"boom", b"after"):
         pub.publish("oracle/test", p)
     pub.close()
@@ -798,12 +816,14 @@ def test_node_replays_an_ld2450_capture_at_its_pace(broker, tmp_path) -> None:
     got: list[dict] = []
     host, port = parse_address(broker)
     sub = MqttBus(host, port)
-    sub.subscribe(RADAR_TOPIC + "m1", lambda topic, payload: got.append(json.loads(payload)))
+    assert sub.subscribe(
+        RADAR_TOPIC + "m1", lambda topic, payload: got.append(json.loads(payload)), wait_s=10
+    )
     start = time.time()
     p = run_oracle("node", "--broker", broker, "--ld2450-capture", str(cap), "--radar", "m1")
-    time.sleep(0.5)
-    sub.close()
     assert p.returncode == 0, p.stderr
+    _until_delivered(got, p.stdout)
+    sub.close()
     n = len(cap.read_bytes()) // FRAME_LEN
     assert f"published {n} track sets" in p.stdout and len(got) == n == 20
     t = np.array([m["t"] for m in got])
@@ -1360,7 +1380,9 @@ def test_a_node_reads_a_serial_device_again_after_it_is_unplugged_and_plugged_ba
     host, port = parse_address(broker)
     got: list[dict] = []
     sub = MqttBus(host, port)
-    sub.subscribe(RADAR_TOPIC + "m3", lambda topic, payload: got.append(json.loads(payload)))
+    assert sub.subscribe(
+        RADAR_TOPIC + "m3", lambda topic, payload: got.append(json.loads(payload)), wait_s=10
+    )
     link = tmp_path / "ttyRADAR"
     master, slave = pty.openpty()
     link.symlink_to(os.ttyname(slave))

@@ -112,6 +112,9 @@ class MqttBus:
         self._unacked_lock = threading.Lock()
         self._all_acked = threading.Event()
         self._all_acked.set()
+        self._suback_waits: dict[int, threading.Event] = {}  # subscriptions waited for
+        self._early_subacks: set[int] = set()  # acknowledged before subscribe() waited
+        self._suback_lock = threading.Lock()
         self._auth = auth or MqttAuth()
         if session is not None:  # what an earlier run left in its session is not this run's
             self._clear(host, port, session, timeout_s)
@@ -119,6 +122,7 @@ class MqttBus:
         self.client.on_connect = self._on_connect
         self.client.on_message = self._on_message
         self.client.on_publish = self._on_publish
+        self.client.on_subscribe = self._on_subscribe
         if will is not None:
             self.client.will_set(will[0], will[1], qos=1, retain=True)
         # a broker that restarts is reconnected to within a fraction of a second to 5 s
@@ -194,9 +198,36 @@ class MqttBus:
                     self.errors += 1
                     self.last_error = f"{msg.topic}: {type(exc).__name__}: {exc}"
 
-    def subscribe(self, topic: str, handler: Callable[[str, bytes], None]) -> None:
+    def _on_subscribe(self, client, userdata, mid, reason_codes, properties) -> None:
+        with self._suback_lock:
+            if mid in self._suback_waits:
+                self._suback_waits[mid].set()
+            else:
+                if len(self._early_subacks) > 4096:  # (nobody waits for old ones)
+                    self._early_subacks.clear()
+                self._early_subacks.add(mid)
+
+    def subscribe(
+        self, topic: str, handler: Callable[[str, bytes], None], *, wait_s: float | None = None
+    ) -> bool:
+        """Call ``handler(topic, payload)`` for every message on ``topic`` (MQTT wildcards
+        allowed), from now on and after every reconnection. With ``wait_s``: wait up to that
+        long for the broker's acknowledgement, after which every message published to the
+        topic reaches the handler; returns whether it came (True without ``wait_s``)."""
         self._handlers.append((topic, handler))
-        self.client.subscribe(topic, qos=1)
+        _, mid = self.client.subscribe(topic, qos=1)
+        if wait_s is None:
+            return True
+        with self._suback_lock:
+            if mid in self._early_subacks:
+                self._early_subacks.discard(mid)
+                return True
+            done = self._suback_waits[mid] = threading.Event()
+        try:
+            return done.wait(wait_s)
+        finally:
+            with self._suback_lock:
+                self._suback_waits.pop(mid, None)
 
     def publish(self, topic: str, payload: bytes, *, retain: bool = False) -> None:
         """Send ``payload`` (QoS 1; ``retain``: the broker keeps it for later subscribers).
