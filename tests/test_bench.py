@@ -248,6 +248,10 @@ def test_tune_fusion_never_chooses_on_the_test_split() -> None:
 
     with pytest.raises(ValueError, match="test split chooses nothing"):
         tune_fusion(split="test")
+    from oracle_radar.bench.fusion import false_positive_kinds
+
+    with pytest.raises(ValueError, match="test split chooses nothing"):
+        false_positive_kinds("test")
 
 
 def test_tune_fusion_rejects_a_slot_ratio_that_is_not_positive() -> None:

@@ -452,3 +452,96 @@ def tune_fusion(
             }
         )
     return out
+
+
+#: The kinds of :func:`false_positive_kinds`, in the order it reports them.
+FP_KINDS = (
+    "duplicate: < 0.35 m from the track that matches the person",
+    "duplicate: 0.35-0.5 m",
+    "duplicate: 0.5-0.75 m",
+    "duplicate: 0.75-1 m",
+    "offset: < 1 m from a person no track matches",
+    "1-2 m from a person",
+    "phantom: > 2 m from everyone",
+)
+
+
+def _fp_kinds_one(scenario) -> list[tuple[str, bool, bool]]:
+    """Each fused track-frame of one sequence that matches nobody: its kind
+    (:data:`FP_KINDS`), whether it is in the room, whether its track lived >= 2 s."""
+    from scipy.optimize import linear_sum_assignment
+
+    from oracle_radar.bench.baselines import tuning_inputs
+    from oracle_radar.fusion.region import inside
+
+    sim, poses, msgs, T = tuning_inputs(scenario)
+    slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    tab = slots_to_table(slots)
+    if not len(tab):
+        return []
+    xy = sim.poses.poses["r1"].apply_points(tab.xy)
+    room = sim.room.polygon()
+    ids, first = np.unique(tab.ids, return_index=True)
+    last = {i: tab.t[tab.ids == i].max() for i in ids}
+    long_lived = {i: last[i] - tab.t[k] >= 2.0 for i, k in zip(ids, first, strict=True)}
+    truth_t = np.unique(sim.truth.t)
+    out = []
+    for t in np.unique(tab.t):
+        near_t = truth_t[np.argmin(np.abs(truth_t - t))]
+        people = sim.truth.xy[sim.truth.t == near_t]
+        here = tab.t == t
+        H, hid = xy[here], tab.ids[here]
+        D = np.linalg.norm(people[:, None] - H[None], axis=2)
+        r, c = linear_sum_assignment(np.where(D < 0.5, D, 1e6))  # CLEAR-MOT's 0.5 m gate
+        ok = D[r, c] < 0.5
+        match_of = dict(zip(r[ok].tolist(), c[ok].tolist(), strict=True))
+        matched = set(match_of.values())
+        inroom = inside(H, room)
+        for j in range(len(H)):
+            if j in matched:
+                continue
+            k = int(np.argmin(D[:, j])) if len(people) else -1
+            d = D[k, j] if k >= 0 else np.inf
+            if d < 1.0 and k in match_of:
+                dd = float(np.linalg.norm(H[j] - H[match_of[k]]))
+                kind = FP_KINDS[int(np.searchsorted([0.35, 0.5, 0.75], dd, side="right"))]
+            elif d < 1.0:
+                kind = FP_KINDS[4]
+            else:
+                kind = FP_KINDS[5] if d < 2.0 else FP_KINDS[6]
+            out.append((kind, bool(inroom[j]), bool(long_lived[int(hid[j])])))
+    return out
+
+
+def false_positive_kinds(
+    split: str,
+    *,
+    people: tuple[int, ...] = (3,),
+    variants: tuple[str, ...] = ("real",),
+    trackers: tuple[str, ...] = ("ours",),
+    workers: int = 1,
+) -> list[dict]:
+    """Where the default fusion center's false positives are, on a split's sequences
+    (radars r1-r3, true poses, T_c = T_s): every fused track-frame CLEAR-MOT matches to
+    nobody (0.5 m), by kind (:data:`FP_KINDS`; a *duplicate* is near a person whom another
+    track matches, by its distance to that track), in or outside the room, and whether
+    its track lived 2 s or more. Rows with counts and shares of all false positives."""
+    from oracle_radar.bench.parallel import flat_map
+    from oracle_radar.bench.splits import split_scenarios
+
+    if split == "test":
+        raise ValueError("the test split chooses nothing: study on 'tune' or 'validate'")
+    seqs = split_scenarios(split, trackers=trackers, people=people, variants=variants)
+    rows = flat_map(_fp_kinds_one, seqs, workers, progress="sequences")
+    n = max(len(rows), 1)
+    out = []
+    for kind in FP_KINDS:
+        for room in (True, False):
+            for lived in (True, False):
+                k = sum(1 for r in rows if r == (kind, room, lived))
+                if k:
+                    out.append(
+                        {"kind": kind, "in_room": room, "lived_2s": lived, "track_frames": k,
+                         "share": 100 * k / n, "sequences": len(seqs)}
+                    )  # fmt: skip
+    return out

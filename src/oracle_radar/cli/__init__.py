@@ -60,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_realdata(b)
     bench.add_speed(b)
     bench.add_commands(b)
+    bench.add_false_positives(b)
     bench.add_live(b)
     return p
 

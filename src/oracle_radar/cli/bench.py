@@ -309,6 +309,33 @@ def cmd_bench_speed(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_false_positives(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.fusion import false_positive_kinds
+
+    try:
+        people = tuple(int(n) for n in a.people.split(","))
+        rows = false_positive_kinds(
+            a.split,
+            people=people,
+            variants=tuple(a.variants.split(",")),
+            trackers=tuple(a.trackers.split(",")),
+            workers=a.workers,
+        )
+    except ValueError as exc:
+        raise CliError(f"--split / --people / --variants / --trackers: {exc}") from None
+    n = sum(r["track_frames"] for r in rows)
+    print(f"{n} false-positive track-frames in {rows[0]['sequences'] if rows else 0} sequences")
+    print("| kind | in the room | track lived >= 2 s | track-frames | share % |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['kind']} | {'yes' if r['in_room'] else 'no'} | "
+            f"{'yes' if r['lived_2s'] else 'no'} | {r['track_frames']} | {r['share']:.1f} |"
+        )
+    _write_json(a.json, rows)
+    return 0
+
+
 def cmd_bench_commands(a: argparse.Namespace) -> int:
     import dataclasses
 
@@ -752,6 +779,24 @@ def add_speed(b) -> None:
     )
     s.add_argument("-o", "--output", help="also write speed.md, speed.json, speed.png here")
     s.set_defaults(func=cmd_bench_speed)
+
+
+def add_false_positives(b) -> None:
+    """``oracle bench false-positives``."""
+    s = b.add_parser(
+        "false-positives",
+        help="where the fusion center's false positives are (duplicates, offsets, phantoms)",
+        description="The default fusion center on a split's sequences (radars r1-r3, true "
+        "poses): every fused track-frame that matches nobody, by kind, in or outside the "
+        "room, and by its track's life. Not on the test split.",
+    )
+    s.add_argument("--split", choices=("tune", "validate"), default="tune")
+    s.add_argument("--people", default="3", help="comma-separated (default 3)")
+    s.add_argument("--variants", default="real", help="comma-separated (default real)")
+    s.add_argument("--trackers", default="ours", help="comma-separated (default ours)")
+    s.add_argument("--workers", type=int, default=1)
+    s.add_argument("--json", help="also write the rows as JSON to this file")
+    s.set_defaults(func=cmd_bench_false_positives)
 
 
 def add_commands(b) -> None:
