@@ -140,21 +140,6 @@ def _slow(
 def _points(pts: list[list[float]]) -> np.ndarray | None:
     """The (k, 5) rows as parse_message makes them, or None where it would look closer."""
     if not pts:
-        return np.zeros((0, 5))
-    try:
-        a = np.array(pts, dtype=float)
-    except ValueError:  # rows of unequal length
-        return None
-    if a.ndim != 2 or a.shape[1] < 2 or not np.isfinite(a).all():
-        return None
-    if a.shape[1] < 5:
-        a = np.hstack([a, np.zeros((len(a), 5 - a.shape[1]))])
-    return a[:, :5]
-
-
-def _points(pts: list[list[float]]) -> np.ndarray | None:
-    """The (k, 5) rows as parse_message makes them, or None where it would look closer."""
-    if not pts:
         a = np.zeros((0, 5))
     else:
         try:
