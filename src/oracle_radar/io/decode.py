@@ -28,7 +28,7 @@ import numpy as np
 
 from oracle_radar.filters import linalg
 from oracle_radar.io.errors import FormatError
-from oracle_radar.io.recording import RadarMessage, parse_message
+from oracle_radar.io.recording import RadarMessage, parse_message, point_rows
 
 
 class _Track(msgspec.Struct, forbid_unknown_fields=True):
@@ -60,20 +60,18 @@ _INT64 = 2**63
 _UNSET = msgspec.UNSET
 
 
-def _shaped(tracks: list[_Track]) -> bool:
-    """Whether every track's state is 4 numbers and its covariance 4 rows of 4."""
-    joined = b"|".join([part for tr in tracks for part in (tr.state, tr.cov)])
-    return joined.translate(None, _NUMBER_CHARS) == b"|".join([_SHAPE] * len(tracks))
-
-
 def _numbers(tracks: list[_Track]) -> np.ndarray | None:
-    """(n, 20): each track's state and covariance, or None where one is not numeric."""
+    """(n, 20): each track's state and covariance, or None where one is not 4 numbers and
+    4 rows of 4 numbers (the raw texts joined once: their shape checked by what is left
+    without the numbers, then every number read by one typed decode)."""
     joined = b"|".join([part for tr in tracks for part in (tr.state, tr.cov)])
+    if joined.translate(None, _NUMBER_CHARS) != b"|".join([_SHAPE] * len(tracks)):
+        return None
     try:
         a = np.array(_NUMBERS.decode(b"[" + joined.translate(_TO_LIST) + b"]"), dtype=float)
     except _FAST_ERRORS:  # e.g. a number beyond the float range
         return None
-    return a.reshape(len(tracks), 20) if a.size == 20 * len(tracks) else None
+    return a.reshape(len(tracks), 20)
 
 
 def _track_arrays(
@@ -89,11 +87,11 @@ def _track_arrays(
     except OverflowError:  # an id beyond the 64-bit range: the full check names it
         good = np.array([-_INT64 <= i < _INT64 for i in id_list])
         ids = np.array([i if g else 0 for i, g in zip(id_list, good, strict=True)], np.int64)
-    flat = _numbers(tracks) if _shaped(tracks) else None
+    flat = _numbers(tracks)
     if flat is None:  # find the tracks that spoil the batch (the rare path)
         flat = np.zeros((n, 20))
         for i, tr in enumerate(tracks):
-            one = _numbers([tr]) if _shaped([tr]) else None
+            one = _numbers([tr])
             if one is None:
                 good[i] = False
             else:
@@ -138,21 +136,11 @@ def _slow(
 
 
 def _points(pts: list[list[float]]) -> np.ndarray | None:
-    """The (k, 5) rows as parse_message makes them, or None where it would look closer."""
-    if not pts:
-        a = np.zeros((0, 5))
-    else:
-        try:
-            a = np.array(pts, dtype=float)
-        except ValueError:  # rows of unequal length
-            return None
-        if a.ndim != 2 or a.shape[1] < 2 or not np.isfinite(a).all():
-            return None
-        if a.shape[1] < 5:
-            a = np.hstack([a, np.zeros((len(a), 5 - a.shape[1]))])
-        a = a[:, :5]
-    a.setflags(write=False)
-    return a
+    """The (k, 5) rows as parse_message makes them, or None where it names an error."""
+    try:
+        return point_rows(pts, {})
+    except FormatError:
+        return None
 
 
 def decode_batch(

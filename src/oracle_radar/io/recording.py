@@ -166,6 +166,33 @@ def _matrix(value: Any, shape: tuple[int, ...], fld: str, where: dict[str, Any])
     return a
 
 
+def point_rows(pts: list, where: dict[str, Any]) -> np.ndarray:
+    """A message's ``points`` list as its read-only (k, 5) array: shorter rows padded with
+    zeros (z, doppler, snr), longer ones cut; raises :class:`FormatError` (``where``: its
+    source and line) for rows that are not numeric, of unequal length, or not finite."""
+    if not pts:
+        return _readonly(np.zeros((0, 5)))
+    try:
+        points = np.asarray(pts, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise FormatError(
+            "rows must be numeric and of equal length", field="points", **where
+        ) from None
+    if points.ndim != 2 or points.shape[1] < 2:
+        raise FormatError(
+            f"expected rows [x, y, z, doppler, snr], got shape {list(points.shape)}",
+            field="points",
+            **where,
+        )
+    if points.shape[1] < 5:  # tolerate shorter rows: pad z, doppler, snr with 0
+        points = np.hstack([points, np.zeros((len(points), 5 - points.shape[1]))])
+    points = points[:, :5]
+    if not np.isfinite(points).all():
+        bad = int(np.argwhere(~np.isfinite(points))[0, 0])
+        raise FormatError("contains NaN or infinite values", field=f"points[{bad}]", **where)
+    return _readonly(points)
+
+
 def parse_message(
     obj: Any,
     *,
@@ -256,30 +283,7 @@ def parse_message(
         pts = obj["points"]
         if not isinstance(pts, list):
             raise FormatError("expected a list of rows", field="points", **where)
-        if pts:
-            try:
-                points = np.asarray(pts, dtype=float)
-            except (TypeError, ValueError, OverflowError):
-                raise FormatError(
-                    "rows must be numeric and of equal length", field="points", **where
-                ) from None
-            if points.ndim != 2 or points.shape[1] < 2:
-                raise FormatError(
-                    f"expected rows [x, y, z, doppler, snr], got shape {list(points.shape)}",
-                    field="points",
-                    **where,
-                )
-            if points.shape[1] < 5:  # tolerate shorter rows: pad z, doppler, snr with 0
-                points = np.hstack([points, np.zeros((len(points), 5 - points.shape[1]))])
-            points = points[:, :5]
-            if not np.isfinite(points).all():
-                bad = int(np.argwhere(~np.isfinite(points))[0, 0])
-                raise FormatError(
-                    "contains NaN or infinite values", field=f"points[{bad}]", **where
-                )
-        else:
-            points = np.zeros((0, 5))
-        _readonly(points)
+        points = point_rows(pts, where)
 
     known = {"radar", "t", "frame", "tracks", "points", "rx"}
     extra = {k: v for k, v in obj.items() if k not in known}
