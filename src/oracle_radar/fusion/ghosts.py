@@ -86,8 +86,8 @@ class MirrorWatch:
             self.ghost_until_ = {i: u for i, u in self.ghost_until_.items() if u >= m}
         if not self.ghost_until_:
             return np.zeros(n, dtype=bool)
-        ghosts = self.ghost_until_
-        return np.fromiter((i in ghosts for i in np.asarray(ids).tolist()), dtype=bool, count=n)
+        ghosts = np.fromiter(self.ghost_until_, dtype=np.int64, count=len(self.ghost_until_))
+        return (np.asarray(ids)[:, None] == ghosts[None, :]).any(axis=1)
 
     def _pairs(self, m, ids, x, P, age, idx, feeds) -> None:
         """The pairs of tracks ``idx`` that are person and image this slot (compiled:

@@ -148,8 +148,9 @@ class SharedArea:
                 done.update(ids[k] for k in ok)
         if not done:
             return np.zeros((0, 2)), np.zeros(len(shared), dtype=bool)
-        # (a set's lookups: np.isin costs more than the slot's few ids)
-        now = np.fromiter((i in done for i in tr.id.tolist()), dtype=bool, count=len(tr.id))
+        # (one comparison of the slot's few ids with the few done: np.isin costs more)
+        done_ids = np.fromiter(done, dtype=np.int64, count=len(done))
+        now = (tr.id[:, None] == done_ids[None, :]).any(axis=1)
         g = np.floor(np.concatenate(xy) / SHARED_CELL_M)
         pts = np.concatenate([g + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
         if self.hull is not None:  # only corners outside the area widen it
