@@ -25,7 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 BARE_DECODE = """
@@ -94,6 +94,10 @@ class CommandSpeed:
     @property
     def startup_s(self) -> float:
         return self.fuse_short_s - self.per_short_s
+
+    def to_dict(self) -> dict:
+        """The figures, the derived ones included (for the benchmarks' JSON)."""
+        return {**asdict(self), "per_short_s": self.per_short_s, "startup_s": self.startup_s}
 
 
 def _timed(argv: list[str], inner: bool = False) -> float:

@@ -348,13 +348,7 @@ def speed_report(
             "tracker": dataclasses.asdict(trk),
             "calibration_s": cal,
             "stonesoup": dataclasses.asdict(peer) if peer else None,
-            "commands": None
-            if whole is None
-            else {
-                **dataclasses.asdict(whole),
-                "per_short_s": whole.per_short_s,
-                "startup_s": whole.startup_s,
-            },
+            "commands": None if whole is None else whole.to_dict(),
         }
         (out / "speed.json").write_text(json.dumps(_clean(data), indent=1))
     return text

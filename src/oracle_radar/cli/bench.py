@@ -337,17 +337,13 @@ def cmd_bench_false_positives(a: argparse.Namespace) -> int:
 
 
 def cmd_bench_commands(a: argparse.Namespace) -> int:
-    import dataclasses
-
     from oracle_radar.bench.command import command_speed, format_command_speed
 
     if not (0 < a.duration and a.repeats >= 1):
         raise CliError("--duration must be > 0 and --repeats >= 1")
     c = command_speed((a.duration, 2 * a.duration), a.repeats)
     print(format_command_speed(c))
-    _write_json(
-        a.json, {**dataclasses.asdict(c), "per_short_s": c.per_short_s, "startup_s": c.startup_s}
-    )
+    _write_json(a.json, c.to_dict())
     return 0
 
 
