@@ -538,13 +538,19 @@ def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
         browser.get(f"http://127.0.0.1:{view.port}/")
         status = browser.find_element(By.ID, "status")
         assert status.text == "waiting for the first slot"
-        WebDriverWait(browser, 10).until(lambda b: b.find_elements(By.CSS_SELECTOR, "tr.radar"))
-        rows = browser.find_elements(By.CSS_SELECTOR, "tr.radar")
-        assert [r.text.split() for r in rows] == [
+        # (the table is redrawn as the page polls /radars: its rows are read in one script
+        # call, never as elements a redraw may have replaced)
+        rows = WebDriverWait(browser, 10).until(
+            lambda b: b.execute_script(
+                "return [...document.querySelectorAll('tr.radar')]"
+                ".map(r => [r.innerText, r.className])"
+            )
+        )
+        assert [text.split() for text, _ in rows] == [
             ["r1", "15.0", "0.1", "1"],
             ["r2", "0.0", "9.5", "0"],
         ]
-        assert [r.get_attribute("class") for r in rows] == ["radar", "radar quiet"]  # silent 9.5 s
+        assert [cls for _, cls in rows] == ["radar", "radar quiet"]  # silent 9.5 s
         painted = "return [...document.getElementById('view').getContext('2d').getImageData(0, 0, 640, 480).data].filter((v, i) => i % 4 == 3 && v).length"  # noqa: E501
         WebDriverWait(browser, 10).until(lambda b: b.execute_script("return Object.keys(radars)"))
         assert sorted(browser.execute_script("return Object.keys(radars)")) == ["r1", "r2"]
