@@ -678,7 +678,7 @@ def _walkers(offsets_by_radar, n_slots=45, v=(1.0, 0.0)):
 
 
 def _confirmed_counts(msgs, paper: bool = False, **cfg) -> list[int]:
-    poses = {"a": Pose2D(), "b": Pose2D()}
+    poses = {m.radar: Pose2D() for m in msgs}
     config = FusionConfig.paper(slot_s=T, **cfg) if paper else FusionConfig(slot_s=T, **cfg)
     slots, _ = fuse_messages(msgs, poses, config)
     return [len(s.ids) for s in slots]
@@ -729,6 +729,48 @@ def test_a_second_person_two_radars_resolve_beside_a_track_starts_one() -> None:
     assert max(_confirmed_counts(msgs, second_person_gate=None)) == 1
 
 
+def test_a_newcomer_only_one_radar_sees_beside_a_person_is_held_back() -> None:
+    """Radar a splits its person in two for 21 slots (1.4 s): a second track 0.6 m to the
+    side, outside the absorb gate, so a second central track starts. Radars b and c see one
+    person. With ``newcomer_s`` 2 s the young track that only radar a feeds, within 1 m of
+    the older one that b and c (two witnesses) feed, is never reported; without the rule
+    it is, from its first slot on. With one witness (radar b alone) the rule does not
+    hold it back while radar a feeds it: two radars cannot tell a split from a second
+    person one of them misses."""
+    person = [(1, 0.0, 0, 99)]
+    split = {"a": [(1, 0.0, 0, 99), (5, 0.6, 15, 35)], "b": person, "c": person}
+    held = _confirmed_counts(_walkers(split), newcomer_s=2.0)
+    assert held[1:] == [1] * len(held[1:])
+    # (slot k of the messages is output k + 1)
+    counts = _confirmed_counts(_walkers(split), newcomer_s=None)
+    assert counts[16:37] == [2] * 21 and counts[-1] == 1
+    del split["c"]
+    one_witness = _confirmed_counts(_walkers(split), newcomer_s=2.0)
+    without = _confirmed_counts(_walkers(split), newcomer_s=None)
+    assert one_witness[:37] == without[:37]  # while radar a feeds it
+    assert (
+        _confirmed_counts(_walkers(split), newcomer_s=2.0, newcomer_witnesses=1)[16:37] == [1] * 21
+    )
+
+
+def test_a_newcomer_two_radars_see_or_that_stays_is_reported() -> None:
+    """A second person 0.6 m beside the first from slot 15: seen by radars a and b, they
+    are reported as soon as both feed them (radar b's track joins a slot later); seen by
+    radar a only, with b and c seeing the first person, they are reported once they have
+    lived ``newcomer_s`` (1 s: 15 slots), with the id they were tracked with."""
+    two = [(1, 0.0, 0, 99), (5, 0.6, 15, 99)]
+    both = _walkers({"a": two, "b": two, "c": [(1, 0.0, 0, 99)]})
+    counts = _confirmed_counts(both, newcomer_s=1.0)
+    assert counts[17:] == [2] * len(counts[17:])
+    one = _walkers({"a": two, "b": [(1, 0.0, 0, 99)], "c": [(1, 0.0, 0, 99)]})
+    poses = {"a": Pose2D(), "b": Pose2D(), "c": Pose2D()}
+    slots, center = fuse_messages(one, poses, FusionConfig(slot_s=T, newcomer_s=1.0))
+    counts = [len(s.ids) for s in slots]
+    first = next(k for k, n in enumerate(counts) if n == 2)
+    assert 15 + 14 <= first <= 15 + 17 and counts[first:] == [2] * len(counts[first:])
+    assert center.stats.started == 2 and center.stats.newcomers >= 14
+
+
 def test_a_track_no_radar_feeds_is_not_reported_after_unfed_report_s() -> None:
     """Radar a loses its person for 6 frames (0.4 s) and finds them again with the same
     track id. The central track is reported while its prediction is fresh (up to 0.3 s),
@@ -754,6 +796,9 @@ def test_a_track_no_radar_feeds_is_not_reported_after_unfed_report_s() -> None:
         ({"gate_slot_s": 0.0}, "gate_slot_s"),
         ({"gate_floor": -1.0}, "gate_floor"),
         ({"unfed_report_s": -0.1}, "unfed_report_s"),
+        ({"newcomer_s": -1.0}, "newcomer_s"),
+        ({"newcomer_distance_m": 0.0}, "newcomer_distance_m"),
+        ({"newcomer_witnesses": -1}, "newcomer_witnesses"),
         ({"confirm_m": 3, "confirm_n": 2}, "confirm_m"),
     ],
 )

@@ -61,7 +61,7 @@ from oracle_radar.fusion.consistency import ConsistencyCheck
 from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.initiate import Absorb, start_tracks
 from oracle_radar.fusion.manage import TrackManagement
-from oracle_radar.fusion.report import Boundary, MirrorImages, SharedArea, Unfed
+from oracle_radar.fusion.report import Boundary, MirrorImages, Newcomers, SharedArea, Unfed
 from oracle_radar.fusion.rules import safe
 from oracle_radar.fusion.slot import Pairs, SlotTracks
 from oracle_radar.fusion.store import Memory, Tracks
@@ -135,6 +135,7 @@ class FusionStats:
     outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
     unfed: int = 0  # track-slots not reported (no radar fed the track for unfed_report_s)
     mirrored: int = 0  # track-slots not reported (a mirror image of another track: mirror_s)
+    newcomers: int = 0  # track-slots not reported (a young one-radar track: newcomer_s)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
     ci_fusions: int = 0
@@ -228,6 +229,8 @@ class FusionCenter:
         )
         polygons = boundary_polygons(c.boundary)
         self.report = [Unfed(c.unfed_report_s, c.suppress_distance_m, c.merge_veto)]
+        if c.newcomer_s is not None:
+            self.report.append(Newcomers(c.newcomer_s, c.newcomer_distance_m, c.newcomer_witnesses))
         if self.mirror is not None:
             self.report.append(MirrorImages(self.mirror))
         if self.shared_area is not None:

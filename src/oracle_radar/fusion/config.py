@@ -37,6 +37,7 @@ PAPER_SETTINGS = {
     "absorb_gate": 18.0,
     "merge_distance_m": 0.35,
     "suppress_distance_m": None,
+    "newcomer_s": None,
     "consistency_gate": None,
     "second_person_gate": None,
     "unfed_report_s": None,
@@ -112,6 +113,12 @@ class FusionConfig:
         unfed_report_s (0.3; paper None): not reported once no radar fed it this long.
         suppress_distance_m (0.35; paper None): of two closer than this that no radar fed
             both of, only the older is reported.
+        newcomer_s (None), newcomer_distance_m (1.0), newcomer_witnesses (2): a
+            track younger than newcomer_s that at most one radar fed in the slot is not
+            reported within newcomer_distance_m of an older reported track that
+            newcomer_witnesses radars fed in the slot without feeding the young one (one
+            radar's duplicate of a person; :class:`~oracle_radar.fusion.report.Newcomers`).
+            None: off.
         mirror_s (0.5; paper None): not reported once it has been a wall reflection's
             mirror image of an older track for this long
             (:class:`~oracle_radar.fusion.ghosts.MirrorWatch`).
@@ -143,6 +150,9 @@ class FusionConfig:
     max_gap_s: float | None = 5.0
     merge_veto: bool = True
     suppress_distance_m: float | None = 0.35
+    newcomer_s: float | None = None
+    newcomer_distance_m: float = 1.0
+    newcomer_witnesses: int = 2
     absorb_gate: float | None = 50.0
     skip_empty_slots: bool = True
     consistency_gate: float | None = None
@@ -180,6 +190,12 @@ class FusionConfig:
             raise ValueError("max_latency_s must be a finite number of seconds >= 0")
         if self.unfed_report_s is not None and not self.unfed_report_s >= 0:
             raise ValueError("unfed_report_s must be >= 0 (None: report every track)")
+        if self.newcomer_s is not None and not self.newcomer_s >= 0:
+            raise ValueError("newcomer_s must be >= 0 seconds (None: off)")
+        if not self.newcomer_distance_m > 0:
+            raise ValueError("newcomer_distance_m must be > 0")
+        if not (isinstance(self.newcomer_witnesses, int) and self.newcomer_witnesses >= 0):
+            raise ValueError("newcomer_witnesses must be a whole number of radars >= 0")
         if self.boundary is not None:
             object.__setattr__(self, "boundary", _boundary(self.boundary))
 

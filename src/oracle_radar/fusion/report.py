@@ -5,10 +5,13 @@ its id and is reported again once they let it through). In order:
 
 1. :class:`Unfed` and duplicates: a track no radar fed for ``unfed_report_s``; the younger
    of two closer than ``suppress_distance_m`` that no radar fed both of (one person);
-2. :class:`MirrorImages`: a wall reflection's ghost, told by geometry (``mirror_s``);
-3. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
+2. :class:`Newcomers`: a track younger than ``newcomer_s`` that at most one radar feeds,
+   within ``newcomer_distance_m`` of an older reported track (one radar's second track of
+   a person);
+3. :class:`MirrorImages`: a wall reflection's ghost, told by geometry (``mirror_s``);
+4. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
    outside the area the radars share (learned as the run goes);
-4. :class:`Boundary`: a track outside the room's walls or the floor plan's rooms.
+5. :class:`Boundary`: a track outside the room's walls or the floor plan's rooms.
 """
 
 from __future__ import annotations
@@ -56,6 +59,42 @@ class Unfed:
         )
         fc.stats.unfed += n_unfed
         fc.stats.suppressed += n_shadow
+        return c
+
+
+class Newcomers:
+    """Tracks younger than ``young_s`` that at most one radar fed in this slot, within
+    ``distance_m`` of an older track that is reported and that ``witnesses`` radars fed in
+    this slot without feeding the young one: until a second radar feeds it or it has lived
+    ``young_s``, such a track is one radar's second track of a person the others see as one
+    (a radar's tracker splits a person, or its track left the central track for a moment),
+    far more often than a second person whom only one radar sees. The witnesses make the
+    reason hold: radars that see the older track from elsewhere and see nothing beside it;
+    a second person is hidden from two radars at once far less often than from one. The
+    tracks it holds back stay tracked and are reported once they are no longer newcomers."""
+
+    def __init__(self, young_s: float, distance_m: float, witnesses: int = 2) -> None:
+        self.young_s, self.d2 = float(young_s), float(distance_m) ** 2
+        self.witnesses = int(witnesses)
+
+    def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
+        tr = fc.tracks
+        now = tr.fed == m  # (tracks, radars): fed in this slot
+        new = c & (tr.age * fc.T < self.young_s) & (now.sum(axis=1) <= 1)
+        if not new.any():
+            return c
+        ni, ci = np.flatnonzero(new), np.flatnonzero(c)
+        d = tr.x[ni, None, :2] - tr.x[None, ci, :2]
+        near = np.einsum("ijk,ijk->ij", d, d) < self.d2
+        near &= tr.age[ci][None, :] > tr.age[ni][:, None]
+        # radars that fed the older track and not the young one
+        seen = (now[ci][None, :, :] & ~now[ni][:, None, :]).sum(axis=2)
+        held = ni[(near & (seen >= self.witnesses)).any(axis=1)]
+        if not len(held):
+            return c
+        fc.stats.newcomers += len(held)
+        c = c.copy()  # c may be the tracks' own conf column
+        c[held] = False
         return c
 
 
