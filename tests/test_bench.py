@@ -285,6 +285,37 @@ def test_tune_fusion_rejects_an_empty_tuning_set(kw) -> None:
         tune_fusion(**kw)
 
 
+@pytest.mark.parametrize(
+    ("kw", "what"), [({"radars": 4}, "radars"), ({"only": ("no such",)}, "no variant")]
+)
+def test_tune_fusion_rejects_radars_or_variants_it_has_not(kw, what) -> None:
+    from oracle_radar.bench.fusion import tune_fusion
+
+    with pytest.raises(ValueError, match=what):
+        tune_fusion(**kw)
+
+
+def test_tune_fusion_on_pairs_fuses_each_pair_of_r1_to_r3() -> None:
+    """With two radars a sequence gives one row per pair and variant asked for; the pairs'
+    runs differ from the three radars' run, and a pair's default run is the fusion of that
+    pair's messages alone."""
+    from oracle_radar.bench.baselines import tuning_inputs
+    from oracle_radar.bench.fusion import _tune_fusion_one
+    from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+    from oracle_radar.metrics.evaluate import evaluate_in_world
+
+    names = ("GNN (the default)", "GNN, covariance intersection")
+    pairs = _tune_fusion_one(SC, radars=2, names=names)
+    three = _tune_fusion_one(SC, radars=3, names=names)
+    assert [r[0] for r in pairs] == list(names) * 3 and len(three) == 2
+    sim, poses, msgs, T = tuning_inputs(SC)
+    sub = {r: poses[r] for r in ("r1", "r3")}
+    slots, _ = fuse_messages([m for m in msgs if m.radar in sub], sub, FusionConfig(slot_s=T))
+    r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], slots_to_table(slots))
+    assert pairs[2][1] == r.mota  # the pairs come in order: (r1, r2), (r1, r3), (r2, r3)
+    assert {p[1] for p in pairs[::2]} != {three[0][1]}
+
+
 def test_fusion_settings_replace_our_methods_defaults_not_the_papers() -> None:
     """``oracle bench accuracy --consistency-check`` reaches our association's methods
     through ``method_config``; the paper's association keeps its own settings."""

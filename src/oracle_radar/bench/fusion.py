@@ -381,7 +381,7 @@ FUSION_VARIANTS = {
 
 
 def _tune_fusion_one(
-    scenario, slot_ratio: float = 1.0
+    scenario, slot_ratio: float = 1.0, radars: int = 3, names: tuple[str, ...] | None = None
 ) -> list[tuple[str, float, float, float, int, int]]:
     from oracle_radar.bench.baselines import tuning_inputs
 
@@ -389,13 +389,17 @@ def _tune_fusion_one(
     T = T * slot_ratio
     room = sim.poses.poses["r1"].inverse().apply_points(sim.room.polygon())
     out = []
-    for name, make in FUSION_VARIANTS.items():
-        slots, center = fuse_messages(msgs, poses, make(T, tuple(map(tuple, room))))
-        tab = slots_to_table(slots)
-        r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], tab)
-        ids = len(np.unique(tab.ids)) if len(tab) else 0
-        fp = r.num_false_positives / max(r.num_objects, 1)
-        out.append((name, r.mota, r.motp_m, r.idf1, ids, center.stats.started, fp))
+    for combo in itertools.combinations(sorted(poses), radars):
+        sub = {r: poses[r] for r in combo}
+        mm = [m for m in msgs if m.radar in sub]
+        for name in names or FUSION_VARIANTS:
+            make = FUSION_VARIANTS[name]
+            slots, center = fuse_messages(mm, sub, make(T, tuple(map(tuple, room))))
+            tab = slots_to_table(slots)
+            r = evaluate_in_world(sim.truth, sim.poses.poses["r1"], tab)
+            ids = len(np.unique(tab.ids)) if len(tab) else 0
+            fp = r.num_false_positives / max(r.num_objects, 1)
+            out.append((name, r.mota, r.motp_m, r.idf1, ids, center.stats.started, fp))
     return out
 
 
@@ -406,15 +410,19 @@ def tune_fusion(
     seeds: int = 1,
     split: str | None = None,
     variants: tuple[str, ...] = ("real",),
+    radars: int = 3,
+    only: tuple[str, ...] = (),
 ) -> list[dict]:
     """Every variant of :data:`FUSION_VARIANTS` on radars r1-r3 with their true poses, T_c =
-    ``slot_ratio`` T_s. Without ``split``: the baselines' tuning sequences of the classic
+    ``slot_ratio`` T_s; with ``radars`` 2 (1), on each pair of them (each alone: three
+    runs a sequence). Without ``split``: the baselines' tuning sequences of the classic
     simulator, 12 per number of ``people`` and seed
     (:func:`~oracle_radar.bench.baselines.tuning_dataset`; by default the 12 of 3 people and
     seeds 5000+). With ``split`` (the protocol's, :mod:`~oracle_radar.bench.splits`): its
     sequences of those people and simulator ``variants``, each with every per-radar tracker.
     Mean MOTA, MOTP, IDF1, reported central ids, central tracks started per sequence, and
-    false positives as a share of person-frames."""
+    false positives as a share of person-frames. ``only``: just the variants whose names
+    contain one of these words."""
     import functools
 
     from oracle_radar.bench.baselines import tuning_dataset
@@ -423,9 +431,14 @@ def tune_fusion(
         raise ValueError("slot_ratio must be > 0")
     if not people or any(n < 1 for n in people) or seeds < 1:
         raise ValueError("need at least one number of people (each >= 1) and seeds >= 1")
+    if radars not in (1, 2, 3):
+        raise ValueError("radars must be 1, 2 or 3 (of r1-r3)")
     if split == "test":
         raise ValueError("the test split chooses nothing: tune on 'tune', confirm on 'validate'")
-    one = functools.partial(_tune_fusion_one, slot_ratio=slot_ratio)
+    names = tuple(n for n in FUSION_VARIANTS if not only or any(w in n for w in only))
+    if not names:
+        raise ValueError(f"no variant's name contains any of {list(only)}")
+    one = functools.partial(_tune_fusion_one, slot_ratio=slot_ratio, radars=radars, names=names)
     if split is not None:
         from oracle_radar.bench.splits import split_scenarios
         from oracle_radar.sensor.plain import TRACKER_KINDS
@@ -437,7 +450,7 @@ def tune_fusion(
         seqs = [sc for rep in range(seeds) for n in people for sc in tuning_dataset(n, rep=rep)]
     rows = flat_map(one, seqs, workers, progress="sequences")
     out = []
-    for name in FUSION_VARIANTS:
+    for name in names:
         sel = np.array([r[1:] for r in rows if r[0] == name], dtype=float)
         out.append(
             {

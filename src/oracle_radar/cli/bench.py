@@ -255,9 +255,13 @@ def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
             a.seeds,
             split=a.split,
             variants=tuple(a.variants.split(",")),
+            radars=a.radars,
+            only=tuple(w for w in (a.only or "").split(",") if w),
         )
     except ValueError as exc:
-        raise CliError(f"--slot-ratio / --people / --seeds / --split / --variants: {exc}") from None
+        raise CliError(
+            f"--slot-ratio / --people / --seeds / --split / --variants / --radars / --only: {exc}"
+        ) from None
     print(
         "| fusion center | MOTA % | MOTP m | IDF1 % | false positives % | reported ids "
         "| started | runs |"
@@ -723,6 +727,18 @@ def add_accuracy(b) -> None:
                 type=float,
                 default=1.0,
                 help="slot length T_c in radar frame periods (default 1)",
+            )
+            s.add_argument(
+                "--radars",
+                type=int,
+                default=3,
+                help="fuse r1-r3 (3, the default) or each pair of them (2: three runs a "
+                "sequence) or each alone (1)",
+            )
+            s.add_argument(
+                "--only",
+                help="just the variants whose names contain one of these comma-separated "
+                "words (e.g. default,newcomers)",
             )
             s.add_argument(
                 "--people",
