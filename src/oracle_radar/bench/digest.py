@@ -33,6 +33,7 @@ CASES: dict[str, dict] = {
         "shared_margin_m": None,
         "unfed_report_s": None,
         "suppress_distance_m": None,
+        "newcomer_s": None,
     },
     "consistency": {"consistency_gate": 9.2},
     "boundary": {"__boundary": True},

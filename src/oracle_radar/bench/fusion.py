@@ -375,6 +375,14 @@ FUSION_VARIANTS = {
         slot_s=T, gate_floor=12.0
     ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
+    "GNN, newcomers reported": lambda T, room: FusionConfig(slot_s=T, newcomer_s=None),
+    "GNN, newcomers held 3 s": lambda T, room: FusionConfig(slot_s=T, newcomer_s=3.0),
+    "GNN, newcomers held on one witness": lambda T, room: FusionConfig(
+        slot_s=T, newcomer_witnesses=1
+    ),
+    "GNN, newcomers held on no witness": lambda T, room: FusionConfig(
+        slot_s=T, newcomer_witnesses=0
+    ),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),
 }

@@ -37,6 +37,7 @@ NO_FILTERS = {
     "shared_margin_m": None,
     "unfed_report_s": None,
     "suppress_distance_m": None,
+    "newcomer_s": None,
 }
 
 #: A placement off by more than this (m, deg) is a gross failure.

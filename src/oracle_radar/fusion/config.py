@@ -113,11 +113,12 @@ class FusionConfig:
         unfed_report_s (0.3; paper None): not reported once no radar fed it this long.
         suppress_distance_m (0.35; paper None): of two closer than this that no radar fed
             both of, only the older is reported.
-        newcomer_s (None), newcomer_distance_m (1.0), newcomer_witnesses (2): a
+        newcomer_s (2.0; paper None), newcomer_distance_m (1.0), newcomer_witnesses (2): a
             track younger than newcomer_s that at most one radar fed in the slot is not
             reported within newcomer_distance_m of an older reported track that
             newcomer_witnesses radars fed in the slot without feeding the young one (one
             radar's duplicate of a person; :class:`~oracle_radar.fusion.report.Newcomers`).
+            Chosen on *tune* and confirmed on *validate*, at 3 and 2 radars (docs/methodology.md).
             None: off.
         mirror_s (0.5; paper None): not reported once it has been a wall reflection's
             mirror image of an older track for this long
@@ -150,7 +151,7 @@ class FusionConfig:
     max_gap_s: float | None = 5.0
     merge_veto: bool = True
     suppress_distance_m: float | None = 0.35
-    newcomer_s: float | None = None
+    newcomer_s: float | None = 2.0
     newcomer_distance_m: float = 1.0
     newcomer_witnesses: int = 2
     absorb_gate: float | None = 50.0
