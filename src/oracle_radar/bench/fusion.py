@@ -377,6 +377,10 @@ FUSION_VARIANTS = {
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
     "GNN, newcomers reported": lambda T, room: FusionConfig(slot_s=T, newcomer_s=None),
     "GNN, newcomers held 3 s": lambda T, room: FusionConfig(slot_s=T, newcomer_s=3.0),
+    "GNN, newcomers held 10 s": lambda T, room: FusionConfig(slot_s=T, newcomer_s=10.0),
+    "GNN, newcomers held at any age": lambda T, room: FusionConfig(
+        slot_s=T, newcomer_s=float("inf")
+    ),
     "GNN, newcomers held on one witness": lambda T, room: FusionConfig(
         slot_s=T, newcomer_witnesses=1
     ),
