@@ -1,7 +1,7 @@
 """The ``oracle`` command: parses arguments and calls the library; nothing else. One module
-per command group (:mod:`.data`, :mod:`.pipeline`, :mod:`.live`, :mod:`.bench`), each with
-its commands' parsers (``add_NAME``) and their ``cmd_NAME``; :mod:`.common` holds what they
-share."""
+per command group (:mod:`.data`, :mod:`.pipeline`, :mod:`.live`, :mod:`.bench` and
+:mod:`.bench_system`), each with its commands' parsers (``add_NAME``) and their
+``cmd_NAME``; :mod:`.common` holds what they share."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import sys
 from collections.abc import Sequence
 
 from oracle_radar import __version__
-from oracle_radar.cli import bench, data, live, pipeline
+from oracle_radar.cli import bench, bench_system, data, live, pipeline
 from oracle_radar.cli.bench import _fusion_settings
 from oracle_radar.cli.common import CliError, _consistency
 from oracle_radar.io.errors import FormatError
@@ -46,22 +46,22 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks").add_subparsers(
         dest="bench", required=True, metavar="BENCH"
     )
-    bench.add_watch(b)
-    bench.add_mirror(b)
-    bench.add_modules(b)
+    bench_system.add_watch(b)
+    bench_system.add_mirror(b)
+    bench_system.add_modules(b)
     bench.add_digest(b)
-    bench.add_view(b)
-    bench.add_soak(b)
+    bench_system.add_view(b)
+    bench_system.add_soak(b)
     bench.add_zones(b)
     bench.add_realism(b)
     bench.add_calibration(b)
     bench.add_fusion(b)
     bench.add_accuracy(b)
-    bench.add_realdata(b)
-    bench.add_speed(b)
-    bench.add_commands(b)
+    bench_system.add_realdata(b)
+    bench_system.add_speed(b)
+    bench_system.add_commands(b)
     bench.add_false_positives(b)
-    bench.add_live(b)
+    bench_system.add_live(b)
     return p
 
 
