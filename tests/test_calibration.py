@@ -13,18 +13,14 @@ from hypothesis import strategies as st
 from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
-from oracle_radar.calibration.pairwise import (
-    MIN_SEPARATION_M,
-    SceneMatch,
-    _select_paper,
-    candidates,
-)
+from oracle_radar.calibration.pairwise import _select_paper, candidates
 from oracle_radar.calibration.rigid import (
     bias_residuals,
     fit_rigid_with_range_bias,
     kabsch_sse,
     residuals,
 )
+from oracle_radar.calibration.scene import MIN_SEPARATION_M, SceneMatch
 from oracle_radar.calibration.trajectories import Trajectory, extract_trajectories
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.recording import RadarMessage
@@ -924,7 +920,7 @@ def test_people_in_file_make_a_pose_ambiguous_and_a_pose_behind_a_radar_yields()
     other radar's tracks behind a forward-looking radar is flagged, unless those tracks are
     mirror images of tracks in front of it (its wall's reflection), and a radar that sees
     all round (on the ceiling) is not held to it."""
-    from oracle_radar.calibration.pairwise import MIN_SEPARATION_M
+    from oracle_radar.calibration.scene import MIN_SEPARATION_M
 
     t = np.arange(0, 20, 1 / RATE)
     path = np.column_stack([0.2 * np.sin(t), 1.0 + 0.2 * t])  # along the boresight

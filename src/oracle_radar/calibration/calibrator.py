@@ -15,12 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from oracle_radar.calibration.pairwise import (
-    CalibrationConfig,
-    PairResult,
-    SceneMatch,
-    calibrate_pair,
-)
+from oracle_radar.calibration.pairwise import CalibrationConfig, PairResult, calibrate_pair
+from oracle_radar.calibration.scene import SceneMatch
 from oracle_radar.calibration.trajectories import Trajectory, extract_trajectories
 from oracle_radar.io.poses import PoseSet
 from oracle_radar.io.recording import RadarMessage, iter_recording, median_frame_period

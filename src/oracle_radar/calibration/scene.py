@@ -1,0 +1,165 @@
+"""What tells two radars' true relative pose from a look-alike, beyond the fit of the
+trajectories it pairs: :class:`SceneMatch` counts the track samples a candidate transform
+puts next to the other radar's (no trajectory association), finds people walking in file
+along a radar's line of sight (a pose shifted by one person's spacing pairs them as well),
+and refuses poses that put one radar on the other or its tracks behind a radar that looks
+forward. :mod:`~oracle_radar.calibration.pairwise` uses it to pick among runner-ups and to
+refuse ambiguous edges."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from oracle_radar.calibration.trajectories import Trajectory
+
+
+class SceneMatch:
+    """How many of two radars' track samples agree under a candidate transform, without
+    any trajectory association (scan matching on tracks).
+
+    Under ``x_a = R x_b + t`` a sample of ``b`` is *matched* when ``a`` has a sample within
+    ``gate_m`` (per axis) and 1.5 slots of it; ``a``'s samples are mapped into ``b`` the same
+    way. A shift by one person along people walking in file matches the middle of the file
+    as well as the true pose does, but not its head and tail.
+
+    ``trajs``: radar -> its trajectories; per-radar search trees are built once, on demand.
+    """
+
+    def __init__(
+        self, trajs: dict[str, list[Trajectory]], slot_s: float, gate_m: float = 0.5
+    ) -> None:
+        self.trajs = trajs
+        self.scale = np.array([1.0 / gate_m, 1.0 / gate_m, 1.0 / (1.5 * slot_s)])
+        self.slot_s = slot_s
+        self._cache: dict[str, tuple] = {}
+        self._followers: dict[str, set[str]] = {}
+
+    def _radar(self, name: str) -> tuple[np.ndarray, cKDTree | None]:
+        if name not in self._cache:
+            trs = self.trajs.get(name, [])
+            txy = (
+                np.column_stack(
+                    [np.vstack([tr.xy_m for tr in trs]), np.concatenate([tr.t_s for tr in trs])]
+                )
+                if trs
+                else np.zeros((0, 3))
+            )
+            self._cache[name] = (txy, cKDTree(txy * self.scale) if len(txy) else None)
+        return self._cache[name]
+
+    def _one_way(self, into: str, frm: str, R: np.ndarray, t: np.ndarray) -> int:
+        _, tree = self._radar(into)
+        txy, _ = self._radar(frm)
+        if tree is None or len(txy) == 0:
+            return 0
+        q = np.column_stack([txy[:, :2] @ R.T + t, txy[:, 2]]) * self.scale
+        d, _ = tree.query(q, p=np.inf, distance_upper_bound=1.0)
+        return int(np.isfinite(d).sum())
+
+    def matched(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> int:
+        """Samples of either radar matched by the other, under ``x_a = R x_b + t``."""
+        return self._one_way(a, b, R, t) + self._one_way(b, a, R.T, -R.T @ t)
+
+    def followers(self, radar: str) -> set[str]:
+        """Labels of ``radar``'s trajectories that another of its trajectories follows
+        along the same path :data:`FOLLOW_LAG_S` later, along the radar's line of sight
+        (people walking in file towards or away from it): the scene repeats itself shifted
+        along the path, and each such radar sees mostly the person of the file nearest to
+        it, so two radars that look along the file may see different people of it, and a
+        pose shifted by a person's spacing pairs them perfectly."""
+        if radar not in self._followers:
+            self._followers[radar] = _followers(self.trajs.get(radar, []), self.slot_s)
+        return self._followers[radar]
+
+    def too_close(self, R: np.ndarray, t: np.ndarray) -> str:
+        """Why radar ``b`` cannot stand at ``x_a = R x_b + t`` because it would stand at
+        radar ``a``'s place (:data:`MIN_SEPARATION_M`), "" otherwise."""
+        if float(np.hypot(*t)) < MIN_SEPARATION_M:
+            return (
+                f"it would stand within {MIN_SEPARATION_M:g} m of the other radar: two radars "
+                "at one place see the same scene, whatever pose the walk suggests"
+            )
+        return ""
+
+    def behind_reason(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> str:
+        """Whether, under ``x_a = R x_b + t``, more than :data:`MAX_BEHIND_SHARE` of one
+        radar's track samples would lie more than :data:`BEHIND_MARGIN_M` behind the other,
+        where nobody stands for a radar mounted on a wall or in a corner, and are no mirror
+        images (across that radar's wall, the line through it across its boresight) of
+        samples in front of it at the same time: a person's image in the wall a radar hangs
+        on lies behind that radar, and other radars see it. Only a radar that looks forward
+        (next to none of its own samples lies behind it) is held to this: one on the
+        ceiling sees all round. Returns why ("" when neither does)."""
+        for into, frm, R_, t_ in ((a, b, R, t), (b, a, R.T, -R.T @ t)):
+            own, _ = self._radar(into)
+            if not len(own) or (own[:, 1] < -BEHIND_MARGIN_M).mean() > MAX_BEHIND_SHARE:
+                continue  # a radar that sees behind itself (one on the ceiling, say)
+            share = self._behind(into, frm, R_, t_)
+            if share > MAX_BEHIND_SHARE:
+                return f"{100 * share:.0f} % of {frm}'s tracks would lie behind {into}"
+        return ""
+
+    def _behind(self, into: str, frm: str, R: np.ndarray, t: np.ndarray) -> float:
+        """The share of ``frm``'s samples that, mapped into ``into``'s frame, lie behind it
+        and are no mirror image of a sample of either radar in front of it."""
+        own, _ = self._radar(into)
+        other, _ = self._radar(frm)
+        if not (len(own) and len(other)):
+            return 0.0
+        moved = np.column_stack([other[:, :2] @ R.T + t, other[:, 2]])
+        back = moved[moved[:, 1] < -BEHIND_MARGIN_M]
+        if not len(back):
+            return 0.0
+        both = np.vstack([own, moved]) * self.scale
+        d, _ = cKDTree(both).query(
+            back * np.array([1.0, -1.0, 1.0]) * self.scale, p=np.inf, distance_upper_bound=1.0
+        )
+        return float((~np.isfinite(d)).sum() / len(other))
+
+
+#: A trajectory that repeats another's path this long later (s), over at least
+#: FOLLOW_OVERLAP_S within FOLLOW_RMS_M while moving FOLLOW_SPAN_M or more, follows it.
+FOLLOW_LAG_S = (0.4, 3.0)
+FOLLOW_OVERLAP_S = 3.0
+FOLLOW_RMS_M = 0.3
+FOLLOW_SPAN_M = 1.5
+#: ...walking within this angle (deg) of the radar's line of sight.
+FOLLOW_SIGHT_DEG = 35.0
+
+
+def _followers(trajs: list[Trajectory], slot_s: float) -> set[str]:
+    """:meth:`SceneMatch.followers` of one radar's trajectories."""
+    lags = np.arange(FOLLOW_LAG_S[0], FOLLOW_LAG_S[1] + 1e-9, 0.1)
+    out: set[str] = set()
+    for a, b in itertools.permutations(trajs, 2):
+        for d in lags:
+            ok = (b.t_s - d >= a.t_s[0]) & (b.t_s - d <= a.t_s[-1])
+            if ok.sum() * slot_s < FOLLOW_OVERLAP_S:
+                continue
+            t = b.t_s[ok] - d
+            xa = np.column_stack(
+                [np.interp(t, a.t_s, a.xy_m[:, 0]), np.interp(t, a.t_s, a.xy_m[:, 1])]
+            )
+            if np.ptp(b.xy_m[ok], axis=0).max() < FOLLOW_SPAN_M:
+                continue
+            if np.sqrt(np.mean(np.sum((xa - b.xy_m[ok]) ** 2, axis=1))) > FOLLOW_RMS_M:
+                continue
+            # only a file along the radar's line of sight hides its people from it (a file
+            # seen from the side is seen whole, and its pose is no guess)
+            step = b.xy_m[ok][-1] - b.xy_m[ok][0]
+            if abs(step[1]) >= np.cos(np.radians(FOLLOW_SIGHT_DEG)) * np.hypot(*step):
+                out |= {a.label, b.label}
+                break
+    return out
+
+
+#: Two radars' poses this close (m) are not believed; a pose that puts more than this share
+#: of a radar's track samples more than this far (m) behind the other radar (unless they
+#: are mirror images of samples in front of it) yields to a runner-up that does not
+#: (:meth:`SceneMatch.behind_reason`).
+MIN_SEPARATION_M = 0.3
+MAX_BEHIND_SHARE = 0.01
+BEHIND_MARGIN_M = 0.5
