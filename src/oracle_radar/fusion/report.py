@@ -79,8 +79,11 @@ class Newcomers:
 
     def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
         tr = fc.tracks
+        young = c & (tr.age * fc.T < self.young_s)
+        if not young.any():  # most slots: no young confirmed track at all
+            return c
         now = tr.fed == m  # (tracks, radars): fed in this slot
-        new = c & (tr.age * fc.T < self.young_s) & (now.sum(axis=1) <= 1)
+        new = young & (now.sum(axis=1) <= 1)
         if not new.any():
             return c
         ni, ci = np.flatnonzero(new), np.flatnonzero(c)
