@@ -943,3 +943,59 @@ def test_people_in_file_make_a_pose_ambiguous_and_a_pose_behind_a_radar_yields()
     assert SceneMatch({"a": [ceiling], "b": [front]}, 1 / RATE).behind_reason("a", "b", R, tr) == ""
     assert m.too_close(R, np.array([0.1, 0.1])) and not m.too_close(R, np.array([0.0, 0.4]))
     assert MIN_SEPARATION_M == 0.3
+
+
+def _followers_by_the_definition(trajs, slot_s):
+    """:func:`~oracle_radar.calibration.scene._followers` as its docstring says, lag by
+    lag, with no pre-filter (the oracle of the test below)."""
+    from oracle_radar.calibration import scene as S
+
+    out = set()
+    for a in trajs:
+        for b in trajs:
+            if a is b:
+                continue
+            for d in np.arange(S.FOLLOW_LAG_S[0], S.FOLLOW_LAG_S[1] + 1e-9, 0.1):
+                ok = (b.t_s - d >= a.t_s[0]) & (b.t_s - d <= a.t_s[-1])
+                if ok.sum() * slot_s < S.FOLLOW_OVERLAP_S:
+                    continue
+                xy = b.xy_m[ok]
+                if np.ptp(xy, axis=0).max() < S.FOLLOW_SPAN_M:
+                    continue
+                t = b.t_s[ok] - d
+                xa = np.column_stack([np.interp(t, a.t_s, a.xy_m[:, k]) for k in (0, 1)])
+                if np.sqrt(np.mean(np.sum((xa - xy) ** 2, axis=1))) > S.FOLLOW_RMS_M:
+                    continue
+                step = xy[-1] - xy[0]
+                if abs(step[1]) >= np.cos(np.radians(S.FOLLOW_SIGHT_DEG)) * np.hypot(*step):
+                    out |= {a.label, b.label}
+                    break
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_followers_agree_with_the_definition_lag_by_lag(seed: int) -> None:
+    """Random walks of one radar, some repeated along the line of sight 0.4-3 s later
+    with noise near the RMS limit, some sideways, some short: the vectorised search finds
+    exactly the followers that testing every lag one by one finds."""
+    from oracle_radar.calibration.scene import _followers
+
+    rng = np.random.default_rng(seed)
+    trajs = []
+    for k in range(6):
+        n = int(rng.integers(30, 400))
+        t = (
+            np.sort(rng.uniform(0, 30, n))
+            if k % 3 == 2
+            else rng.uniform(0, 10) + np.arange(n) / RATE
+        )
+        heading = rng.choice([0.0, np.pi / 2, rng.uniform(0, np.pi)])
+        v = rng.uniform(0.2, 1.2)
+        xy = np.column_stack([np.cos(heading) * v * t, 1 + np.sin(heading) * v * t])
+        trajs.append(Trajectory("a", k, 0, t, xy + rng.normal(0, 0.05, xy.shape)))
+        if k % 2 == 0:  # a follower: the same path some lag later, noisy
+            lag = rng.uniform(0.3, 3.2)
+            noise = rng.normal(0, rng.choice([0.05, 0.2, 0.35]), xy.shape)
+            trajs.append(Trajectory("a", 100 + k, 0, t + lag, xy + noise))
+    want = _followers_by_the_definition(trajs, 1 / RATE)
+    assert _followers(trajs, 1 / RATE) == want

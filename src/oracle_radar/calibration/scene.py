@@ -130,21 +130,49 @@ FOLLOW_SPAN_M = 1.5
 FOLLOW_SIGHT_DEG = 35.0
 
 
+def _maybe_follows(a: Trajectory, b: Trajectory, lags: np.ndarray, slot_s: float) -> np.ndarray:
+    """The lags at which ``b`` may repeat ``a``'s path: the tests of :func:`_followers` at
+    every lag at once, on the same samples, the RMS a little looser than the exact test
+    made after it (its sums run in another order), so that no lag that passes the exact
+    test is left out and most that fail it are."""
+    tb = b.t_s[None, :] - lags[:, None]  # (lags, samples of b): the same floats as below
+    inside = (tb >= a.t_s[0]) & (tb <= a.t_s[-1])
+    n = inside.sum(axis=1)
+    ex = np.interp(tb, a.t_s, a.xy_m[:, 0]) - b.xy_m[None, :, 0]
+    ey = np.interp(tb, a.t_s, a.xy_m[:, 1]) - b.xy_m[None, :, 1]
+    rms = np.sqrt(np.where(inside, ex * ex + ey * ey, 0.0).sum(axis=1) / np.maximum(n, 1))
+    span = np.zeros(len(lags))
+    for k in range(2):
+        v = b.xy_m[None, :, k]
+        hi = np.where(inside, v, -np.inf).max(axis=1)
+        lo = np.where(inside, v, np.inf).min(axis=1)
+        span = np.maximum(span, np.where(n > 0, hi - lo, 0.0))
+    return (
+        (n * slot_s >= FOLLOW_OVERLAP_S * (1 - 1e-9))
+        & (span >= FOLLOW_SPAN_M * (1 - 1e-9))
+        & (rms <= FOLLOW_RMS_M * (1 + 1e-6) + 1e-9)
+    )
+
+
 def _followers(trajs: list[Trajectory], slot_s: float) -> set[str]:
     """:meth:`SceneMatch.followers` of one radar's trajectories."""
     lags = np.arange(FOLLOW_LAG_S[0], FOLLOW_LAG_S[1] + 1e-9, 0.1)
     out: set[str] = set()
-    for a, b in itertools.permutations(trajs, 2):
-        for d in lags:
+    # no part of a trajectory spans more than the whole of it
+    spans = [float(np.ptp(tr.xy_m, axis=0).max()) if len(tr.t_s) else 0.0 for tr in trajs]
+    for (_, a), (ib, b) in itertools.permutations(enumerate(trajs), 2):
+        if spans[ib] < FOLLOW_SPAN_M or not len(a.t_s):
+            continue
+        for d in lags[_maybe_follows(a, b, lags, slot_s)]:
             ok = (b.t_s - d >= a.t_s[0]) & (b.t_s - d <= a.t_s[-1])
             if ok.sum() * slot_s < FOLLOW_OVERLAP_S:
+                continue
+            if np.ptp(b.xy_m[ok], axis=0).max() < FOLLOW_SPAN_M:
                 continue
             t = b.t_s[ok] - d
             xa = np.column_stack(
                 [np.interp(t, a.t_s, a.xy_m[:, 0]), np.interp(t, a.t_s, a.xy_m[:, 1])]
             )
-            if np.ptp(b.xy_m[ok], axis=0).max() < FOLLOW_SPAN_M:
-                continue
             if np.sqrt(np.mean(np.sum((xa - b.xy_m[ok]) ** 2, axis=1))) > FOLLOW_RMS_M:
                 continue
             # only a file along the radar's line of sight hides its people from it (a file
