@@ -6,8 +6,8 @@ its id and is reported again once they let it through). In order:
 1. :class:`Unfed` and duplicates: a track no radar fed for ``unfed_report_s``; the younger
    of two closer than ``suppress_distance_m`` that no radar fed both of (one person);
 2. :class:`Newcomers`: a track younger than ``newcomer_s`` that at most one radar feeds,
-   within ``newcomer_distance_m`` of an older reported track (one radar's second track of
-   a person);
+   within ``newcomer_distance_m`` of an older reported track that two other radars feed
+   without it (one radar's second track of a person);
 3. :class:`MirrorImages`: a wall reflection's ghost, told by geometry (``mirror_s``);
 4. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
    outside the area the radars share (learned as the run goes);
