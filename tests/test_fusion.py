@@ -531,6 +531,18 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     p = run(*args, "-o", str(d / "plain.csv"))  # the check is off by default
     assert p.returncode == 0, p.stderr
     assert "taken off by the consistency check 0 (0 coasting, 0 joined another)" in p.stdout
+    # the report filters' counts are the library's on the same recording
+    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.recording import read_recording
+
+    _, center = fuse_messages(
+        read_recording(d / "recording.jsonl"),
+        read_poses(d / "poses.json").relative_to("r1"),
+        FusionConfig(),
+    )
+    st = center.stats
+    assert f"wall images not reported {st.mirrored}" in p.stdout
+    assert f"one radar's newcomers held back {st.newcomers}" in p.stdout
     p = run(*args, "-o", str(d / "checked.csv"), "--consistency-check")
     assert p.returncode == 0, p.stderr
     assert "taken off by the consistency check" in p.stdout

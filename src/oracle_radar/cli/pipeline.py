@@ -224,6 +224,12 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             if cfg.unfed_report_s is not None
             else ""
         )
+        + (f"; wall images not reported {st.mirrored}" if cfg.mirror_s is not None else "")
+        + (
+            f"; one radar's newcomers held back {st.newcomers}"
+            if cfg.newcomer_s is not None
+            else ""
+        )
     )
     print(
         f"covariance repairs: PD (Eq. 16) {rep.pd_repairs}, ridge (Eq. 17-18) "
