@@ -131,10 +131,10 @@ FOLLOW_SIGHT_DEG = 35.0
 
 
 def _maybe_follows(a: Trajectory, b: Trajectory, lags: np.ndarray, slot_s: float) -> np.ndarray:
-    """The lags at which ``b`` may repeat ``a``'s path: the tests of :func:`_followers` at
-    every lag at once, on the same samples, the RMS a little looser than the exact test
-    made after it (its sums run in another order), so that no lag that passes the exact
-    test is left out and most that fail it are."""
+    """The lags at which ``b`` may repeat ``a``'s path, every lag at once: the overlap and
+    the span exactly (the same samples, the same floats), the RMS a little looser than the
+    test :func:`_followers` makes after it (its sums run in another order), so that no lag
+    that passes that test is left out and most that fail it are."""
     tb = b.t_s[None, :] - lags[:, None]  # (lags, samples of b): the same floats as below
     inside = (tb >= a.t_s[0]) & (tb <= a.t_s[-1])
     n = inside.sum(axis=1)
@@ -148,8 +148,8 @@ def _maybe_follows(a: Trajectory, b: Trajectory, lags: np.ndarray, slot_s: float
         lo = np.where(inside, v, np.inf).min(axis=1)
         span = np.maximum(span, np.where(n > 0, hi - lo, 0.0))
     return (
-        (n * slot_s >= FOLLOW_OVERLAP_S * (1 - 1e-9))
-        & (span >= FOLLOW_SPAN_M * (1 - 1e-9))
+        (n * slot_s >= FOLLOW_OVERLAP_S)
+        & (span >= FOLLOW_SPAN_M)
         & (rms <= FOLLOW_RMS_M * (1 + 1e-6) + 1e-9)
     )
 
@@ -165,10 +165,6 @@ def _followers(trajs: list[Trajectory], slot_s: float) -> set[str]:
             continue
         for d in lags[_maybe_follows(a, b, lags, slot_s)]:
             ok = (b.t_s - d >= a.t_s[0]) & (b.t_s - d <= a.t_s[-1])
-            if ok.sum() * slot_s < FOLLOW_OVERLAP_S:
-                continue
-            if np.ptp(b.xy_m[ok], axis=0).max() < FOLLOW_SPAN_M:
-                continue
             t = b.t_s[ok] - d
             xa = np.column_stack(
                 [np.interp(t, a.t_s, a.xy_m[:, 0]), np.interp(t, a.t_s, a.xy_m[:, 1])]
