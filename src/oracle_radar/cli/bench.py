@@ -6,7 +6,6 @@ false positives, zones, realism and the digest (the reports are in
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 from collections.abc import Sequence
@@ -17,13 +16,8 @@ from oracle_radar.cli.common import (
     _add_consistency_check,
     _consistency,
     _refine_eps,
+    _write_json,
 )
-
-
-def _write_json(path: str | None, obj: object) -> None:
-    """The benchmarks' ``--json FILE``: write ``obj`` there when asked."""
-    if path:
-        Path(path).write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
 
 
 def _fusion_settings(pairs: Sequence[str]) -> dict:

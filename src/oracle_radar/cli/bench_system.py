@@ -10,7 +10,6 @@ import shlex
 import sys
 from pathlib import Path
 
-from oracle_radar.cli.bench import _write_json
 from oracle_radar.cli.common import (
     CliError,
     _add_consistency_check,
@@ -19,6 +18,7 @@ from oracle_radar.cli.common import (
     _keep_static,
     _live,
     _tracker_config,
+    _write_json,
 )
 
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
+from pathlib import Path
 
 
 class CliError(Exception):
@@ -232,3 +234,9 @@ def _add_max_latency(s: argparse.ArgumentParser) -> None:
         "whose messages take longer to arrive (Wi-Fi, a loaded machine); every slot comes "
         "out that much later",
     )
+
+
+def _write_json(path: str | None, obj: object) -> None:
+    """The benchmarks' ``--json FILE``: write ``obj`` there when asked."""
+    if path:
+        Path(path).write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
