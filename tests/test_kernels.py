@@ -454,6 +454,36 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
         np.testing.assert_array_equal(pts, out)
         every = fusion_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
         np.testing.assert_array_equal(every, allc)
+        np.testing.assert_array_equal(fusion_kernels.cells_outside(xy[shared], 0.25, eq), out)
+
+
+@pytest.mark.parametrize("grid", [False, True])
+def test_convex_hull_matches_scipy(rng, grid) -> None:
+    """The same vertices as Qhull's and the same facet equations, on random points and on
+    grid corners (points on the edges, repeated points: what the shared area feeds it)."""
+    from scipy.spatial import ConvexHull
+
+    for _ in range(300):
+        pts = rng.uniform(-5, 5, size=(int(rng.integers(3, 60)), 2))
+        if grid:
+            pts = np.floor(pts / 0.25) * 0.25
+        ref = ConvexHull(pts)
+        V, eq = fusion_kernels.convex_hull(pts)
+        assert {tuple(p) for p in V} == {tuple(p) for p in pts[ref.vertices]}
+        assert len(eq) == len(ref.equations)
+        for row in eq:  # each facet is one of Qhull's
+            assert np.abs(ref.equations - row).max(axis=1).min() < 1e-12
+        # counter-clockwise: a positive area (shoelace), and every point inside
+        x, y = V[:, 0], V[:, 1]
+        assert 0.5 * (x @ np.roll(y, -1) - y @ np.roll(x, -1)) == pytest.approx(ref.volume)
+        assert fusion_kernels.outside_by(eq, pts).max() < 1e-12
+
+
+def test_convex_hull_of_points_on_a_line() -> None:
+    V, eq = fusion_kernels.convex_hull(np.array([[0.0, 0.0], [2.0, 2.0], [1.0, 1.0]]))
+    np.testing.assert_array_equal(V, [[0.0, 0.0], [2.0, 2.0]])
+    far = fusion_kernels.outside_by(eq, np.array([[1.0, 1.0], [0.0, 2.0]]))
+    assert far[0] == pytest.approx(0.0, abs=1e-12) and far[1] == pytest.approx(np.sqrt(2))
 
 
 def _mn_decide_numpy(hits, age, confirmed, *, confirm_m, confirm_n, keep_m, keep_n):

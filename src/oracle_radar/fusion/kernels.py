@@ -275,6 +275,48 @@ def outside_by(eq, xy):
 
 
 @njit(cache=True)
+def _turn(a, b, c):
+    """The z of (b - a) x (c - a): > 0 where a, b, c turn counter-clockwise."""
+    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+
+@njit(cache=True)
+def convex_hull(pts):
+    """The convex hull of the points ``pts`` (n, 2), by Andrew's monotone chain: its
+    vertices counter-clockwise from the lowest-leftmost (k, 2; points on an edge, and
+    repeated points, are no vertices) and its facet equations (k, 3) as SciPy's
+    ``ConvexHull.equations``: row ``i`` the edge from vertex ``i`` to ``i + 1``, its unit
+    normal pointing out and ``n . p + c <= 0`` inside. Points all on one line give the
+    segment's two ends (and its two sides as facets)."""
+    n = pts.shape[0]
+    by_y = np.argsort(pts[:, 1], kind="mergesort")
+    P = pts[by_y[np.argsort(pts[by_y, 0], kind="mergesort")]]  # by x, then y
+    H = np.empty((2 * n + 1, 2))
+    k = 0
+    for i in range(n):  # the lower chain, left to right
+        while k >= 2 and _turn(H[k - 2], H[k - 1], P[i]) <= 0:
+            k -= 1
+        H[k] = P[i]
+        k += 1
+    low = k + 1
+    for i in range(n - 2, -1, -1):  # the upper chain, right to left
+        while k >= low and _turn(H[k - 2], H[k - 1], P[i]) <= 0:
+            k -= 1
+        H[k] = P[i]
+        k += 1
+    m = max(k - 1, min(n, 1))
+    V = H[:m].copy()
+    eq = np.empty((m if m >= 2 else 0, 3))
+    for i in range(eq.shape[0]):
+        a, b = V[i], V[(i + 1) % m]
+        nx, ny = b[1] - a[1], a[0] - b[0]
+        norm = np.sqrt(nx * nx + ny * ny)
+        nx, ny = nx / norm, ny / norm
+        eq[i, 0], eq[i, 1], eq[i, 2] = nx, ny, -(nx * a[0] + ny * a[1])
+    return V, eq
+
+
+@njit(cache=True)
 def shared_cells(xy, c, fed, since, warm, cell, eq):
     """The fusion center's shared area, one slot: of the tracks ``c`` (mask), those two or
     more radars fed in a slot ``>= since`` (columns of ``fed``; every one of them when
@@ -298,14 +340,34 @@ def shared_cells(xy, c, fed, since, warm, cell, eq):
         if not (recent >= 2 or warm):
             continue
         shared[i] = True
-        cx = np.floor(xy[i, 0] / cell)
-        cy = np.floor(xy[i, 1] / cell)
-        for q in range(4):
-            px, py = (cx + (q % 2)) * cell, (cy + (q // 2)) * cell
-            if eq.shape[0] == 0 or _outside_one(eq, px, py) > 1e-9:
-                pts[k, 0], pts[k, 1] = px, py
-                k += 1
+        k = _corners_outside(xy[i, 0], xy[i, 1], cell, eq, pts, k)
     return shared, lone, pts[:k]
+
+
+@njit(cache=True)
+def _corners_outside(x, y, cell, eq, pts, k):
+    """Writes the corners of the ``cell`` m grid cell of ``(x, y)`` that lie outside the
+    hull ``eq`` (:func:`outside_by` ``> 1e-9``; no rows: every corner) into ``pts`` from
+    row ``k``; returns the next free row."""
+    cx = np.floor(x / cell)
+    cy = np.floor(y / cell)
+    for q in range(4):
+        px, py = (cx + (q % 2)) * cell, (cy + (q // 2)) * cell
+        if eq.shape[0] == 0 or _outside_one(eq, px, py) > 1e-9:
+            pts[k, 0], pts[k, 1] = px, py
+            k += 1
+    return k
+
+
+@njit(cache=True)
+def cells_outside(xy, cell, eq):
+    """The corners of the ``cell`` m grid cells of the points ``xy`` (n, 2) that lie
+    outside the hull ``eq`` (as :func:`shared_cells` gives them for its shared tracks)."""
+    pts = np.empty((4 * xy.shape[0], 2))
+    k = 0
+    for i in range(xy.shape[0]):
+        k = _corners_outside(xy[i, 0], xy[i, 1], cell, eq, pts, k)
+    return pts[:k]
 
 
 @njit(cache=True)
@@ -540,6 +602,8 @@ def warm_up() -> None:
         x[:, :2].copy(), which >= 0, tid.reshape(2, 1).copy(), 0, True, 0.25, x[:0, :3].copy()
     )
     outside_by(np.ones((3, 3)), sh[2])
+    convex_hull(np.eye(3)[:, :2].copy())
+    cells_outside(x[:, :2].copy(), 0.25, x[:0, :3].copy())
     mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
     previous_associations(which, which, which, dt, which, 0.5, 0.1)
     gnn_assign(x, C, x, C, which, 1, 80.0)

@@ -16,7 +16,8 @@ its id and is reported again once they let it through). In order:
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections import deque
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -25,12 +26,17 @@ from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.region import inside
 
 if TYPE_CHECKING:
-    from scipy.spatial import ConvexHull
-
     from oracle_radar.fusion.center import FusionCenter
 
 #: The grid (m) on which the area the radars share is remembered.
 SHARED_CELL_M = 0.25
+
+
+class Hull(NamedTuple):
+    """A convex polygon (:func:`~oracle_radar.fusion.kernels.convex_hull`)."""
+
+    points: np.ndarray  # its vertices (k, 2), counter-clockwise
+    equations: np.ndarray  # (k, 3): n . p + c <= 0 inside, as SciPy's ConvexHull's
 
 
 class Unfed:
@@ -130,8 +136,9 @@ class SharedArea:
 
     def __init__(self, margin_m: float, mirror: MirrorWatch | None) -> None:
         self.margin_m, self.mirror = margin_m, mirror
-        self.hull: ConvexHull | None = None  # None until two radars first share a track
-        self._pending: list = []  # (slot, ids, positions) kept back from the area
+        self.hull: Hull | None = None  # None until two radars first share a track
+        self._pending: deque = deque()  # (slot, ids, positions) kept back from the area
+        self._counted: set[int] = set()  # ids of tracks kept back long enough once
 
     def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
         lone = self._outside(fc, c)
@@ -156,12 +163,8 @@ class SharedArea:
             pts, shared = self._delayed_cells(fc, shared)
         if len(pts):  # a cell's corners always span an area; only those outside widen it
             if hull is not None:
-                pts = np.concatenate([hull.points[hull.vertices], pts])
-            from scipy.spatial import (
-                ConvexHull,  # (on first use: SciPy's spatial is slow to import)
-            )
-
-            self.hull = ConvexHull(pts)
+                pts = np.concatenate([hull.points, pts])
+            self.hull = Hull(*kernels.convex_hull(pts))
         tr.shared |= shared
         lone &= ~tr.shared
         if self.hull is None or not lone.any():
@@ -176,28 +179,29 @@ class SharedArea:
         """The shared tracks ``shared`` of this slot kept back for ``mirror_s``: returns the
         corners of the grid cells of those kept back that long whose track has not been a
         mirror image since and that lie outside the shared area, and which of the current
-        tracks have been kept back that long (they count as shared)."""
+        tracks have been kept back that long for the first time (they count as shared from
+        then on)."""
         tr, mw = fc.tracks, self.mirror
         idx = np.flatnonzero(shared)
         if len(idx):
             self._pending.append((fc.m, tr.id[idx].tolist(), tr.x[idx, :2].copy()))
-        xy, done = [], set()
+        xy, fresh = [], []
         while self._pending and self._pending[0][0] <= fc.m - mw.need:
-            _, ids, pos = self._pending.pop(0)
+            _, ids, pos = self._pending.popleft()
             ok = [k for k, i in enumerate(ids) if i not in mw.ever_]
             if ok:
-                xy.append(pos[ok])
-                done.update(ids[k] for k in ok)
-        if not done:
+                xy.append(pos if len(ok) == len(ids) else pos[ok])
+                fresh += [ids[k] for k in ok if ids[k] not in self._counted]
+        if not xy:
             return np.zeros((0, 2)), np.zeros(len(shared), dtype=bool)
-        # (one comparison of the slot's few ids with the few done: np.isin costs more)
-        done_ids = np.fromiter(done, dtype=np.int64, count=len(done))
-        now = (tr.id[:, None] == done_ids[None, :]).any(axis=1)
-        g = np.floor(np.concatenate(xy) / SHARED_CELL_M)
-        pts = np.concatenate([g + o for o in ((0, 0), (1, 0), (0, 1), (1, 1))]) * SHARED_CELL_M
-        if self.hull is not None:  # only corners outside the area widen it
-            pts = pts[kernels.outside_by(self.hull.equations, pts) > 1e-9]
-        return pts, now
+        if fresh:  # (a track's shared flag, once set, stays: only new ids need looking up)
+            self._counted.update(fresh)
+            now = (tr.id[:, None] == np.array(fresh, dtype=np.int64)[None, :]).any(axis=1)
+        else:
+            now = np.zeros(len(shared), dtype=bool)
+        eq = np.zeros((0, 3)) if self.hull is None else self.hull.equations
+        pos = xy[0] if len(xy) == 1 else np.concatenate(xy)
+        return kernels.cells_outside(pos, SHARED_CELL_M, eq), now
 
 
 class Boundary:
