@@ -429,6 +429,11 @@ def test_split_campaign_records_agree_with_the_cli(tmp_path, monkeypatch) -> Non
     assert row["beats_best_single"] == sum(s.mota > max(own[x] for x in s.radars) for s in sel)
     cal = calibration_table(places)[-1]
     assert cal["placements"] == len(places) and cal["placed"] + cal["refused"] == len(places)
+    # every combination has a self-calibrated run, of the radars the full calibration placed
+    full = {p.radar for p in places if len(p.radars) == 4 and p.placed} | {"r1"}
+    sf = [s for s in fusion if s.poses == "SF"]
+    assert len(sf) == 7 and all(s.placed == len(full & set(s.radars)) for s in sf)
+    assert [r for _, r in score_sequence(sc, calibration_only=True)] == places
 
 
 def test_zone_scores_count_the_people_in_each_zone_on_a_short_walk() -> None:

@@ -324,6 +324,8 @@ def test_fusion_settings_for_a_study_are_parsed_and_checked() -> None:
         _fusion_settings(["association=nearest"])
     p = run_oracle("bench", "accuracy", "--fusion-set", "nokey=1", "-o", "unused")
     assert p.returncode != 0 and "nokey" in p.stderr
+    p = run_oracle("bench", "accuracy", "--split", "tune", "--walks", "zigzag", "-o", "unused")
+    assert p.returncode != 0 and "zigzag" in p.stderr and "in-line" in p.stderr
 
 
 def test_every_mistake_gets_a_clear_answer(simulated, tmp_path) -> None:

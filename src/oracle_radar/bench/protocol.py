@@ -119,10 +119,15 @@ def _placements(sim, scenario: Scenario, tracker: str, var: str) -> tuple[list, 
 
 
 def score_sequence(
-    scenario: Scenario, baselines: Iterable[str] = (), fusion: dict | None = None
+    scenario: Scenario,
+    baselines: Iterable[str] = (),
+    fusion: dict | None = None,
+    calibration_only: bool = False,
 ) -> list[tuple[str, object]]:
     """The campaign's records of one sequence (module text): ``("placement", Placement)``
-    and ``("fusion", FusionScore)`` pairs."""
+    and (unless ``calibration_only``) ``("fusion", FusionScore)`` pairs. A combination
+    fused with the self-calibrated poses fuses the radars that were placed: the reference
+    alone where none other was (what a user of that calibration gets)."""
     from oracle_radar.bench.baselines import fuse_baseline
     from oracle_radar.calibration.calibrator import median_frame_period
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
@@ -160,6 +165,8 @@ def score_sequence(
         )
 
     out: list[tuple[str, object]] = [("placement", p) for p in placements]
+    if calibration_only:
+        return out
     for r in names:  # each radar alone: its own tracker, mapped with its true pose
         res = clear_mot(frames_from_messages(sim.truth, by_radar[r], sim.poses.poses[r]))
         out.append(("fusion", score((r,), "own", "single", res, 1)))
@@ -167,7 +174,7 @@ def score_sequence(
     for combo in combos:
         for label, poses in pose_sets.items():
             placed = [r for r in combo if r in poses]
-            if len(placed) < 2:
+            if label == "GT" and len(placed) < 2:
                 continue
             msgs = [m for r in placed for m in by_radar[r]]
             T_s = median_frame_period(msgs)
@@ -189,8 +196,7 @@ def score_sequence(
 
 
 def _job(args):
-    scenario, baselines, fusion = args
-    return score_sequence(scenario, baselines, fusion)
+    return score_sequence(*args)
 
 
 @dataclass
@@ -208,12 +214,14 @@ def run_split(
     baselines: Iterable[str] = (),
     fusion: dict | None = None,
     progress: bool = True,
+    calibration_only: bool = False,
 ) -> SplitResults:
     """The campaign (module text) on ``scenarios`` of ``split``; ``fusion``: FusionConfig
-    settings that replace the defaults (a study, never the headline)."""
+    settings that replace the defaults (a study, never the headline); ``calibration_only``:
+    the placements alone."""
     tagged = flat_map(
         _job,
-        [(s, tuple(baselines), fusion) for s in scenarios],
+        [(s, tuple(baselines), fusion, calibration_only) for s in scenarios],
         workers,
         progress="sequences" if progress else None,
     )
@@ -346,6 +354,8 @@ def targets(res: SplitResults) -> list[str]:
     best = best_single(res.fusion)
     for label in ("GT", "SF"):
         sel = [s for s in res.fusion if s.rule == "ours" and s.poses == label]
+        if not sel:
+            continue
         wins = sum(s.mota > best[(*_run_key(s), s.radars)] for s in sel)
         out.append(
             f"fused above the best single radar ({label}): {wins} of {len(sel)} runs "

@@ -136,10 +136,17 @@ def cmd_bench_split(a: argparse.Namespace) -> int:
     """`oracle bench accuracy --split NAME`: the held-out campaign on one split."""
     from oracle_radar.bench.protocol import run_split, write_split_report
     from oracle_radar.bench.splits import split_scenarios
+    from oracle_radar.sim.people import TRAJECTORY_KINDS
 
-    baselines = () if a.no_stonesoup else ("stonesoup", "stonesoup-chernoff")
+    baselines = () if a.no_stonesoup or a.calibration_only else ("stonesoup", "stonesoup-chernoff")
     if baselines:
         _need_stonesoup()
+    walks = tuple(a.walks.split(",")) if a.walks else TRAJECTORY_KINDS
+    unknown = [w for w in walks if w not in TRAJECTORY_KINDS]
+    if unknown:
+        raise CliError(
+            f"--walks: unknown walk {unknown[0]!r} (the walks: {', '.join(TRAJECTORY_KINDS)})"
+        )
     try:
         scen = split_scenarios(
             a.split,
@@ -147,14 +154,22 @@ def cmd_bench_split(a: argparse.Namespace) -> int:
             people=_int_list(a.people, "--people"),
             setups=_int_list(a.setups, "--setups"),
             variants=tuple(a.variants.split(",")),
+            kinds=walks,
         )
     except ValueError as exc:
         raise CliError(str(exc)) from None
     bad = {s.tracker_kind for s in scen} - {"ours", "plain", "firmware"}
     if not scen or bad:
-        raise CliError("--trackers / --people / --setups / --variants select no sequence")
+        raise CliError("--trackers / --people / --setups / --variants / --walks select no sequence")
     fusion = {**(_consistency(a) or {}), **_fusion_settings(a.fusion_set)}
-    res = run_split(a.split, scen, a.workers, baselines, fusion=fusion or None)
+    res = run_split(
+        a.split,
+        scen,
+        a.workers,
+        () if a.calibration_only else baselines,
+        fusion=fusion or None,
+        calibration_only=a.calibration_only,
+    )
     data = write_split_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
     print(f"wrote {Path(a.output) / 'report.md'} and results.json")
@@ -438,6 +453,13 @@ def add_accuracy(b) -> None:
     s.add_argument("--people", default="1,2,3", help="with --split: numbers of people")
     s.add_argument("--setups", default="1,2,3,4", help="with --split: radar layouts")
     s.add_argument("--variants", default="real,ghosts", help="with --split: simulator variants")
+    s.add_argument("--walks", help="with --split: the walks (default all six)")
+    s.add_argument(
+        "--calibration-only",
+        action="store_true",
+        help="with --split: the self-calibration's placements alone, no fusion (a third of "
+        "the time)",
+    )
     s.add_argument("--quick", action="store_true", help="two 20 s sequences (about a minute)")
     s.add_argument("--sequences", type=int, default=55, help="sequences (default: the paper's 55)")
     s.add_argument("--duration", type=float, help="seconds per sequence (40; with --quick 20)")
