@@ -792,6 +792,49 @@ def test_ambiguous_edges_are_taken_in_order_of_support_like_the_others() -> None
     assert not any(u is r13 for u in used) and any(d is r13 for d in dropped)
 
 
+def test_a_runner_up_taken_to_close_a_cycle_confirms_no_ambiguous_edge() -> None:
+    """Three people in file (sequence 100130 of the tune split, setup 1, in-line walk): all
+    three edges are ambiguous (people in file along a radar's line of sight). r1-r2 is right
+    and the strongest, r2-r3 right, r1-r3 shifted 2.2 m along the file, and r1-r2's
+    runner-up is the same shift. Drawn by support, r1-r3 is rejected and r1-r2, r2-r3 are
+    each the only link of their radars: ambiguous and unconfirmed, both are refused. Drawn
+    again with r1-r2 held back, r1-r3 joins and r1-r2's runner-up agrees with it: nothing is
+    rejected and the three would confirm one another, placing r2 and r3 2.2 m off. A
+    runner-up pose is taken because it agrees with the others, so it confirms none of them:
+    r2 and r3 are not placed, and each says why."""
+    from oracle_radar.calibration.network import solve_network
+
+    X = {"r1": Pose2D(), "r2": Pose2D(3.5, 3.5, np.pi / 2), "r3": Pose2D(0.0, 7.0, np.pi)}
+    shifted_r1 = Pose2D(0.0, -2.2, 0.0)  # where r1 sits if the file is taken two apart
+
+    def rel(a, b, shifted=False):
+        return (shifted_r1 if shifted else X[a]).inverse().compose(X[b])
+
+    def edge(a, b, support, shifted=False, runner_up=None):
+        alts = [_edge(a, b, rel(a, b, True), overlap_s=runner_up * 0.08)] if runner_up else []
+        e = _edge(a, b, rel(a, b, shifted), overlap_s=support * 0.08, alternatives=alts)
+        e.info["ambiguity"] = 1.0
+        e.info["ambiguous"] = "people walk in file"
+        return e
+
+    edges = [
+        edge("r1", "r2", 570, runner_up=290),
+        edge("r1", "r3", 341, shifted=True),
+        edge("r2", "r3", 501),
+    ]
+    poses, _covs, unreachable, _dropped, _used = solve_network(
+        list(X), "r1", edges, max_ambiguity=0.8
+    )
+    assert set(poses) == {"r1"}
+    assert set(unreachable) == {"r2", "r3"}
+    assert all("people walk in file" in why for why in unreachable.values())
+    # without knowing the edges ambiguous, nothing tells the shift: both placed 2.2 m off
+    poses, _covs, unreachable, _dropped, _used = solve_network(list(X), "r1", edges)
+    assert not unreachable
+    for r in ("r2", "r3"):
+        assert np.hypot(poses[r].x_m - X[r].x_m, poses[r].y_m - X[r].y_m) == pytest.approx(2.2)
+
+
 def test_an_edge_that_disagreed_only_with_a_refused_ambiguous_edge_gets_another_chance() -> None:
     """b-c is the strongest edge but ambiguous (runner-up 0.97 of its best) and wrong; a-c
     is right and unambiguous, but weaker, so the consensus, taking b-c first, rejects it as

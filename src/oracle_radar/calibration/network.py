@@ -71,7 +71,10 @@ def solve_network(
     ``max_ambiguity``: an edge whose runner-up pose scored at least this fraction of its
     best (``info["ambiguity"]``: symmetric walks, a person seen from above) is used only
     where a cycle of other edges confirms it; a radar that hangs on such an edge alone is
-    not placed."""
+    not placed. An edge solved by one of its runner-up poses confirms none: that pose was
+    taken because it agrees with the others (three people in file, sequence 100130 of the
+    tune split: two edges shifted by two people, the third edge's runner-up the same
+    shift)."""
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
     if robust:
@@ -100,7 +103,10 @@ def solve_network(
         ok = [x for x in ok if x is not e]
         dropped.append(e)
     if max_ambiguity is not None:
-        weak = [e for e in ok if _ambiguous(e, max_ambiguity) and _is_bridge(e, ok)]
+        # a runner-up pose is taken because it agrees with the others: it confirms none
+        primaries = {id(e) for e in edges}
+        firm = [x for x in ok if id(x) in primaries]
+        weak = [e for e in ok if _ambiguous(e, max_ambiguity) and _is_bridge(e, firm)]
         if weak:
             # solved again without them: an edge that disagreed with one of them gets
             # another chance
