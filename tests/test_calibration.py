@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from conftest import run_oracle
 from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator, fit_rigid
 from oracle_radar.calibration.align import align_times
-from oracle_radar.calibration.pairwise import _select_paper, candidates
+from oracle_radar.calibration.candidates import candidates
+from oracle_radar.calibration.pairwise import _select_paper
 from oracle_radar.calibration.rigid import (
     bias_residuals,
     fit_rigid_with_range_bias,
