@@ -73,8 +73,8 @@ def solve_network(
     where a cycle of other edges confirms it; a radar that hangs on such an edge alone is
     not placed. An edge solved by one of its runner-up poses confirms none: that pose was
     taken because it agrees with the others (three people in file, sequence 100130 of the
-    tune split: two edges shifted by two people, the third edge's runner-up the same
-    shift)."""
+    tune split: r1-r3 shifted by two people along the file and r1-r2's runner-up the same
+    shift closed a cycle with r2-r3)."""
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
     if robust:
