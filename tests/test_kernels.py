@@ -11,6 +11,7 @@ from oracle_radar.calibration import kernels as calibration_kernels
 from oracle_radar.filters import linalg
 from oracle_radar.filters.kalman import kf_predict
 from oracle_radar.fusion import kernels as fusion_kernels
+from oracle_radar.fusion import report_kernels
 from oracle_radar.models.motion import cv_process_noise, cv_transition
 
 
@@ -418,7 +419,7 @@ def test_sensor_tracks_is_validity_then_frame_and_prediction(rng) -> None:
 def test_close_pairs_match_numpy(rng) -> None:
     xy = rng.uniform(0, 2, size=(15, 2))
     fed = rng.integers(-1, 6, size=(15, 3))
-    a, b, both = fusion_kernels.close_pairs(xy, fed, 3, 0.5)
+    a, b, both = report_kernels.close_pairs(xy, fed, 3, 0.5)
     dd = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
     ii, jj = np.nonzero(dd < 0.5)
     up = ii < jj
@@ -434,7 +435,7 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
     xy = rng.uniform(-1, 5, size=(200, 2))
     eq = hull.equations
     ref = (xy @ eq[:, :2].T + eq[:, 2]).max(axis=1)
-    np.testing.assert_allclose(fusion_kernels.outside_by(eq, xy), ref, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(report_kernels.outside_by(eq, xy), ref, rtol=0, atol=1e-12)
     inside = ref <= 0
     assert inside.any() and (~inside).any()
     # shared: two or more radars fed the track since slot 5 (or warm: all); lone: exactly one
@@ -444,7 +445,7 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
     fed = rng.integers(0, 10, size=(n, 3))
     recent = (fed >= 5).sum(axis=1)
     for warm in (False, True):
-        shared, lone, pts = fusion_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, eq)
+        shared, lone, pts = report_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, eq)
         np.testing.assert_array_equal(shared, c & ((recent >= 2) | warm))
         np.testing.assert_array_equal(lone, c & (recent == 1))
         cell = np.floor(xy[shared] / 0.25)
@@ -452,9 +453,9 @@ def test_outside_by_and_shared_cells_match_the_hull(rng) -> None:
         allc = (cell[:, None, :] + corners[None]).reshape(-1, 2) * 0.25
         out = allc[(allc @ eq[:, :2].T + eq[:, 2]).max(axis=1) > 1e-9]
         np.testing.assert_array_equal(pts, out)
-        every = fusion_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
+        every = report_kernels.shared_cells(xy, c, fed, 5, warm, 0.25, np.zeros((0, 3)))[2]
         np.testing.assert_array_equal(every, allc)
-        np.testing.assert_array_equal(fusion_kernels.cells_outside(xy[shared], 0.25, eq), out)
+        np.testing.assert_array_equal(report_kernels.cells_outside(xy[shared], 0.25, eq), out)
 
 
 @pytest.mark.parametrize("grid", [False, True])
@@ -468,7 +469,7 @@ def test_convex_hull_matches_scipy(rng, grid) -> None:
         if grid:
             pts = np.floor(pts / 0.25) * 0.25
         ref = ConvexHull(pts)
-        V, eq = fusion_kernels.convex_hull(pts)
+        V, eq = report_kernels.convex_hull(pts)
         assert {tuple(p) for p in V} == {tuple(p) for p in pts[ref.vertices]}
         assert len(eq) == len(ref.equations)
         for row in eq:  # each facet is one of Qhull's
@@ -476,13 +477,13 @@ def test_convex_hull_matches_scipy(rng, grid) -> None:
         # counter-clockwise: a positive area (shoelace), and every point inside
         x, y = V[:, 0], V[:, 1]
         assert 0.5 * (x @ np.roll(y, -1) - y @ np.roll(x, -1)) == pytest.approx(ref.volume)
-        assert fusion_kernels.outside_by(eq, pts).max() < 1e-12
+        assert report_kernels.outside_by(eq, pts).max() < 1e-12
 
 
 def test_convex_hull_of_points_on_a_line() -> None:
-    V, eq = fusion_kernels.convex_hull(np.array([[0.0, 0.0], [2.0, 2.0], [1.0, 1.0]]))
+    V, eq = report_kernels.convex_hull(np.array([[0.0, 0.0], [2.0, 2.0], [1.0, 1.0]]))
     np.testing.assert_array_equal(V, [[0.0, 0.0], [2.0, 2.0]])
-    far = fusion_kernels.outside_by(eq, np.array([[1.0, 1.0], [0.0, 2.0]]))
+    far = report_kernels.outside_by(eq, np.array([[1.0, 1.0], [0.0, 2.0]]))
     assert far[0] == pytest.approx(0.0, abs=1e-12) and far[1] == pytest.approx(np.sqrt(2))
 
 
@@ -536,7 +537,7 @@ def test_manage_tracks_is_push_then_the_numpy_rules(rng) -> None:
 
 
 def _report_mask_numpy(conf, fed, age, xy, m, T, unfed_s, since, dist, veto):
-    """The reporting rules in NumPy and Python (the reference of fusion_kernels.report_mask)."""
+    """The reporting rules in NumPy and Python (the reference of report_kernels.report_mask)."""
     c = conf.copy()
     n_unfed = 0
     if unfed_s >= 0 and c.any():
@@ -569,7 +570,7 @@ def test_report_mask_matches_the_numpy_rules(rng) -> None:
         age = rng.integers(0, 6, n)  # ties in age
         xy = rng.uniform(0, 1.5, size=(n, 2))
         args = (conf, fed, age, xy, 30, 1 / 15, [-1.0, 0.3][t % 2], 20, 0.35, bool(t % 3))
-        got, ref = fusion_kernels.report_mask(*args), _report_mask_numpy(*args)
+        got, ref = report_kernels.report_mask(*args), _report_mask_numpy(*args)
         np.testing.assert_array_equal(got[0], ref[0])
         assert got[1:] == ref[1:]
         held[0] += got[1]
@@ -670,7 +671,7 @@ def test_mirror_pairs_match_the_definition(rng) -> None:
     feeds = rng.random((n, R)) < 0.6
     radar_xy = np.array([[0.0, 0.0], [0.0, 4.0], [3.5, 0.0]])
     args = (x, P, age, idx, feeds, radar_xy, 0.6, 6.0, 0.4, 15, 9.21)
-    got = fusion_kernels.mirror_pairs(*args)
+    got = report_kernels.mirror_pairs(*args)
     want = _mirror_pairs_reference(*args)
     assert len(want) >= 3  # the test exercises the images, not only the rejections
     assert len(got[0]) == len(want)

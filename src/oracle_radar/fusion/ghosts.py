@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from oracle_radar.fusion import kernels
+from oracle_radar.fusion import report_kernels
 
 #: The image's velocity may differ from its person's mirrored one by this squared
 #: Mahalanobis distance (chi-square 2 at 99 %); the line of one slot's pair may lie 3 of
@@ -91,11 +91,11 @@ class MirrorWatch:
 
     def _pairs(self, m, ids, x, P, age, idx, feeds) -> None:
         """The pairs of tracks ``idx`` that are person and image this slot (compiled:
-        :func:`~oracle_radar.fusion.kernels.mirror_pairs`) hold on, or begin."""
+        :func:`~oracle_radar.fusion.report_kernels.mirror_pairs`) hold on, or begin."""
         # the types warm_up compiled it for (a view's layout or another dtype would make
         # Numba compile it again, seconds, in the middle of a live run)
         f8, i8 = np.float64, np.int64
-        p, g, n, c, s_c, s_th = kernels.mirror_pairs(
+        p, g, n, c, s_c, s_th = report_kernels.mirror_pairs(
             np.ascontiguousarray(x, f8), np.ascontiguousarray(P, f8),
             np.ascontiguousarray(age, i8), np.ascontiguousarray(idx, i8),
             np.ascontiguousarray(feeds, np.bool_), np.ascontiguousarray(self.radar_xy, f8),

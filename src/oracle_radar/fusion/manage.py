@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from oracle_radar.fusion import kernels
+from oracle_radar.fusion import kernels, report_kernels
 
 if TYPE_CHECKING:
     from oracle_radar.fusion.center import FusionCenter
@@ -20,7 +20,7 @@ def close_pairs(fc: FusionCenter, idx: np.ndarray, dist_m: float, veto: bool):
     if len(idx) < 2:
         return empty, empty, np.zeros(0, dtype=bool)
     tr = fc.tracks
-    a, b, both = kernels.close_pairs(
+    a, b, both = report_kernels.close_pairs(
         np.ascontiguousarray(tr.x[idx, :2]),
         np.ascontiguousarray(tr.fed[idx]),
         max(0, fc.m - fc.keep_n),

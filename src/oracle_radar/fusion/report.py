@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from oracle_radar.fusion import kernels
+from oracle_radar.fusion import report_kernels
 from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.region import inside
 
@@ -33,7 +33,7 @@ SHARED_CELL_M = 0.25
 
 
 class Hull(NamedTuple):
-    """A convex polygon (:func:`~oracle_radar.fusion.kernels.convex_hull`)."""
+    """A convex polygon (:func:`~oracle_radar.fusion.report_kernels.convex_hull`)."""
 
     points: np.ndarray  # its vertices (k, 2), counter-clockwise
     equations: np.ndarray  # (k, 3): n . p + c <= 0 inside, as SciPy's ConvexHull's
@@ -51,7 +51,7 @@ class Unfed:
 
     def __call__(self, fc: FusionCenter, m: int, c: np.ndarray | None) -> np.ndarray:
         tr = fc.tracks
-        c, n_unfed, n_shadow = kernels.report_mask(
+        c, n_unfed, n_shadow = report_kernels.report_mask(
             tr.conf,
             tr.fed,
             tr.age,
@@ -150,7 +150,7 @@ class SharedArea:
         # (fed is -1 for a radar that never fed the track: not recent in the first slots)
         warm = fc.m < fc.keep_n and len(fc.poses) >= 2
         hull = self.hull
-        shared, lone, pts = kernels.shared_cells(
+        shared, lone, pts = report_kernels.shared_cells(
             np.ascontiguousarray(tr.x[:, :2]),
             c,
             tr.fed,
@@ -164,7 +164,7 @@ class SharedArea:
         if len(pts):  # a cell's corners always span an area; only those outside widen it
             if hull is not None:
                 pts = np.concatenate([hull.points, pts])
-            self.hull = Hull(*kernels.convex_hull(pts))
+            self.hull = Hull(*report_kernels.convex_hull(pts))
         tr.shared |= shared
         lone &= ~tr.shared
         if self.hull is None or not lone.any():
@@ -172,7 +172,7 @@ class SharedArea:
         idx = np.flatnonzero(lone)
         out = np.zeros(len(c), dtype=bool)
         xy = np.ascontiguousarray(tr.x[idx, :2])
-        out[idx] = kernels.outside_by(self.hull.equations, xy) > self.margin_m
+        out[idx] = report_kernels.outside_by(self.hull.equations, xy) > self.margin_m
         return out
 
     def _delayed_cells(self, fc: FusionCenter, shared: np.ndarray):
@@ -201,7 +201,7 @@ class SharedArea:
             now = np.zeros(len(shared), dtype=bool)
         eq = np.zeros((0, 3)) if self.hull is None else self.hull.equations
         pos = xy[0] if len(xy) == 1 else np.concatenate(xy)
-        return kernels.cells_outside(pos, SHARED_CELL_M, eq), now
+        return report_kernels.cells_outside(pos, SHARED_CELL_M, eq), now
 
 
 class Boundary:
