@@ -7,6 +7,8 @@ import re
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 
@@ -25,12 +27,33 @@ def test_readme_demo_command_runs_the_demo() -> None:
     assert any(b.endswith("oracle demo") and "\n" not in b for b in _code_blocks(README))
 
 
-def test_cli_reference_is_current() -> None:
+def test_generated_pages_are_current() -> None:
+    """The CLI reference is the parser's; README's and results.md's generated tables are
+    those of the results files they cite."""
     sys.path.insert(0, str(ROOT / "tools"))
-    from update_docs import updated
+    from update_docs import PAGES, updated
 
-    page = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
-    assert updated(page) == page, "run: python tools/update_docs.py"
+    for rel in PAGES:
+        page = (ROOT / rel).read_text(encoding="utf-8")
+        assert updated(page) == page, f"{rel}: run python tools/update_docs.py"
+
+
+def test_a_generated_block_is_rendered_from_its_results_file(tmp_path) -> None:
+    import json
+
+    from oracle_radar.bench import pages
+
+    (tmp_path / "docs" / "heldout").mkdir(parents=True)
+    (tmp_path / "docs" / "heldout" / "results.json").write_text(
+        json.dumps({"targets": ["MOTA 1.0 %: NOT met", "MOTP 0.2 m: met"]})
+    )
+    start, end = "<!-- generated:heldout-targets -->", "<!-- /generated:heldout-targets -->"
+    stale = f"a\n{start}\n- MOTA 99 %\n{end}\nb"
+    fresh = f"a\n{start}\n- MOTA 1.0 %: NOT met\n- MOTP 0.2 m: met\n{end}\nb"
+    assert pages.updated(stale, tmp_path) == fresh
+    with pytest.raises(KeyError, match="no-such-table"):
+        unknown = "<!-- generated:no-such-table -->\n<!-- /generated:no-such-table -->"
+        pages.updated(unknown, tmp_path)
 
 
 def test_results_page_has_commands_for_its_tables() -> None:
