@@ -85,7 +85,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     import dataclasses
 
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
-    from oracle_radar.fusion.center import lateness_line
+    from oracle_radar.fusion.offline import lateness_line
     from oracle_radar.io.poses import read_pose_changes, read_poses
     from oracle_radar.io.tables import write_fused
     from oracle_radar.sensor.tracker import count_static, track_messages

@@ -1,6 +1,7 @@
 """The fusion center: slotted track-to-track fusion of unsynchronised radars (Sec. IV-B).
 
-Push API for live use and an offline driver on top of it::
+Push API for live use (:func:`~oracle_radar.fusion.offline.fuse_messages` drives it over a
+recording)::
 
     center = FusionCenter(poses, FusionConfig(slot_s=1 / 15))
     center.push(message)             # any order; validated, late/duplicate/bad are counted
@@ -39,8 +40,7 @@ information form) against the sensor's new estimate.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -63,12 +63,12 @@ from oracle_radar.fusion.initiate import Absorb, start_tracks
 from oracle_radar.fusion.manage import TrackManagement
 from oracle_radar.fusion.report import Boundary, MirrorImages, Newcomers, SharedArea, Unfed
 from oracle_radar.fusion.rules import safe
-from oracle_radar.fusion.slot import Pairs, SlotTracks
+from oracle_radar.fusion.slot import FusionStats, Pairs, SlotOutput, SlotTracks
 from oracle_radar.fusion.store import Memory, Tracks
 from oracle_radar.fusion.update import fuse_pairs
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseChange, PoseSet
-from oracle_radar.io.recording import RadarMessage, median_frame_period, parse_message
+from oracle_radar.io.recording import RadarMessage, parse_message
 from oracle_radar.models.pose import Pose2D
 
 __all__ = [
@@ -81,67 +81,7 @@ __all__ = [
     "FusionStats",
     "SlotOutput",
     "boundary_polygons",
-    "fuse_messages",
-    "lateness_line",
-    "slots_to_table",
 ]
-
-
-@dataclass(frozen=True, eq=False)
-class SlotOutput:
-    """The confirmed central tracks at the end of one slot (central frame)."""
-
-    t: float
-    ids: np.ndarray
-    states: np.ndarray
-    covs: np.ndarray
-
-
-@dataclass
-class FusionStats:
-    """Counters of what the fusion center received, dropped and did."""
-
-    messages: int = 0
-    accepted: int = 0
-    late: int = 0
-    future: int = 0  # stamped more than max_ahead_s ahead of the center's clock
-    duplicate: int = 0
-    malformed: int = 0
-    unknown_radar: int = 0
-    wrong_topic: int = 0  # (a live service) a radar message on another radar's topic
-    too_frequent: int = 0  # (a live service) within 1 / MAX_RATE_HZ of the radar's last set
-    too_large: int = 0  # (a live service) over its limits of bytes, tracks or points
-    no_tracks: int = 0
-    bad_tracks: int = 0
-    restarts: int = 0
-    pose_changes: int = 0  # radars whose pose was changed while running (set_pose)
-    slots: int = 0
-    gaps: int = 0  # silences longer than max_gap_s: every track ended, slots skipped
-    sc_kept: int = 0
-    sc_assigned: int = 0
-    ss_fused: int = 0
-    started: int = 0
-    confirmed: int = 0
-    deleted: int = 0
-    merged: int = 0
-    merges_vetoed: int = 0
-    absorbed: int = 0
-    second_people: int = 0  # leftovers not absorbed: two radars see a second person
-    ejected: int = 0  # sensor tracks taken off a central track (consistency_gate)...
-    ejected_coasting: int = 0  # ...of which coasting (they start nothing)
-    rejoined: int = 0  # ...of which joined another central track
-    suppressed: int = 0  # track-slots not reported (suppress_distance_m)
-    outside: int = 0  # track-slots not reported (outside the boundary)
-    outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
-    unfed: int = 0  # track-slots not reported (no radar fed the track for unfed_report_s)
-    mirrored: int = 0  # track-slots not reported (a mirror image of another track: mirror_s)
-    newcomers: int = 0  # track-slots not reported (a young one-radar track: newcomer_s)
-    decorrelated_fusions: int = 0
-    independent_fusions: int = 0
-    ci_fusions: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
 
 
 class FusionCenter:
@@ -505,81 +445,3 @@ class FusionCenter:
         if tr.assoc:
             tr.ax, tr.aC = ax, aC
         mem.t = np.full(len(mem), tau)
-
-
-def fuse_messages(
-    messages: Iterable[RadarMessage],
-    poses: PoseSet | Mapping[str, Pose2D],
-    config: FusionConfig | None = None,
-    *,
-    t0: float | None = None,
-    until: float | None = None,
-    since_rx: float | None = None,
-    pose_changes: Iterable[PoseChange] = (),
-) -> tuple[list[SlotOutput], FusionCenter]:
-    """Offline fusion of a recording, exactly as the live center would see it.
-
-    With arrival times (``rx``) the messages are pushed in arrival order and the center's
-    clock is ``rx``: before each message every slot whose deadline has passed is processed,
-    so a message arriving after its slot closed is late, as it would be live. Without
-    ``rx`` the messages are taken in timestamp order with no latency. ``t0`` (tau_0, the
-    slot grid's origin) defaults to one slot before the earliest timestamp; ``until``
-    (a fusion-center clock) processes the slots due by then after the last message, as a
-    live center does until it stops. A live service's tau_0 and last clock reproduce its
-    output exactly from its recording. ``since_rx`` leaves out the messages that arrived
-    before it (those a self-calibrating service let go while it waited). ``pose_changes``:
-    radars' poses changed from a slot on, as a live service that adopted them logged them
-    (:meth:`FusionCenter.set_pose`).
-    """
-    msgs = [
-        m
-        for m in messages
-        if m.has_tracks and (since_rx is None or (m.rx is not None and m.rx >= since_rx))
-    ]
-    cfg = config or FusionConfig()
-    if cfg.slot_s is None:
-        cfg = FusionConfig(**{**cfg.__dict__, "slot_s": median_frame_period(msgs)})
-    live = bool(msgs) and all(m.rx is not None for m in msgs)
-    order = sorted(msgs, key=(lambda m: m.rx) if live else (lambda m: m.t))
-    # tau_0: one slot before the earliest timestamp, whatever order the messages come in
-    if t0 is None and msgs:
-        t0 = min(m.t for m in msgs) - cfg.slot_s
-    center = FusionCenter(poses, cfg, t0=t0)
-    for change in pose_changes:
-        center.set_pose(change.radar, change.pose, change.slot)
-    out: list[SlotOutput] = []
-    for msg in order:
-        if live:
-            out += center.step(msg.rx)
-        center.push(msg)
-    if until is not None:
-        out += center.step(until)
-    out += center.flush()
-    return out, center
-
-
-def slots_to_table(slots: list[SlotOutput]):
-    """Fused-track table (``t,track_id,x,y,vx,vy``) of slot outputs."""
-    from oracle_radar.io.tables import TrackTable
-
-    rows = [s for s in slots if len(s.ids)]
-    if not rows:
-        return TrackTable.empty(with_velocity=True)
-    return TrackTable(
-        np.concatenate([np.full(len(s.ids), s.t) for s in rows]),
-        np.concatenate([s.ids for s in rows]),
-        np.vstack([s.states[:, :2] for s in rows]),
-        np.vstack([s.states[:, 2:4] for s in rows]),
-    )
-
-
-def lateness_line(waits: dict[str, float], max_latency_s: float) -> str | None:
-    """The per-radar longest wait of a track set after its slot's end, against the
-    budget (what --max-latency has to cover); None without arrival times."""
-    if not waits:
-        return None
-    each = ", ".join(f"{r} {w:.3f} s" for r, w in sorted(waits.items()))
-    return (
-        f"latest arrival of a track set after its slot's end: {each} "
-        f"(a slot is fused {max_latency_s:g} s after its end: --max-latency)"
-    )

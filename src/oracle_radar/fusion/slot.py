@@ -1,4 +1,6 @@
-"""One slot's sensor tracks, as every step of the slot sees them (:class:`SlotTracks`)."""
+"""What a fusion slot works on and gives out: its sensor tracks as every step sees them
+(:class:`SlotTracks`), the pairs fused (:class:`Pairs`), the confirmed tracks it reports
+(:class:`SlotOutput`) and the center's counters (:class:`FusionStats`)."""
 
 from __future__ import annotations
 
@@ -61,3 +63,60 @@ class Pairs:
     @classmethod
     def none(cls) -> Pairs:
         return cls(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
+@dataclass(frozen=True, eq=False)
+class SlotOutput:
+    """The confirmed central tracks at the end of one slot (central frame)."""
+
+    t: float
+    ids: np.ndarray
+    states: np.ndarray
+    covs: np.ndarray
+
+
+@dataclass
+class FusionStats:
+    """Counters of what the fusion center received, dropped and did."""
+
+    messages: int = 0
+    accepted: int = 0
+    late: int = 0
+    future: int = 0  # stamped more than max_ahead_s ahead of the center's clock
+    duplicate: int = 0
+    malformed: int = 0
+    unknown_radar: int = 0
+    wrong_topic: int = 0  # (a live service) a radar message on another radar's topic
+    too_frequent: int = 0  # (a live service) within 1 / MAX_RATE_HZ of the radar's last set
+    too_large: int = 0  # (a live service) over its limits of bytes, tracks or points
+    no_tracks: int = 0
+    bad_tracks: int = 0
+    restarts: int = 0
+    pose_changes: int = 0  # radars whose pose was changed while running (set_pose)
+    slots: int = 0
+    gaps: int = 0  # silences longer than max_gap_s: every track ended, slots skipped
+    sc_kept: int = 0
+    sc_assigned: int = 0
+    ss_fused: int = 0
+    started: int = 0
+    confirmed: int = 0
+    deleted: int = 0
+    merged: int = 0
+    merges_vetoed: int = 0
+    absorbed: int = 0
+    second_people: int = 0  # leftovers not absorbed: two radars see a second person
+    ejected: int = 0  # sensor tracks taken off a central track (consistency_gate)...
+    ejected_coasting: int = 0  # ...of which coasting (they start nothing)
+    rejoined: int = 0  # ...of which joined another central track
+    suppressed: int = 0  # track-slots not reported (suppress_distance_m)
+    outside: int = 0  # track-slots not reported (outside the boundary)
+    outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
+    unfed: int = 0  # track-slots not reported (no radar fed the track for unfed_report_s)
+    mirrored: int = 0  # track-slots not reported (a mirror image of another track: mirror_s)
+    newcomers: int = 0  # track-slots not reported (a young one-radar track: newcomer_s)
+    decorrelated_fusions: int = 0
+    independent_fusions: int = 0
+    ci_fusions: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)

@@ -350,7 +350,7 @@ class CalibratingService:
         frame: Callable | None = None,
     ) -> None:
         from oracle_radar.fusion import kernels
-        from oracle_radar.fusion.center import FusionStats
+        from oracle_radar.fusion.slot import FusionStats
 
         kernels.warm_up()  # now: its fusion center is made later, while messages arrive
 

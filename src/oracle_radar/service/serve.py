@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from oracle_radar.fusion import FusionConfig
-from oracle_radar.fusion.center import lateness_line
+from oracle_radar.fusion.offline import lateness_line
 from oracle_radar.io.poses import PoseSet, poses_to_dict, write_poses
 from oracle_radar.service import bus
 from oracle_radar.service.fusion import CalibratingService, FusionService, run_service, slot_json
