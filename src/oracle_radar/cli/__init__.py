@@ -1,7 +1,7 @@
 """The ``oracle`` command: parses arguments and calls the library; nothing else. One module
-per command group (:mod:`.data`, :mod:`.pipeline`, :mod:`.live`, :mod:`.bench` and
-:mod:`.bench_system`), each with its commands' parsers (``add_NAME``) and their
-``cmd_NAME``; :mod:`.common` holds what they share."""
+per command group (:mod:`.data`, :mod:`.pipeline`, :mod:`.live`, :mod:`.bench`,
+:mod:`.bench_tuning` and :mod:`.bench_system`), each with its commands' parsers
+(``add_NAME``) and their ``cmd_NAME``; :mod:`.common` holds what they share."""
 
 from __future__ import annotations
 
@@ -10,9 +10,8 @@ import sys
 from collections.abc import Sequence
 
 from oracle_radar import __version__
-from oracle_radar.cli import bench, bench_system, data, live, pipeline
-from oracle_radar.cli.bench import _fusion_settings
-from oracle_radar.cli.common import CliError, _consistency
+from oracle_radar.cli import bench, bench_system, bench_tuning, data, live, pipeline
+from oracle_radar.cli.common import CliError, _consistency, _fusion_settings
 from oracle_radar.io.errors import FormatError
 
 __all__ = [
@@ -57,10 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_calibration(b)
     bench.add_fusion(b)
     bench.add_accuracy(b)
+    bench_tuning.add_tuning(b)
     bench_system.add_realdata(b)
     bench_system.add_speed(b)
     bench_system.add_commands(b)
-    bench.add_false_positives(b)
+    bench_tuning.add_false_positives(b)
     bench_system.add_live(b)
     return p
 

@@ -1,61 +1,22 @@
-"""``oracle bench ...`` of accuracy: the paper's tables, the protocol's splits, tuning,
-false positives, zones, realism and the digest (the reports are in
-:mod:`oracle_radar.bench`; the running system's and real data's are in
-:mod:`.bench_system`)."""
+"""``oracle bench ...`` of accuracy: the paper's tables, the protocol's splits, zones,
+realism and the digest (the reports are in :mod:`oracle_radar.bench`; the tuning studies
+are in :mod:`.bench_tuning`, the running system's and real data's in :mod:`.bench_system`)."""
 
 from __future__ import annotations
 
 import argparse
 import shlex
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 from oracle_radar.cli.common import (
     CliError,
     _add_consistency_check,
     _consistency,
+    _fusion_settings,
     _refine_eps,
     _write_json,
 )
-
-
-def _fusion_settings(pairs: Sequence[str]) -> dict:
-    """``KEY=VALUE`` strings as :class:`FusionConfig` settings: ``none`` is None, ``true`` /
-    ``false`` booleans, then an int, a float or the text; unknown keys, and the slot and
-    rule the benchmark sets itself, are refused."""
-    import dataclasses
-
-    from oracle_radar.fusion import FusionConfig
-
-    names = {f.name for f in dataclasses.fields(FusionConfig)} - {"slot_s", "rule"}
-    out: dict = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or key not in names:
-            raise CliError(
-                f"--fusion-set {pair!r}: not KEY=VALUE with KEY a FusionConfig setting "
-                f"({', '.join(sorted(names))})"
-            )
-        low = text.strip().lower()
-        if low == "none":
-            value = None
-        elif low in ("true", "false"):
-            value = low == "true"
-        else:
-            try:
-                value = int(text)
-            except ValueError:
-                try:
-                    value = float(text)
-                except ValueError:
-                    value = text
-        out[key] = value
-    try:
-        FusionConfig(**out)
-    except (TypeError, ValueError) as exc:
-        raise CliError(f"--fusion-set: {exc}") from None
-    return out
 
 
 def cmd_bench_calibration(a: argparse.Namespace) -> int:
@@ -229,85 +190,6 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
     data = write_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
     print(f"wrote {Path(a.output) / 'report.md'} and results.json, figures beside it")
-    return 0
-
-
-def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
-    from oracle_radar.bench.baselines import tune_baselines
-
-    rows = tune_baselines(a.workers, split=a.split)
-    print("| baseline | settings | MOTA % | MOTP m | IDF1 % | runs |")
-    print("|---|---|---|---|---|---|")
-    for r in rows:
-        kw = ", ".join(f"{k}={v:g}" for k, v in r["settings"].items())
-        print(
-            f"| {r['baseline']} | {kw} | {r['mota']:.1f} | {r['motp_m']:.3f} | "
-            f"{r['idf1']:.1f} | {r['runs']} |"
-        )
-    _write_json(a.json, rows)
-    return 0
-
-
-def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
-    from oracle_radar.bench.fusion import tune_fusion
-
-    try:
-        people = tuple(int(n) for n in a.people.split(","))
-    except ValueError:
-        raise CliError(f"--people: not a comma-separated list of numbers: {a.people!r}") from None
-    try:
-        rows = tune_fusion(
-            a.workers,
-            a.slot_ratio,
-            people,
-            a.seeds,
-            split=a.split,
-            variants=tuple(a.variants.split(",")),
-            radars=a.radars,
-            only=tuple(w for w in (a.only or "").split(",") if w),
-        )
-    except ValueError as exc:
-        raise CliError(
-            f"--slot-ratio / --people / --seeds / --split / --variants / --radars / --only: {exc}"
-        ) from None
-    print(
-        "| fusion center | MOTA % | MOTP m | IDF1 % | false positives % | reported ids "
-        "| started | runs |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(
-            f"| {r['variant']} | {r['mota']:.1f} | {r['motp_m']:.3f} | {r['idf1']:.1f} | "
-            f"{r['false_positives']:.1f} | {r['ids']:.1f} | {r['started']:.1f} | {r['runs']} |"
-        )
-    _write_json(a.json, rows)
-    return 0
-
-
-def cmd_bench_false_positives(a: argparse.Namespace) -> int:
-    from oracle_radar.bench.fusion import false_positive_kinds
-
-    try:
-        people = tuple(int(n) for n in a.people.split(","))
-        rows = false_positive_kinds(
-            a.split,
-            people=people,
-            variants=tuple(a.variants.split(",")),
-            trackers=tuple(a.trackers.split(",")),
-            workers=a.workers,
-        )
-    except ValueError as exc:
-        raise CliError(f"--split / --people / --variants / --trackers: {exc}") from None
-    n = sum(r["track_frames"] for r in rows)
-    print(f"{n} false-positive track-frames in {rows[0]['sequences'] if rows else 0} sequences")
-    print("| kind | in the room | track lived >= 2 s | track-frames | share % |")
-    print("|---|---|---|---|---|")
-    for r in rows:
-        print(
-            f"| {r['kind']} | {'yes' if r['in_room'] else 'no'} | "
-            f"{'yes' if r['lived_2s'] else 'no'} | {r['track_frames']} | {r['share']:.1f} |"
-        )
-    _write_json(a.json, rows)
     return 0
 
 
@@ -490,86 +372,6 @@ def add_accuracy(b) -> None:
         "setting on the whole campaign (the paper's association keeps its own)",
     )
     s.set_defaults(func=cmd_bench_accuracy)
-    for name, func, text in (
-        (
-            "tune-baselines",
-            cmd_bench_tune_baselines,
-            "choose the baselines' settings on tuning sequences (not the benchmark's)",
-        ),
-        (
-            "tune-fusion",
-            cmd_bench_tune_fusion,
-            "the fusion center's association variants on the baselines' tuning sequences",
-        ),
-    ):
-        s = b.add_parser(name, help=text)
-        s.add_argument("--workers", type=int, default=2)
-        s.add_argument("--json", help="also write the table as JSON to this file")
-        if name == "tune-baselines":
-            s.add_argument(
-                "--split",
-                choices=("tune", "validate"),
-                help="the protocol's split to tune on (3 people, the real variant, setups 1 "
-                "and 2); default: the older tuning sequences of the simulator's classic model",
-            )
-        if name == "tune-fusion":
-            s.add_argument(
-                "--split",
-                choices=("tune", "validate"),
-                help="the protocol's split instead (its sequences of --people with every "
-                "per-radar tracker; the test split chooses nothing); default: the older "
-                "tuning sequences of the simulator's classic model",
-            )
-            s.add_argument(
-                "--variants",
-                default="real",
-                help="with --split: the simulator variants, comma-separated (default real)",
-            )
-            s.add_argument(
-                "--slot-ratio",
-                type=float,
-                default=1.0,
-                help="slot length T_c in radar frame periods (default 1)",
-            )
-            s.add_argument(
-                "--radars",
-                type=int,
-                default=3,
-                help="fuse r1-r3 (3, the default) or each pair of them (2: three runs a "
-                "sequence) or each alone (1)",
-            )
-            s.add_argument(
-                "--only",
-                help="just the variants whose names contain one of these comma-separated "
-                "words (e.g. default,newcomers)",
-            )
-            s.add_argument(
-                "--people",
-                default="3",
-                help="numbers of people, comma-separated: 12 sequences each (default 3)",
-            )
-            s.add_argument(
-                "--seeds",
-                type=int,
-                default=1,
-                help="seeds of each: 5000+, 6000+, ... (default 1; the benchmark's are 0-1999)",
-            )
-        s.set_defaults(func=func)
 
 
-def add_false_positives(b) -> None:
-    """``oracle bench false-positives``."""
-    s = b.add_parser(
-        "false-positives",
-        help="where the fusion center's false positives are (duplicates, offsets, phantoms)",
-        description="The default fusion center on a split's sequences (radars r1-r3, true "
-        "poses): every fused track-frame that matches nobody, by kind, in or outside the "
-        "room, and by its track's life. Not on the test split.",
-    )
-    s.add_argument("--split", choices=("tune", "validate"), default="tune")
-    s.add_argument("--people", default="3", help="comma-separated (default 3)")
-    s.add_argument("--variants", default="real", help="comma-separated (default real)")
-    s.add_argument("--trackers", default="ours", help="comma-separated (default ours)")
-    s.add_argument("--workers", type=int, default=1)
-    s.add_argument("--json", help="also write the rows as JSON to this file")
-    s.set_defaults(func=cmd_bench_false_positives)
+# END

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 
@@ -240,3 +241,41 @@ def _write_json(path: str | None, obj: object) -> None:
     """The benchmarks' ``--json FILE``: write ``obj`` there when asked."""
     if path:
         Path(path).write_text(json.dumps(obj, indent=2) + "\n", encoding="utf-8")
+
+
+def _fusion_settings(pairs: Sequence[str]) -> dict:
+    """``KEY=VALUE`` strings as :class:`FusionConfig` settings: ``none`` is None, ``true`` /
+    ``false`` booleans, then an int, a float or the text; unknown keys, and the slot and
+    rule the benchmark sets itself, are refused."""
+    import dataclasses
+
+    from oracle_radar.fusion import FusionConfig
+
+    names = {f.name for f in dataclasses.fields(FusionConfig)} - {"slot_s", "rule"}
+    out: dict = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or key not in names:
+            raise CliError(
+                f"--fusion-set {pair!r}: not KEY=VALUE with KEY a FusionConfig setting "
+                f"({', '.join(sorted(names))})"
+            )
+        low = text.strip().lower()
+        if low == "none":
+            value = None
+        elif low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        out[key] = value
+    try:
+        FusionConfig(**out)
+    except (TypeError, ValueError) as exc:
+        raise CliError(f"--fusion-set: {exc}") from None
+    return out
