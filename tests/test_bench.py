@@ -244,18 +244,18 @@ def test_the_paper_dataset_has_55_sequences_over_every_cell() -> None:
 
 
 def test_tune_fusion_never_chooses_on_the_test_split() -> None:
-    from oracle_radar.bench.fusion import tune_fusion
+    from oracle_radar.bench.tuning import tune_fusion
 
     with pytest.raises(ValueError, match="test split chooses nothing"):
         tune_fusion(split="test")
-    from oracle_radar.bench.fusion import false_positive_kinds
+    from oracle_radar.bench.tuning import false_positive_kinds
 
     with pytest.raises(ValueError, match="test split chooses nothing"):
         false_positive_kinds("test")
 
 
 def test_tune_fusion_rejects_a_slot_ratio_that_is_not_positive() -> None:
-    from oracle_radar.bench.fusion import tune_fusion
+    from oracle_radar.bench.tuning import tune_fusion
 
     with pytest.raises(ValueError, match="slot_ratio"):
         tune_fusion(slot_ratio=0.0)
@@ -279,7 +279,7 @@ def test_tuning_sequences_never_share_a_seed_with_the_benchmark() -> None:
 
 @pytest.mark.parametrize("kw", [{"people": ()}, {"people": (0,)}, {"seeds": 0}])
 def test_tune_fusion_rejects_an_empty_tuning_set(kw) -> None:
-    from oracle_radar.bench.fusion import tune_fusion
+    from oracle_radar.bench.tuning import tune_fusion
 
     with pytest.raises(ValueError, match="people"):
         tune_fusion(**kw)
@@ -289,7 +289,7 @@ def test_tune_fusion_rejects_an_empty_tuning_set(kw) -> None:
     ("kw", "what"), [({"radars": 4}, "radars"), ({"only": ("no such",)}, "no variant")]
 )
 def test_tune_fusion_rejects_radars_or_variants_it_has_not(kw, what) -> None:
-    from oracle_radar.bench.fusion import tune_fusion
+    from oracle_radar.bench.tuning import tune_fusion
 
     with pytest.raises(ValueError, match=what):
         tune_fusion(**kw)
@@ -300,7 +300,7 @@ def test_tune_fusion_on_pairs_fuses_each_pair_of_r1_to_r3() -> None:
     runs differ from the three radars' run, and a pair's default run is the fusion of that
     pair's messages alone."""
     from oracle_radar.bench.baselines import tuning_inputs
-    from oracle_radar.bench.fusion import _tune_fusion_one
+    from oracle_radar.bench.tuning import _tune_fusion_one
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
     from oracle_radar.metrics.evaluate import evaluate_in_world
 

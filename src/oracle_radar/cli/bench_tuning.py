@@ -26,7 +26,7 @@ def cmd_bench_tune_baselines(a: argparse.Namespace) -> int:
 
 
 def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
-    from oracle_radar.bench.fusion import tune_fusion
+    from oracle_radar.bench.tuning import tune_fusion
 
     try:
         people = tuple(int(n) for n in a.people.split(","))
@@ -62,7 +62,7 @@ def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
 
 
 def cmd_bench_false_positives(a: argparse.Namespace) -> int:
-    from oracle_radar.bench.fusion import false_positive_kinds
+    from oracle_radar.bench.tuning import false_positive_kinds
 
     try:
         people = tuple(int(n) for n in a.people.split(","))
