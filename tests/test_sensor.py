@@ -8,14 +8,8 @@ from sklearn.cluster import DBSCAN
 
 from oracle_radar.io.recording import iter_recording
 from oracle_radar.sensor.clustering import DENSE_MAX_POINTS, dbscan
-from oracle_radar.sensor.tracker import (
-    RadarTracker,
-    TrackerConfig,
-    count_static,
-    point_keys,
-    repeated_share,
-    track_messages,
-)
+from oracle_radar.sensor.static import count_static, point_keys, repeated_share
+from oracle_radar.sensor.tracker import RadarTracker, TrackerConfig, track_messages
 
 
 def _same_partition(X, eps, a: np.ndarray, b: np.ndarray, core: np.ndarray) -> bool:
@@ -366,7 +360,7 @@ def test_static_points_are_dropped_on_request() -> None:
 
 def test_static_share_counts_zero_doppler_points() -> None:
     from oracle_radar.io.recording import RadarMessage
-    from oracle_radar.sensor.tracker import static_share
+    from oracle_radar.sensor.static import static_share
 
     pts = np.zeros((4, 5))
     pts[1:3, 3] = [0.5, -0.2]  # points 0 and 3 are static
@@ -386,7 +380,7 @@ def test_static_clutter_removal_on_real_bristol_points(shared_data) -> None:
     people) in most frames where it has any, against 5 or more when the points are kept.
     'ori' too reports a fifth to a third of its points at zero doppler: no radar that
     removes static clutter does, so its bin is dropped as well."""
-    from oracle_radar.sensor.tracker import static_share
+    from oracle_radar.sensor.static import static_share
 
     path = shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"
     msgs = list(iter_recording(path))
@@ -415,7 +409,7 @@ def test_the_static_probe_holds_a_radar_s_first_clouds_then_tracks_them_all(rng)
     tracked once, each radar's in its own order; a radar with fewer clouds than the probe
     is tracked at the end; with a static-clutter setting given nothing is held."""
     from oracle_radar.io.recording import RadarMessage
-    from oracle_radar.sensor.tracker import STATIC_PROBE_CLOUDS
+    from oracle_radar.sensor.static import STATIC_PROBE_CLOUDS
 
     def cloud(radar, k):
         pts = _person_points(rng, np.array([0.0, 3.0 + 0.05 * k]))

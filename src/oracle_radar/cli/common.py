@@ -118,8 +118,8 @@ def _note_clouds(
     """A note per radar whose zero-doppler bin was dropped (``dropped``: radar -> share of
     zero-doppler points), or, with ``--keep-static``, that would have been,
     and, where ``tracker`` clusters finer, per radar whose clouds are stacked frames, from a
-    :func:`~oracle_radar.sensor.tracker.count_static` tally."""
-    from oracle_radar.sensor.tracker import STATIC_AUTO_SHARE
+    :func:`~oracle_radar.sensor.static.count_static` tally."""
+    from oracle_radar.sensor.static import STATIC_AUTO_SHARE
 
     for r, share in dropped.items():
         print(

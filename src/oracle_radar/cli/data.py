@@ -71,7 +71,8 @@ def cmd_simulate(a: argparse.Namespace) -> int:
 
 def cmd_track(a: argparse.Namespace) -> int:
     from oracle_radar.io.recording import write_recording
-    from oracle_radar.sensor.tracker import count_static, track_messages
+    from oracle_radar.sensor.static import count_static
+    from oracle_radar.sensor.tracker import track_messages
 
     cfg = _tracker_config(a)
     tally: dict = {}
@@ -90,7 +91,7 @@ def cmd_track(a: argparse.Namespace) -> int:
 def cmd_import_ti(a: argparse.Namespace) -> int:
     from oracle_radar.io.recording import write_recording
     from oracle_radar.io.ti import TIStats, read_ti, ti_messages
-    from oracle_radar.sensor.tracker import count_static
+    from oracle_radar.sensor.static import count_static
 
     period, tilt = _ti_settings(a, need_period=True)
     for name in ("pos_std", "vel_std"):

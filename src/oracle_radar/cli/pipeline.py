@@ -26,7 +26,7 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     from oracle_radar.calibration import CalibrationConfig, CalibrationError, Calibrator
     from oracle_radar.calibration.calibrator import mirror_warnings
     from oracle_radar.io.poses import write_poses
-    from oracle_radar.sensor.tracker import count_static
+    from oracle_radar.sensor.static import count_static
 
     cfg = CalibrationConfig(
         method=a.method, masking=not a.no_masking, estimate_clock=a.estimate_clock, slot_s=a.slot
@@ -88,7 +88,8 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     from oracle_radar.fusion.offline import lateness_line
     from oracle_radar.io.poses import read_pose_changes, read_poses
     from oracle_radar.io.tables import write_fused
-    from oracle_radar.sensor.tracker import count_static, track_messages
+    from oracle_radar.sensor.static import count_static
+    from oracle_radar.sensor.tracker import track_messages
 
     poses = read_poses(a.poses)
     changes = read_pose_changes(a.pose_changes) if a.pose_changes else []

@@ -38,6 +38,13 @@ from oracle_radar.models.motion import H_POSITION, cv_process_noise, cv_transiti
 from oracle_radar.models.radar import polar_measurement_cov
 from oracle_radar.sensor.clustering import dbscan
 from oracle_radar.sensor.lifecycle import mn_decide, push_hits
+from oracle_radar.sensor.static import (
+    STACKED_SHARE,
+    STATIC_AUTO_SHARE,
+    STATIC_PROBE_CLOUDS,
+    point_keys,
+    repeated_share,
+)
 
 #: No radar reports a point further than this (m) in any coordinate: such a point is corrupt
 #: and dropped (counted in ``TrackerStats.bad_points``) before it can overflow the clustering.
@@ -80,9 +87,10 @@ class TrackerConfig:
             confirmed track for each). A single person's cluster is seldom that wide,
             so one person's tracks hardly change. A cloud that repeats most of the
             radar's previous cloud (several frames stacked into each, as some recordings
-            are saved; see :func:`repeated_share`) is not clustered again: its clusters
-            are drawn out along each walk, and dividing them cuts people in two
-            (``stats_.stacked_clouds`` counts such clouds). Must be below eps_m.
+            are saved; :func:`~oracle_radar.sensor.static.repeated_share`) is not
+            clustered again: its clusters are drawn out along each walk, and dividing
+            them cuts people in two (``stats_.stacked_clouds`` counts such clouds). Must
+            be below eps_m.
             None: off.
         refine_std_m (0.2): ...the std (m) along a cluster's major axis above which it is
             clustered again.
@@ -434,65 +442,6 @@ class RadarTracker:
         )
 
 
-#: A cloud of which more than this share of points repeat the radar's previous cloud exactly
-#: is several frames stacked into one (a radar's own noise never repeats a point).
-STACKED_SHARE = 0.5
-
-
-def point_keys(points: np.ndarray) -> set[bytes]:
-    """The cloud's points (x, y and z where given) as exact keys, for
-    :func:`repeated_share`."""
-    xyz = np.ascontiguousarray(np.asarray(points, dtype=float)[:, :3])
-    return {row.tobytes() for row in xyz}
-
-
-def repeated_share(previous: set[bytes], current: set[bytes]) -> float:
-    """Share of ``current``'s points (:func:`point_keys`) found exactly in ``previous``:
-    near 0.9 in the Bristol recordings, whose every saved cloud stacks the radar's last 10
-    frames, and 0 for single frames."""
-    return len(current & previous) / len(current) if current else 0.0
-
-
-def count_static(
-    messages: Iterable[RadarMessage], tally: dict[str, list]
-) -> Iterator[RadarMessage]:
-    """Pass ``messages`` through, adding per radar ``[points, zero-doppler points, clouds,
-    stacked clouds]`` to ``tally`` on the way (for :func:`static_share` of a stream read
-    once; a stacked cloud repeats most of the radar's previous one, :data:`STACKED_SHARE`)."""
-    previous: dict[str, set[bytes]] = {}
-    for msg in messages:
-        pts = msg.points
-        if pts is not None and len(pts) and pts.shape[1] >= 2:
-            t = tally.setdefault(msg.radar, [0, 0, 0, 0])
-            keys = point_keys(pts)
-            t[2] += 1
-            t[3] += repeated_share(previous.get(msg.radar, set()), keys) > STACKED_SHARE
-            previous[msg.radar] = keys
-            if pts.shape[1] >= 4:
-                t[0] += len(pts)
-                t[1] += int(np.count_nonzero(pts[:, 3] == 0))
-        yield msg
-
-
-def static_share(messages: Iterable[RadarMessage]) -> dict[str, float]:
-    """Per radar, the share of its points with exactly zero doppler: near 1 for a radar
-    configured without static-clutter removal (see ``static_doppler_mps``), near 0 for one
-    with it. Radars without points are left out."""
-    tally: dict[str, list] = {}
-    for _ in count_static(messages, tally):
-        pass
-    return {r: t[1] / t[0] for r, t in tally.items() if t[0]}
-
-
-#: With the default static-clutter rule, a radar of whose first STATIC_PROBE_CLOUDS clouds
-#: the points more than STATIC_AUTO_SHARE have exactly zero doppler is one configured without
-#: static-clutter removal (a radar that removes static clutter reports next to no point in
-#: its zero-doppler bin: TI's removal subtracts each range bin's mean over the chirps, the
-#: simulator's doppler is never exactly 0): its zero-doppler bin is dropped before tracking.
-STATIC_PROBE_CLOUDS = 20
-STATIC_AUTO_SHARE = 0.05
-
-
 def track_messages(
     messages: Iterable[RadarMessage],
     config: TrackerConfig | None = None,
@@ -509,11 +458,11 @@ def track_messages(
     points beside the tracks.
 
     Static clutter: unless ``keep_static`` or ``config.static_doppler_mps`` is set, each
-    radar's first :data:`STATIC_PROBE_CLOUDS` clouds are looked at before any is tracked;
-    when more than :data:`STATIC_AUTO_SHARE` of their points have exactly zero doppler (a
-    radar without static-clutter removal reports walls and furniture every frame) that
-    radar's zero-doppler bin is dropped (``static_doppler_mps = 0``), and its share is put
-    in ``dropped_static``. Its first tracks come out that many frames late.
+    radar's first ``STATIC_PROBE_CLOUDS`` clouds are looked at before any is tracked; when
+    more than ``STATIC_AUTO_SHARE`` (:mod:`~oracle_radar.sensor.static`) of their points
+    have exactly zero doppler (a radar without static-clutter removal reports walls and
+    furniture every frame) that radar's zero-doppler bin is dropped
+    (``static_doppler_mps = 0``), and its share is put in ``dropped_static``. Its first tracks come out that many frames late.
     """
     cfg = config or TrackerConfig()
     probe = not keep_static and cfg.static_doppler_mps is None
