@@ -462,7 +462,8 @@ def track_messages(
     more than ``STATIC_AUTO_SHARE`` (:mod:`~oracle_radar.sensor.static`) of their points
     have exactly zero doppler (a radar without static-clutter removal reports walls and
     furniture every frame) that radar's zero-doppler bin is dropped
-    (``static_doppler_mps = 0``), and its share is put in ``dropped_static``. Its first tracks come out that many frames late.
+    (``static_doppler_mps = 0``), and its share is put in ``dropped_static``. Its first
+    tracks come out that many frames late.
     """
     cfg = config or TrackerConfig()
     probe = not keep_static and cfg.static_doppler_mps is None
