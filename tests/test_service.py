@@ -844,7 +844,7 @@ def test_a_calibrating_service_keeps_a_bounded_window_while_it_waits(tmp_path) -
     and --since-rx gives the same tracks. (Driven on a clock of its own, without a broker.)"""
     from oracle_radar.fusion import fuse_messages, slots_to_table
     from oracle_radar.io.recording import message_to_dict
-    from oracle_radar.service.fusion import CalibratingService
+    from oracle_radar.service.calibrating import CalibratingService
     from oracle_radar.sim.simulate import Scenario, simulate
 
     sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=30, seed=21))
@@ -1023,7 +1023,8 @@ def test_the_topic_is_the_identity_and_only_known_radars_get_in(tmp_path) -> Non
 
 
 def test_a_calibrating_service_lets_in_a_bounded_number_of_radar_names() -> None:
-    from oracle_radar.service.fusion import MAX_RADARS, CalibratingService
+    from oracle_radar.service.calibrating import CalibratingService
+    from oracle_radar.service.fusion import MAX_RADARS
 
     clock = iter(np.arange(100.0, 200.0, 0.001)).__next__
     svc = CalibratingService(FusionConfig(slot_s=0.1), clock=clock, every_s=100.0)

@@ -28,7 +28,8 @@ from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.io.recording import read_recording
 from oracle_radar.service.broker import LocalBroker
 from oracle_radar.service.bus import RADAR_TOPIC, MqttBus, parse_address
-from oracle_radar.service.fusion import CalibratingService, FusionService
+from oracle_radar.service.calibrating import CalibratingService
+from oracle_radar.service.fusion import FusionService
 from oracle_radar.service.node import paced, run_node
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.simulate import Scenario

@@ -14,7 +14,8 @@ from oracle_radar.fusion import FusionConfig
 from oracle_radar.fusion.offline import lateness_line
 from oracle_radar.io.poses import PoseSet, poses_to_dict, write_poses
 from oracle_radar.service import bus
-from oracle_radar.service.fusion import CalibratingService, FusionService, run_service, slot_json
+from oracle_radar.service.calibrating import CalibratingService
+from oracle_radar.service.fusion import FusionService, run_service, slot_json
 
 
 @dataclass
