@@ -65,3 +65,29 @@ def test_results_page_has_commands_for_its_tables() -> None:
 
 def test_patent_notice_is_in_the_readme() -> None:
     assert "WO2023175487A1" in README
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    text = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return text.replace(" ", "-")
+
+
+def test_links_between_the_docs_reach_their_files_and_headings() -> None:
+    pages = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    missing = []
+    for page in pages:
+        for target, anchor in re.findall(r"\]\(([^)#\s]*\.md)(?:#([^)\s]+))?\)", page.read_text()):
+            path = (page.parent / target).resolve()
+            if not path.exists():
+                missing.append(f"{page.relative_to(ROOT)}: {target}")
+                continue
+            if anchor:
+                heads = re.findall(r"^#+ (.*)$", path.read_text(encoding="utf-8"), flags=re.M)
+                if anchor not in {_slug(h) for h in heads}:
+                    missing.append(f"{page.relative_to(ROOT)}: {target}#{anchor}")
+        for anchor in re.findall(r"\]\(#([^)\s]+)\)", page.read_text()):
+            heads = re.findall(r"^#+ (.*)$", page.read_text(encoding="utf-8"), flags=re.M)
+            if anchor not in {_slug(h) for h in heads}:
+                missing.append(f"{page.relative_to(ROOT)}: #{anchor}")
+    assert not missing, missing

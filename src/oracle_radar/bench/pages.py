@@ -103,6 +103,45 @@ def readme_headline(root: Path) -> str:
     return "\n".join(lines)
 
 
+def readme_figures(root: Path) -> str:
+    """The README's bullets of figures beside the headline table: fewer people, more
+    radars, the ghost-heavy variant, identity switches and the self-calibration."""
+    d = _heldout(root)
+    rows, cal = d["fusion_table"], d["calibration_table"]
+
+    def cell(**kw) -> dict:
+        base = {"variant": "real", "tracker": "ours", "method": "ours", "poses": "SF"}
+        base.update({"people": 3, "radars": 3}, **kw)
+        r = _cell(rows, **base)
+        if r is None:
+            raise KeyError(f"docs/heldout/results.json: no fusion cell {base}")
+        return r
+
+    every = _cell(cal, variant="all", tracker="all")
+    ghosts = [r for r in cal if r["variant"] == "ghosts"]
+    ghost_gross = sum(r["gross"] for r in ghosts)
+    ghost_share = sum(r["placements"] for r in ghosts) / max(every["placements"], 1)
+    return "\n".join(
+        [
+            f"- With fewer people it does well: 1 person {cell(people=1)['mota']:.1f} %, 2 "
+            f"people {cell(people=2)['mota']:.1f} % (ours, SF, 3 radars); 4 radars with 3 "
+            f"people {cell(radars=4)['mota']:.1f} % (SF) / "
+            f"{cell(radars=4, poses='GT')['mota']:.1f} % (GT). With the ghost-heavy variant "
+            f"(three times the wall ghosts) 3 people fall to "
+            f"{cell(variant='ghosts')['mota']:.1f} %.",
+            f"- Identities: {cell()['switches']:.0f} switches per 40 s run with 3 people "
+            f"(ours, SF), IDF1 {cell()['idf1']:.1f} %, where people pass close.",
+            f"- **Self-calibration**: {every['placed']} of {every['placements']} placements "
+            f"made (the other {every['refused']} refused, each with its reason), median error "
+            f"{every['median_m']:.3f} m / {every['median_deg']:.2f} deg; {every['gross']} "
+            f"placements off by more than 0.5 m or 5 deg (worst {every['worst_m']:.1f} m / "
+            f"{every['worst_deg']:.0f} deg; {ghost_gross} of them in the ghost-heavy cells, "
+            f"which hold {100 * ghost_share:.0f} % of the placements); the true error within 3 "
+            f"of the placement's stated std in {every['honest_pct']:.1f} %.",
+        ]
+    )
+
+
 # --------------------------------------------------------------------------- the paper's campaign
 
 
@@ -188,6 +227,7 @@ def speed_commands(root: Path) -> str:
 #: Every generated block, by the name a page gives it.
 BLOCKS: dict[str, Callable[[Path], str]] = {
     "readme-headline": readme_headline,
+    "readme-figures": readme_figures,
     "heldout-targets": heldout_targets,
     "heldout-fusion": heldout_fusion,
     "heldout-calibration": heldout_calibration,
