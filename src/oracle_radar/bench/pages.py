@@ -153,6 +153,17 @@ def campaign_targets(root: Path) -> str:
     return "\n".join(f"- {t}" for t in _campaign(root)["targets"])
 
 
+def readme_campaign(root: Path) -> str:
+    """The README's sentence on the paper's campaign (3 people, 3 radars, self-calibrated)."""
+    cell = _campaign(root)["tab2"]["decorrelation"]["3-3-SF"]
+    return (
+        "On the paper's own campaign (the classic simulator, `oracle bench accuracy -o "
+        "docs/accuracy`, 55 sequences, [docs/accuracy/report.md](docs/accuracy/report.md)) "
+        f"MOTA is {cell['mota']:.1f} % with 3 people and 3 radars self-calibrated; the "
+        "defaults were tuned on those cells, so that figure flatters."
+    )
+
+
 def campaign_tab1(root: Path) -> str:
     from oracle_radar.bench.calibration import format_calibration
 
@@ -231,6 +242,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "heldout-targets": heldout_targets,
     "heldout-fusion": heldout_fusion,
     "heldout-calibration": heldout_calibration,
+    "readme-campaign": readme_campaign,
     "campaign-targets": campaign_targets,
     "campaign-tab1": campaign_tab1,
     "campaign-tab2": campaign_tab2,

@@ -97,7 +97,7 @@ def regularize_condition(
         condition number depends on units: a healthy constant-velocity covariance in metres
         and metres per second (position variance 0.005 m^2, velocity variance 0.3 m^2/s^2)
         is already above 50, and ridging it distorts the information that decorrelation
-        subtracts (see docs/results.md).
+        subtracts (docs/results.md, "The paper's ridge on raw covariances").
 
     Returns
     -------

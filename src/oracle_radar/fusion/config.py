@@ -50,8 +50,7 @@ PAPER_SETTINGS = {
 @dataclass(frozen=True)
 class FusionConfig:
     """Settings of the fusion center (defaults in brackets; :meth:`paper` for the paper's).
-    How each default was chosen, and on which split, is in docs/methodology.md and
-    docs/results.md.
+    How each default was chosen, and on which split, is in docs/methodology.md.
 
     Slots and time
         slot_s (None): T_c; None = the radars' median frame period.
