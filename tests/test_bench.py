@@ -455,3 +455,40 @@ def test_zone_scores_count_the_people_in_each_zone_on_a_short_walk() -> None:
     n = sum(s.slots for s in scores)
     assert n > 3 * 100 and sum(s.exact for s in scores) > 0.6 * n
     assert "| all |" in format_zones(scores)
+
+
+def test_false_positives_by_what_fed_them_and_when() -> None:
+    """The study's fusion center that keeps each slot's feeds fuses exactly as the default
+    one; each false-positive track-frame says how many of the three radars fed it, and the
+    context rows count them from those frames (every frame once per aspect)."""
+    from oracle_radar.bench.baselines import tuning_inputs
+    from oracle_radar.bench.tuning import (
+        PHASES,
+        _FeedsKept,
+        _fp_kinds_one,
+        false_positive_context,
+        kinds_table,
+    )
+    from oracle_radar.fusion import FusionConfig, fuse_messages
+
+    _, poses, msgs, T = tuning_inputs(SC)
+    plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    kept, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T), center_type=_FeedsKept)
+    assert [s.t for s in kept] == [s.t for s in plain]
+    for a, b in zip(kept, plain, strict=True):
+        assert np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
+        assert set(center.feeds[a.t]) == set(a.ids.tolist())
+    frames = _fp_kinds_one(SC)
+    assert all(0 <= f[3] <= 3 and f[5] in PHASES for f in frames)
+    assert all(f[4] is None or f[0].startswith("duplicate") for f in frames)
+    made = [
+        (0, True, PHASES[0]), (1, True, PHASES[1]), (1, None, PHASES[1]), (3, False, PHASES[3])
+    ]  # fmt: skip
+    rows = false_positive_context([("k", True, True, n, s, p) for n, s, p in made])
+    got = {(r["aspect"], r["value"]): r["track_frames"] for r in rows}
+    assert got[("radars that fed it in its slot", "1")] == 2
+    assert got[("radars that fed it in its slot", "2+")] == 1
+    assert got[("...a duplicate, one of them also feeding the person's matched track", "1")] == 1
+    assert got[("place in its track's life", PHASES[1])] == 2
+    assert sum(v for (a, _), v in got.items() if a == "place in its track's life") == 4
+    assert sum(r["track_frames"] for r in kinds_table(frames, 1)) == len(frames)

@@ -10,7 +10,7 @@ import itertools
 import numpy as np
 
 from oracle_radar.bench.parallel import flat_map
-from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.fusion import FusionCenter, FusionConfig, fuse_messages, slots_to_table
 from oracle_radar.fusion.config import CONSISTENCY_GATE
 from oracle_radar.metrics.evaluate import evaluate_in_world
 
@@ -177,16 +177,39 @@ FP_KINDS = (
 )
 
 
-def _fp_kinds_one(scenario) -> list[tuple[str, bool, bool]]:
+class _FeedsKept(FusionCenter):
+    """The fusion center, keeping which radars fed each reported track in each slot."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.feeds: dict[float, dict[int, np.ndarray]] = {}
+
+    def _process_slot(self, m: int):
+        out = super()._process_slot(m)
+        tr = self.tracks
+        row = {int(i): k for k, i in enumerate(tr.id)}
+        now = tr.fed == m
+        self.feeds[out.t] = {int(i): now[row[int(i)]] for i in out.ids}
+        return out
+
+
+#: Where in its track's life a false positive falls (:func:`false_positive_context`).
+PHASES = ("before its first match", "between matches", "after its last match", "never matched")
+
+
+def _fp_kinds_one(scenario) -> list[tuple]:
     """Each fused track-frame of one sequence that matches nobody: its kind
-    (:data:`FP_KINDS`), whether it is in the room, whether its track lived >= 2 s."""
+    (:data:`FP_KINDS`), whether it is in the room, whether its track lived >= 2 s, how many
+    radars fed it in the slot, whether one of them fed the track matching the person it
+    duplicates in the same slot (None when it duplicates nobody), and where in its track's
+    life it falls (:data:`PHASES`)."""
     from scipy.optimize import linear_sum_assignment
 
     from oracle_radar.bench.baselines import tuning_inputs
     from oracle_radar.fusion.region import inside
 
     sim, poses, msgs, T = tuning_inputs(scenario)
-    slots, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T), center_type=_FeedsKept)
     tab = slots_to_table(slots)
     if not len(tab):
         return []
@@ -196,32 +219,61 @@ def _fp_kinds_one(scenario) -> list[tuple[str, bool, bool]]:
     last = {i: tab.t[tab.ids == i].max() for i in ids}
     long_lived = {i: last[i] - tab.t[k] >= 2.0 for i, k in zip(ids, first, strict=True)}
     truth_t = np.unique(sim.truth.t)
-    out = []
+    out, matched_t = [], {}  # track id -> times it matched a person
     for t in np.unique(tab.t):
         near_t = truth_t[np.argmin(np.abs(truth_t - t))]
         people = sim.truth.xy[sim.truth.t == near_t]
         here = tab.t == t
         H, hid = xy[here], tab.ids[here]
+        feeds = center.feeds.get(float(t), {})
         D = np.linalg.norm(people[:, None] - H[None], axis=2)
         r, c = linear_sum_assignment(np.where(D < 0.5, D, 1e6))  # CLEAR-MOT's 0.5 m gate
         ok = D[r, c] < 0.5
         match_of = dict(zip(r[ok].tolist(), c[ok].tolist(), strict=True))
         matched = set(match_of.values())
+        for j in matched:
+            matched_t.setdefault(int(hid[j]), []).append(float(t))
         inroom = inside(H, room)
         for j in range(len(H)):
             if j in matched:
                 continue
             k = int(np.argmin(D[:, j])) if len(people) else -1
             d = D[k, j] if k >= 0 else np.inf
+            fed = feeds.get(int(hid[j]))
+            shared = None
             if d < 1.0 and k in match_of:
                 dd = float(np.linalg.norm(H[j] - H[match_of[k]]))
                 kind = FP_KINDS[int(np.searchsorted([0.35, 0.5, 0.75], dd, side="right"))]
+                other = feeds.get(int(hid[match_of[k]]))
+                if fed is not None and other is not None:
+                    shared = bool((fed & other).any())
             elif d < 1.0:
                 kind = FP_KINDS[4]
             else:
                 kind = FP_KINDS[5] if d < 2.0 else FP_KINDS[6]
-            out.append((kind, bool(inroom[j]), bool(long_lived[int(hid[j])])))
-    return out
+            n_fed = -1 if fed is None else int(fed.sum())
+            out.append([kind, bool(inroom[j]), bool(long_lived[int(hid[j])]), n_fed, shared,
+                        int(hid[j]), float(t)])  # fmt: skip
+    for row in out:  # the place in its track's life, once every match is known
+        times = matched_t.get(row[5])
+        t = row.pop()
+        row.pop()
+        if not times:
+            row.append(PHASES[3])
+        else:
+            row.append(PHASES[0] if t < times[0] else PHASES[2] if t > times[-1] else PHASES[1])
+    return [tuple(r) for r in out]
+
+
+def false_positive_frames(split, people, variants, trackers, workers) -> tuple[list[tuple], int]:
+    """Every false-positive track-frame (:func:`_fp_kinds_one`) of a split's sequences, and
+    how many sequences: the rows of :func:`kinds_table` and :func:`false_positive_context`."""
+    from oracle_radar.bench.splits import split_scenarios
+
+    if split == "test":
+        raise ValueError("the test split chooses nothing: study on 'tune' or 'validate'")
+    seqs = split_scenarios(split, trackers=trackers, people=people, variants=variants)
+    return flat_map(_fp_kinds_one, seqs, workers, progress="sequences"), len(seqs)
 
 
 def false_positive_kinds(
@@ -237,21 +289,47 @@ def false_positive_kinds(
     nobody (0.5 m), by kind (:data:`FP_KINDS`; a *duplicate* is near a person whom another
     track matches, by its distance to that track), in or outside the room, and whether
     its track lived 2 s or more. Rows with counts and shares of all false positives."""
-    from oracle_radar.bench.splits import split_scenarios
+    frames, n_seqs = false_positive_frames(split, people, variants, trackers, workers)
+    return kinds_table(frames, n_seqs)
 
-    if split == "test":
-        raise ValueError("the test split chooses nothing: study on 'tune' or 'validate'")
-    seqs = split_scenarios(split, trackers=trackers, people=people, variants=variants)
-    rows = flat_map(_fp_kinds_one, seqs, workers, progress="sequences")
-    n = max(len(rows), 1)
+
+def kinds_table(frames: list[tuple], n_seqs: int) -> list[dict]:
+    """:func:`false_positive_kinds`' rows from the track-frames of :func:`_fp_kinds_one`."""
+    n = max(len(frames), 1)
     out = []
     for kind in FP_KINDS:
         for room in (True, False):
             for lived in (True, False):
-                k = sum(1 for r in rows if r == (kind, room, lived))
+                k = sum(1 for r in frames if r[:3] == (kind, room, lived))
                 if k:
                     out.append(
                         {"kind": kind, "in_room": room, "lived_2s": lived, "track_frames": k,
-                         "share": 100 * k / n, "sequences": len(seqs)}
+                         "share": 100 * k / n, "sequences": n_seqs}
                     )  # fmt: skip
+    return out
+
+
+def false_positive_context(frames: list[tuple]) -> list[dict]:
+    """The same false positives by what fed them and when: how many radars fed the track
+    in its slot (and, for a duplicate, whether one of them also fed the track that matches
+    the person, i.e. that radar holds two tracks there), and where in its track's life the
+    frame falls (:data:`PHASES`: a track that matches a person most of its life and
+    duplicates one for a while, or one that never matches anyone)."""
+    n = max(len(frames), 1)
+    out = []
+
+    def add(aspect: str, value: str, k: int) -> None:
+        if k:
+            out.append({"aspect": aspect, "value": value, "track_frames": k, "share": 100 * k / n})
+
+    for fed in ("0", "1", "2+"):
+        sel = [r for r in frames if (str(r[3]) if r[3] < 2 else "2+") == fed]
+        add("radars that fed it in its slot", fed, len(sel))
+        add(
+            "...a duplicate, one of them also feeding the person's matched track",
+            fed,
+            sum(1 for r in sel if r[4] is True),
+        )
+    for phase in PHASES:
+        add("place in its track's life", phase, sum(1 for r in frames if r[5] == phase))
     return out

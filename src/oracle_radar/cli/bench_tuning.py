@@ -62,21 +62,21 @@ def cmd_bench_tune_fusion(a: argparse.Namespace) -> int:
 
 
 def cmd_bench_false_positives(a: argparse.Namespace) -> int:
-    from oracle_radar.bench.tuning import false_positive_kinds
+    from oracle_radar.bench.tuning import false_positive_context, false_positive_frames, kinds_table
 
     try:
         people = tuple(int(n) for n in a.people.split(","))
-        rows = false_positive_kinds(
+        frames, n_seqs = false_positive_frames(
             a.split,
-            people=people,
-            variants=tuple(a.variants.split(",")),
-            trackers=tuple(a.trackers.split(",")),
-            workers=a.workers,
+            people,
+            tuple(a.variants.split(",")),
+            tuple(a.trackers.split(",")),
+            a.workers,
         )
     except ValueError as exc:
         raise CliError(f"--split / --people / --variants / --trackers: {exc}") from None
-    n = sum(r["track_frames"] for r in rows)
-    print(f"{n} false-positive track-frames in {rows[0]['sequences'] if rows else 0} sequences")
+    rows, context = kinds_table(frames, n_seqs), false_positive_context(frames)
+    print(f"{len(frames)} false-positive track-frames in {n_seqs} sequences")
     print("| kind | in the room | track lived >= 2 s | track-frames | share % |")
     print("|---|---|---|---|---|")
     for r in rows:
@@ -84,7 +84,12 @@ def cmd_bench_false_positives(a: argparse.Namespace) -> int:
             f"| {r['kind']} | {'yes' if r['in_room'] else 'no'} | "
             f"{'yes' if r['lived_2s'] else 'no'} | {r['track_frames']} | {r['share']:.1f} |"
         )
-    _write_json(a.json, rows)
+    print()
+    print("| what | value | track-frames | share % |")
+    print("|---|---|---|---|")
+    for r in context:
+        print(f"| {r['aspect']} | {r['value']} | {r['track_frames']} | {r['share']:.1f} |")
+    _write_json(a.json, {"kinds": rows, "context": context})
     return 0
 
 

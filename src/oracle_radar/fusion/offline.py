@@ -24,6 +24,7 @@ def fuse_messages(
     until: float | None = None,
     since_rx: float | None = None,
     pose_changes: Iterable[PoseChange] = (),
+    center_type: type[FusionCenter] = FusionCenter,
 ) -> tuple[list[SlotOutput], FusionCenter]:
     """Offline fusion of a recording, exactly as the live center would see it.
 
@@ -37,7 +38,8 @@ def fuse_messages(
     output exactly from its recording. ``since_rx`` leaves out the messages that arrived
     before it (those a self-calibrating service let go while it waited). ``pose_changes``:
     radars' poses changed from a slot on, as a live service that adopted them logged them
-    (:meth:`FusionCenter.set_pose`).
+    (:meth:`FusionCenter.set_pose`). ``center_type``: a subclass of :class:`FusionCenter`
+    to run (one that records more of each slot, for a study).
     """
     msgs = [
         m
@@ -52,7 +54,7 @@ def fuse_messages(
     # tau_0: one slot before the earliest timestamp, whatever order the messages come in
     if t0 is None and msgs:
         t0 = min(m.t for m in msgs) - cfg.slot_s
-    center = FusionCenter(poses, cfg, t0=t0)
+    center = center_type(poses, cfg, t0=t0)
     for change in pose_changes:
         center.set_pose(change.radar, change.pose, change.slot)
     out: list[SlotOutput] = []
