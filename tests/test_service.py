@@ -567,8 +567,11 @@ def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
                     b.find_element(By.ID, "status").get_attribute("data-slots") == str(n)
                 )
             )
-        items = browser.find_elements(By.CSS_SELECTOR, "li.track")
-        assert [i.text for i in items] == ["track 3: x 1.40 m, y 2.00 m"]  # 8 has left
+        # (read in one script call too: the list is redrawn with every slot and poll)
+        items = browser.execute_script(
+            "return [...document.querySelectorAll('li.track')].map(i => i.innerText)"
+        )
+        assert items == ["track 3: x 1.40 m, y 2.00 m"]  # 8 has left
         assert status.text == "t = 10.20 s, 1 tracks, 3 slots"
         assert browser.execute_script(painted) > before + 100
     finally:
