@@ -485,7 +485,7 @@ def test_live_view_serves_page_snapshot_stats_and_events() -> None:
         t = threading.Thread(target=listen, daemon=True)
         t.start()
         ready.wait(5)
-        time.sleep(0.2)
+        assert view.wait_for_streams(1)
         body = b'{"t":1.5,"tracks":[{"id":3,"x":1.0,"y":2.0,"vx":0.0,"vy":0.0}]}'
         view.publish(body)
         t.join(5)
@@ -556,7 +556,7 @@ def test_live_view_draws_the_tracks_in_a_real_browser() -> None:
         assert sorted(browser.execute_script("return Object.keys(radars)")) == ["r1", "r2"]
         before = browser.execute_script(painted)  # the two radars and their boresights
         assert before > 0
-        time.sleep(0.5)  # the page opens its event stream
+        assert view.wait_for_streams(1)  # the page has opened its event stream
         for k in range(3):
             tracks = [{"id": 3, "x": 1.0 + 0.2 * k, "y": 2.0, "vx": 2.0, "vy": 0.0}]
             if k < 2:

@@ -80,7 +80,8 @@ def run_view(
     )
     try:
         browser.get(f"http://127.0.0.1:{view.port}/")
-        time.sleep(1.0)  # the page opens its event stream
+        if not view.wait_for_streams(1):
+            raise RuntimeError("the page opened no event stream within 10 s")
         start = time.monotonic()
         k, next_probe = 0, 0.0
         while True:

@@ -55,6 +55,7 @@ class LiveView:
         self._latest: bytes = b'{"t": null, "tracks": []}'
         self._seq = 0
         self._closed = False
+        self.streams = 0  # event streams open now (browsers watching)
         view = self
         pages = {name: static_file(name) for name, _ in STATIC.values()}
 
@@ -107,6 +108,8 @@ class LiveView:
         h.end_headers()
         with self._cond:
             seq = self._seq
+            self.streams += 1
+            self._cond.notify_all()
         try:
             while True:
                 with self._cond:
@@ -119,6 +122,17 @@ class LiveView:
                 h.wfile.flush()
         except (BrokenPipeError, ConnectionResetError):
             return  # the browser went away
+        finally:
+            with self._cond:
+                self.streams -= 1
+
+    def wait_for_streams(self, n: int = 1, timeout: float = 10.0) -> bool:
+        """Wait until ``n`` event streams are open, each past the point from which it is
+        sent every slot published (False on timeout or once closed)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self.streams >= n or self._closed, timeout) and (
+                not self._closed
+            )
 
     def publish(self, slot_json: bytes) -> None:
         with self._cond:
