@@ -67,11 +67,12 @@ def heldout_calibration(root: Path) -> str:
     return format_calibration_table(_heldout(root)["calibration_table"])
 
 
-def _cell(rows: list[dict], **where) -> dict | None:
+def _cell(rows: list[dict], **where) -> dict:
+    """The row of a results table with these values; a missing one is an error naming it."""
     for r in rows:
         if all(r[k] == v for k, v in where.items()):
             return r
-    return None
+    raise KeyError(f"docs/heldout/results.json: no row {where}")
 
 
 #: The README's names of the per-radar trackers, in its order.
@@ -93,8 +94,6 @@ def readme_headline(root: Path) -> str:
         sf = _cell(rows, **common, method="ours", poses="SF", radars=3)
         gt = _cell(rows, **common, method="ours", poses="GT", radars=3)
         one = _cell(rows, **common, method="single", radars=1)
-        if sf is None or gt is None or one is None:
-            continue
         lines.append(
             f"| {name} | {sf['mota']:.1f} % | {gt['mota']:.1f} % | {sf['motp_m']:.3f} m "
             f"| {sf['idf1']:.1f} % | {sf['fp_pct']:.1f} % | {one['mota']:.1f} % | {target} |"
@@ -111,11 +110,7 @@ def readme_figures(root: Path) -> str:
 
     def cell(**kw) -> dict:
         base = {"variant": "real", "tracker": "ours", "method": "ours", "poses": "SF"}
-        base.update({"people": 3, "radars": 3}, **kw)
-        r = _cell(rows, **base)
-        if r is None:
-            raise KeyError(f"docs/heldout/results.json: no fusion cell {base}")
-        return r
+        return _cell(rows, **{**base, "people": 3, "radars": 3, **kw})
 
     every = _cell(cal, variant="all", tracker="all")
     ghosts = [r for r in cal if r["variant"] == "ghosts"]
@@ -216,14 +211,10 @@ def speed_parts(root: Path) -> str:
         f"- calibration of 4 radars from 40 s of 3-person tracks: {d['calibration_s']:.3f} s "
         "(target <= 0.2 s)",
     ]
-    peer = d.get("stonesoup")
-    if peer:
-        lines.append(
-            f"- the lab's {peer['track_sets']} track sets in Stone Soup: "
-            f"{peer['stonesoup_s']:.2f} s (MOTA {100 * peer['stonesoup_mota']:.1f} %) "
-            f"against {peer['ours_s']:.3f} s (MOTA {100 * peer['ours_mota']:.1f} %): "
-            f"{peer['ratio']:.0f}x faster (target >= 20x)"
-        )
+    if d.get("stonesoup"):  # the same fusion work in Stone Soup, as the speed report has it
+        from oracle_radar.bench.speed import PeerSpeed, format_peer
+
+        lines += ["", format_peer(PeerSpeed(**d["stonesoup"]))]
     return "\n".join(lines)
 
 
