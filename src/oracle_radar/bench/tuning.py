@@ -252,17 +252,16 @@ def _fp_kinds_one(scenario) -> list[tuple]:
             else:
                 kind = FP_KINDS[5] if d < 2.0 else FP_KINDS[6]
             n_fed = -1 if fed is None else int(fed.sum())
-            out.append([kind, bool(inroom[j]), bool(long_lived[int(hid[j])]), n_fed, shared,
-                        int(hid[j]), float(t)])  # fmt: skip
-    for row in out:  # the place in its track's life, once every match is known
-        times = matched_t.get(row[5])
-        t = row.pop()
-        row.pop()
+            row = (kind, bool(inroom[j]), bool(long_lived[int(hid[j])]), n_fed, shared)
+            out.append((row, int(hid[j]), float(t)))
+
+    def phase(tid: int, t: float) -> str:  # once every match of the track is known
+        times = matched_t.get(tid)
         if not times:
-            row.append(PHASES[3])
-        else:
-            row.append(PHASES[0] if t < times[0] else PHASES[2] if t > times[-1] else PHASES[1])
-    return [tuple(r) for r in out]
+            return PHASES[3]
+        return PHASES[0] if t < times[0] else PHASES[2] if t > times[-1] else PHASES[1]
+
+    return [(*row, phase(tid, t)) for row, tid, t in out]
 
 
 def false_positive_frames(split, people, variants, trackers, workers) -> tuple[list[tuple], int]:
