@@ -492,3 +492,52 @@ def test_false_positives_by_what_fed_them_and_when() -> None:
     assert got[("place in its track's life", PHASES[1])] == 2
     assert sum(v for (a, _), v in got.items() if a == "place in its track's life") == 4
     assert sum(r["track_frames"] for r in kinds_table(frames, 1)) == len(frames)
+
+
+def test_misses_by_what_the_slot_held_near_the_person() -> None:
+    """The misses study's fusion center fuses exactly as the default one, and the tracks
+    it records as reported (fate "") are exactly those the slot reports; each cause of
+    :func:`miss_cause` on a slot built for it."""
+    import dataclasses
+
+    from oracle_radar.bench.baselines import tuning_inputs
+    from oracle_radar.bench.misses import CAUSES, _misses_one, _Recorded, miss_cause
+    from oracle_radar.bench.splits import split_scenarios
+    from oracle_radar.fusion import FusionConfig, fuse_messages
+
+    # three people walking side by side (tune's parallel walk, its first 15 s): every
+    # report filter holds some track back in it
+    sc = split_scenarios("tune", trackers=("ours",), people=(3,), variants=("real",))[1]
+    sc = dataclasses.replace(sc, duration_s=15.0)
+    _, poses, msgs, T = tuning_inputs(sc)
+    plain, _ = fuse_messages(msgs, poses, FusionConfig(slot_s=T))
+    kept, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T), center_type=_Recorded)
+    assert [s.t for s in kept] == [s.t for s in plain]
+    held: set[str] = set()
+    for a, b in zip(kept, plain, strict=True):
+        assert np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
+        _, _, fate = center.slots[a.t]
+        ids = center.ids[a.t]
+        assert set(ids[[f == "" for f in fate]].tolist()) == set(a.ids.tolist())
+        held.update(fate)
+    assert held == {"", "Unfed", "Newcomers", "MirrorImages", "SharedArea"}
+    causes = _misses_one(sc)
+    assert all(0 <= k < len(CAUSES) for k in causes)
+
+    p = np.array([0.0, 0.0])
+    far = np.array([[3.0, 3.0]])
+    none = np.zeros((0, 2))
+    assert miss_cause(p, none, none, [], np.zeros(0, bool)) == 0
+    assert miss_cause(p, far, far, [""], np.array([False])) == 0
+    near = np.array([[0.2, 0.0]])
+    assert miss_cause(p, near, none, [], np.zeros(0, bool)) == 7  # nothing central near it
+    # a reported track near the person, matched to someone else
+    assert miss_cause(p, near, near, [""], np.array([True])) == 1
+    for name, k in (("Unfed", 2), ("Newcomers", 3), ("MirrorImages", 4), ("SharedArea", 5)):
+        assert miss_cause(p, near, near, [name], np.array([False])) == k
+        assert miss_cause(p, none, near, [name], np.array([False])) == k  # coasting
+    assert miss_cause(p, near, near, ["Unconfirmed"], np.array([False])) == 6
+    # the nearer of two held back names the cause; a taken reported one comes first
+    two = np.array([[0.4, 0.0], [0.1, 0.0]])
+    assert miss_cause(p, near, two, ["Unfed", "MirrorImages"], np.zeros(2, bool)) == 4
+    assert miss_cause(p, near, two, ["", "MirrorImages"], np.array([True, False])) == 1

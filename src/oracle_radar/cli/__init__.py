@@ -61,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_system.add_speed(b)
     bench_system.add_commands(b)
     bench_tuning.add_false_positives(b)
+    bench_tuning.add_misses(b)
     bench_system.add_live(b)
     return p
 

@@ -1,6 +1,6 @@
-"""``oracle bench tune-baselines``, ``tune-fusion`` and ``false-positives``: the studies
-that choose settings, on the protocol's *tune* and *validate* splits or the older tuning
-sequences, never on *test* (docs/methodology.md)."""
+"""``oracle bench tune-baselines``, ``tune-fusion``, ``false-positives`` and ``misses``:
+the studies that choose settings, on the protocol's *tune* and *validate* splits or the
+older tuning sequences, never on *test* (docs/methodology.md)."""
 
 from __future__ import annotations
 
@@ -93,6 +93,28 @@ def cmd_bench_false_positives(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_misses(a: argparse.Namespace) -> int:
+    from oracle_radar.bench.misses import miss_causes
+
+    try:
+        rows, n_seqs, n = miss_causes(
+            a.split,
+            people=tuple(int(k) for k in a.people.split(",")),
+            variants=tuple(a.variants.split(",")),
+            trackers=tuple(a.trackers.split(",")),
+            workers=a.workers,
+        )
+    except ValueError as exc:
+        raise CliError(f"--split / --people / --variants / --trackers: {exc}") from None
+    print(f"{n} missed person-frames in {n_seqs} sequences")
+    print("| what the slot held near the person | person-frames | share % |")
+    print("|---|---|---|")
+    for r in rows:
+        print(f"| {r['cause']} | {r['person_frames']} | {r['share']:.1f} |")
+    _write_json(a.json, rows)
+    return 0
+
+
 def add_tuning(b) -> None:
     """``oracle bench tune-baselines`` and ``oracle bench tune-fusion``."""
     for name, func, text in (
@@ -178,3 +200,22 @@ def add_false_positives(b) -> None:
     s.add_argument("--workers", type=int, default=1)
     s.add_argument("--json", help="also write the rows as JSON to this file")
     s.set_defaults(func=cmd_bench_false_positives)
+
+
+def add_misses(b) -> None:
+    """``oracle bench misses``."""
+    s = b.add_parser(
+        "misses",
+        help="why the fusion center misses people (nothing to fuse, or a track held back)",
+        description="The default fusion center on a split's sequences (radars r1-r3, true "
+        "poses): every person-frame no fused track matches, by what the slot held near the "
+        "person: no radar's track, a central track held back by a report filter (which), "
+        "or one matched to someone else. Not on the test split.",
+    )
+    s.add_argument("--split", choices=("tune", "validate"), default="tune")
+    s.add_argument("--people", default="3", help="comma-separated (default 3)")
+    s.add_argument("--variants", default="real", help="comma-separated (default real)")
+    s.add_argument("--trackers", default="ours", help="comma-separated (default ours)")
+    s.add_argument("--workers", type=int, default=1)
+    s.add_argument("--json", help="also write the rows as JSON to this file")
+    s.set_defaults(func=cmd_bench_misses)
