@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_tuning.add_false_positives(b)
     bench_tuning.add_misses(b)
     bench_system.add_live(b)
+    bench_system.add_building(b)
     return p
 
 

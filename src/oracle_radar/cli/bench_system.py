@@ -1,6 +1,7 @@
 """``oracle bench ...`` of the running system and of real data: speed, whole commands, the
-live service, the view left open, soak, the pose watch, mirrored radars, cheap modules and
-real recordings (the accuracy benchmarks on simulated splits are in :mod:`.bench`)."""
+live service, the view left open, soak, the pose watch, mirrored radars, cheap modules,
+real recordings and a building's areas (the accuracy benchmarks on simulated splits are in
+:mod:`.bench`)."""
 
 from __future__ import annotations
 
@@ -311,3 +312,48 @@ def add_live(b) -> None:
         "radar node, the ACL, TLS (needs mosquitto and openssl)",
     )
     s.set_defaults(func=cmd_bench_live)
+
+
+def cmd_bench_building(a: argparse.Namespace) -> int:
+    import dataclasses
+
+    from oracle_radar.bench.building import FULL, QUICK, building_rows, format_building
+
+    n_radars, n_people, duration_s, tilings = QUICK if a.quick else FULL
+    if a.radars:
+        n_radars = a.radars
+    if a.people:
+        n_people = a.people
+    rows = building_rows(
+        n_radars, n_people, a.duration or duration_s, tilings, seed=a.seed, workers=a.workers
+    )
+    print(format_building(rows, n_radars, n_people))
+    _write_json(a.json, [dataclasses.asdict(r) for r in rows])
+    return 0
+
+
+def add_building(b) -> None:
+    """``oracle bench building``."""
+    s = b.add_parser(
+        "building",
+        help="a floor fused as N areas by N processes and joined by the building map, "
+        "against one process fusing every radar",
+        description="The simulator's large hall (radars on a grid, people walking across "
+        "it) cut into square areas, each fused from the radars that see into it by its own "
+        "fusion center in its own process; the building map keeps one id per person. "
+        "Building-wide MOTA and IDF1, identity switches at hand-overs, and the fusion's "
+        "time against one process fusing every radar. True poses.",
+    )
+    s.add_argument(
+        "--quick",
+        action="store_true",
+        help="16 radars, 12 people, 60 s, 1 and 4 areas (default: 64 radars, 40 people, "
+        "120 s, 1, 4 and 16 areas)",
+    )
+    s.add_argument("--radars", type=int, help="radars on the hall's grid")
+    s.add_argument("--people", type=int, help="people walking")
+    s.add_argument("--duration", type=float, help="seconds")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--workers", type=int, help="processes for the areas (default: the cores)")
+    s.add_argument("--json", help="also write the rows as JSON to this file")
+    s.set_defaults(func=cmd_bench_building)

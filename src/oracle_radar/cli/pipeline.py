@@ -86,7 +86,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
 
     from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
     from oracle_radar.fusion.offline import lateness_line
-    from oracle_radar.io.poses import read_pose_changes, read_poses
+    from oracle_radar.io.poses import PoseSet, read_pose_changes, read_poses
     from oracle_radar.io.tables import write_fused
     from oracle_radar.sensor.static import count_static
     from oracle_radar.sensor.tracker import track_messages
@@ -103,9 +103,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         except KeyError as exc:
             raise CliError(str(exc.args[0])) from None
         changes = [dataclasses.replace(c, pose=into.compose(c.pose)) for c in changes]
-    site = None
+    site = area = None
     if a.zones_out and not a.site:
         raise CliError("--zones-out needs --site (the zones are in the site file)")
+    if a.area and not a.site:
+        raise CliError("--area needs --site (the areas are in the site file)")
     if a.site:
         from oracle_radar.io.site import read_site
 
@@ -121,6 +123,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             into = site.anchor[1].compose(poses.poses[radar].inverse())
             changes = [dataclasses.replace(c, pose=into.compose(c.pose)) for c in changes]
         poses = floor
+        if a.area:
+            try:
+                area = site.area(a.area)
+            except KeyError as exc:
+                raise CliError(f"{a.site}: {exc.args[0]}") from None
     radars = _radars(a.radars)
     tracker = _tracker_config(a)
     tally: dict = {}
@@ -135,6 +142,14 @@ def cmd_fuse(a: argparse.Namespace) -> int:
     )
     _say_skipped(a)
     _note_clouds(tally, a, tracker, dropped)
+    if area is not None:  # this area's radars alone, as its own fusion process fuses them
+        msgs = [m for m in msgs if m.radar in area.radars]
+        poses = PoseSet(
+            {r: p for r, p in poses.poses.items() if r in area.radars},
+            reference=poses.reference,
+            info=poses.info,
+            meta=poses.meta,
+        )
     names = sorted({m.radar for m in msgs})
     absent = [r for r in radars or [] if r not in names]
     if absent:
@@ -175,6 +190,8 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise CliError(f"fusion settings: {exc}") from None
+    if site is not None and site.areas and area is None:
+        return _fuse_building(a, site, msgs, poses, names, cfg)
     slots, center = fuse_messages(
         msgs,
         {r: poses.poses[r] for r in names},
@@ -376,6 +393,13 @@ def add_fuse(sub) -> None:
         metavar="ZONES.csv",
         help="with --site: the count of every zone in every slot (t,zone,count)",
     )
+    s.add_argument(
+        "--area",
+        metavar="NAME",
+        help="with a site that lists areas: fuse this area's radars alone, as its own fusion "
+        "process does (without --area such a site is fused area by area and joined by the "
+        "building map: one id per person across the areas)",
+    )
     _add_consistency_check(
         s,
         "take a radar's track off its central track when another radar's track on it "
@@ -413,3 +437,63 @@ def add_demo(sub) -> None:
     s.add_argument("--seed", type=int, default=7)
     s.add_argument("--duration", type=float, default=40.0)
     s.set_defaults(func=cmd_demo)
+
+
+def _fuse_building(a, site, msgs, poses, names, cfg) -> int:
+    """``oracle fuse --site`` of a site with areas: each area fused from its own radars,
+    the building map joining them (:func:`oracle_radar.fusion.building.fuse_areas`)."""
+    from oracle_radar.fusion import slots_to_table
+    from oracle_radar.fusion.building import BuildingMap, fuse_areas
+    from oracle_radar.io.tables import write_fused
+
+    for opt, given in (
+        ("--pose-changes", a.pose_changes),
+        ("--t0", a.t0 is not None),
+        ("--until", a.until is not None),
+        ("--since-rx", a.since_rx is not None),
+    ):
+        if given:
+            raise CliError(f"{opt} is for one area's fusion (--area) or a site without areas")
+    areas = {}
+    for name, ar in site.areas.items():
+        mine = tuple(r for r in ar.radars if r in names)
+        if not mine:
+            print(f"oracle: warning: area {name}: no radar of it in the recording", file=sys.stderr)
+            continue
+        missing = [r for r in mine if r not in poses.poses]
+        if missing:
+            raise CliError(f"{a.poses}: no pose for radar(s) {', '.join(missing)} of area {name}")
+        areas[name] = mine
+    outside = sorted(set(names) - {r for ar in areas.values() for r in ar})
+    if outside:
+        print(
+            f"oracle: warning: radar(s) {', '.join(outside)} belong to no area of {a.site}: "
+            "not fused",
+            file=sys.stderr,
+        )
+    if not areas:
+        raise CliError(f"{a.site}: no area has a radar in {a.recording}")
+    floors = {n: ar.floor for n, ar in site.areas.items() if n in areas and ar.floor is not None}
+    bmap = BuildingMap(slot_s=cfg.slot_s or 1 / 15, floors=floors)
+    slots = fuse_areas(msgs, poses, areas, cfg, building=bmap).slots
+    table = slots_to_table(slots)
+    write_fused(a.output, table)
+    if a.zones_out:
+        from oracle_radar.io.tables import write_zone_counts
+
+        n_rows = write_zone_counts(a.zones_out, site, slots)
+        print(f"wrote {n_rows} zone counts ({len(site.zones)} zones) -> {a.zones_out}")
+    each = ", ".join(f"{n} ({len(r)} radars)" for n, r in areas.items())
+    print(
+        f"fused {len(names)} radars as {len(areas)} areas, each by its own fusion center: "
+        f"{each}; {len(slots)} slots: {len(set(table.ids.tolist()))} building tracks, "
+        f"{len(table)} rows -> {a.output}"
+    )
+    st = bmap.stats
+    print(
+        f"building map: hand-overs {st.handovers}, across gaps {st.gap_links}, ids started "
+        f"{st.started}, merged {st.merged}, split {st.split}; person-slots two or more "
+        f"areas reported (reported once) {st.reported_once}; track-slots on no owning area's "
+        f"floor {st.outside_floor}"
+    )
+    return 0

@@ -3,6 +3,12 @@ a self-calibrated network on the plan.
 
 ``{"name": "lab", "anchor": {"radar": "r1", "x": 0.05, "y": 2.0, "theta_deg": -87.0},
 "floor": [[0, 0], [7, 0], [7, 4], [0, 4]], "zones": {"desk": [[0, 0], [2, 0], ...]}}``
+
+A building's site also lists its **areas** (optional): ``"areas": {"west": {"radars": ["r1",
+"r2", "r3"], "floor": [[0, 0], [10, 0], [10, 8], [0, 8]]}, ...}``, each fused by its own
+fusion process (``oracle serve --area west``) from its radars; a radar may belong to two
+areas where they meet, and the building map (:mod:`oracle_radar.fusion.building`) keeps one
+identity per person across them.
 """
 
 from __future__ import annotations
@@ -21,15 +27,34 @@ from oracle_radar.models.pose import Pose2D
 
 
 @dataclass(frozen=True)
+class Area:
+    """One area of a building: its ``radars`` (fused together by one process) and the part
+    of the floor plan it covers (``floor``: a polygon, or None: wherever its radars see)."""
+
+    name: str
+    radars: tuple[str, ...]
+    floor: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
 class Site:
     """A site: ``name``; ``anchor`` ``(radar, pose of that radar on the floor plan)`` or
     None (poses already in floor coordinates); ``floor``: the walkable area as polygons
-    (rooms; empty: anywhere); ``zones``: name -> polygon (they may overlap)."""
+    (rooms; empty: anywhere); ``zones``: name -> polygon (they may overlap); ``areas``:
+    name -> :class:`Area` (empty: one area of every radar)."""
 
     name: str
     anchor: tuple[str, Pose2D] | None = None
     floor: tuple[np.ndarray, ...] = ()
     zones: dict[str, np.ndarray] = field(default_factory=dict)
+    areas: dict[str, Area] = field(default_factory=dict)
+
+    def area(self, name: str) -> Area:
+        """The area ``name``; KeyError naming the site's areas otherwise."""
+        if name not in self.areas:
+            have = ", ".join(self.areas) or "none"
+            raise KeyError(f"site {self.name!r} has no area {name!r} (its areas: {have})")
+        return self.areas[name]
 
     def floor_poses(self, poses: PoseSet) -> PoseSet:
         """``poses`` carried onto the floor plan: through the anchor (the anchor radar's
@@ -106,7 +131,32 @@ def parse_site(obj, source: str = "<site>") -> Site:
         if not zname or any(c in zname for c in "/#+"):
             raise FormatError("a zone name without / # +", source=source, field=f"zones.{zname}")
         zones[zname] = _polygon(poly, f"zones.{zname}", source)
-    return Site(name, anchor, floor, zones)
+    return Site(name, anchor, floor, zones, _areas(obj.get("areas", {}), source))
+
+
+def _areas(obj, source: str) -> dict[str, Area]:
+    if not isinstance(obj, dict):
+        raise FormatError("expected {name: {radars, floor}}", source=source, field="areas")
+    out: dict[str, Area] = {}
+    for aname, a in obj.items():
+        fld = f"areas.{aname}"
+        if not aname or any(c in aname for c in "/#+"):
+            raise FormatError("an area name without / # +", source=source, field=fld)
+        if not isinstance(a, dict):
+            raise FormatError("expected {radars, floor}", source=source, field=fld)
+        radars = a.get("radars")
+        if (
+            not isinstance(radars, list)
+            or not radars
+            or not all(isinstance(r, str) and r for r in radars)
+            or len(set(radars)) < len(radars)
+        ):
+            raise FormatError(
+                "required, a list of distinct radar names", source=source, field=f"{fld}.radars"
+            )
+        poly = None if a.get("floor") is None else _polygon(a["floor"], f"{fld}.floor", source)
+        out[aname] = Area(aname, tuple(radars), poly)
+    return out
 
 
 def read_site(path: str | Path) -> Site:

@@ -73,8 +73,11 @@ def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)
 
 
-def clear_mot(frames: Iterable[Frame], max_distance_m: float = 0.5) -> ClearMot:
-    """CLEAR-MOT and identity metrics over a sequence of frames."""
+def clear_mot(
+    frames: Iterable[Frame], max_distance_m: float = 0.5, switches: list | None = None
+) -> ClearMot:
+    """CLEAR-MOT and identity metrics over a sequence of frames; ``switches``, when given,
+    gets ``(t, object id)`` of every identity switch."""
     last: dict[int, int] = {}  # object -> hypothesis of its last match
     n_obj = n_match = n_miss = n_fp = n_sw = 0
     dist_sum = 0.0
@@ -122,6 +125,8 @@ def clear_mot(frames: Iterable[Frame], max_distance_m: float = 0.5) -> ClearMot:
                 o, h = int(oids[a]), int(hids[b])
                 if o in last and last[o] != h:
                     n_sw += 1
+                    if switches is not None:
+                        switches.append((fr.t, o))
                 last[o] = h
                 o_used[a] = h_used[b] = True
                 n_match += 1

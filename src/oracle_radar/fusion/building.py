@@ -1,0 +1,355 @@
+"""The building map: one identity per person across the areas of a building.
+
+Each area of a site (:class:`~oracle_radar.io.site.Area`) is fused by its own fusion center
+from its own radars; areas meet where a radar belongs to two of them, so near their border
+one person is a track of both. The map takes the areas' reported tracks of each slot (floor
+coordinates) and gives every person one building-wide id:
+
+1. **Links.** An area track keeps the building id it was linked to (``(area, id) -> id``).
+2. **Hand-over.** An area track not linked yet joins a building track that another area
+   reports in the same slot, within ``gate`` (squared Mahalanobis on the positions) and
+   ``max_m``: the same person, seen by the next area before the last one lets go. One
+   Hungarian per area, and a building track takes one track of each area at most.
+3. **Gaps.** Left over, it takes up a building track that no area has reported for at most
+   ``stitch_s``, where that track could have walked to (``max_m`` plus ``walk_m_s`` per
+   second since): a person crossing a blind stretch between two areas.
+4. **Otherwise** it starts a new building id.
+5. **Duplicates.** Two building tracks that no area reports both of, within the hand-over's
+   gate for ``merge_s``: one person whom two areas started apart (someone standing in the
+   overlap from the start); the younger id folds into the older.
+6. **Splits.** A building track whose areas' tracks drift further apart than ``split_m``
+   is two people: the track linked last leaves it (and links again as above).
+7. **Who answers where.** A building track is reported only where one of its areas'
+   tracks lies on that area's floor (its polygon, grown by ``floor_margin_m``): beyond its
+   floor an area sees with the few radars at its edge, and its tracks there serve the
+   hand-over, not the report. An area without a floor answers everywhere.
+
+A person seen by two areas is reported once, their tracks fused by covariance
+intersection (:func:`~oracle_radar.fusion.rules.fuse_ci`): the two areas share radars, so
+their errors are correlated by an amount nobody knows, which is what CI is consistent for.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from oracle_radar.association.assignment import assign
+from oracle_radar.fusion.region import inside
+from oracle_radar.fusion.rules import fuse_ci
+from oracle_radar.fusion.slot import SlotOutput
+
+
+@dataclass
+class BuildingStats:
+    """What the map did: links by hand-over, across a gap, new ids, merges, splits."""
+
+    slots: int = 0
+    handovers: int = 0
+    gap_links: int = 0
+    started: int = 0
+    merged: int = 0
+    split: int = 0
+    reported_once: int = 0  # person-slots that two or more areas reported, reported once
+    outside_floor: int = 0  # track-slots not reported: no area reported them on its floor
+    seconds: float = 0.0  # time spent in the map's steps
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class _Link:
+    bid: int
+    since: float  # when the link was made
+    seen: float  # when the area last reported the track
+
+
+@dataclass
+class BuildingMap:
+    """One building-wide id per person from the areas' slot outputs (module text), on
+    slots of ``slot_s``."""
+
+    slot_s: float = 1 / 15
+    gate: float = 13.8  # chi-square 2 dof, 99.9 %
+    max_m: float = 1.0
+    stitch_s: float = 2.0
+    walk_m_s: float = 1.5
+    merge_s: float = 0.5
+    split_m: float = 1.0
+    memory_s: float = 5.0
+    floors: Mapping[str, np.ndarray] = field(default_factory=dict)
+    floor_margin_m: float = 0.5
+    stats: BuildingStats = field(default_factory=BuildingStats)
+
+    def __post_init__(self) -> None:
+        self.links: dict[tuple[str, int], _Link] = {}
+        self.born: dict[int, float] = {}  # building id -> when it started
+        self.last: dict[int, tuple[float, np.ndarray]] = {}  # id -> (t, state) last reported
+        self.together: dict[tuple[int, int], int] = {}  # (older, younger) -> slots close
+        self.next_id = 1
+
+    def step(self, t: float, outputs: Mapping[str, SlotOutput]) -> SlotOutput:
+        """The building's tracks at ``t`` from each area's output of that slot."""
+        t_start = time.perf_counter()
+        self.stats.slots += 1
+        rows = [
+            (area, int(i), out.states[k], out.covs[k])
+            for area, out in outputs.items()
+            for k, i in enumerate(out.ids.tolist())
+        ]
+        bids = [self._linked(t, area, i) for area, i, _, _ in rows]
+        self._split(t, rows, bids)
+        self._hand_over(t, rows, bids)
+        self._merge(rows, bids)
+        out = self._report(t, rows, bids)
+        self.stats.seconds += time.perf_counter() - t_start
+        return out
+
+    # ------------------------------------------------------------------ linking
+    def _linked(self, t: float, area: str, i: int) -> int | None:
+        link = self.links.get((area, i))
+        if link is None:
+            return None
+        link.seen = t
+        return link.bid
+
+    def _link(self, t: float, area: str, i: int, bid: int) -> None:
+        self.links[(area, i)] = _Link(bid, t, t)
+
+    def _split(self, t: float, rows, bids) -> None:
+        """One area's two tracks on one id, or areas' tracks of one id too far apart: the
+        link made last leaves."""
+        by_bid: dict[int, list[int]] = {}
+        for k, b in enumerate(bids):
+            if b is not None:
+                by_bid.setdefault(b, []).append(k)
+        for ks in by_bid.values():
+            if len(ks) < 2:
+                continue
+            ks = sorted(ks, key=lambda k: self.links[rows[k][:2]].since)
+            keep = [ks[0]]
+            for k in ks[1:]:
+                same_area = any(rows[j][0] == rows[k][0] for j in keep)
+                far = any(
+                    np.linalg.norm(rows[j][2][:2] - rows[k][2][:2]) > self.split_m for j in keep
+                )
+                if same_area or far:
+                    del self.links[rows[k][:2]]
+                    bids[k] = None
+                    self.stats.split += 1
+                else:
+                    keep.append(k)
+
+    def _hand_over(self, t: float, rows, bids) -> None:
+        """Links for the rows not linked yet, area after area: to a building track another
+        area reports now (those an earlier area started in this slot included), else to
+        one lost within ``stitch_s``, else a new id."""
+        todo = [k for k, b in enumerate(bids) if b is None]
+        if not todo:
+            return
+        areas_of: dict[int, set[str]] = {}
+        at: dict[int, int] = {}  # building id -> a row reporting it now
+        for k, b in enumerate(bids):
+            if b is not None:
+                areas_of.setdefault(b, set()).add(rows[k][0])
+                at.setdefault(b, k)
+        for area in sorted({rows[k][0] for k in todo}):
+            ks = [k for k in todo if rows[k][0] == area]
+            cand = [b for b in at if area not in areas_of[b]]
+            if cand:
+                D = np.full((len(ks), len(cand)), np.inf)
+                for u, k in enumerate(ks):
+                    for w, b in enumerate(cand):
+                        D[u, w] = self._cost(rows[k], rows[at[b]])
+                r, c = assign(D, self.gate)
+                for u, w in zip(r, c, strict=True):
+                    bids[ks[u]] = cand[w]
+                    self.stats.handovers += 1
+            ks = [k for k in ks if bids[k] is None]
+            now = set(bids)
+            lost = [
+                b
+                for b, (tl, _) in self.last.items()
+                if b not in now and 0 < t - tl <= self.stitch_s
+            ]
+            if ks and lost:
+                D = np.full((len(ks), len(lost)), np.inf)
+                for u, k in enumerate(ks):
+                    for w, b in enumerate(lost):
+                        tl, x = self.last[b]
+                        reach = self.max_m + self.walk_m_s * (t - tl)
+                        d = float(np.linalg.norm(rows[k][2][:2] - x[:2]))
+                        if d <= reach:
+                            D[u, w] = d / reach
+                r, c = assign(D, 1.0)
+                for u, w in zip(r, c, strict=True):
+                    bids[ks[u]] = lost[w]
+                    self.stats.gap_links += 1
+            for k in ks:
+                if bids[k] is None:
+                    bids[k] = self.next_id
+                    self.born[self.next_id] = t
+                    self.next_id += 1
+                    self.stats.started += 1
+            for k in [k for k in todo if rows[k][0] == area]:
+                self._link(t, area, rows[k][1], bids[k])
+                areas_of.setdefault(bids[k], set()).add(area)
+                at.setdefault(bids[k], k)
+
+    def _cost(self, a, b) -> float:
+        d = a[2][:2] - b[2][:2]
+        if float(d @ d) > self.max_m**2:
+            return np.inf
+        S = a[3][:2, :2] + b[3][:2, :2]
+        try:
+            return float(d @ np.linalg.solve(S, d))
+        except np.linalg.LinAlgError:
+            return np.inf
+
+    def _merge(self, rows, bids) -> None:
+        """Two building ids reported by disjoint areas within the gate for ``merge_s``
+        slots: the younger folds into the older."""
+        by_bid: dict[int, list[int]] = {}
+        for k, b in enumerate(bids):
+            by_bid.setdefault(b, []).append(k)
+        ids = sorted(by_bid, key=lambda b: (self.born.get(b, 0.0), b))
+        close: dict[tuple[int, int], int] = {}
+        for u, a in enumerate(ids):
+            for b in ids[u + 1 :]:
+                if {rows[k][0] for k in by_bid[a]} & {rows[k][0] for k in by_bid[b]}:
+                    continue
+                ka, kb = by_bid[a][0], by_bid[b][0]
+                if self._cost(rows[ka], rows[kb]) <= self.gate:
+                    close[(a, b)] = self.together.get((a, b), 0) + 1
+        self.together = close
+        need = max(1, round(self.merge_s / self.slot_s))
+        gone: set[int] = set()
+        for (a, b), n in close.items():
+            if n < need or a in gone or b in gone:
+                continue
+            for k in by_bid[b]:
+                bids[k] = a
+                self.links[rows[k][:2]].bid = a
+            for link in self.links.values():
+                if link.bid == b:
+                    link.bid = a
+            gone.add(b)
+            self.last.pop(b, None)
+            self.stats.merged += 1
+
+    # ------------------------------------------------------------------ output
+    def _report(self, t: float, rows, bids) -> SlotOutput:
+        groups: dict[int, list[int]] = {}
+        for k, b in enumerate(bids):
+            groups.setdefault(b, []).append(k)
+        ids = np.array(sorted(groups), dtype=np.int64)
+        x = np.zeros((len(ids), 4))
+        C = np.zeros((len(ids), 4, 4))
+        shown = np.ones(len(ids), dtype=bool)
+        for n, b in enumerate(ids.tolist()):
+            ks = groups[b]
+            shown[n] = any(self._owns(rows[k][0], rows[k][2]) for k in ks)
+            xb, Cb = rows[ks[0]][2], rows[ks[0]][3]
+            for k in ks[1:]:
+                xf, Cf = fuse_ci(xb[None], Cb[None], rows[k][2][None], rows[k][3][None])
+                xb, Cb = xf[0], Cf[0]
+            if len(ks) > 1:
+                self.stats.reported_once += 1
+            x[n], C[n] = xb, Cb
+            self.last[b] = (t, xb.copy())
+        # forget what has been gone for long
+        old = t - self.memory_s
+        self.links = {k: v for k, v in self.links.items() if v.seen >= old}
+        self.last = {b: v for b, v in self.last.items() if v[0] >= t - self.stitch_s}
+        if not shown.all():
+            self.stats.outside_floor += int((~shown).sum())
+        return SlotOutput(t, ids[shown], x[shown], C[shown])
+
+    def _owns(self, area: str, x: np.ndarray) -> bool:
+        """Whether ``area`` answers for a track at ``x``: inside its floor (grown by
+        ``floor_margin_m``), or anywhere for an area without one."""
+        poly = self.floors.get(area)
+        if poly is None:
+            return True
+        p = x[None, :2]
+        if inside(p, poly)[0]:
+            return True
+        return bool(_distance_to_polygon(p[0], poly) <= self.floor_margin_m)
+
+
+def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:
+    """The distance from ``p`` to the nearest edge of ``poly``."""
+    a = np.asarray(poly, dtype=float)
+    b = np.roll(a, -1, axis=0)
+    ab = b - a
+    u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + u[:, None] * ab - p, axis=1)))
+
+
+class FusedAreas(NamedTuple):
+    """What :func:`fuse_areas` returns: the building's slots, each area's own slots and
+    the CPU seconds its fusion took, and the map (its stats)."""
+
+    slots: list[SlotOutput]
+    per_area: dict[str, list[SlotOutput]]
+    cpu_s: dict[str, float]
+    map: BuildingMap
+
+
+def _fuse_area(job) -> list[tuple[list[SlotOutput], float]]:
+    from oracle_radar.fusion.offline import fuse_messages
+
+    msgs, poses, cfg, t0 = job
+    t = time.process_time()
+    slots, _ = fuse_messages(msgs, poses, cfg, t0=t0)
+    return [(slots, time.process_time() - t)]
+
+
+def fuse_areas(
+    messages,
+    poses,
+    areas: Mapping[str, tuple[str, ...]],
+    config=None,
+    *,
+    building: BuildingMap | None = None,
+    runner: Callable | None = None,
+) -> FusedAreas:
+    """Offline: each area fused by its own fusion center from its radars' messages alone
+    (poses in one frame, the floor's), all on one slot grid, then the building map over
+    their slots. ``runner(fn, jobs)`` runs the areas' fusions (default: one after another
+    in this process; a process pool runs them as separate processes would)."""
+    from oracle_radar.fusion.config import FusionConfig
+    from oracle_radar.io.recording import median_frame_period
+
+    msgs = [m for m in messages if m.has_tracks]
+    if not msgs:
+        raise ValueError("no track sets to fuse")
+    cfg = config or FusionConfig()
+    if cfg.slot_s is None:
+        cfg = FusionConfig(**{**cfg.__dict__, "slot_s": median_frame_period(msgs)})
+    poses = dict(getattr(poses, "poses", poses))
+    t0 = min(m.t for m in msgs) - cfg.slot_s
+    jobs = []
+    for name, radars in areas.items():
+        missing = [r for r in radars if r not in poses]
+        if missing:
+            raise KeyError(f"area {name!r}: no pose for radar(s) {', '.join(missing)}")
+        mine = set(radars)
+        jobs.append(([m for m in msgs if m.radar in mine], {r: poses[r] for r in radars}, cfg, t0))
+    run = runner or (lambda fn, items: [r for x in items for r in fn(x)])
+    done = run(_fuse_area, jobs)
+    per_area = {name: d[0] for name, d in zip(areas, done, strict=True)}
+    cpu_s = {name: d[1] for name, d in zip(areas, done, strict=True)}
+    bmap = building or BuildingMap()
+    bmap.slot_s = cfg.slot_s
+    by_slot: dict[int, dict[str, SlotOutput]] = {}
+    for name, slots in per_area.items():
+        for s in slots:
+            by_slot.setdefault(round((s.t - t0) / cfg.slot_s), {})[name] = s
+    out = [bmap.step(t0 + k * cfg.slot_s, by_slot[k]) for k in sorted(by_slot)]
+    return FusedAreas(out, per_area, cpu_s, bmap)

@@ -1,0 +1,205 @@
+"""Buildings: a site's areas, the building map that keeps one id per person across them,
+and ``oracle fuse`` of a site with areas."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from conftest import run_oracle
+from oracle_radar.fusion.building import BuildingMap, fuse_areas
+from oracle_radar.fusion.slot import SlotOutput
+from oracle_radar.io import read_fused, read_poses
+from oracle_radar.io.errors import FormatError
+
+T = 0.1
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    """The lab (setup 2, four radars), two people walking side by side for 10 s."""
+    d = tmp_path_factory.mktemp("sim")
+    p = run_oracle("simulate", "--setup", "2", "--trajectory", "parallel", "--people", "2",
+                   "--duration", "10", "--seed", "11", "-o", str(d))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    return d
+
+
+def _out(t, tracks) -> SlotOutput:
+    """A slot output of ``tracks``: ``[(id, x, y), ...]``, moving +x at 1 m/s, std 0.1 m."""
+    ids = np.array([i for i, _, _ in tracks], dtype=np.int64)
+    x = np.array([[px, py, 1.0, 0.0] for _, px, py in tracks]).reshape(-1, 4)
+    C = np.tile(np.diag([0.01, 0.01, 0.04, 0.04]), (len(tracks), 1, 1))
+    return SlotOutput(t, ids, x, C)
+
+
+def test_a_site_lists_areas_of_radars_and_errors_name_the_field() -> None:
+    from oracle_radar.io.site import parse_site
+
+    site = parse_site(
+        {
+            "name": "b",
+            "areas": {
+                "west": {"radars": ["r1", "r2"], "floor": [[0, 0], [5, 0], [5, 4], [0, 4]]},
+                "east": {"radars": ["r2", "r3"]},
+            },
+        }  # fmt: skip
+    )
+    assert site.area("west").radars == ("r1", "r2") and site.area("west").floor.shape == (4, 2)
+    assert site.area("east").floor is None
+    with pytest.raises(KeyError, match="no area 'north' .*west, east"):
+        site.area("north")
+    for areas, field in (
+        ({"west": {"radars": []}}, "areas.west.radars"),
+        ({"west": {"radars": ["r1", "r1"]}}, "areas.west.radars"),
+        ({"west": {}}, "areas.west.radars"),
+        ({"we/st": {"radars": ["r1"]}}, "areas.we/st"),
+        ({"west": {"radars": ["r1"], "floor": [[0, 0], [1, 1]]}}, "areas.west.floor"),
+        ({"west": ["r1"]}, "areas.west"),
+    ):
+        with pytest.raises(FormatError, match=f"field '{re.escape(field)}'"):
+            parse_site({"areas": areas}, "s.json")
+    assert parse_site({}).areas == {}
+
+
+def test_a_person_walking_from_one_area_into_the_next_keeps_one_id_and_is_reported_once():
+    """Area A sees the walk up to x = 6, area B from x = 4 on, each with its own track
+    ids: one building id all the way, one row per slot in the overlap."""
+    bmap = BuildingMap(slot_s=T)
+    ids, rows = set(), []
+    for k in range(100):
+        t, x = k * T, k * T  # 1 m/s along y = 2
+        outs = {}
+        outs["A"] = _out(t, [(11, x, 2.0)] if x <= 6 else [])
+        outs["B"] = _out(t, [(37, x + 0.05, 2.02)] if x >= 4 else [])
+        out = bmap.step(t, outs)
+        rows.append(len(out.ids))
+        ids.update(out.ids.tolist())
+    assert ids == {1} and all(n == 1 for n in rows)
+    assert bmap.stats.handovers == 1 and bmap.stats.started == 1
+    assert bmap.stats.reported_once == sum(1 for k in range(100) if 4 <= k * T <= 6)
+
+
+def test_two_people_in_the_overlap_keep_their_own_ids() -> None:
+    """Two people 1.5 m apart walking side by side through the overlap: each area's two
+    tracks pair with the right building ids (the nearer, by Mahalanobis), never crossed."""
+    bmap = BuildingMap(slot_s=T)
+    for k in range(60):
+        t, x = k * T, k * T
+        a = [(1, x, 1.0), (2, x, 2.5)] if x <= 4 else []
+        b = [(8, x + 0.05, 2.5), (9, x - 0.05, 1.0)] if x >= 2 else []
+        out = bmap.step(t, {"A": _out(t, a), "B": _out(t, b)})
+        if x <= 4 or x >= 2:
+            assert len(out.ids) == 2
+        by_y = dict(zip(np.round(out.states[:, 1]).tolist(), out.ids.tolist(), strict=True))
+        assert by_y == {1.0: 1, 2.0: 2} or by_y == {1.0: 1, 3.0: 2}, by_y
+    assert bmap.stats.started == 2 and bmap.stats.merged == 0
+
+
+def test_a_blind_stretch_between_areas_is_crossed_and_a_stranger_gets_a_new_id() -> None:
+    bmap = BuildingMap(slot_s=T, stitch_s=2.0)
+    seen = []
+    for k in range(60):
+        t = k * T
+        a = [(1, t, 2.0)] if t <= 2.0 else []
+        b = [(5, t, 2.0)] if t >= 2.6 else []  # 0.6 s unseen, 0.6 m on
+        b += [(6, 9.0, 0.5)] if t >= 3.0 else []  # someone else, far away
+        out = bmap.step(t, {"A": _out(t, a), "B": _out(t, b)})
+        seen.append(dict(zip(out.ids.tolist(), out.states[:, 0].tolist(), strict=True)))
+    walker = {i for s in seen for i, x in s.items() if x < 8}
+    assert walker == {1} and bmap.stats.gap_links == 1
+    assert {i for s in seen for i, x in s.items() if x > 8} == {2}
+
+
+def test_areas_that_disagree_split_and_two_ids_of_one_person_merge() -> None:
+    """A's and B's tracks linked as one person drift 3 m apart: two people, the later link
+    leaves (a new id). Two ids that only disjoint areas report, together for merge_s: one
+    person, the younger id folds into the older."""
+    bmap = BuildingMap(slot_s=T, split_m=1.0)
+    for k in range(20):
+        t = k * T
+        y_b = 2.0 if k < 10 else 2.0 + 0.3 * (k - 9)
+        out = bmap.step(t, {"A": _out(t, [(1, 3.0, 2.0)]), "B": _out(t, [(2, 3.0, y_b)])})
+    assert bmap.stats.split == 1 and set(out.ids.tolist()) == {1, 2}
+    # two ids started apart (each area alone at first), then side by side
+    bmap = BuildingMap(slot_s=T, merge_s=0.5)
+    for k in range(30):
+        t = k * T
+        a = [(1, 3.0, 2.0)]
+        b = [(2, 6.0 - min(k, 10) * 0.3, 2.0)]  # reaches x = 3.0 at k = 10
+        out = bmap.step(t, {"A": _out(t, a), "B": _out(t, b)})
+    assert bmap.stats.merged == 1 and out.ids.tolist() == [1]
+
+
+def test_an_area_answers_on_its_own_floor_only() -> None:
+    """A track that area A sees beyond its floor (where only its edge radars see) is not
+    reported unless an area whose floor holds it reports it too."""
+    west = np.array([[0, 0], [5, 0], [5, 4], [0, 4]], dtype=float)
+    east = np.array([[5, 0], [10, 0], [10, 4], [5, 4]], dtype=float)
+    bmap = BuildingMap(slot_s=T, floors={"A": west, "B": east}, floor_margin_m=0.25)
+    out = bmap.step(0.0, {"A": _out(0.0, [(1, 2.0, 2.0), (2, 7.0, 2.0), (3, 5.2, 1.0)])})
+    assert sorted(out.states[:, 0].tolist()) == [2.0, 5.2]
+    assert bmap.stats.outside_floor == 1
+    out = bmap.step(T, {"A": _out(T, [(2, 7.0, 2.0)]), "B": _out(T, [(4, 7.0, 2.0)])})
+    assert out.states[:, 0].tolist() == [7.0] and bmap.stats.reported_once == 1
+
+
+def test_one_area_of_every_radar_fuses_as_the_fusion_center_alone(simulated) -> None:
+    """Through fuse_areas, one area holding every radar reports what one fusion center
+    does, slot by slot (only the ids are the map's)."""
+    from oracle_radar.fusion import FusionConfig, fuse_messages
+    from oracle_radar.io import read_recording
+
+    msgs = read_recording(simulated / "recording.jsonl")
+    poses = read_poses(simulated / "poses.json")
+    cfg = FusionConfig(slot_s=1 / 15)
+    fused = fuse_areas(msgs, poses, {"all": tuple(poses.names)}, cfg)
+    t0 = min(m.t for m in msgs if m.has_tracks) - cfg.slot_s
+    alone, _ = fuse_messages(msgs, poses, cfg, t0=t0)
+    got = {round(s.t, 6): s for s in fused.slots}
+    n = 0
+    for s in alone:
+        if not len(s.ids):
+            continue
+        g = got[round(s.t, 6)]
+        order = np.argsort(s.states[:, 0])
+        np.testing.assert_allclose(np.sort(g.states[:, 0]), s.states[order, 0])
+        n += 1
+    assert n > 100 and fused.map.stats.handovers == 0 and set(fused.cpu_s) == {"all"}
+
+
+def test_fuse_a_site_with_areas_and_one_area_alone(simulated, tmp_path) -> None:
+    """``oracle fuse --site`` of a site with areas fuses area by area and joins them;
+    ``--area`` fuses that area's radars alone (the same as restricting to them)."""
+    poses = simulated / "poses.json"
+    names = read_poses(poses).names
+    west, east = names[:2], names[2:]
+    site = tmp_path / "site.json"
+    site.write_text(json.dumps({"name": "lab", "areas": {"west": {"radars": west},
+                    "east": {"radars": east}}}))  # fmt: skip
+    plain = tmp_path / "plain.json"
+    plain.write_text(json.dumps({"name": "lab"}))
+    rec = str(simulated / "recording.jsonl")
+    out = tmp_path / "b.csv"
+    p = run_oracle("fuse", rec, "--poses", str(poses), "--site", str(site), "-o", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "as 2 areas" in p.stdout and "building map: hand-overs" in p.stdout
+    assert len(read_fused(out)) > 0
+    one, ref = tmp_path / "w.csv", tmp_path / "r.csv"
+    p = run_oracle("fuse", rec, "--poses", str(poses), "--site", str(site), "--area", "west",
+                   "-o", str(one))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    p = run_oracle("fuse", rec, "--poses", str(poses), "--site", str(plain), "--radars",
+                   ",".join(west), "-o", str(ref))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    a, b = read_fused(one), read_fused(ref)
+    assert len(a) == len(b) and np.array_equal(a.ids, b.ids)
+    np.testing.assert_allclose(a.xy, b.xy)
+    p = run_oracle("fuse", rec, "--poses", str(poses), "--site", str(site), "--area", "north",
+                   "-o", str(one))  # fmt: skip
+    assert p.returncode != 0 and "no area 'north'" in p.stderr and "west, east" in p.stderr
+    p = run_oracle("fuse", rec, "--poses", str(poses), "--area", "west", "-o", str(one))
+    assert p.returncode != 0 and "--area needs --site" in p.stderr
