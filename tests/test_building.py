@@ -203,3 +203,20 @@ def test_fuse_a_site_with_areas_and_one_area_alone(simulated, tmp_path) -> None:
     assert p.returncode != 0 and "no area 'north'" in p.stderr and "west, east" in p.stderr
     p = run_oracle("fuse", rec, "--poses", str(poses), "--area", "west", "-o", str(one))
     assert p.returncode != 0 and "--area needs --site" in p.stderr
+
+
+def test_the_maps_mahalanobis_distances_match_a_textbook_solve() -> None:
+    from oracle_radar.fusion.building import _mahalanobis
+
+    rng = np.random.default_rng(4)
+    xa, xb = rng.normal(size=(5, 2)), rng.normal(size=(3, 2))
+    A = rng.normal(size=(5, 2, 2))
+    B = rng.normal(size=(3, 2, 2))
+    Ca = A @ A.transpose(0, 2, 1) + 0.1 * np.eye(2)
+    Cb = B @ B.transpose(0, 2, 1) + 0.1 * np.eye(2)
+    got = _mahalanobis(xa, Ca, xb, Cb, 2.0)
+    for i in range(5):
+        for j in range(3):
+            d = xa[i] - xb[j]
+            want = d @ np.linalg.solve(Ca[i] + Cb[j], d) if d @ d <= 4.0 else np.inf
+            assert got[i, j] == pytest.approx(want, rel=1e-9)

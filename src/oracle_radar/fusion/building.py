@@ -162,10 +162,7 @@ class BuildingMap:
             ks = [k for k in todo if rows[k][0] == area]
             cand = [b for b in at if area not in areas_of[b]]
             if cand:
-                D = np.full((len(ks), len(cand)), np.inf)
-                for u, k in enumerate(ks):
-                    for w, b in enumerate(cand):
-                        D[u, w] = self._cost(rows[k], rows[at[b]])
+                D = self._costs([rows[k] for k in ks], [rows[at[b]] for b in cand])
                 r, c = assign(D, self.gate)
                 for u, w in zip(r, c, strict=True):
                     bids[ks[u]] = cand[w]
@@ -201,15 +198,16 @@ class BuildingMap:
                 areas_of.setdefault(bids[k], set()).add(area)
                 at.setdefault(bids[k], k)
 
-    def _cost(self, a, b) -> float:
-        d = a[2][:2] - b[2][:2]
-        if float(d @ d) > self.max_m**2:
-            return np.inf
-        S = a[3][:2, :2] + b[3][:2, :2]
-        try:
-            return float(d @ np.linalg.solve(S, d))
-        except np.linalg.LinAlgError:
-            return np.inf
+    def _costs(self, ra: list, rb: list) -> np.ndarray:
+        """The (len(ra), len(rb)) squared Mahalanobis distances of the rows' positions
+        (``inf`` beyond ``max_m``)."""
+        if not ra or not rb:
+            return np.full((len(ra), len(rb)), np.inf)
+        xa = np.array([r[2][:2] for r in ra])
+        xb = np.array([r[2][:2] for r in rb])
+        Ca = np.array([r[3][:2, :2] for r in ra])
+        Cb = np.array([r[3][:2, :2] for r in rb])
+        return _mahalanobis(xa, Ca, xb, Cb, self.max_m)
 
     def _merge(self, rows, bids) -> None:
         """Two building ids reported by disjoint areas within the gate for ``merge_s``
@@ -219,13 +217,14 @@ class BuildingMap:
             by_bid.setdefault(b, []).append(k)
         ids = sorted(by_bid, key=lambda b: (self.born.get(b, 0.0), b))
         close: dict[tuple[int, int], int] = {}
-        for u, a in enumerate(ids):
-            for b in ids[u + 1 :]:
-                if {rows[k][0] for k in by_bid[a]} & {rows[k][0] for k in by_bid[b]}:
-                    continue
-                ka, kb = by_bid[a][0], by_bid[b][0]
-                if self._cost(rows[ka], rows[kb]) <= self.gate:
-                    close[(a, b)] = self.together.get((a, b), 0) + 1
+        if len(ids) >= 2:
+            bit = {a: 1 << n for n, a in enumerate(sorted({r[0] for r in rows}))}
+            mask = np.array([sum({bit[rows[k][0]] for k in by_bid[b]}) for b in ids])
+            D = self._costs([rows[by_bid[b][0]] for b in ids], [rows[by_bid[b][0]] for b in ids])
+            ok = (D <= self.gate) & ((mask[:, None] & mask[None, :]) == 0)
+            for u, w in zip(*np.nonzero(np.triu(ok, 1)), strict=True):
+                a, b = ids[u], ids[w]
+                close[(a, b)] = self.together.get((a, b), 0) + 1
         self.together = close
         need = max(1, round(self.merge_s / self.slot_s))
         gone: set[int] = set()
@@ -234,7 +233,6 @@ class BuildingMap:
                 continue
             for k in by_bid[b]:
                 bids[k] = a
-                self.links[rows[k][:2]].bid = a
             for link in self.links.values():
                 if link.bid == b:
                     link.bid = a
@@ -251,17 +249,20 @@ class BuildingMap:
         x = np.zeros((len(ids), 4))
         C = np.zeros((len(ids), 4, 4))
         shown = np.ones(len(ids), dtype=bool)
+        members = [groups[b] for b in ids.tolist()]
+        owned = self._owned(rows)
+        for n, ks in enumerate(members):
+            shown[n] = owned[ks].any()
+            x[n], C[n] = rows[ks[0]][2], rows[ks[0]][3]
+        # covariance intersection, batched: every group's next track, round after round
+        for r in range(1, max((len(ks) for ks in members), default=0)):
+            sel = [n for n, ks in enumerate(members) if len(ks) > r]
+            xb = np.array([rows[members[n][r]][2] for n in sel])
+            Cb = np.array([rows[members[n][r]][3] for n in sel])
+            x[sel], C[sel] = fuse_ci(x[sel], C[sel], xb, Cb)
+        self.stats.reported_once += sum(1 for ks in members if len(ks) > 1)
         for n, b in enumerate(ids.tolist()):
-            ks = groups[b]
-            shown[n] = any(self._owns(rows[k][0], rows[k][2]) for k in ks)
-            xb, Cb = rows[ks[0]][2], rows[ks[0]][3]
-            for k in ks[1:]:
-                xf, Cf = fuse_ci(xb[None], Cb[None], rows[k][2][None], rows[k][3][None])
-                xb, Cb = xf[0], Cf[0]
-            if len(ks) > 1:
-                self.stats.reported_once += 1
-            x[n], C[n] = xb, Cb
-            self.last[b] = (t, xb.copy())
+            self.last[b] = (t, x[n].copy())
         # forget what has been gone for long
         old = t - self.memory_s
         self.links = {k: v for k, v in self.links.items() if v.seen >= old}
@@ -270,25 +271,41 @@ class BuildingMap:
             self.stats.outside_floor += int((~shown).sum())
         return SlotOutput(t, ids[shown], x[shown], C[shown])
 
-    def _owns(self, area: str, x: np.ndarray) -> bool:
-        """Whether ``area`` answers for a track at ``x``: inside its floor (grown by
-        ``floor_margin_m``), or anywhere for an area without one."""
-        poly = self.floors.get(area)
-        if poly is None:
-            return True
-        p = x[None, :2]
-        if inside(p, poly)[0]:
-            return True
-        return bool(_distance_to_polygon(p[0], poly) <= self.floor_margin_m)
+    def _owned(self, rows) -> np.ndarray:
+        """Whether each row's area answers for it: the row lies on the area's floor (grown
+        by ``floor_margin_m``), or the area has no floor."""
+        out = np.ones(len(rows), dtype=bool)
+        for area in {r[0] for r in rows} & set(self.floors):
+            ks = [k for k, r in enumerate(rows) if r[0] == area]
+            poly = np.asarray(self.floors[area], dtype=float)
+            xy = np.array([rows[k][2][:2] for k in ks])
+            ok = inside(xy, poly) | (_distance_to_polygon(xy, poly) <= self.floor_margin_m)
+            out[ks] = ok
+        return out
 
 
-def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> float:
-    """The distance from ``p`` to the nearest edge of ``poly``."""
+def _mahalanobis(xa, Ca, xb, Cb, max_m: float) -> np.ndarray:
+    """Squared Mahalanobis distances of every pair of 2-D points ``xa`` (n, 2), ``xb``
+    (m, 2) on ``Ca[i] + Cb[j]`` (closed-form 2x2 inverse); ``inf`` further than ``max_m``
+    or on a singular sum."""
+    d = xa[:, None, :] - xb[None, :, :]
+    S = Ca[:, None] + Cb[None, :]
+    det = S[..., 0, 0] * S[..., 1, 1] - S[..., 0, 1] * S[..., 1, 0]
+    dx, dy = d[..., 0], d[..., 1]
+    num = S[..., 1, 1] * dx * dx - (S[..., 0, 1] + S[..., 1, 0]) * dx * dy + S[..., 0, 0] * dy * dy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = num / det
+    bad = (det <= 0) | ~np.isfinite(m) | (dx * dx + dy * dy > max_m * max_m)
+    return np.where(bad, np.inf, m)
+
+
+def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """The distance from each point ``p`` (n, 2) to the nearest edge of ``poly``."""
     a = np.asarray(poly, dtype=float)
-    b = np.roll(a, -1, axis=0)
-    ab = b - a
-    u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
-    return float(np.min(np.linalg.norm(a + u[:, None] * ab - p, axis=1)))
+    ab = np.roll(a, -1, axis=0) - a
+    ap = p[:, None, :] - a[None]  # (n, edges, 2)
+    u = np.clip(np.einsum("nek,ek->ne", ap, ab) / np.einsum("ek,ek->e", ab, ab), 0.0, 1.0)
+    return np.linalg.norm(ap - u[..., None] * ab[None], axis=2).min(axis=1)
 
 
 class FusedAreas(NamedTuple):
