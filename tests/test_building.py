@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -46,11 +48,11 @@ def test_a_site_lists_areas_of_radars_and_errors_name_the_field() -> None:
                 "west": {"radars": ["r1", "r2"], "floor": [[0, 0], [5, 0], [5, 4], [0, 4]]},
                 "east": {"radars": ["r2", "r3"]},
             },
-        }  # fmt: skip
+        }
     )
     assert site.area("west").radars == ("r1", "r2") and site.area("west").floor.shape == (4, 2)
     assert site.area("east").floor is None
-    with pytest.raises(KeyError, match="no area 'north' .*west, east"):
+    with pytest.raises(KeyError, match=r"no area 'north' .*west, east"):
         site.area("north")
     for areas, field in (
         ({"west": {"radars": []}}, "areas.west.radars"),
@@ -220,3 +222,117 @@ def test_the_maps_mahalanobis_distances_match_a_textbook_solve() -> None:
             d = xa[i] - xb[j]
             want = d @ np.linalg.solve(Ca[i] + Cb[j], d) if d @ d <= 4.0 else np.inf
             assert got[i, j] == pytest.approx(want, rel=1e-9)
+
+
+def _site_of_two_areas():
+    from oracle_radar.io.site import parse_site
+
+    return parse_site({"name": "b", "areas": {
+        "west": {"radars": ["r1"], "floor": [[0, 0], [5, 0], [5, 4], [0, 4]]},
+        "east": {"radars": ["r2"], "floor": [[5, 0], [10, 0], [10, 4], [5, 4]]}}})  # fmt: skip
+
+
+def test_the_map_service_steps_a_slot_once_every_area_sent_it_or_it_waited_long_enough():
+    """Area payloads as an area's service publishes them (with covariances): a slot goes
+    once both areas sent it; an area that went quiet holds nothing up past the latency;
+    late slots, malformed payloads and areas the site does not list are dropped and
+    counted, and the map's state stays whole."""
+    from oracle_radar.service.building import MapService, area_slot_json, area_topic
+
+    now = [100.0]
+    got = []
+    svc = MapService(_site_of_two_areas(), T, max_latency_s=0.25, quiet_s=1.0,
+                     on_slot=got.append, clock=lambda: now[0])  # fmt: skip
+    W, E = area_topic("b", "west"), area_topic("b", "east")
+    assert svc.receive(area_slot_json(_out(1.0, [(1, 4.8, 2.0)])), W)
+    assert len(got) == 1  # only west has spoken so far: west alone is every area heard
+    got.clear()
+    now[0] = 100.1
+    assert svc.receive(area_slot_json(_out(1.1, [(7, 4.95, 2.0)])), E)
+    assert got == []  # east has spoken now: the slot waits for west
+    assert svc.receive(area_slot_json(_out(1.1, [(1, 4.9, 2.0)])), W)
+    assert len(got) == 1 and got[0].ids.tolist() == [1] and svc.map.stats.handovers == 1
+    # east goes quiet: west's next slot waits the latency, then goes alone
+    now[0] = 100.2
+    assert svc.receive(area_slot_json(_out(1.2, [(1, 5.0, 2.0)])), W)
+    assert len(got) == 1
+    svc.tick(100.3)
+    assert len(got) == 1
+    svc.tick(100.5)
+    assert len(got) == 2 and got[1].t == pytest.approx(1.2)
+    # late, malformed, a stranger's area, a covariance that is not PSD
+    assert not svc.receive(area_slot_json(_out(1.1, [(7, 4.9, 2.0)])), E)
+    assert not svc.receive(b"{not json", W)
+    assert not svc.receive(area_slot_json(_out(1.3, [])), area_topic("b", "north"))
+    bad = json.loads(area_slot_json(_out(1.3, [(1, 5.1, 2.0)])))
+    bad["tracks"][0]["P"][0] = -1.0
+    assert not svc.receive(json.dumps(bad).encode(), W)
+    st = svc.stats
+    assert (st.late, st.malformed, st.unknown_area) == (1, 2, 1)
+    assert svc.receive(area_slot_json(_out(1.3, [(1, 5.1, 2.0)])), W)
+    svc.tick(101.5)
+    assert got[-1].ids.tolist() == [1]
+
+
+def test_a_building_through_a_real_broker(simulated, broker, tmp_path) -> None:
+    """Two areas of the lab, each fused by its own ``oracle serve --area`` from its radars,
+    and ``oracle map`` joining them, through a real broker: the building's tracks arrive
+    on oracle/SITE/tracks with few ids (one per person, give or take a hand-over), on the
+    floor, and the zones and the site's availability are published as for one area."""
+    import threading
+
+    from oracle_radar.service.bus import MqttBus, parse_address
+
+    host, port = parse_address(broker)
+    names = read_poses(simulated / "poses.json").names
+    site = tmp_path / "site.json"
+    west = {"radars": names[:2], "floor": [[0, 0], [3.5, 0], [3.5, 4], [0, 4]]}
+    east = {"radars": names[2:], "floor": [[3.5, 0], [7, 0], [7, 4], [3.5, 4]]}
+    room = [[0, 0], [7, 0], [7, 4], [0, 4]]
+    site.write_text(
+        json.dumps({"name": "lab", "zones": {"all": room}, "areas": {"west": west, "east": east}})
+    )
+    got: dict[str, list[bytes]] = {}
+    online = threading.Event()
+
+    def heard(topic: str, payload: bytes) -> None:
+        got.setdefault(topic, []).append(payload)
+        if topic == "oracle/lab/status" and payload == b"online":
+            online.set()
+
+    client = MqttBus(host, port)
+    client.subscribe("oracle/lab/#", heard)
+    common = ("--site", str(site), "--slot", "0.0667", "--broker", broker, "--max-latency", "0.5",
+              "--session", "none")  # fmt: skip
+    areas = [
+        subprocess.Popen([sys.executable, "-m", "oracle_radar.cli", "serve", "--poses",
+                          str(simulated / "poses.json"), "--area", name, "--idle-exit", "2",
+                          *common], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for name in ("west", "east")
+    ]  # fmt: skip
+    bmap = subprocess.Popen([sys.executable, "-m", "oracle_radar.cli", "map", "--idle-exit", "3",
+                             *common[:-2]], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    for p in areas:
+        assert "fusing radars" in p.stdout.readline()
+    assert "building map of lab" in bmap.stdout.readline()
+    assert online.wait(10)
+    node = run_oracle("node", "--broker", broker, "--replay", str(simulated / "recording.jsonl"))
+    assert node.returncode == 0, node.stderr
+    for p in [*areas, bmap]:
+        out, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err
+    client.close()
+    assert "hand-overs" in out
+    slots = [json.loads(b) for b in got.get("oracle/lab/tracks", [])]
+    assert len(slots) > 50
+    ids = {tr["id"] for s in slots for tr in s["tracks"]}
+    assert 1 <= len(ids) <= 6, ids
+    for s in slots:
+        for tr in s["tracks"]:
+            assert -0.1 <= tr["x"] <= 7.1 and -0.1 <= tr["y"] <= 4.1
+    assert len(got.get("oracle/lab/areas/west/fused", [])) > 50
+    assert len(got.get("oracle/lab/areas/east/fused", [])) > 50
+    zone = [json.loads(b) for b in got.get("oracle/lab/zones/all", [])]
+    assert max(z["count"] for z in zone) >= 1
+    assert got["oracle/lab/status"][-1] == b"offline"

@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     data.add_import_ti(sub)
     data.add_import_ld2450(sub)
     live.add_serve(sub)
+    live.add_map(sub)
     live.add_broker_setup(sub)
     live.add_node(sub)
     data.add_evaluate(sub)

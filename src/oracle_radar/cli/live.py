@@ -98,7 +98,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
     bus = _live()
     from oracle_radar.fusion import FusionConfig
-    from oracle_radar.io.poses import read_poses
+    from oracle_radar.io.poses import PoseSet, read_poses
     from oracle_radar.service.serve import Serve, ServeSettings
 
     if (a.poses is None) == (a.calibrate is None):
@@ -112,7 +112,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
     if a.adopt_poses and a.watch_poses is None:
         raise CliError("--adopt-poses needs --watch-poses SECONDS (what finds the new pose)")
     poses = read_poses(a.poses) if a.poses else None
-    site = zones = None
+    site = zones = area = None
     if a.site:
         from oracle_radar.io.site import read_site
         from oracle_radar.service import zones as zones_mod
@@ -124,6 +124,24 @@ def cmd_serve(a: argparse.Namespace) -> int:
             except KeyError as exc:
                 raise CliError(f"{a.site}: {exc.args[0]}") from None
         zones = zones_mod.ZoneWatch(site, hold_s=a.zone_hold)
+        if a.area:
+            try:
+                area = site.area(a.area)
+            except KeyError as exc:
+                raise CliError(f"{a.site}: {exc.args[0]}") from None
+            zones = None  # the building map publishes the zones
+            if poses is not None:
+                missing = [r for r in area.radars if r not in poses.poses]
+                if missing:
+                    raise CliError(
+                        f"{a.poses}: no pose for radar(s) {', '.join(missing)} of area {area.name}"
+                    )
+                mine = {r: poses.poses[r] for r in area.radars}
+                poses = PoseSet(mine, reference=poses.reference, info=poses.info, meta=poses.meta)
+            else:
+                a.radars = ",".join(area.radars)
+    elif a.area:
+        raise CliError("--area needs --site (the areas are in the site file)")
     for option, path in (
         ("-o", a.output),
         ("--record", a.record),
@@ -141,7 +159,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
     try:
         client = bus.MqttBus(
             host, port, auth=_bus_auth(a, bus), session=a.session, transport=a.transport,
-            will=None if site is None else (zones_mod.status_topic(site.name), b"offline"),
+            will=None if site is None or area else (zones_mod.status_topic(site.name), b"offline"),
         )  # fmt: skip
     except bus.BusError as exc:
         raise CliError(str(exc)) from None
@@ -176,7 +194,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
         keep_s=a.keep,
     )
     try:
-        serve = Serve(client, cfg, poses, settings, site=site, zones=zones)
+        serve = Serve(client, cfg, poses, settings, site=site, zones=zones, area=area)
     except ValueError as exc:  # (settings the calibration refuses)
         client.close()
         if view is not None:
@@ -385,6 +403,13 @@ def add_serve(sub) -> None:
         "oracle/SITE/zones/ZONE and in Home Assistant (MQTT discovery)",
     )
     s.add_argument(
+        "--area",
+        metavar="NAME",
+        help="with a site that lists areas: fuse this area's radars alone and publish its "
+        "slots (with covariances) on oracle/SITE/areas/NAME/fused for the building map "
+        "(oracle map), which publishes the zones",
+    )
+    s.add_argument(
         "--max-ahead",
         type=float,
         default=1.0,
@@ -412,6 +437,110 @@ def add_serve(sub) -> None:
         "--idle-exit", type=float, metavar="S", help="stop S seconds after the last message"
     )
     s.set_defaults(func=cmd_serve)
+
+
+def cmd_map(a: argparse.Namespace) -> int:
+    import signal
+
+    bus = _live()
+    from oracle_radar.io.site import read_site
+    from oracle_radar.service import zones as zm
+    from oracle_radar.service.building import MapService, area_topic, tracks_topic
+    from oracle_radar.service.fusion import slot_json
+
+    site = read_site(a.site)
+    if not site.areas:
+        raise CliError(f"{a.site}: lists no areas (oracle serve --site fuses a site of one area)")
+    if not a.slot > 0:
+        raise CliError("--slot must be a positive number of seconds")
+    zones = zm.ZoneWatch(site, hold_s=a.zone_hold)
+    host, port = bus.parse_address(a.broker)
+    try:
+        client = bus.MqttBus(
+            host, port, auth=_bus_auth(a, bus), session=a.session, transport=a.transport,
+            will=(zm.status_topic(site.name), b"offline"),
+        )  # fmt: skip
+    except bus.BusError as exc:
+        raise CliError(str(exc)) from None
+
+    def on_slot(slot) -> None:
+        client.publish(tracks_topic(site.name), slot_json(slot))
+        for zone in zones.update(slot.t, slot.ids, slot.states[:, :2]):
+            client.publish(zm.zone_topic(site.name, zone), zones.payload(zone, slot.t), retain=True)
+
+    svc = MapService(site, a.slot, max_latency_s=_max_latency(a), on_slot=on_slot)
+    for topic, body in zm.discovery_messages(site):
+        client.publish(topic, body, retain=True)
+    for zone in site.zones:
+        body = zones.payload(zone, time.time())
+        client.publish(zm.zone_topic(site.name, zone), body, retain=True)
+    client.publish(zm.status_topic(site.name), b"online", retain=True)
+    for name in site.areas:
+        client.subscribe(area_topic(site.name, name), lambda topic, p: svc.receive(p, topic))
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+    print(
+        f"building map of {site.name}: areas {', '.join(site.areas)}, slots of {a.slot:g} s "
+        f"-> {tracks_topic(site.name)}",
+        flush=True,
+    )
+    start = time.time()
+    while not stop:
+        time.sleep(min(a.slot / 2, 0.05))
+        svc.tick()
+        now = time.time()
+        if a.duration is not None and now - start >= a.duration:
+            break
+        if a.idle_exit is not None and svc.last_rx is not None and now - svc.last_rx >= a.idle_exit:
+            break
+    client.publish(zm.status_topic(site.name), b"offline", retain=True)
+    client.close()
+    st, ms = svc.stats, svc.map.stats
+    print(
+        f"received {st.received} area slots, accepted {st.accepted}; late {st.late}, "
+        f"malformed {st.malformed}, unknown area {st.unknown_area}; {st.slots} building slots: "
+        f"hand-overs {ms.handovers}, across gaps {ms.gap_links}, ids started {ms.started}, "
+        f"merged {ms.merged}, split {ms.split}"
+    )
+    return 0
+
+
+def add_map(sub) -> None:
+    """``oracle map``."""
+    s = sub.add_parser(
+        "map",
+        help="the building map: join the areas' fused tracks (oracle serve --area) into one "
+        "id per person",
+        description="Subscribe to oracle/SITE/areas/AREA/fused of every area of the site, "
+        "keep one id per person across the areas (hand-over where they meet), publish the "
+        "building's tracks on oracle/SITE/tracks and the site's zones (and their Home "
+        "Assistant discovery) as oracle serve --site does for one area.",
+    )
+    s.add_argument("--site", required=True, metavar="SITE.json", help="a site file with areas")
+    s.add_argument("--slot", required=True, type=float, help="the areas' slot length T_c (s)")
+    s.add_argument(
+        "--max-latency",
+        type=float,
+        default=0.2,
+        metavar="S",
+        help="step a slot S seconds after its first area's slot arrived, even if an area "
+        "has not sent it (0.2); one every area that spoke lately has sent goes at once",
+    )
+    s.add_argument("--broker", default="127.0.0.1:1883", help="MQTT broker host[:port]")
+    _add_bus_options(s, session="oracle-map")
+    s.add_argument(
+        "--zone-hold",
+        type=float,
+        default=2.0,
+        metavar="S",
+        help="a zone's presence turns off S seconds after its last track (2)",
+    )
+    s.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    s.add_argument(
+        "--idle-exit", type=float, metavar="S", help="stop S seconds after the last area slot"
+    )
+    s.set_defaults(func=cmd_map)
 
 
 def add_broker_setup(sub) -> None:

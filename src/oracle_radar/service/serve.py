@@ -56,11 +56,13 @@ class Serve:
         *,
         site=None,
         zones=None,
+        area=None,
         say: Callable[[str], None] = lambda text: print(text, flush=True),
         warn: Callable[[str], None] = _warn,
     ) -> None:
         self.client, self.cfg, self.poses, self.settings = client, cfg, poses, settings
         self.site, self.zones, self.say, self.warn = site, zones, say, warn
+        self.area = area  # an Area of the site: this service fuses it for the building map
         self.view = None
         self.watching: list = []  # the pose watch, once there are poses to watch
         s = settings
@@ -109,6 +111,12 @@ class Serve:
         site's availability, and subscribe to the radars."""
         from oracle_radar.service import zones as zm
 
+        if self.area is not None:  # one area of a building: the map publishes the zones
+            for r in self.area.radars:
+                self.client.subscribe(
+                    bus.RADAR_TOPIC + r, lambda topic, payload: self.service.receive(payload, topic)
+                )
+            return
         if self.site is not None:
             for topic, body in zm.discovery_messages(self.site):
                 self.client.publish(topic, body, retain=True)
@@ -136,7 +144,7 @@ class Serve:
         if self.watching:
             self.watching[0].join()
         self.service.close()
-        if self.site is not None:
+        if self.site is not None and self.area is None:
             self.client.publish(zm.status_topic(self.site.name), b"offline", retain=True)
         self.client.close()
         if self.view is not None:
@@ -144,6 +152,13 @@ class Serve:
 
     # ------------------------------------------------------------------ callbacks
     def _on_slot(self, slot) -> None:
+        if self.area is not None:
+            from oracle_radar.service.building import area_slot_json, area_topic
+
+            self.client.publish(area_topic(self.site.name, self.area.name), area_slot_json(slot))
+            if self.view is not None:
+                self.view.publish(slot_json(slot))
+            return
         body = slot_json(slot)
         self.client.publish(bus.FUSED_TOPIC, body)
         if self.view is not None:
