@@ -185,6 +185,9 @@ def building_rows(
     n_radars: int, n_people: int, duration_s: float, tilings, *, seed: int = 0, workers=None
 ) -> list[BuildingRow]:
     """The floor as one area (the baseline, first), then as each tiling's areas."""
+    from oracle_radar.fusion import kernels
+
+    kernels.warm_up()  # compiled (or loaded) once, before anything is timed
     base, sw = run_building(n_radars, n_people, duration_s, 1, seed=seed, workers=workers)
     rows = [base]
     for per_side in tilings:
