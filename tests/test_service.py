@@ -1200,6 +1200,32 @@ def test_a_site_broker_refuses_strangers_and_keeps_each_node_on_its_own_topic(tm
         right = str(setup / "accounts" / "fusion.password")
         p = run_oracle(*common, "--password-file", right, "--duration", "0.3")
         assert p.returncode == 0, p.stderr
+        # a site's topics: the fusion account publishes zones, tracks and Home Assistant's
+        # discovery; Home Assistant's account reads them; a node cannot write them
+        pw["homeassistant"] = read_password(str(setup / "accounts" / "homeassistant.password"))
+        zone, disc = "oracle/lab/zones/desk", "homeassistant/sensor/oracle_lab/desk_count/config"
+        service = MqttBus("127.0.0.1", port, auth=MqttAuth("fusion", pw["fusion"], ca=tls["ca"]))
+        for topic in (zone, disc, "oracle/lab/tracks"):
+            service.publish(topic, b"fusion", retain=True)
+        service.close()  # (once the broker acknowledged them)
+        node = MqttBus("127.0.0.1", port, auth=MqttAuth("r2", pw["r2"], ca=tls["ca"]))
+        node.publish(zone, b"r2", retain=True)  # acknowledged, and dropped by the ACL
+        node.close()
+        kept: dict[str, bytes] = {}
+        both = threading.Event()
+
+        def retained(topic: str, payload: bytes) -> None:
+            kept[topic] = payload
+            if zone in kept and disc in kept:
+                both.set()
+
+        ha = MqttBus("127.0.0.1", port, auth=MqttAuth("homeassistant", pw["homeassistant"],
+                     ca=tls["ca"]))  # fmt: skip
+        ha.subscribe("oracle/lab/#", retained)
+        ha.subscribe("homeassistant/#", retained)
+        assert both.wait(10), kept
+        ha.close()
+        assert kept[zone] == b"fusion" and kept[disc] == b"fusion"
     assert got and {topic for topic, _ in got} == {RADAR_TOPIC + "r2"}
 
 

@@ -67,7 +67,7 @@ def _bus_auth(a: argparse.Namespace, bus):
 
 
 def cmd_broker_setup(a: argparse.Namespace) -> int:
-    from oracle_radar.service.broker import FUSION_ACCOUNT, write_broker_setup
+    from oracle_radar.service.broker import FUSION_ACCOUNT, VIEWER_ACCOUNT, write_broker_setup
 
     radars = _radars(a.radars) or []
     try:
@@ -83,8 +83,12 @@ def cmd_broker_setup(a: argparse.Namespace) -> int:
     print(f"wrote {out / 'mosquitto.conf'}, passwd, acl and {len(files)} accounts")
     print(f"run the broker: mosquitto -c {out / 'mosquitto.conf'}")
     print(
-        f"the service: oracle serve ... --username {FUSION_ACCOUNT} --password-file "
-        f"{files[FUSION_ACCOUNT]}{tls}"
+        f"the service (and oracle serve --area, oracle map): oracle serve ... --username "
+        f"{FUSION_ACCOUNT} --password-file {files[FUSION_ACCOUNT]}{tls}"
+    )
+    print(
+        f"Home Assistant's MQTT integration: user {VIEWER_ACCOUNT}, the password in "
+        f"{files[VIEWER_ACCOUNT]}"
     )
     for r in radars:
         print(

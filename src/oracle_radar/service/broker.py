@@ -105,8 +105,13 @@ class LocalBroker:
 
 # --------------------------------------------------------------------------- a site's broker
 
-#: The account of the fusion service (it reads every radar and publishes the fused tracks).
+#: The account of the fusion services (every area's and the building map's): it reads every
+#: radar and the areas' slots and publishes the fused tracks, a site's tracks, zones and
+#: availability, and their Home Assistant discovery.
 FUSION_ACCOUNT = "fusion"
+#: The account of Home Assistant (or any dashboard): it reads what the fusion publishes
+#: and Home Assistant's own discovery topics, and writes only Home Assistant's status.
+VIEWER_ACCOUNT = "homeassistant"
 
 
 def mosquitto_hash(password: str, salt: bytes | None = None, iterations: int = 101) -> str:
@@ -136,8 +141,11 @@ def write_broker_setup(
     run_as: str | None = None,
 ) -> dict[str, Path]:
     """A mosquitto setup for a site: one account per radar node (allowed to publish on its
-    own topic ``oracle/radar/<name>`` and nothing else) and one for the fusion service
-    (reads every radar, publishes ``oracle/fused``); anonymous clients refused; with
+    own topic ``oracle/radar/<name>`` and nothing else), one for the fusion services
+    (:data:`FUSION_ACCOUNT`: reads every radar and every area's slots, publishes
+    ``oracle/fused`` and a site's ``oracle/<site>/...`` topics and Home Assistant's
+    discovery) and one for Home Assistant (:data:`VIEWER_ACCOUNT`: reads them, writes only
+    ``homeassistant/status``); anonymous clients refused; with
     ``tls_cert`` / ``tls_key`` (the broker's certificate; ``tls_ca`` the CA that signed the
     clients' certificates where ``require_certificate``) a TLS listener (port 8883 unless
     given), else plain (1883). Writes ``mosquitto.conf``, ``passwd`` (hashed), ``acl`` and
@@ -156,12 +164,16 @@ def write_broker_setup(
     if require_certificate and tls_ca is None:
         raise ValueError("asking clients for certificates needs the CA that signs them")
     names = list(dict.fromkeys(radars))
-    bad = [r for r in names if not r or any(c in r for c in "/#+ \t\n") or r == FUSION_ACCOUNT]
+    bad = [
+        r
+        for r in names
+        if not r or any(c in r for c in "/#+ \t\n") or r in (FUSION_ACCOUNT, VIEWER_ACCOUNT)
+    ]
     if bad:
         raise ValueError(f"radar names that cannot be accounts and topics: {bad}")
     (d / "accounts").mkdir(parents=True, exist_ok=True)
     files, hashed = {}, []
-    for account in [FUSION_ACCOUNT, *names]:
+    for account in [FUSION_ACCOUNT, VIEWER_ACCOUNT, *names]:
         password = secrets.token_urlsafe(18)
         path = d / "accounts" / f"{account}.password"
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
@@ -172,7 +184,25 @@ def write_broker_setup(
     passwd = d / "passwd"
     passwd.write_text("\n".join(hashed) + "\n")
     passwd.chmod(0o640)
-    acl = [f"user {FUSION_ACCOUNT}", f"topic read {RADAR_TOPIC}#", f"topic write {FUSED_TOPIC}", ""]
+    acl = [
+        f"user {FUSION_ACCOUNT}",
+        f"topic read {RADAR_TOPIC}#",
+        f"topic write {FUSED_TOPIC}",
+        "topic readwrite oracle/+/areas/#",  # an area's slots, for the building map
+        "topic write oracle/+/tracks",
+        "topic write oracle/+/zones/#",
+        "topic write oracle/+/status",
+        "topic write homeassistant/#",
+        "",
+        f"user {VIEWER_ACCOUNT}",
+        f"topic read {FUSED_TOPIC}",
+        "topic read oracle/+/tracks",
+        "topic read oracle/+/zones/#",
+        "topic read oracle/+/status",
+        "topic read homeassistant/#",
+        "topic write homeassistant/status",
+        "",
+    ]
     for r in names:
         acl += [f"user {r}", f"topic write {RADAR_TOPIC}{r}", f"topic read {FUSED_TOPIC}", ""]
     (d / "acl").write_text("\n".join(acl))
