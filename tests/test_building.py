@@ -336,3 +336,69 @@ def test_a_building_through_a_real_broker(simulated, broker, tmp_path) -> None:
     zone = [json.loads(b) for b in got.get("oracle/lab/zones/all", [])]
     assert max(z["count"] for z in zone) >= 1
     assert got["oracle/lab/status"][-1] == b"offline"
+
+
+def test_an_area_process_that_dies_costs_only_its_own_area(simulated, broker, tmp_path):
+    """Mid-run, the east area's fusion process is killed: the map keeps publishing the
+    building's slots from the west area (each waits at most the map's latency for the dead
+    area, none once it has been quiet for a while), and what it reports from then on lies
+    on the west area's side of the floor."""
+    import signal
+    import threading
+    import time
+
+    from oracle_radar.service.bus import MqttBus, parse_address
+
+    host, port = parse_address(broker)
+    names = read_poses(simulated / "poses.json").names
+    west = {"radars": names[:2], "floor": [[0, 0], [3.5, 0], [3.5, 4], [0, 4]]}
+    east = {"radars": names[2:], "floor": [[3.5, 0], [7, 0], [7, 4], [3.5, 4]]}
+    site = tmp_path / "site.json"
+    site.write_text(json.dumps({"name": "lab", "areas": {"west": west, "east": east}}))
+    slots: list[tuple[float, dict]] = []  # (arrival, payload) of the building's slots
+    enough = threading.Event()
+    after_kill = threading.Event()
+    killed_at: list[float] = []
+
+    def heard(topic: str, payload: bytes) -> None:
+        slots.append((time.monotonic(), json.loads(payload)))
+        if len(slots) >= 30:
+            enough.set()
+        if killed_at and sum(1 for t, _ in slots if t > killed_at[0] + 2.5) >= 10:
+            after_kill.set()
+
+    client = MqttBus(host, port)
+    client.subscribe("oracle/lab/tracks", heard)
+    common = ("--site", str(site), "--slot", "0.0667", "--broker", broker, "--session", "none")
+    areas = {
+        name: subprocess.Popen([sys.executable, "-m", "oracle_radar.cli", "serve", "--poses",
+                                str(simulated / "poses.json"), "--area", name, "--idle-exit",
+                                "2", "--max-latency", "0.3", *common], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+        for name in ("west", "east")
+    }  # fmt: skip
+    bmap = subprocess.Popen([sys.executable, "-m", "oracle_radar.cli", "map", "--idle-exit", "3",
+                             "--max-latency", "0.5", *common], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    for p in areas.values():
+        assert "fusing radars" in p.stdout.readline()
+    assert "building map of lab" in bmap.stdout.readline()
+    node = subprocess.Popen([sys.executable, "-m", "oracle_radar.cli", "node", "--broker", broker,
+                             "--replay", str(simulated / "recording.jsonl")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    assert enough.wait(20)
+    areas["east"].send_signal(signal.SIGKILL)
+    killed_at.append(time.monotonic())
+    assert after_kill.wait(20), len(slots)
+    node.communicate(timeout=30)
+    areas["west"].communicate(timeout=30)
+    areas["east"].wait(timeout=10)
+    _, err = bmap.communicate(timeout=30)
+    assert bmap.returncode == 0, err
+    client.close()
+    k = killed_at[0]
+    later = [(t, s) for t, s in slots if t > k + 2.5]
+    gaps = np.diff([t for t, _ in slots if t > k])
+    assert gaps.max() < 0.5 + 0.6, gaps.max()  # the latency, and a loaded machine's slack
+    xs = [tr["x"] for _, s in later for tr in s["tracks"]]
+    assert xs and max(xs) <= 3.5 + 0.5 + 0.3  # west's floor (and its margin, a track's step)

@@ -61,6 +61,7 @@ FUSION_VARIANTS = {
         slot_s=T, gate_floor=12.0
     ),
     "GNN (the default)": lambda T, room: FusionConfig(slot_s=T),
+    "GNN, wall images reported": lambda T, room: FusionConfig(slot_s=T, mirror_s=None),
     "GNN, newcomers reported": lambda T, room: FusionConfig(slot_s=T, newcomer_s=None),
     "GNN, newcomers held 3 s": lambda T, room: FusionConfig(slot_s=T, newcomer_s=3.0),
     "GNN, newcomers held 10 s": lambda T, room: FusionConfig(slot_s=T, newcomer_s=10.0),
