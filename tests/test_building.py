@@ -20,6 +20,16 @@ from oracle_radar.io.errors import FormatError
 T = 0.1
 
 
+def _bg(*args: str) -> subprocess.Popen:
+    """An ``oracle`` command running in the background, its output piped."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "oracle_radar.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     """The lab (setup 2, four radars), two people walking side by side for 10 s."""
@@ -402,3 +412,104 @@ def test_an_area_process_that_dies_costs_only_its_own_area(simulated, broker, tm
     assert gaps.max() < 0.5 + 0.6, gaps.max()  # the latency, and a loaded machine's slack
     xs = [tr["x"] for _, s in later for tr in s["tracks"]]
     assert xs and max(xs) <= 3.5 + 0.5 + 0.3  # west's floor (and its margin, a track's step)
+
+
+def test_areas_on_their_own_brokers_bridged_to_the_centre(simulated, tmp_path) -> None:
+    """Each area's radars and fusion service on the area's own mosquitto, bridged to the
+    site's central one where the map runs (oracle broker-setup --bridge's topics): the
+    building's tracks come from both areas; when the east broker dies, the map goes on
+    with the west area's tracks (only that area's output is lost)."""
+    import threading
+    import time
+
+    from oracle_radar.service.broker import LocalBroker
+    from oracle_radar.service.bus import MqttBus, parse_address
+
+    names = read_poses(simulated / "poses.json").names
+    west = {"radars": names[:2], "floor": [[0, 0], [3.5, 0], [3.5, 4], [0, 4]]}
+    east = {"radars": names[2:], "floor": [[3.5, 0], [7, 0], [7, 4], [3.5, 4]]}
+    site = tmp_path / "site.json"
+    site.write_text(json.dumps({"name": "lab", "areas": {"west": west, "east": east}}))
+    with LocalBroker(tmp_path / "centre") as centre:
+        brokers = {
+            name: LocalBroker(tmp_path / name, bridge_to=centre.address)
+            for name in ("west", "east")
+        }
+        try:
+            slots: list[tuple[float, dict]] = []
+            both = threading.Event()
+            after: list[float] = []
+            went_on = threading.Event()
+
+            def heard(topic: str, payload: bytes) -> None:
+                s = json.loads(payload)
+                slots.append((time.monotonic(), s))
+                xs = [tr["x"] for _, s in slots for tr in s["tracks"]]
+                if xs and min(xs) < 3.0 and max(xs) > 4.0:
+                    both.set()
+                if after and sum(1 for t, _ in slots if t > after[0] + 2.5) >= 10:
+                    went_on.set()
+
+            client = MqttBus(*parse_address(centre.address))
+            client.subscribe("oracle/lab/tracks", heard)
+            procs = [
+                _bg("serve", "--poses", str(simulated / "poses.json"), "--site", str(site),
+                    "--area", name, "--slot", "0.0667", "--broker", brokers[name].address,
+                    "--session", "none", "--idle-exit", "2", "--max-latency", "0.3")
+                for name in ("west", "east")
+            ]  # fmt: skip
+            bmap = _bg("map", "--site", str(site), "--slot", "0.0667", "--broker", centre.address,
+                       "--session", "none", "--idle-exit", "3", "--max-latency", "0.5")  # fmt: skip
+            for p in procs:
+                assert "fusing radars" in p.stdout.readline()
+            assert "building map of lab" in bmap.stdout.readline()
+            nodes = [
+                _bg("node", "--broker", brokers[name].address, "--replay",
+                    str(simulated / "recording.jsonl"), "--radars", ",".join(area["radars"]))
+                for name, area in (("west", west), ("east", east))
+            ]  # fmt: skip
+            assert both.wait(20), "the building's tracks never came from both areas"
+            brokers["east"].kill()
+            after.append(time.monotonic())
+            assert went_on.wait(20), len(slots)
+            for p in [*nodes, procs[0]]:
+                p.communicate(timeout=30)
+            procs[1].kill()
+            procs[1].communicate(timeout=10)
+            _, err = bmap.communicate(timeout=30)
+            assert bmap.returncode == 0, err
+            client.close()
+        finally:
+            for b in brokers.values():
+                if b.proc.poll() is None:
+                    b.close()
+    later = [s for t, s in slots if t > after[0] + 2.5]
+    xs = [tr["x"] for s in later for tr in s["tracks"]]
+    assert xs and max(xs) <= 3.5 + 0.5 + 0.3
+
+
+def test_broker_setup_writes_an_area_brokers_bridge(tmp_path) -> None:
+    """``oracle broker-setup --bridge``: the bridge's topics and the central broker's
+    bridge account in mosquitto's configuration; the central setup has that account in
+    its ACL; an address that is not host:port is refused, naming it."""
+    centre = tmp_path / "centre"
+    p = run_oracle("broker-setup", "--radars", "r1,r2", "-o", str(centre))
+    assert p.returncode == 0, p.stderr
+    acl = (centre / "acl").read_text()
+    assert "user bridge\ntopic readwrite oracle/radar/#\ntopic readwrite oracle/+/areas/#" in acl
+    area = tmp_path / "west"
+    p = run_oracle("broker-setup", "--radars", "r1", "-o", str(area), "--bridge",
+                   "10.0.0.5:1883", "--bridge-password-file",
+                   str(centre / "accounts" / "bridge.password"))  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    conf = (area / "mosquitto.conf").read_text()
+    password = (centre / "accounts" / "bridge.password").read_text().strip()
+    for line in ("connection west", "address 10.0.0.5:1883", "topic oracle/radar/# both 1",
+                 "topic oracle/+/areas/# out 1", "remote_username bridge",
+                 f"remote_password {password}", "try_private true"):  # fmt: skip
+        assert line in conf.splitlines(), line
+    assert (area / "mosquitto.conf").stat().st_mode & 0o077 == 0  # (a password in it)
+    p = run_oracle(
+        "broker-setup", "--radars", "r1", "-o", str(tmp_path / "x"), "--bridge", "nohost"
+    )
+    assert p.returncode != 0 and "'nohost'" in p.stderr

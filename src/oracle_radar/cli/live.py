@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -79,6 +80,24 @@ def cmd_broker_setup(a: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         raise CliError(f"broker-setup: {exc}") from None
     out = Path(a.output)
+    if a.bridge:
+        from oracle_radar.service.broker import BRIDGE_ACCOUNT, bridge_lines
+        from oracle_radar.service.bus import BusError, read_password
+
+        try:
+            password = read_password(a.bridge_password_file) if a.bridge_password_file else None
+            lines = bridge_lines(
+                a.bridge_name or out.resolve().name, a.bridge,
+                username=BRIDGE_ACCOUNT if password is not None else None,
+                password=password, tls_ca=a.tls_ca if a.tls_cert else None,
+            )  # fmt: skip
+        except (ValueError, OSError, BusError) as exc:
+            raise CliError(f"--bridge: {exc}") from None
+        with open(out / "mosquitto.conf", "a") as fh:
+            fh.write("\n".join(lines) + "\n")
+        if password is not None:  # (the central broker's password is in it now)
+            os.chmod(out / "mosquitto.conf", 0o600)
+        print(f"bridged to {a.bridge}: radars both ways, the areas' slots out")
     tls = " --tls-ca CA.pem" if a.tls_cert else ""
     print(f"wrote {out / 'mosquitto.conf'}, passwd, acl and {len(files)} accounts")
     print(f"run the broker: mosquitto -c {out / 'mosquitto.conf'}")
@@ -575,6 +594,19 @@ def add_broker_setup(sub) -> None:
         metavar="USER",
         help="the user mosquitto runs as (started as root it becomes 'mosquitto', which must "
         "read passwd and acl)",
+    )
+    s.add_argument(
+        "--bridge",
+        metavar="HOST:PORT",
+        help="this is an area's broker: bridge it to the site's central broker at HOST:PORT "
+        "(every radar's messages both ways, the areas' slots out), as the central broker's "
+        "'bridge' account with --bridge-password-file",
+    )
+    s.add_argument("--bridge-name", help="the bridge's connection name (default: the folder's)")
+    s.add_argument(
+        "--bridge-password-file",
+        metavar="FILE",
+        help="the central broker's bridge account's password (its accounts/bridge.password)",
     )
     s.set_defaults(func=cmd_broker_setup)
 

@@ -28,13 +28,18 @@ class LocalBroker:
         timeout_s: float = 20.0,
         port: int | None = None,
         config: str | Path | None = None,
+        bridge_to: str | None = None,
     ):
         """``config``: a mosquitto configuration of one's own (e.g. :func:`write_broker_setup`'s,
-        listening on ``port`` on loopback) instead of an anonymous listener."""
+        listening on ``port`` on loopback) instead of an anonymous listener; ``bridge_to``:
+        ``host:port`` of a site's central broker this (anonymous, mosquitto) broker bridges
+        to (:func:`bridge_lines`)."""
         d = Path(folder)
         d.mkdir(parents=True, exist_ok=True)
         if config is not None and (port is None or not shutil.which("mosquitto")):
             raise RuntimeError("a broker of one's own configuration needs mosquitto and its port")
+        if bridge_to is not None and not shutil.which("mosquitto"):
+            raise RuntimeError("a bridge needs mosquitto")
         port = port or free_port()
         if config is not None:
             self.kind = "mosquitto"
@@ -49,6 +54,7 @@ class LocalBroker:
                 f"persistence_location {d.resolve()}/\nautosave_interval 1\n"
                 # (started as root, mosquitto would become 'mosquitto', who cannot write here)
                 f"user {getpass.getuser()}\n"
+                + ("" if bridge_to is None else "\n".join(bridge_lines(d.name, bridge_to)) + "\n")
             )
             cmd = ["mosquitto", "-c", str(conf)]
         else:
@@ -109,9 +115,46 @@ class LocalBroker:
 #: radar and the areas' slots and publishes the fused tracks, a site's tracks, zones and
 #: availability, and their Home Assistant discovery.
 FUSION_ACCOUNT = "fusion"
+#: The account of another broker bridged to this one (an area's broker near its radars):
+#: it carries every radar's messages both ways and the areas' slots.
+BRIDGE_ACCOUNT = "bridge"
 #: The account of Home Assistant (or any dashboard): it reads what the fusion publishes
 #: and Home Assistant's own discovery topics, and writes only Home Assistant's status.
 VIEWER_ACCOUNT = "homeassistant"
+
+
+def bridge_lines(
+    name: str,
+    address: str,
+    *,
+    username: str | None = None,
+    password: str | None = None,
+    tls_ca: str | None = None,
+) -> list[str]:
+    """mosquitto's configuration for bridging an area's broker (the one its radars and
+    its fusion service use) to the site's central broker at ``address`` (``host:port``,
+    where ``oracle map`` runs): every radar's messages both ways (a radar two areas see
+    reaches both brokers), the areas' slots out to the centre. ``try_private`` keeps a
+    message from coming back the way it went; the bridge keeps its session, so what it
+    queued while the centre was away goes once it is back. ``username``/``password``: the
+    central broker's :data:`BRIDGE_ACCOUNT` (``tls_ca``: its CA, for TLS)."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"a bridge's address is host:port, not {address!r}")
+    lines = [
+        f"connection {name}",
+        f"address {host}:{port}",
+        "cleansession false",
+        "try_private true",
+        "restart_timeout 1 10",
+        "topic oracle/radar/# both 1",
+        "topic oracle/+/areas/# out 1",
+    ]
+    if username is not None:
+        lines += [f"remote_username {username}", f"remote_password {password or ''}"]
+    if tls_ca is not None:
+        lines.append(f"bridge_cafile {Path(tls_ca).resolve()}")
+    return lines
 
 
 def mosquitto_hash(password: str, salt: bytes | None = None, iterations: int = 101) -> str:
@@ -167,13 +210,15 @@ def write_broker_setup(
     bad = [
         r
         for r in names
-        if not r or any(c in r for c in "/#+ \t\n") or r in (FUSION_ACCOUNT, VIEWER_ACCOUNT)
+        if not r
+        or any(c in r for c in "/#+ \t\n")
+        or r in (FUSION_ACCOUNT, VIEWER_ACCOUNT, BRIDGE_ACCOUNT)
     ]
     if bad:
         raise ValueError(f"radar names that cannot be accounts and topics: {bad}")
     (d / "accounts").mkdir(parents=True, exist_ok=True)
     files, hashed = {}, []
-    for account in [FUSION_ACCOUNT, VIEWER_ACCOUNT, *names]:
+    for account in [FUSION_ACCOUNT, VIEWER_ACCOUNT, BRIDGE_ACCOUNT, *names]:
         password = secrets.token_urlsafe(18)
         path = d / "accounts" / f"{account}.password"
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
@@ -201,6 +246,10 @@ def write_broker_setup(
         "topic read oracle/+/status",
         "topic read homeassistant/#",
         "topic write homeassistant/status",
+        "",
+        f"user {BRIDGE_ACCOUNT}",
+        f"topic readwrite {RADAR_TOPIC}#",
+        "topic readwrite oracle/+/areas/#",
         "",
     ]
     for r in names:
