@@ -513,3 +513,64 @@ def test_broker_setup_writes_an_area_brokers_bridge(tmp_path) -> None:
         "broker-setup", "--radars", "r1", "-o", str(tmp_path / "x"), "--bridge", "nohost"
     )
     assert p.returncode != 0 and "'nohost'" in p.stderr
+
+
+def test_a_secured_area_broker_bridges_as_the_centres_bridge_account(tmp_path) -> None:
+    """Two brokers set up by ``oracle broker-setup``, the area's with ``--bridge``, run for
+    real: a radar's message on the area's broker reaches the centre's fusion account and
+    one on the centre reaches the area's, the area's slots go out to the centre, and what
+    the bridge does not carry (``oracle/fused``) stays in the area."""
+    import getpass
+    import threading
+
+    from oracle_radar.service.broker import LocalBroker, free_port
+    from oracle_radar.service.bus import MqttAuth, MqttBus, read_password
+
+    user = getpass.getuser()
+    pc, pw_ = free_port(), free_port()
+    centre, west = tmp_path / "centre", tmp_path / "west"
+    for args in (
+        ("--radars", "r1,r2", "-o", str(centre), "--port", str(pc)),
+        ("--radars", "r1", "-o", str(west), "--port", str(pw_), "--bridge", f"127.0.0.1:{pc}",
+         "--bridge-password-file", str(centre / "accounts" / "bridge.password")),
+    ):  # fmt: skip
+        p = run_oracle("broker-setup", *args, "--bind", "127.0.0.1", "--run-as", user)
+        assert p.returncode == 0, p.stderr
+
+    def auth(setup, account):
+        return MqttAuth(account, read_password(str(setup / "accounts" / f"{account}.password")))
+
+    got: dict[str, list[bytes]] = {}
+    arrived = {k: threading.Event() for k in ("radar at centre", "slot at centre", "radar at west")}
+
+    def heard(where):
+        def on(topic: str, payload: bytes) -> None:
+            got.setdefault(f"{where} {topic}", []).append(payload)
+            kind = "slot" if "/areas/" in topic else "radar" if "/radar/" in topic else None
+            if kind:
+                arrived[f"{kind} at {where}"].set()
+
+        return on
+
+    with LocalBroker(tmp_path / "run-c", port=pc, config=centre / "mosquitto.conf"):
+        with LocalBroker(tmp_path / "run-w", port=pw_, config=west / "mosquitto.conf"):
+            c_fusion = MqttBus("127.0.0.1", pc, auth=auth(centre, "fusion"))
+            w_fusion = MqttBus("127.0.0.1", pw_, auth=auth(west, "fusion"))
+            for topic in ("oracle/radar/#", "oracle/lab/areas/#", "oracle/fused"):
+                c_fusion.subscribe(topic, heard("centre"))
+            w_fusion.subscribe("oracle/radar/r2", heard("west"))
+            w_r1 = MqttBus("127.0.0.1", pw_, auth=auth(west, "r1"))
+            c_r2 = MqttBus("127.0.0.1", pc, auth=auth(centre, "r2"))
+            for _ in range(100):  # (until the bridge has connected)
+                w_r1.publish("oracle/radar/r1", b'{"r1": 1}')
+                c_r2.publish("oracle/radar/r2", b'{"r2": 1}')
+                w_fusion.publish("oracle/fused", b'{"stays": 1}')
+                w_fusion.publish("oracle/lab/areas/west/fused", b'{"slot": 1}')
+                if all(e.wait(0.1) for e in arrived.values()):
+                    break
+            for c in (w_r1, c_r2, w_fusion, c_fusion):
+                c.close()
+    assert all(e.is_set() for e in arrived.values()), sorted(got)
+    assert got["centre oracle/radar/r1"][0] == b'{"r1": 1}'
+    assert "centre oracle/fused" not in got
+    assert "centre oracle/radar/r2" in got  # (the centre's own radar, heard there)
