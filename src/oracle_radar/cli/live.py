@@ -522,7 +522,8 @@ def cmd_map(a: argparse.Namespace) -> int:
     st, ms = svc.stats, svc.map.stats
     print(
         f"received {st.received} area slots, accepted {st.accepted}; late {st.late}, "
-        f"malformed {st.malformed}, unknown area {st.unknown_area}; {st.slots} building slots: "
+        f"malformed {st.malformed}, unknown area {st.unknown_area}; {st.slots} building slots "
+        f"({st.waited} stepped without an area that had spoken lately): "
         f"hand-overs {ms.handovers}, across gaps {ms.gap_links}, ids started {ms.started}, "
         f"merged {ms.merged}, split {ms.split}"
     )

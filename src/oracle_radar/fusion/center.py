@@ -93,6 +93,10 @@ class FusionCenter:
     config : :class:`FusionConfig`; ``slot_s`` must be set (see :func:`fuse_messages` for
         the offline driver that infers it).
     t0 : tau_0; default: the timestamp of the first accepted message, minus a slot.
+    aligned : with no ``t0``, put the slots' ends on whole multiples of the slot length
+        (tau_0 the multiple at or before the first message, minus a slot): every center
+        that does so, on any machine, steps the same slots, so the areas of a building
+        can be joined slot by slot.
     """
 
     def __init__(
@@ -101,8 +105,10 @@ class FusionCenter:
         config: FusionConfig | None = None,
         *,
         t0: float | None = None,
+        aligned: bool = False,
     ) -> None:
         self.config = c = config or FusionConfig(slot_s=1 / 15)
+        self.aligned = bool(aligned)
         kernels.warm_up()
         if c.slot_s is None:
             raise ValueError("FusionCenter needs config.slot_s (T_c)")
@@ -225,7 +231,8 @@ class FusionCenter:
             self.stats.future += 1
             return False
         if self.t0 is None:
-            self.t0 = message.t - self.T
+            start = math.floor(message.t / self.T) * self.T if self.aligned else message.t
+            self.t0 = start - self.T
         k = (message.t - self.t0) / self.T
         if not abs(k) < 2.0**52:  # beyond the slot arithmetic (a timestamp far off)
             if k > 0:

@@ -85,6 +85,7 @@ class MapStats:
     late: int = 0
     unknown_area: int = 0
     slots: int = 0
+    waited: int = 0  # slots stepped without an area that had spoken lately
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -104,6 +105,9 @@ class MapService:
         on_slot: Callable[[SlotOutput], None] = lambda s: None,
         clock: Callable[[], float] = time.time,
     ) -> None:
+        from oracle_radar.fusion import kernels
+
+        kernels.warm_up()  # now, not in the first slots with tracks (they would come late)
         self.site, self.T = site, float(slot_s)
         self.max_latency_s, self.quiet_s = float(max_latency_s), float(quiet_s)
         self.on_slot, self.clock = on_slot, clock
@@ -155,9 +159,10 @@ class MapService:
     def _tick(self, now: float) -> None:
         live = {a for a, t in self.heard.items() if now - t <= self.quiet_s}
         for k in sorted(self.pending):
-            ready = live <= set(self.pending[k]) or now - self.first_rx[k] >= self.max_latency_s
-            if not ready:
+            complete = live <= set(self.pending[k])
+            if not (complete or now - self.first_rx[k] >= self.max_latency_s):
                 break
+            self.stats.waited += not complete
             outs = self.pending.pop(k)
             self.first_rx.pop(k)
             self.done = k

@@ -223,10 +223,11 @@ class FusionService:
         max_rate_hz: float = MAX_RATE_HZ,
         output: str | Path | None = None,
         keep_slots: bool = True,
+        aligned: bool = False,
     ) -> None:
         if config.slot_s is None:
             raise ValueError("a live service needs its slot length (config.slot_s)")
-        self.center = FusionCenter(poses, config)
+        self.center = FusionCenter(poses, config, aligned=aligned)
         self.admission = Admission(poses, 1 / max_rate_hz)
         self.clock = clock
         self.on_slot, self.on_message = on_slot, on_message

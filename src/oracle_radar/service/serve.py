@@ -78,6 +78,7 @@ class Serve:
                 pose_log=s.pose_log,
                 output=s.output,
                 keep_slots=False,
+                aligned=area is not None,  # (the map joins the areas' slots one by one)
             )
             self.what = f"fusing radars {', '.join(poses.names)}"
         else:
