@@ -51,6 +51,7 @@ class LocalBroker:
             # a restart of the broker in the same folder
             conf.write_text(
                 f"listener {port} 127.0.0.1\nallow_anonymous true\npersistence true\n"
+                "set_tcp_nodelay true\n"
                 f"persistence_location {d.resolve()}/\nautosave_interval 1\n"
                 # (started as root, mosquitto would become 'mosquitto', who cannot write here)
                 f"user {getpass.getuser()}\n"
@@ -262,6 +263,9 @@ def write_broker_setup(
         *([f"user {run_as}"] if run_as else []),
         "allow_anonymous false",
         "max_packet_size 262144",  # (a track set of 100 tracks is about 30 kB)
+        # each message at once (with Nagle's algorithm a small message may wait up to 40 ms
+        # for the acknowledgement of the one before)
+        "set_tcp_nodelay true",
         "persistence true",  # the service's session and its queued messages outlive a restart
         f"persistence_location {d.resolve()}/",
         "autosave_interval 1",

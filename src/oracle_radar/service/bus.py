@@ -73,6 +73,17 @@ def read_password(path: str | None) -> str | None:
     return os.environ.get(PASSWORD_ENV)
 
 
+def _no_delay(client, userdata, sock) -> None:
+    """Small messages go at once: with Nagle's algorithm on, a slot's message can wait for
+    the acknowledgement of the one before (up to the peer's delayed ACK, 40 ms on Linux)."""
+    import socket
+
+    try:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    except (OSError, AttributeError):  # (a WebSocket or a socket that is not TCP)
+        pass
+
+
 class MqttBus:
     """A connected MQTT client: :meth:`publish` bytes, :meth:`subscribe` a handler
     ``handler(topic, payload)`` (called on the client's network thread); ``auth``: the
@@ -123,6 +134,7 @@ class MqttBus:
         self.client.on_message = self._on_message
         self.client.on_publish = self._on_publish
         self.client.on_subscribe = self._on_subscribe
+        self.client.on_socket_open = _no_delay
         if will is not None:
             self.client.will_set(will[0], will[1], qos=1, retain=True)
         # a broker that restarts is reconnected to within a fraction of a second to 5 s
