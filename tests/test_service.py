@@ -1601,11 +1601,14 @@ def test_bench_live_through_a_broker_with_accounts_acl_and_tls() -> None:
 
 
 def test_bench_view_probes_a_page_that_keeps_up() -> None:
-    """oracle bench view, a few seconds of it: the page draws every slot published."""
+    """oracle bench view, a few seconds of it: the page draws the slots published (the view
+    sends the latest: under load a slot that came while the one before was on its way may
+    be skipped, never more than a few)."""
     _browser().quit()  # (skips, saying why, where there is no Chromium)
     from oracle_radar.bench.view import format_view, run_view
 
     points = run_view(minutes=0.1, rate_hz=15.0, every_s=2.0)
     assert len(points) >= 3 and points[-1].published >= 80
-    assert points[-1].drawn == points[-1].published and points[-1].heap_mb > 0
+    last = points[-1]
+    assert last.published - 5 <= last.drawn <= last.published and last.heap_mb > 0
     assert "| behind |" in format_view(points)

@@ -101,7 +101,17 @@ def run_view(
                 out.append(ViewPoint(now, k, int(drawn), heap / 1e6, int(nodes)))
                 next_probe += every_s
             time.sleep(0.5 / rate_hz)
-        time.sleep(0.5)
+        # the last slots: until the page has drawn them, or its count has not moved for
+        # 0.5 s (the view sends the latest slot: one that came while the one before was
+        # on its way is skipped, so a page may never draw them all)
+        deadline, seen, still = time.monotonic() + 10.0, -1, time.monotonic()
+        while time.monotonic() < deadline:
+            drawn = int(browser.execute_script(probe)[0])
+            if drawn >= k or time.monotonic() - still >= 0.5:
+                break
+            if drawn != seen:
+                seen, still = drawn, time.monotonic()
+            time.sleep(0.05)
         browser.execute_script("if (window.gc) gc();")
         drawn, heap, nodes = browser.execute_script(probe)
         out.append(ViewPoint(time.monotonic() - start, k, int(drawn), heap / 1e6, int(nodes)))
