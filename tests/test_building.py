@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import subprocess
 import sys
 
@@ -574,3 +575,74 @@ def test_a_secured_area_broker_bridges_as_the_centres_bridge_account(tmp_path) -
     assert got["centre oracle/radar/r1"][0] == b'{"r1": 1}'
     assert "centre oracle/fused" not in got
     assert "centre oracle/radar/r2" in got  # (the centre's own radar, heard there)
+
+
+def test_aligned_centres_step_the_same_slots_whatever_their_first_message() -> None:
+    """Two areas' fusion centers that started from different messages, ``aligned``: their
+    slots end on the same whole multiples of the slot length, so the map joins slot k of
+    one with slot k of the other; unaligned, the first message sets the grid as before."""
+    from oracle_radar.fusion import FusionCenter, FusionConfig
+    from oracle_radar.models.pose import Pose2D
+
+    T = 1 / 15
+    poses = {"r1": Pose2D(0.0, 0.0, 0.0)}
+
+    def first_slots(t_first: float, aligned: bool) -> list[float]:
+        c = FusionCenter(poses, FusionConfig(slot_s=T), aligned=aligned)
+        for k in range(20):
+            c.push(
+                {
+                    "radar": "r1",
+                    "t": t_first + k * T,
+                    "tracks": [
+                        {"id": 1, "state": [1.0, 2.0, 0.0, 0.0], "cov": (0.01 * np.eye(4)).tolist()}
+                    ],
+                }
+            )
+        return [s.t for s in c.step(t_first + 2.0)]  # fmt: skip
+
+    a = first_slots(1_766_000_000.013, True)
+    b = first_slots(1_766_000_000.051, True)
+    assert len(a) > 10 and len(b) > 10
+    for t in (*a, *b):
+        assert abs(t / T - round(t / T)) < 1e-4
+    assert set(np.round(np.array(a) / T).astype(np.int64)) & set(
+        np.round(np.array(b) / T).astype(np.int64)
+    )
+    u = first_slots(1_766_000_000.013, False)
+    assert u[0] == pytest.approx(1_766_000_000.013 - T, abs=1e-6)  # tau_0: a slot before it
+    assert a[0] <= 1_766_000_000.013 - T < a[0] + T
+
+
+def test_the_clients_sockets_send_small_messages_at_once(broker) -> None:
+    """The bus's client turns Nagle's algorithm off (a slot's message would otherwise wait
+    for the acknowledgement of the one before, up to 40 ms), and so does the broker."""
+    import socket
+
+    from oracle_radar.service.bus import MqttBus, parse_address
+
+    client = MqttBus(*parse_address(broker))
+    try:
+        sock = client.client.socket()
+        assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY) != 0
+    finally:
+        client.close()
+
+
+@pytest.mark.skipif(not shutil.which("mosquitto"), reason="the bridged brokers are mosquitto")
+def test_bench_building_live_runs_a_small_floor_as_processes_through_bridges() -> None:
+    """``oracle bench building --live`` on a small floor: every building slot between the
+    first and the last heard, each after the areas' own wait for late messages (0.1 s),
+    the live tracks scoring as the offline fusion of the same track sets (the areas' slots
+    on one grid)."""
+    p = run_oracle("bench", "building", "--live", "--radars", "4", "--people", "3",
+                   "--duration", "8")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    row = next(line for line in p.stdout.splitlines() if re.match(r"\| \d", line))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    heard, missing = re.match(r"(\d+) \((\d+)\)", cells[2]).groups()
+    assert int(heard) >= 8 * 15 * 0.9 and int(missing) == 0, row
+    p50, p99, _ = (float(v) for v in cells[4].split(" / "))
+    assert 100 <= p50 <= p99 < 2000, row
+    live, offline = (float(v) for v in re.match(r"([\d.]+) \(([\d.]+)\)", cells[5]).groups())
+    assert abs(live - offline) <= 3.0, row

@@ -324,6 +324,16 @@ def cmd_bench_building(a: argparse.Namespace) -> int:
         n_radars = a.radars
     if a.people:
         n_people = a.people
+    if a.live:
+        from oracle_radar.bench.building_live import format_live_building, live_building
+
+        r = live_building(
+            n_radars, n_people, a.duration or duration_s, a.tiles or 2,
+            bridged=not a.one_broker, seed=a.seed, kill_at_s=a.kill_area,
+        )  # fmt: skip
+        print(format_live_building(r))
+        _write_json(a.json, dataclasses.asdict(r))
+        return 0
     rows = building_rows(
         n_radars, n_people, a.duration or duration_s, tilings, seed=a.seed, workers=a.workers
     )
@@ -355,5 +365,24 @@ def add_building(b) -> None:
     s.add_argument("--duration", type=float, help="seconds")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--workers", type=int, help="processes for the areas (default: the cores)")
+    s.add_argument(
+        "--live",
+        action="store_true",
+        help="run it as a deployment, in real time: an oracle serve --area process per area "
+        "on its own mosquitto bridged to a central one where oracle map runs; latency from "
+        "a slot's end to the building's tracks, slots lost, MOTA / IDF1 against the offline "
+        "fusion, the processes' CPU (needs mosquitto)",
+    )
+    s.add_argument("--tiles", type=int, help="with --live: areas per side of the hall (2)")
+    s.add_argument(
+        "--one-broker", action="store_true", help="with --live: every process on one mosquitto"
+    )
+    s.add_argument(
+        "--kill-area",
+        type=float,
+        metavar="S",
+        help="with --live: S seconds in, kill the first area's process and start it again at "
+        "once; how long that area was dark and what the building lost",
+    )
     s.add_argument("--json", help="also write the rows as JSON to this file")
     s.set_defaults(func=cmd_bench_building)
