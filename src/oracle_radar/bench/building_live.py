@@ -126,11 +126,11 @@ def live_building(
         site = tmp / "site.json"
         site.write_text(json.dumps({"name": site_name, "areas": areas}))
         centre = LocalBroker(tmp / "centre")
-        brokers = {
-            n: (LocalBroker(tmp / n, bridge_to=centre.address) if bridged else centre)
-            for n in areas
-        }
+        brokers: dict[str, LocalBroker] = {}
+        listener: subprocess.Popen | None = None
         try:
+            for n in areas:
+                brokers[n] = LocalBroker(tmp / n, bridge_to=centre.address) if bridged else centre
             # the client that hears what a user of the building would, in its own process
             # (stamped there, away from this one's publishing)
             listener = subprocess.Popen(
@@ -208,7 +208,7 @@ def live_building(
                     at, topic, s = json.loads(line)
                     heard.setdefault(topic, []).append((at, s))
         finally:
-            for p in [*procs, *([listener] if "listener" in locals() else [])]:
+            for p in [*procs, *([listener] if listener is not None else [])]:
                 if p.poll() is None:
                     p.kill()
             for b in {*brokers.values(), centre}:
