@@ -123,17 +123,22 @@ def run_building(
     workers: int | None = None,
     window_s: float = 1.0,
     baseline: list[tuple[float, int]] | None = None,
+    poses=None,
 ) -> tuple[BuildingRow, list[tuple[float, int]]]:
     """One floor fused as ``per_side**2`` areas (module text), and the ``(t, person)`` of
     its identity switches; ``baseline``: the switches of the 1-area run, counted at this
-    run's hand-overs too."""
+    run's hand-overs too; ``poses``: floor poses to fuse with (:func:`self_calibrated_poses`;
+    the radars they leave out are left out of every area), else the true ones."""
     from oracle_radar.bench.parallel import flat_map
     from oracle_radar.io.recording import median_frame_period
     from oracle_radar.sim.cache import cached_simulate
 
     sim = cached_simulate(hall_scenario(n_radars, n_people, duration_s, seed=seed))
+    poses = sim.poses if poses is None else poses
     areas = tile_areas(sim.room, sim.sites, per_side)
-    msgs = [m for m in sim.messages if m.has_tracks]
+    for a in areas.values():
+        a["radars"] = [r for r in a["radars"] if r in poses.poses]
+    msgs = [m for m in sim.messages if m.has_tracks and m.radar in poses.poses]
     cfg = FusionConfig(slot_s=median_frame_period(msgs))
     floors = {n: np.asarray(a["floor"], dtype=float) for n, a in areas.items()}
     workers = workers or min(len(areas), os.cpu_count() or 1)
@@ -144,7 +149,7 @@ def run_building(
     wall = time.perf_counter()
     fused = fuse_areas(
         msgs,
-        sim.poses,
+        poses,
         {n: tuple(a["radars"]) for n, a in areas.items()},
         cfg,
         building=BuildingMap(floors=floors),
@@ -181,29 +186,66 @@ def run_building(
     return row, switches
 
 
+def self_calibrated_poses(n_radars: int, n_people: int, duration_s: float, *, seed: int = 0):
+    """The floor's radars placed by ``oracle calibrate`` from the same walk and put on the
+    floor plan by the reference radar's true pose, as a site's anchor does; and, per placed
+    radar, its position and heading errors (m, deg). The reference is the radar nearest the
+    floor's centre, as one would anchor a hall (a corner radar overlaps too few others)."""
+    from oracle_radar.calibration import Calibrator
+    from oracle_radar.io.site import Site
+    from oracle_radar.sim.cache import cached_simulate
+
+    sim = cached_simulate(hall_scenario(n_radars, n_people, duration_s, seed=seed))
+    centre = np.array([sim.room.width_m, sim.room.depth_m]) / 2
+    ref = min(
+        sim.poses.poses,
+        key=lambda r: float(np.hypot(*(sim.poses.poses[r].t - centre))),
+    )
+    found = Calibrator(reference=ref).fit(sim.messages).poses_
+    floor = Site("hall", anchor=(ref, sim.poses.poses[ref])).floor_poses(found)
+    errors = {}
+    for r, p in floor.poses.items():
+        q = sim.poses.poses[r]
+        dtheta = abs((p.theta_deg - q.theta_deg + 180.0) % 360.0 - 180.0)
+        errors[r] = (float(np.hypot(p.x_m - q.x_m, p.y_m - q.y_m)), float(dtheta))
+    return floor, errors
+
+
 def building_rows(
-    n_radars: int, n_people: int, duration_s: float, tilings, *, seed: int = 0, workers=None
+    n_radars: int,
+    n_people: int,
+    duration_s: float,
+    tilings,
+    *,
+    seed: int = 0,
+    workers=None,
+    poses=None,
 ) -> list[BuildingRow]:
-    """The floor as one area (the baseline, first), then as each tiling's areas."""
+    """The floor as one area (the baseline, first), then as each tiling's areas (``poses``:
+    as :func:`run_building`'s)."""
     from oracle_radar.fusion import kernels
 
     kernels.warm_up()  # compiled (or loaded) once, before anything is timed
-    base, sw = run_building(n_radars, n_people, duration_s, 1, seed=seed, workers=workers)
+    base, sw = run_building(
+        n_radars, n_people, duration_s, 1, seed=seed, workers=workers, poses=poses
+    )
     rows = [base]
     for per_side in tilings:
         if per_side > 1:
             rows.append(
                 run_building(
                     n_radars, n_people, duration_s, per_side, seed=seed, workers=workers,
-                    baseline=sw,
+                    baseline=sw, poses=poses,
                 )[0]
             )  # fmt: skip
     return rows
 
 
-def format_building(rows: list[BuildingRow], n_radars: int, n_people: int) -> str:
+def format_building(
+    rows: list[BuildingRow], n_radars: int, n_people: int, poses: str = "true poses"
+) -> str:
     lines = [
-        f"{n_radars} radars, {n_people} people, {rows[0].duration_s:g} s, true poses; "
+        f"{n_radars} radars, {n_people} people, {rows[0].duration_s:g} s, {poses}; "
         "1 area = one process fusing every radar",
         "",
         "| areas | radars per area | MOTA % | IDF1 % | switches | hand-overs "

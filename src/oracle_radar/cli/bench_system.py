@@ -334,10 +334,37 @@ def cmd_bench_building(a: argparse.Namespace) -> int:
         print(format_live_building(r))
         _write_json(a.json, dataclasses.asdict(r))
         return 0
+    poses = None
+    if a.self_calibrated:
+        from oracle_radar.bench.building import self_calibrated_poses
+
+        poses, errors = self_calibrated_poses(
+            n_radars, n_people, a.duration or duration_s, seed=a.seed
+        )
+        pos = max(e[0] for e in errors.values())
+        theta = max(e[1] for e in errors.values())
+        gross = sorted(r for r, (d, th) in errors.items() if d > 0.5 or th > 5.0)
+        print(
+            f"self-calibrated from the same walk: {len(errors)} of {n_radars} radars placed "
+            f"(the others left out of every area), {len(gross)} of them off by more than "
+            f"0.5 m or 5 deg ({', '.join(gross) or 'none'}); largest errors {pos:.3f} m, "
+            f"{theta:.2f} deg"
+        )
+        for r in sorted(gross, key=lambda r: -errors[r][0]):
+            i = poses.info.get(r, {})
+            print(
+                f"  {r}: off {errors[r][0]:.2f} m, {errors[r][1]:.1f} deg; stated std "
+                f"{i.get('std_x_m', float('nan')):.2f} / {i.get('std_y_m', float('nan')):.2f} m, "
+                f"{i.get('std_theta_deg', float('nan')):.1f} deg, from "
+                f"{i.get('trajectory_pairs', 0)} trajectory pairs, {i.get('overlap_s', 0):g} s "
+                f"with {', '.join(i.get('pairs_with', []))}"
+            )
     rows = building_rows(
-        n_radars, n_people, a.duration or duration_s, tilings, seed=a.seed, workers=a.workers
-    )
-    print(format_building(rows, n_radars, n_people))
+        n_radars, n_people, a.duration or duration_s, tilings, seed=a.seed, workers=a.workers,
+        poses=poses,
+    )  # fmt: skip
+    how = "self-calibrated poses" if poses is not None else "true poses"
+    print(format_building(rows, n_radars, n_people, how))
     _write_json(a.json, [dataclasses.asdict(r) for r in rows])
     return 0
 
@@ -365,6 +392,12 @@ def add_building(b) -> None:
     s.add_argument("--duration", type=float, help="seconds")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--workers", type=int, help="processes for the areas (default: the cores)")
+    s.add_argument(
+        "--self-calibrated",
+        action="store_true",
+        help="fuse with the poses oracle calibrate finds from the same walk (anchored by the "
+        "first radar's true pose) instead of the true ones",
+    )
     s.add_argument(
         "--live",
         action="store_true",
