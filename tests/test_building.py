@@ -646,3 +646,20 @@ def test_bench_building_live_runs_a_small_floor_as_processes_through_bridges() -
     assert 100 <= p50 <= p99 < 2000, row
     live, offline = (float(v) for v in re.match(r"([\d.]+) \(([\d.]+)\)", cells[5]).groups())
     assert abs(live - offline) <= 3.0, row
+
+
+def test_self_calibrated_hall_poses_are_anchored_by_the_centre_radar() -> None:
+    """``oracle bench building --self-calibrated``'s poses: the reference is the radar
+    nearest the hall's centre and lands exactly on its true pose (the anchor), every radar
+    placed has its errors against the truth, and each is a number."""
+    from oracle_radar.bench.building import self_calibrated_poses
+    from oracle_radar.bench.speed import hall_scenario
+    from oracle_radar.sim.cache import cached_simulate
+
+    poses, errors = self_calibrated_poses(4, 3, 20.0)
+    sim = cached_simulate(hall_scenario(4, 3, 20.0))
+    centre = np.array([sim.room.width_m, sim.room.depth_m]) / 2
+    nearest = min(sim.poses.poses, key=lambda r: np.hypot(*(sim.poses.poses[r].t - centre)))
+    assert errors[nearest] == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert set(errors) == set(poses.poses) <= set(sim.poses.poses)
+    assert all(np.isfinite(e).all() for e in errors.values())
