@@ -193,13 +193,18 @@ def add_false_positives(b) -> None:
         "poses): every fused track-frame that matches nobody, by kind, in or outside the "
         "room, and by its track's life. Not on the test split.",
     )
+    _study_args(s)
+    s.set_defaults(func=cmd_bench_false_positives)
+
+
+def _study_args(s) -> None:
+    """The options of a study of the default fusion center on a split's sequences."""
     s.add_argument("--split", choices=("tune", "validate"), default="tune")
     s.add_argument("--people", default="3", help="comma-separated (default 3)")
     s.add_argument("--variants", default="real", help="comma-separated (default real)")
     s.add_argument("--trackers", default="ours", help="comma-separated (default ours)")
     s.add_argument("--workers", type=int, default=1)
     s.add_argument("--json", help="also write the rows as JSON to this file")
-    s.set_defaults(func=cmd_bench_false_positives)
 
 
 def add_misses(b) -> None:
@@ -212,10 +217,5 @@ def add_misses(b) -> None:
         "person: no radar's track, a central track held back by a report filter (which), "
         "or one matched to someone else. Not on the test split.",
     )
-    s.add_argument("--split", choices=("tune", "validate"), default="tune")
-    s.add_argument("--people", default="3", help="comma-separated (default 3)")
-    s.add_argument("--variants", default="real", help="comma-separated (default real)")
-    s.add_argument("--trackers", default="ours", help="comma-separated (default ours)")
-    s.add_argument("--workers", type=int, default=1)
-    s.add_argument("--json", help="also write the rows as JSON to this file")
+    _study_args(s)
     s.set_defaults(func=cmd_bench_misses)
