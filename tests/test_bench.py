@@ -434,6 +434,10 @@ def test_split_campaign_records_agree_with_the_cli(tmp_path, monkeypatch) -> Non
     sf = [s for s in fusion if s.poses == "SF"]
     assert len(sf) == 7 and all(s.placed == len(full & set(s.radars)) for s in sf)
     assert [r for _, r in score_sequence(sc, calibration_only=True)] == places
+    # a study's calibration settings reach every placement's calibration
+    strict = score_sequence(sc, calibration_only=True, calibration={"min_pairs": 99})
+    assert not any(r.placed for _, r in strict)
+    assert all("trajectory pair" in r.reason for _, r in strict)
 
 
 def test_zone_scores_count_the_people_in_each_zone_on_a_short_walk() -> None:

@@ -1043,3 +1043,75 @@ def test_followers_agree_with_the_definition_lag_by_lag(seed: int) -> None:
             trajs.append(Trajectory("a", 100 + k, 0, t + lag, xy + noise))
     want = _followers_by_the_definition(trajs, 1 / RATE)
     assert _followers(trajs, 1 / RATE) == want
+
+
+def _loop_walkers(n: int, t: np.ndarray) -> list[np.ndarray]:
+    """``n`` people 1.1 m apart on one lap: out along y = 2 m, back along y = 2.5 m, as a
+    queue walks a room's length and back (the simulator's in-line walk)."""
+    from oracle_radar.sim.people import _walk_polyline
+
+    lap = np.array([[1.0, 2.0], [6.0, 2.0], [6.0, 2.5], [1.0, 2.5], [1.0, 2.0]])
+    return [_walk_polyline(lap, 1.0, t, offset_m=1.1 * k, loop=True) for k in range(n)]
+
+
+@pytest.mark.parametrize("people", [2, 3])
+def test_a_file_seen_whole_has_the_lookalike_it_explains_and_one_seen_in_part_more(
+    rng, people
+) -> None:
+    """People 1.1 m apart in file on a lap. (1) Both radars see all of them: at the true
+    pose a shift by one person's spacing pairs each person with a neighbour, about
+    ``(n - 1) / n`` of the pose's pairs, which is what :meth:`SceneMatch.lookalike`
+    reports as explained; the check without its excess term refuses the pair, naming the
+    shift, and with it (0.3) the pair keeps its pose. (2) Radar b, looking along the file, sees
+    only the person nearest to it: the shift pairs as many samples as the pose, far more
+    than a file seen whole explains, and the pair is refused. (3) One person on the same
+    lap has no look-alike and is placed."""
+    t = np.arange(0, 40, 1 / RATE)
+    poses = {"a": Pose2D(3.5, 0.0, 0.0), "b": Pose2D(7.0, 2.25, np.pi / 2)}
+    Z = poses["a"].inverse().compose(poses["b"])
+    plain = CalibrationConfig(slot_s=1 / RATE, max_lookalike=0.3, **NO_BIAS)
+    excess = replace(plain, lookalike_excess=0.3)
+    walks = _loop_walkers(people, t)
+
+    whole = _trajs(poses, walks, t, 0.03, rng)
+    look = SceneMatch(whole, 1 / RATE).lookalike("a", "b", Z.R, Z.t)
+    assert abs(look.explained - (people - 1) / people) < 0.05
+    assert plain.max_lookalike <= look.ratio < look.explained + 0.1
+    assert abs(np.hypot(*look.shift) - 1.1) < 0.3  # one person's spacing along the file
+    (pair,) = Calibrator(reference="a", config=plain).fit(whole).pairs_
+    assert not pair.ok and "in file or abreast" in pair.reason
+    (pair,) = Calibrator(reference="a", config=excess).fit(whole).pairs_
+    assert pair.ok  # (b, looking along the file, sees followers: the edge is ambiguous)
+    assert np.hypot(*(pair.pose.t - Z.t)) < 0.1
+
+    dist = np.stack([np.linalg.norm(w - poses["b"].t, axis=1) for w in walks])
+
+    def nearest(name, k, tt):  # b sees the person of the file nearest to it only
+        return np.full(len(tt), name == "a") | (np.argmin(dist, axis=0) == k)
+
+    part = _trajs(poses, walks, t, 0.03, rng, nearest)
+    look = SceneMatch(part, 1 / RATE).lookalike("a", "b", Z.R, Z.t)
+    assert look.ratio > look.explained + 0.5
+    (pair,) = Calibrator(reference="a", config=excess).fit(part).pairs_
+    assert not pair.ok and "in file or abreast" in pair.reason
+
+    one = _trajs(poses, _loop_walkers(1, t), t, 0.03, rng)
+    cal = Calibrator(reference="a", config=excess).fit(one)
+    assert pose_errors(cal.poses_, PoseSet(poses))["b"]["position_m"] < 0.1
+    assert cal.pairs_[0].info["lookalike"] < 0.1
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_free_walkers_have_no_lookalike_at_the_true_pose(seed) -> None:
+    """Two people on different free paths, noiseless: a shift of 0.6 m or more pairs at
+    most the moments they pass each other, far below the pose's own pairs, and the shift
+    it reports is at least that long on one axis."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0, 30, 1 / RATE)
+    walks = [_walk(rng, t, phase=0.0), _walk(rng, t, center=(4.0, 2.5), phase=2.5)]
+    poses = {"a": Pose2D(0.0, 0.0, 0.3), "b": Pose2D(7.0, 4.0, 2.8)}
+    trajs = _trajs(poses, walks, t)
+    Z = poses["a"].inverse().compose(poses["b"])
+    ratio, d, _ = SceneMatch(trajs, 1 / RATE).lookalike("a", "b", Z.R, Z.t)
+    assert ratio < 0.2
+    assert ratio == 0.0 or np.abs(d).max() >= 0.6

@@ -312,7 +312,8 @@ def test_the_consistency_check_is_off_unless_asked_for(command) -> None:
 def test_fusion_settings_for_a_study_are_parsed_and_checked() -> None:
     """``oracle bench accuracy --fusion-set KEY=VALUE``: values typed (none, booleans,
     numbers), unknown keys and the benchmark's own slot and rule refused by name, and a
-    value FusionConfig refuses refused with its reason."""
+    value FusionConfig refuses refused with its reason; ``--calibration-set`` the same with
+    CalibrationConfig."""
     from oracle_radar.cli import CliError, _fusion_settings
 
     got = _fusion_settings(["gate=50", "gate_slot_s=none", "q_accel=1.5", "merge_veto=false"])
@@ -322,6 +323,15 @@ def test_fusion_settings_for_a_study_are_parsed_and_checked() -> None:
             _fusion_settings([bad])
     with pytest.raises(CliError, match="association"):
         _fusion_settings(["association=nearest"])
+    from oracle_radar.cli.common import _calibration_settings
+
+    got = _calibration_settings(["min_pairs=2", "max_lookalike=0.4", "lookalike_refuses=false"])
+    assert got == {"min_pairs": 2, "max_lookalike": 0.4, "lookalike_refuses": False}
+    for bad in ("gate=50", "min_pairs"):
+        with pytest.raises(CliError, match="--calibration-set"):
+            _calibration_settings([bad])
+    with pytest.raises(CliError, match="min_pairs must be at least 1"):
+        _calibration_settings(["min_pairs=0"])
     p = run_oracle("bench", "accuracy", "--fusion-set", "nokey=1", "-o", "unused")
     assert p.returncode != 0 and "nokey" in p.stderr
     p = run_oracle("bench", "accuracy", "--split", "tune", "--walks", "zigzag", "-o", "unused")

@@ -74,8 +74,10 @@ class Placement:
         return self.placed and self.error_m <= 3 * self.std_m and self.error_deg <= 3 * self.std_deg
 
 
-def _placements(sim, scenario: Scenario, tracker: str, var: str) -> tuple[list, dict]:
-    from oracle_radar.calibration import Calibrator
+def _placements(
+    sim, scenario: Scenario, tracker: str, var: str, calibration: dict | None = None
+) -> tuple[list, dict]:
+    from oracle_radar.calibration import CalibrationConfig, Calibrator
     from oracle_radar.calibration.calibrator import CalibrationError
     from oracle_radar.metrics.calibration import pose_errors
 
@@ -86,7 +88,11 @@ def _placements(sim, scenario: Scenario, tracker: str, var: str) -> tuple[list, 
         for sub in itertools.combinations(names[1:], k - 1):
             radars = (ref, *sub)
             try:
-                cal = Calibrator(reference=ref, radars=list(radars)).fit(sim.messages)
+                cal = Calibrator(
+                    reference=ref,
+                    radars=list(radars),
+                    config=CalibrationConfig(**(calibration or {})),
+                ).fit(sim.messages)
             except CalibrationError as exc:
                 reasons = dict.fromkeys(sub, str(exc))
                 poses, errs, info = {}, {}, {}
@@ -123,6 +129,7 @@ def score_sequence(
     baselines: Iterable[str] = (),
     fusion: dict | None = None,
     calibration_only: bool = False,
+    calibration: dict | None = None,
 ) -> list[tuple[str, object]]:
     """The campaign's records of one sequence (module text): ``("placement", Placement)``
     and (unless ``calibration_only``) ``("fusion", FusionScore)`` pairs. A combination
@@ -137,7 +144,7 @@ def score_sequence(
 
     sim = cached_simulate(scenario)
     var, tracker = variant_of(scenario), scenario.tracker_kind
-    placements, sf = _placements(sim, scenario, tracker, var)
+    placements, sf = _placements(sim, scenario, tracker, var, calibration)
     names = [s.name for s in sim.sites]
     ref = names[0]
     pose_sets = {"GT": sim.poses.relative_to(ref).poses, "SF": sf}
@@ -215,13 +222,14 @@ def run_split(
     fusion: dict | None = None,
     progress: bool = True,
     calibration_only: bool = False,
+    calibration: dict | None = None,
 ) -> SplitResults:
-    """The campaign (module text) on ``scenarios`` of ``split``; ``fusion``: FusionConfig
-    settings that replace the defaults (a study, never the headline); ``calibration_only``:
-    the placements alone."""
+    """The campaign (module text) on ``scenarios`` of ``split``; ``fusion`` and
+    ``calibration``: FusionConfig and CalibrationConfig settings that replace the defaults
+    (a study, never the headline); ``calibration_only``: the placements alone."""
     tagged = flat_map(
         _job,
-        [(s, tuple(baselines), fusion, calibration_only) for s in scenarios],
+        [(s, tuple(baselines), fusion, calibration_only, calibration) for s in scenarios],
         workers,
         progress="sequences" if progress else None,
     )

@@ -83,6 +83,9 @@ class CalibrationConfig:
     estimate_clock (False): scan the other radar's clock offset and apply it.
     clock_search_s (0.25): scan +- this many seconds (50 ms, then 5 ms steps).
     min_total_overlap_s (5.0): below this much inlier overlap the result is "insufficient".
+    min_pairs (1): a pose from fewer trajectory pairs than this is "insufficient" (nothing
+        else in the walk checks that pair's association: two people on mirrored paths pair
+        rigidly with each other as well as with themselves).
     max_position_std_m (0.15), max_theta_std_deg (2.0): when the pose's standard deviation
         (with the clock offset as a fourth unknown) exceeds these, the trajectories do not
         constrain the pose (e.g. a single straight walk, where a clock offset and a shift
@@ -107,6 +110,15 @@ class CalibrationConfig:
         as many trajectory samples as the true pose, but leaves the head and the tail of
         the file unmatched). None: the consensus scores alone decide.
     match_gate_m (0.5): the gate of :class:`SceneMatch`, per axis.
+    max_lookalike (None), lookalike_excess (None), lookalike_refuses (True): consensus: a
+        pose that a shift by 0.6 m or more pairs at least ``max_lookalike`` of the pose's
+        own same-time sample pairs (:meth:`SceneMatch.lookalike`: people walking in file
+        or abreast, each of whom the shift pairs with a neighbour) and, with
+        ``lookalike_excess``, that much more than a file seen whole by both radars explains,
+        is refused as "insufficient" (``lookalike_refuses``) or made ambiguous (placed only
+        where another path confirms it). Off by default: measured on *tune* and
+        *validate* it removes about half of the gross placements and costs fusion more than
+        it gives (docs/methodology.md).
     systematic_std_m (0.05), systematic_std_deg (0.7): errors that more trajectory samples
         do not average out (the range bias's uncertainty, the body-surface model, a clock
         offset left in, people's lanes mixed up by a few centimetres), added to every
@@ -129,6 +141,7 @@ class CalibrationConfig:
     estimate_clock: bool = False
     clock_search_s: float = 0.25
     min_total_overlap_s: float = 5.0
+    min_pairs: int = 1
     max_position_std_m: float = 0.15
     max_theta_std_deg: float = 2.0
     residual_correlation_s: float = 1.0
@@ -138,6 +151,9 @@ class CalibrationConfig:
     max_ambiguity: float | None = 0.8
     match_margin: float | None = 0.1
     match_gate_m: float = 0.5
+    max_lookalike: float | None = None
+    lookalike_excess: float | None = None
+    lookalike_refuses: bool = True
     systematic_std_m: float = 0.05
     systematic_std_deg: float = 0.7
 
@@ -146,6 +162,8 @@ class CalibrationConfig:
             raise ValueError("method must be 'consensus' or 'paper'")
         if not 1 <= self.max_pairs <= 12:
             raise ValueError("max_pairs must be between 1 and 12")
+        if self.min_pairs < 1:
+            raise ValueError("min_pairs must be at least 1")
 
 
 @dataclass(frozen=True)
@@ -370,6 +388,26 @@ def calibrate_pair(
                 "people walk in file along one path, and a pose shifted along it by one of "
                 "them explains the trajectories as well"
             )
+    if res.ok and cfg.method == "consensus" and cfg.max_lookalike is not None:
+        if match is None:
+            match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
+        ratio, d, explained = match.lookalike(reference, other, res.pose.R, res.pose.t)
+        res.info["lookalike"] = ratio
+        res.info["lookalike_explained"] = explained
+        excess = cfg.lookalike_excess is None or ratio >= explained + cfg.lookalike_excess
+        if cfg.check_sufficiency and ratio >= cfg.max_lookalike and excess:
+            why = (
+                f"the pose shifted by ({d[0]:+.1f}, {d[1]:+.1f}) m pairs {100 * ratio:.0f} % "
+                "as many same-time samples as the pose itself: people walking in file or "
+                "abreast, each of whom the shift pairs with a neighbour, and the walk cannot "
+                "tell which pose is true"
+            )
+            if cfg.lookalike_refuses:
+                return replace(
+                    res, status="insufficient", pose=None, cov=None, alternatives=(), reason=why
+                )
+            ambiguity = 1.0
+            res.info["ambiguous"] = why
     res.info["ambiguity"] = ambiguity
     if scores:
         res.info["matched_samples"] = scores[0]
@@ -457,6 +495,13 @@ def _finish(
         },
     )
     if cfg.check_sufficiency:
+        if len(pairs) < cfg.min_pairs:
+            return PairResult(
+                **common,
+                status="insufficient",
+                reason=f"only {len(pairs)} trajectory pair{'s' * (len(pairs) != 1)} "
+                f"(need {cfg.min_pairs}: nothing else checks the association)",
+            )
         if overlap < cfg.min_total_overlap_s:
             return PairResult(
                 **common,

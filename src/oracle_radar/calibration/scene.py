@@ -9,11 +9,21 @@ refuse ambiguous edges."""
 from __future__ import annotations
 
 import itertools
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from oracle_radar.calibration.trajectories import Trajectory
+
+
+class Lookalike(NamedTuple):
+    """:meth:`SceneMatch.lookalike`: the best shift's share of the pose's same-time pairs,
+    the shift (m), and the share a file seen whole explains."""
+
+    ratio: float
+    shift: np.ndarray
+    explained: float
 
 
 class SceneMatch:
@@ -62,6 +72,43 @@ class SceneMatch:
     def matched(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> int:
         """Samples of either radar matched by the other, under ``x_a = R x_b + t``."""
         return self._one_way(a, b, R, t) + self._one_way(b, a, R.T, -R.T @ t)
+
+    def lookalike(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> Lookalike:
+        """The strongest look-alike of the transform ``x_a = R x_b + t``: the shift ``d`` (in
+        ``a``'s frame, at least :data:`LOOKALIKE_MIN_SHIFT_M` on one axis) such that ``x_a =
+        R x_b + t + d`` pairs the most same-time samples of the two radars within
+        :data:`LOOKALIKE_GATE_M` per axis, and that count over the count the transform
+        itself pairs (0 when it pairs none, or nothing else does). People walking in file
+        or abreast make such shifts (one person's spacing) nearly as good as the pose: each
+        person of radar ``b`` lands on a neighbour of radar ``a``. One person walking alone,
+        or people walking freely, leave every shift far behind the pose.
+
+        ``explained``: the ratio a file or a row seen whole by both radars gives at its true
+        pose, ``1 - moments / pairs`` (a shift by one person pairs all but one of the
+        people the pose pairs at each moment); a ratio beyond it means the shift pairs
+        people the pose leaves unpaired: the radars see different parts of the file."""
+        ta, _ = self._radar(a)
+        tb, _ = self._radar(b)
+        none = Lookalike(0.0, np.zeros(2), 0.0)
+        if not (len(ta) and len(tb)):
+            return none
+        pairs = cKDTree(ta[:, 2:3]).sparse_distance_matrix(
+            cKDTree(tb[:, 2:3]), 0.75 * self.slot_s, p=np.inf, output_type="ndarray"
+        )
+        if not len(pairs):
+            return none
+        i, j = pairs["i"], pairs["j"]
+        d = ta[i, :2] - (tb[j, :2] @ R.T + t)
+        g = LOOKALIKE_GATE_M
+        near = np.abs(d).max(axis=1) <= g
+        at0 = int(near.sum())
+        far = d[np.abs(d).max(axis=1) >= LOOKALIKE_MIN_SHIFT_M]
+        if not at0 or not len(far):
+            return none
+        counts = cKDTree(d).query_ball_point(far, g, p=np.inf, return_length=True)
+        k = int(np.argmax(counts))
+        moments = len(np.unique(np.round(ta[i[near], 2] / self.slot_s)))
+        return Lookalike(float(counts[k] / at0), far[k], 1.0 - moments / at0)
 
     def followers(self, radar: str) -> set[str]:
         """Labels of ``radar``'s trajectories that another of its trajectories follows
@@ -119,6 +166,12 @@ class SceneMatch:
         )
         return float((~np.isfinite(d)).sum() / len(other))
 
+
+#: :meth:`SceneMatch.lookalike`: same-time samples within this (m, per axis) pair, and
+#: look-alike shifts are at least this long (m, per axis): twice the gate, so that a shift's
+#: samples are never the pose's own (people abreast walk 0.7 m apart, in file 1.1 m).
+LOOKALIKE_GATE_M = 0.3
+LOOKALIKE_MIN_SHIFT_M = 0.6
 
 #: A trajectory that repeats another's path this long later (s), over at least
 #: FOLLOW_OVERLAP_S within FOLLOW_RMS_M while moving FOLLOW_SPAN_M or more, follows it.

@@ -12,6 +12,7 @@ from pathlib import Path
 from oracle_radar.cli.common import (
     CliError,
     _add_consistency_check,
+    _calibration_settings,
     _consistency,
     _fusion_settings,
     _refine_eps,
@@ -130,6 +131,7 @@ def cmd_bench_split(a: argparse.Namespace) -> int:
         () if a.calibration_only else baselines,
         fusion=fusion or None,
         calibration_only=a.calibration_only,
+        calibration=_calibration_settings(a.calibration_set) or None,
     )
     data = write_split_report(res, a.output, shlex.join(["oracle", *a.argv]))
     print("\n".join(data["targets"]))
@@ -370,6 +372,14 @@ def add_accuracy(b) -> None:
         help="a FusionConfig setting for our association's methods (repeatable; none for "
         "None), e.g. --fusion-set gate=50 --fusion-set gate_slot_s=none: a study of a "
         "setting on the whole campaign (the paper's association keeps its own)",
+    )
+    s.add_argument(
+        "--calibration-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="with --split: a CalibrationConfig setting for the self-calibration "
+        "(repeatable), e.g. --calibration-set min_pairs=2: a study of a setting",
     )
     s.set_defaults(func=cmd_bench_accuracy)
 

@@ -244,20 +244,33 @@ def _write_json(path: str | None, obj: object) -> None:
 
 
 def _fusion_settings(pairs: Sequence[str]) -> dict:
-    """``KEY=VALUE`` strings as :class:`FusionConfig` settings: ``none`` is None, ``true`` /
-    ``false`` booleans, then an int, a float or the text; unknown keys, and the slot and
-    rule the benchmark sets itself, are refused."""
-    import dataclasses
-
+    """``--fusion-set KEY=VALUE`` strings as :class:`FusionConfig` settings
+    (:func:`_config_settings`); the slot and rule the benchmark sets itself are refused."""
     from oracle_radar.fusion import FusionConfig
 
-    names = {f.name for f in dataclasses.fields(FusionConfig)} - {"slot_s", "rule"}
+    return _config_settings(pairs, FusionConfig, "--fusion-set", {"slot_s", "rule"})
+
+
+def _calibration_settings(pairs: Sequence[str]) -> dict:
+    """``--calibration-set KEY=VALUE`` strings as :class:`CalibrationConfig` settings."""
+    from oracle_radar.calibration import CalibrationConfig
+
+    return _config_settings(pairs, CalibrationConfig, "--calibration-set", set())
+
+
+def _config_settings(pairs: Sequence[str], cls: type, flag: str, fixed: set[str]) -> dict:
+    """``KEY=VALUE`` strings as settings of the dataclass ``cls``: ``none`` is None,
+    ``true`` / ``false`` booleans, then an int, a float or the text; unknown keys, and
+    those in ``fixed``, are refused, and so is a set the class itself refuses."""
+    import dataclasses
+
+    names = {f.name for f in dataclasses.fields(cls)} - fixed
     out: dict = {}
     for pair in pairs:
         key, sep, text = pair.partition("=")
         if not sep or key not in names:
             raise CliError(
-                f"--fusion-set {pair!r}: not KEY=VALUE with KEY a FusionConfig setting "
+                f"{flag} {pair!r}: not KEY=VALUE with KEY a {cls.__name__} setting "
                 f"({', '.join(sorted(names))})"
             )
         low = text.strip().lower()
@@ -275,7 +288,7 @@ def _fusion_settings(pairs: Sequence[str]) -> dict:
                     value = text
         out[key] = value
     try:
-        FusionConfig(**out)
+        cls(**out)
     except (TypeError, ValueError) as exc:
-        raise CliError(f"--fusion-set: {exc}") from None
+        raise CliError(f"{flag}: {exc}") from None
     return out
