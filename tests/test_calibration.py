@@ -519,6 +519,12 @@ def _parallel_walk_without_finer_clustering(n_people: int, seed: int):
     )
 
 
+#: The walks of the two tests below are people abreast, where the look-alike check makes
+#: edges ambiguous (a shift by one lane pairs about half their samples); they test what
+#: the consensus and the network make of the runner-ups, so the check is off.
+NO_LOOKALIKE = CalibrationConfig(max_lookalike=None)
+
+
 def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     """Two people abreast on parallel lines, setup 1 (the benchmark's 2-person parallel
     sequence of seed 1121). For r1-r4 the consensus finds a runner-up transform scoring 0.97
@@ -530,7 +536,7 @@ def test_a_runner_up_that_refits_to_the_best_pose_is_no_ambiguity() -> None:
     from oracle_radar.calibration.pairwise import _indistinct
 
     sim = _parallel_walk_without_finer_clustering(2, 1121)
-    cal = Calibrator(reference="r1").fit(sim.messages)
+    cal = Calibrator(reference="r1", config=NO_LOOKALIKE).fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
     assert r14.alternatives and all(_indistinct(a, r14) for a in r14.alternatives)
@@ -551,7 +557,7 @@ def test_runner_ups_the_cycle_check_cannot_tell_from_the_best_are_no_ambiguity()
     from oracle_radar.calibration.pairwise import _indistinct
 
     sim = _parallel_walk_without_finer_clustering(3, 3131)
-    cal = Calibrator(reference="r1").fit(sim.messages)
+    cal = Calibrator(reference="r1", config=NO_LOOKALIKE).fit(sim.messages)
     assert not cal.unreachable_
     r14 = next(p for p in cal.pairs_ if {p.reference, p.other} == {"r1", "r4"})
     assert len(r14.alternatives) == 2 and all(_indistinct(a, r14) for a in r14.alternatives)
@@ -604,6 +610,12 @@ def test_cli_calibrates_real_bristol_data(shared_data, tmp_path) -> None:
     assert np.hypot(s["x"] - c["x"], s["y"] - c["y"]) < 0.3
     assert abs(s["theta_deg"] - c["theta_deg"]) < 8
     assert got["reference"] == "ori" and got["radars"]["ori"]["x"] == 0.0
+    # two people walking freely: the look-alike check changes nothing here
+    off = tmp_path / "off.json"
+    args = (str(shared_data / "bristol" / "two-people-Jun-05-16-07-02.jsonl.gz"), "-o", str(off))
+    p = run_oracle("calibrate", *args, "--reference", "ori", "--no-lookalike-check")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(off.read_text())["radars"] == got["radars"]
 
 
 BRISTOL_FILES = (
@@ -877,7 +889,9 @@ def _file_shift_case(rng):
     next person in a file does, and only a sees them; a's track of walker 1 is the noisier
     one. Pairing b's walker 1 with a's walker 3 then fits tighter than the true pair: a
     pose shifted by 1.1 m wins on the paired samples, though it leaves b's pieces of walker
-    2, and a's walker 1, with nobody to match."""
+    2, and a's walker 1, with nobody to match. (The look-alike check would make this pair
+    ambiguous, and with two radars leave b unplaced; the tests of this case turn it off to
+    test the match margin.)"""
     t = np.arange(0, 40, 1 / RATE)
     w1 = _walk(rng, t)
     w2 = _walk(rng, t, center=(4.0, 2.5), phase=2.5)
@@ -904,7 +918,7 @@ def test_a_shift_along_a_file_loses_to_the_pose_that_matches_all_samples(rng) ->
     assert max(len(tr.t_s) for tr in trajs["b"] if tr.track_id == 2) * (1 / RATE) < 3.0
 
     def err(margin):
-        cfg = CalibrationConfig(slot_s=1 / RATE, match_margin=margin, **NO_BIAS)
+        cfg = CalibrationConfig(slot_s=1 / RATE, match_margin=margin, max_lookalike=None, **NO_BIAS)
         cal = Calibrator(reference="a", config=cfg).fit(trajs)
         return pose_errors(cal.poses_, PoseSet(poses))["b"]["position_m"], cal.pairs_[0]
 
@@ -1062,14 +1076,15 @@ def test_a_file_seen_whole_has_the_lookalike_it_explains_and_one_seen_in_part_mo
     pose a shift by one person's spacing pairs each person with a neighbour, about
     ``(n - 1) / n`` of the pose's pairs, which is what :meth:`SceneMatch.lookalike`
     reports as explained; the check without its excess term refuses the pair, naming the
-    shift, and with it (0.3) the pair keeps its pose. (2) Radar b, looking along the file, sees
+    shift (or, not refusing, makes it ambiguous), and with it (0.3) the pair keeps its
+    pose. (2) Radar b, looking along the file, sees
     only the person nearest to it: the shift pairs as many samples as the pose, far more
     than a file seen whole explains, and the pair is refused. (3) One person on the same
     lap has no look-alike and is placed."""
     t = np.arange(0, 40, 1 / RATE)
     poses = {"a": Pose2D(3.5, 0.0, 0.0), "b": Pose2D(7.0, 2.25, np.pi / 2)}
     Z = poses["a"].inverse().compose(poses["b"])
-    plain = CalibrationConfig(slot_s=1 / RATE, max_lookalike=0.3, **NO_BIAS)
+    plain = CalibrationConfig(slot_s=1 / RATE, max_lookalike=0.3, lookalike_refuses=True, **NO_BIAS)
     excess = replace(plain, lookalike_excess=0.3)
     walks = _loop_walkers(people, t)
 
@@ -1080,6 +1095,11 @@ def test_a_file_seen_whole_has_the_lookalike_it_explains_and_one_seen_in_part_mo
     assert abs(np.hypot(*look.shift) - 1.1) < 0.3  # one person's spacing along the file
     (pair,) = Calibrator(reference="a", config=plain).fit(whole).pairs_
     assert not pair.ok and "in file or abreast" in pair.reason
+    (pair,) = (
+        Calibrator(reference="a", config=replace(plain, lookalike_refuses=False)).fit(whole).pairs_
+    )
+    assert pair.ok and pair.info["ambiguity"] == 1.0  # placed only if a cycle confirms it
+    assert "in file or abreast" in pair.info["ambiguous"]
     (pair,) = Calibrator(reference="a", config=excess).fit(whole).pairs_
     assert pair.ok  # (b, looking along the file, sees followers: the edge is ambiguous)
     assert np.hypot(*(pair.pose.t - Z.t)) < 0.1

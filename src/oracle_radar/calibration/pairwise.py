@@ -110,15 +110,17 @@ class CalibrationConfig:
         as many trajectory samples as the true pose, but leaves the head and the tail of
         the file unmatched). None: the consensus scores alone decide.
     match_gate_m (0.5): the gate of :class:`SceneMatch`, per axis.
-    max_lookalike (None), lookalike_excess (None), lookalike_refuses (True): consensus: a
+    max_lookalike (0.4), lookalike_excess (None), lookalike_refuses (False): consensus: a
         pose that a shift by 0.6 m or more pairs at least ``max_lookalike`` of the pose's
         own same-time sample pairs (:meth:`SceneMatch.lookalike`: people walking in file
         or abreast, each of whom the shift pairs with a neighbour) and, with
-        ``lookalike_excess``, that much more than a file seen whole by both radars explains,
-        is refused as "insufficient" (``lookalike_refuses``) or made ambiguous (placed only
-        where another path confirms it). Off by default: measured on *tune* and
-        *validate* it removes about half of the gross placements and costs fusion more than
-        it gives (docs/methodology.md).
+        ``lookalike_excess``, that much more than a file seen whole by both radars
+        explains, is ambiguous: it places a radar only where another path through the
+        network confirms it (``lookalike_refuses``: refused outright instead). Chosen on
+        *tune*, confirmed on *validate* (docs/methodology.md): placements off by more than
+        0.5 m or 5 deg 102 -> 45 and 130 -> 80; refusing outright removes more of them but
+        leaves so many radars unplaced that the self-calibrated fusion loses 3 points.
+        None: no such check.
     systematic_std_m (0.05), systematic_std_deg (0.7): errors that more trajectory samples
         do not average out (the range bias's uncertainty, the body-surface model, a clock
         offset left in, people's lanes mixed up by a few centimetres), added to every
@@ -151,9 +153,9 @@ class CalibrationConfig:
     max_ambiguity: float | None = 0.8
     match_margin: float | None = 0.1
     match_gate_m: float = 0.5
-    max_lookalike: float | None = None
+    max_lookalike: float | None = 0.4
     lookalike_excess: float | None = None
-    lookalike_refuses: bool = True
+    lookalike_refuses: bool = False
     systematic_std_m: float = 0.05
     systematic_std_deg: float = 0.7
 

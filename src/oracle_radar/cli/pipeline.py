@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 from oracle_radar.cli.common import (
     CliError,
@@ -31,6 +32,8 @@ def cmd_calibrate(a: argparse.Namespace) -> int:
     cfg = CalibrationConfig(
         method=a.method, masking=not a.no_masking, estimate_clock=a.estimate_clock, slot_s=a.slot
     )
+    if a.no_lookalike_check:
+        cfg = replace(cfg, max_lookalike=None)
     tracker = _tracker_config(a)
     radars = _radars(a.radars)
     tally: dict = {}
@@ -303,6 +306,13 @@ def add_calibrate(sub) -> None:
         action="store_true",
         help="skip the check for radars whose x axis is mirrored (it calibrates every radar "
         "a second time with x flipped)",
+    )
+    s.add_argument(
+        "--no-lookalike-check",
+        action="store_true",
+        help="place a radar even where the pose shifted by one person's spacing explains "
+        "the walk nearly as well (people walking in file or abreast; by default such a "
+        "pose places a radar only where another radar confirms it)",
     )
     _add_tracker_options(s)
     s.set_defaults(func=cmd_calibrate)
