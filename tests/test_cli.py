@@ -332,6 +332,8 @@ def test_fusion_settings_for_a_study_are_parsed_and_checked() -> None:
             _calibration_settings([bad])
     with pytest.raises(CliError, match="min_pairs must be at least 1"):
         _calibration_settings(["min_pairs=0"])
+    p = run_oracle("bench", "accuracy", "--calibration-set", "min_pairs=2", "-o", "unused")
+    assert p.returncode != 0 and "--split only" in p.stderr
     p = run_oracle("bench", "accuracy", "--fusion-set", "nokey=1", "-o", "unused")
     assert p.returncode != 0 and "nokey" in p.stderr
     p = run_oracle("bench", "accuracy", "--split", "tune", "--walks", "zigzag", "-o", "unused")

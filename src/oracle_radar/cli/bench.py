@@ -155,6 +155,8 @@ def cmd_bench_accuracy(a: argparse.Namespace) -> int:
 
     if a.split is not None:
         return cmd_bench_split(a)
+    if a.calibration_set:
+        raise CliError("--calibration-set works with --split only")
     baselines = ("naive",) if a.no_stonesoup else ("naive", "stonesoup")
     if "stonesoup" in baselines:
         try:
