@@ -193,6 +193,7 @@ def self_calibrated_poses(n_radars: int, n_people: int, duration_s: float, *, se
     floor's centre, as one would anchor a hall (a corner radar overlaps too few others)."""
     from oracle_radar.calibration import Calibrator
     from oracle_radar.io.site import Site
+    from oracle_radar.metrics.calibration import pose_errors
     from oracle_radar.sim.cache import cached_simulate
 
     sim = cached_simulate(hall_scenario(n_radars, n_people, duration_s, seed=seed))
@@ -203,12 +204,8 @@ def self_calibrated_poses(n_radars: int, n_people: int, duration_s: float, *, se
     )
     found = Calibrator(reference=ref).fit(sim.messages).poses_
     floor = Site("hall", anchor=(ref, sim.poses.poses[ref])).floor_poses(found)
-    errors = {}
-    for r, p in floor.poses.items():
-        q = sim.poses.poses[r]
-        dtheta = abs((p.theta_deg - q.theta_deg + 180.0) % 360.0 - 180.0)
-        errors[r] = (float(np.hypot(p.x_m - q.x_m, p.y_m - q.y_m)), float(dtheta))
-    return floor, errors
+    errs = pose_errors(floor, sim.poses, ref)
+    return floor, {r: (e["position_m"], e["orientation_deg"]) for r, e in errs.items()}
 
 
 def building_rows(

@@ -350,8 +350,6 @@ def calibrate_pair(
         if len(top) > 1 and cfg.match_margin is not None:
             # runner-up transforms pair about as many trajectory samples (symmetric walks,
             # people in file): one that matches clearly more of all samples goes first
-            if match is None:
-                match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
             scores = [float(match.matched(reference, other, f[2], f[3])) for f in top]
             k = int(np.argmax(scores))
             if k and scores[k] > (1.0 + cfg.match_margin) * scores[0]:
@@ -381,8 +379,7 @@ def calibrate_pair(
         res = replace(res, alternatives=tuple(x for x in alts if x.ok))
     if res.ok and cfg.method == "consensus":
         # people in file: the pose is known only up to a shift along their path
-        if match is None:
-            match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
+        # (``match`` was built above: the consensus branch always builds it)
         fa, fb = match.followers(reference), match.followers(other)
         if any(x in fa or y in fb for x, y, *_ in res.pairs):
             ambiguity = 1.0
@@ -391,8 +388,6 @@ def calibrate_pair(
                 "them explains the trajectories as well"
             )
     if res.ok and cfg.method == "consensus" and cfg.max_lookalike is not None:
-        if match is None:
-            match = SceneMatch({reference: ref, other: oth}, slot_s, cfg.match_gate_m)
         ratio, d, explained = match.lookalike(reference, other, res.pose.R, res.pose.t)
         res.info["lookalike"] = ratio
         res.info["lookalike_explained"] = explained

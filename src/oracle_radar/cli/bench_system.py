@@ -396,7 +396,7 @@ def add_building(b) -> None:
         "--self-calibrated",
         action="store_true",
         help="fuse with the poses oracle calibrate finds from the same walk (anchored by the "
-        "first radar's true pose) instead of the true ones",
+        "true pose of the radar nearest the floor's centre) instead of the true ones",
     )
     s.add_argument(
         "--live",
