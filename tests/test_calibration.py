@@ -1095,9 +1095,8 @@ def test_a_file_seen_whole_has_the_lookalike_it_explains_and_one_seen_in_part_mo
     assert abs(np.hypot(*look.shift) - 1.1) < 0.3  # one person's spacing along the file
     (pair,) = Calibrator(reference="a", config=plain).fit(whole).pairs_
     assert not pair.ok and "in file or abreast" in pair.reason
-    (pair,) = (
-        Calibrator(reference="a", config=replace(plain, lookalike_refuses=False)).fit(whole).pairs_
-    )
+    alone = replace(plain, lookalike_refuses=False, contradiction_confirms=None)
+    (pair,) = Calibrator(reference="a", config=alone).fit(whole).pairs_
     assert pair.ok and pair.info["ambiguity"] == 1.0  # placed only if a cycle confirms it
     assert "in file or abreast" in pair.info["ambiguous"]
     (pair,) = Calibrator(reference="a", config=excess).fit(whole).pairs_
@@ -1119,6 +1118,77 @@ def test_a_file_seen_whole_has_the_lookalike_it_explains_and_one_seen_in_part_mo
     cal = Calibrator(reference="a", config=excess).fit(one)
     assert pose_errors(cal.poses_, PoseSet(poses))["b"]["position_m"] < 0.1
     assert cal.pairs_[0].info["lookalike"] < 0.1
+
+
+@pytest.mark.parametrize("people", [2, 3])
+def test_negative_information_tells_a_file_from_its_shift_by_one_person(rng, people) -> None:
+    """People 1.1 m apart in file on a lap, radar b looking along the file. (1) Both
+    radars see the whole file: at the true pose each radar sees every sample of the other
+    that falls in its view (nothing contradicted); shifted by the look-alike either way,
+    the head of the file and the turns of the lap fall where the other radar sees
+    nobody. The calibrator confirms the pose: placed, not ambiguous (without the rule,
+    ambiguous). (2) Radar b sees only the person nearest to it: the others stand in that
+    person's shadow, and at the true pose next to none of a's samples is contradicted;
+    without the shadow a third or more would be, and the pose is still confirmed."""
+    from oracle_radar.calibration import scene as S
+
+    t = np.arange(0, 40, 1 / RATE)
+    poses = {"a": Pose2D(3.5, 0.0, 0.0), "b": Pose2D(7.0, 2.25, np.pi / 2)}
+    Z = poses["a"].inverse().compose(poses["b"])
+    walks = _loop_walkers(people, t)
+    cfg = CalibrationConfig(slot_s=1 / RATE, max_lookalike=0.3, **NO_BIAS)
+
+    whole = _trajs(poses, walks, t, 0.03, rng)
+    m = SceneMatch(whole, 1 / RATE)
+    look = m.lookalike("a", "b", Z.R, Z.t)
+    at = m.contradicted("a", "b", Z.R, Z.t)
+    assert at.share < 0.02 and at.expected > 1000
+    for k in (1.0, -1.0):
+        assert m.contradicted("a", "b", Z.R, Z.t + k * look.shift).share > 0.1
+    (pair,) = Calibrator(reference="a", config=cfg).fit(whole).pairs_
+    assert pair.ok and pair.info["ambiguity"] < cfg.max_ambiguity
+    assert "in file or abreast" in pair.info["confirmed"] and "ambiguous" not in pair.info
+    assert np.hypot(*(pair.pose.t - Z.t)) < 0.1
+    (pair,) = (
+        Calibrator(reference="a", config=replace(cfg, contradiction_confirms=None))
+        .fit(whole)
+        .pairs_
+    )
+    assert pair.ok and pair.info["ambiguity"] == 1.0
+
+    dist = np.stack([np.linalg.norm(w - poses["b"].t, axis=1) for w in walks])
+
+    def nearest(name, k, tt):
+        return np.full(len(tt), name == "a") | (np.argmin(dist, axis=0) == k)
+
+    part = _trajs(poses, walks, t, 0.03, rng, nearest)
+    assert SceneMatch(part, 1 / RATE).contradicted("a", "b", Z.R, Z.t).share < 0.02
+    (pair,) = Calibrator(reference="a", config=cfg).fit(part).pairs_
+    assert pair.ok and "confirmed" in pair.info and np.hypot(*(pair.pose.t - Z.t)) < 0.1
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(S, "SHADOW_HALF_WIDTH_M", 0.0)
+        assert SceneMatch(part, 1 / RATE).contradicted("a", "b", Z.R, Z.t).share > 0.3
+
+
+def test_negative_information_refutes_a_pose_shifted_by_one_person(rng) -> None:
+    """The same file seen whole, the pose given shifted by one person along it (what a
+    calibration fooled by the file returns): its look-alike, the true pose, leaves far
+    fewer samples unseen, below ``contradiction_refutes`` times the pose's share (the
+    test :func:`~oracle_radar.calibration.pairwise.calibrate_pair` refuses such a pose
+    on); a radar with no samples contradicts nothing."""
+    from oracle_radar.calibration.pairwise import _contradictions
+
+    t = np.arange(0, 40, 1 / RATE)
+    poses = {"a": Pose2D(3.5, 0.0, 0.0), "b": Pose2D(7.0, 2.25, np.pi / 2)}
+    Z = poses["a"].inverse().compose(poses["b"])
+    m = SceneMatch(_trajs(poses, _loop_walkers(3, t), t, 0.03, rng), 1 / RATE)
+    wrong = Pose2D.from_matrix(Z.R, Z.t + m.lookalike("a", "b", Z.R, Z.t).shift)
+    look = m.lookalike("a", "b", wrong.R, wrong.t)
+    own, best = _contradictions(m, "a", "b", wrong, look.shift)
+    assert best is not None and best < 0.7 * own  # CalibrationConfig.contradiction_refutes
+    assert own > 0.1 and best < 0.02
+    empty = SceneMatch({"a": [], "b": m.trajs["b"]}, 1 / RATE)
+    assert empty.contradicted("a", "b", Z.R, Z.t) == (0.0, 0)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

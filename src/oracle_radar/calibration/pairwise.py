@@ -121,6 +121,16 @@ class CalibrationConfig:
         0.5 m or 5 deg 102 -> 45 and 130 -> 80; refusing outright removes more of them but
         leaves so many radars unplaced that the self-calibrated fusion loses 3 points.
         None: no such check.
+    contradiction_confirms (0.35), max_contradicted (0.2), contradiction_refutes (0.7):
+        consensus: negative information on a pose made ambiguous by people in file or
+        abreast (the two rules above). :meth:`SceneMatch.contradicted` measures the share
+        of each radar's samples that the pose puts where the other radar looks, in no
+        shadow of a nearer person, and the other did not see; and the same under the
+        look-alike shift either way. A look-alike left with less than
+        ``contradiction_refutes`` times the pose's share refutes the pose (refused); a
+        pose left with at most ``max_contradicted`` and at most ``contradiction_confirms``
+        times its look-alike's is confirmed, and is no longer ambiguous. None: no such
+        rule.
     systematic_std_m (0.05), systematic_std_deg (0.7): errors that more trajectory samples
         do not average out (the range bias's uncertainty, the body-surface model, a clock
         offset left in, people's lanes mixed up by a few centimetres), added to every
@@ -156,6 +166,9 @@ class CalibrationConfig:
     max_lookalike: float | None = 0.4
     lookalike_excess: float | None = None
     lookalike_refuses: bool = False
+    contradiction_confirms: float | None = 0.35
+    max_contradicted: float = 0.2
+    contradiction_refutes: float | None = 0.7
     systematic_std_m: float = 0.05
     systematic_std_deg: float = 0.7
 
@@ -377,6 +390,8 @@ def calibrate_pair(
             rest = sorted((f[1] for f in found if not any(f is g for g in same)), reverse=True)
             ambiguity = rest[1] / rest[0] if len(rest) > 1 and rest[0] > 0 else 0.0
         res = replace(res, alternatives=tuple(x for x in alts if x.ok))
+    shifted = None  # the look-alike shift, when the pose is ambiguous for it
+    consensus_ambiguity = ambiguity
     if res.ok and cfg.method == "consensus":
         # people in file: the pose is known only up to a shift along their path
         # (``match`` was built above: the consensus branch always builds it)
@@ -405,10 +420,77 @@ def calibrate_pair(
                 )
             ambiguity = 1.0
             res.info["ambiguous"] = why
+        if "ambiguous" in res.info and ratio > 0:
+            shifted = d
+    if shifted is not None and cfg.check_sufficiency:
+        # negative information: what each radar should have seen under the pose and under
+        # its look-alike (the shift either way), and did not
+        own, best = _contradictions(match, reference, other, res.pose, shifted)
+        res.info["contradicted"] = own
+        if best is not None:
+            res.info["lookalike_contradicted"] = best
+            if cfg.contradiction_refutes is not None and best < cfg.contradiction_refutes * own:
+                return replace(
+                    res,
+                    status="insufficient",
+                    pose=None,
+                    cov=None,
+                    alternatives=(),
+                    reason=(
+                        f"the pose leaves {100 * own:.0f} % of what each radar should "
+                        f"see of the other's tracks unseen, and the pose shifted by "
+                        f"({shifted[0]:+.1f}, {shifted[1]:+.1f}) m only {100 * best:.0f} %: "
+                        "the pose is a look-alike of people walking in file or abreast"
+                    ),
+                )
+            if (
+                cfg.contradiction_confirms is not None
+                and np.abs(shifted).max() >= CONFIRMABLE_SHIFT_M
+                and own <= cfg.max_contradicted
+                and own <= cfg.contradiction_confirms * best
+            ):
+                # the other radar sees nobody where the look-alike puts the file's head,
+                # tail and turns: the walk does tell which pose is true
+                res.info["confirmed"] = res.info.pop("ambiguous")
+                ambiguity = consensus_ambiguity
+    if res.ok and res.alternatives and cfg.contradiction_refutes is not None:
+        # a runner-up is held to the same test: one that its own look-alike refutes is
+        # dropped (the network solve would otherwise take it, unchecked, where the best
+        # is inconsistent with the other radars)
+        keep = []
+        for x in res.alternatives:
+            ratio, d, _ = match.lookalike(reference, other, x.pose.R, x.pose.t)
+            if cfg.max_lookalike is not None and ratio >= cfg.max_lookalike:
+                own, best = _contradictions(match, reference, other, x.pose, d)
+                if best is not None and best < cfg.contradiction_refutes * own:
+                    continue
+            keep.append(x)
+        res = replace(res, alternatives=tuple(keep))
     res.info["ambiguity"] = ambiguity
     if scores:
         res.info["matched_samples"] = scores[0]
     return res
+
+
+#: Negative information confirms a pose against look-alikes shifted at least this far (m, on
+#: one axis): along a file (people 1.1 m apart) the head, the tail and the turns of the
+#: walk fall where the other radar sees nobody. Against a row abreast (0.7 m apart) it does
+#: not: on *tune* the poses it would confirm there are as often blends of two associations,
+#: turned by 5-10 deg, as true (docs/methodology.md).
+CONFIRMABLE_SHIFT_M = 0.9
+
+
+def _contradictions(
+    match: SceneMatch, a: str, b: str, pose: Pose2D, shift: np.ndarray
+) -> tuple[float, float | None]:
+    """:meth:`SceneMatch.contradicted`'s share under ``pose`` and the least under ``pose``
+    shifted by ``shift`` either way (None when both shifts take most samples out of the
+    other radar's view: a shift that does is not contradicted by it)."""
+    R, t = pose.R, pose.t
+    own = match.contradicted(a, b, R, t)
+    alts = [match.contradicted(a, b, R, t + k * shift) for k in (1.0, -1.0)]
+    alts = [c.share for c in alts if c.expected >= 0.5 * own.expected]
+    return own.share, (min(alts) if alts else None)
 
 
 def _indistinct(a: PairResult, b: PairResult) -> bool:

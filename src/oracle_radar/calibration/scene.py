@@ -26,6 +26,14 @@ class Lookalike(NamedTuple):
     explained: float
 
 
+class Contradiction(NamedTuple):
+    """:meth:`SceneMatch.contradicted`: the share of the samples that a radar should have
+    seen and did not, and how many it should have seen."""
+
+    share: float
+    expected: int
+
+
 class SceneMatch:
     """How many of two radars' track samples agree under a candidate transform, without
     any trajectory association (scan matching on tracks).
@@ -46,6 +54,7 @@ class SceneMatch:
         self.slot_s = slot_s
         self._cache: dict[str, tuple] = {}
         self._followers: dict[str, set[str]] = {}
+        self._views: dict[str, tuple[float, float, float]] = {}
 
     def _radar(self, name: str) -> tuple[np.ndarray, cKDTree | None]:
         if name not in self._cache:
@@ -110,6 +119,70 @@ class SceneMatch:
         moments = len(np.unique(np.round(ta[i[near], 2] / self.slot_s)))
         return Lookalike(float(counts[k] / at0), far[k], 1.0 - moments / at0)
 
+    def _view(self, name: str) -> tuple[float, float, float]:
+        """Where radar ``name`` sees people, from its own samples: the azimuths (deg, from
+        its boresight +y towards +x) and the range (m) that hold all but
+        :data:`VIEW_PERCENTILE` % of them on either side, narrowed by
+        :data:`VIEW_MARGIN_DEG` and :data:`VIEW_MARGIN_M`."""
+        if name not in self._views:
+            own, _ = self._radar(name)
+            if len(own) < 20:
+                self._views[name] = (0.0, 0.0, 0.0)
+            else:
+                az = np.degrees(np.arctan2(own[:, 0], own[:, 1]))
+                lo, hi = np.percentile(az, [VIEW_PERCENTILE, 100 - VIEW_PERCENTILE])
+                rng = np.percentile(np.hypot(own[:, 0], own[:, 1]), 100 - VIEW_PERCENTILE)
+                self._views[name] = (
+                    float(lo + VIEW_MARGIN_DEG),
+                    float(hi - VIEW_MARGIN_DEG),
+                    float(rng - VIEW_MARGIN_M),
+                )
+        return self._views[name]
+
+    def _unseen(self, into: str, frm: str, R: np.ndarray, t: np.ndarray) -> tuple[int, int]:
+        """``frm``'s samples that, mapped into ``into``'s frame, ``into`` should have seen
+        (inside its view, :meth:`_view`, and not in the shadow of one of its own samples
+        nearer to it at that time) and that no sample of ``into`` matches; and how many it
+        should have seen."""
+        own, tree = self._radar(into)
+        other, _ = self._radar(frm)
+        lo, hi, far = self._view(into)
+        if tree is None or not len(other) or hi <= lo or far <= 0:
+            return 0, 0
+        m = np.column_stack([other[:, :2] @ R.T + t, other[:, 2]])
+        az = np.degrees(np.arctan2(m[:, 0], m[:, 1]))
+        r = np.hypot(m[:, 0], m[:, 1])
+        inside = (m[:, 1] > 0) & (az > lo) & (az < hi) & (r > VIEW_MIN_RANGE_M) & (r < far)
+        d, _ = tree.query(m[inside] * self.scale, p=np.inf, distance_upper_bound=1.0)
+        miss = m[inside][~np.isfinite(d)]
+        if not len(miss):
+            return 0, int(inside.sum())
+        # in the shadow: a sample of ``into`` at the same time, nearer to it, that covers
+        # the direction of the missed sample with a body's width
+        pairs = cKDTree(miss[:, 2:3]).sparse_distance_matrix(
+            cKDTree(own[:, 2:3]), 0.75 * self.slot_s, p=np.inf, output_type="ndarray"
+        )
+        i, j = pairs["i"], pairs["j"]
+        r_miss = np.hypot(miss[i, 0], miss[i, 1])
+        r_own = np.hypot(own[j, 0], own[j, 1])
+        da = np.arctan2(miss[i, 0], miss[i, 1]) - np.arctan2(own[j, 0], own[j, 1])
+        da = np.abs((da + np.pi) % (2 * np.pi) - np.pi)
+        covers = (r_own < r_miss - SHADOW_DEPTH_M) & (da < np.arctan2(SHADOW_HALF_WIDTH_M, r_own))
+        shadowed = int((np.bincount(i[covers], minlength=len(miss)) > 0).sum())
+        return len(miss) - shadowed, int(inside.sum()) - shadowed
+
+    def contradicted(self, a: str, b: str, R: np.ndarray, t: np.ndarray) -> Contradiction:
+        """Negative information on ``x_a = R x_b + t``: of the samples of either radar that
+        the transform puts where the other radar looks (its own samples show where that
+        is), in no shadow of a person nearer to it, the share that radar did not see
+        (no sample of its own within the gate and 1.5 slots). At the true pose that is
+        what a tracker misses; a pose shifted by one person along a file leaves the file's
+        head, its tail and the turns of its walk where the other radar sees nobody."""
+        c1, n1 = self._unseen(a, b, R, t)
+        c2, n2 = self._unseen(b, a, R.T, -R.T @ t)
+        n = n1 + n2
+        return Contradiction((c1 + c2) / n if n else 0.0, n)
+
     def followers(self, radar: str) -> set[str]:
         """Labels of ``radar``'s trajectories that another of its trajectories follows
         along the same path :data:`FOLLOW_LAG_S` later, along the radar's line of sight
@@ -172,6 +245,18 @@ class SceneMatch:
 #: samples are never the pose's own (people abreast walk 0.7 m apart, in file 1.1 m).
 LOOKALIKE_GATE_M = 0.3
 LOOKALIKE_MIN_SHIFT_M = 0.6
+
+#: :meth:`SceneMatch.contradicted`: a radar's view holds its own samples but this percentage
+#: on either side, in azimuth and in range, narrowed by these margins (deg, m); samples
+#: nearer than VIEW_MIN_RANGE_M are not expected. A sample of the radar at the same time
+#: shadows a direction within SHADOW_HALF_WIDTH_M of it (m, a body and a half) from
+#: SHADOW_DEPTH_M behind it on.
+VIEW_PERCENTILE = 3.0
+VIEW_MARGIN_DEG = 3.0
+VIEW_MARGIN_M = 0.3
+VIEW_MIN_RANGE_M = 0.5
+SHADOW_HALF_WIDTH_M = 0.45
+SHADOW_DEPTH_M = 0.2
 
 #: A trajectory that repeats another's path this long later (s), over at least
 #: FOLLOW_OVERLAP_S within FOLLOW_RMS_M while moving FOLLOW_SPAN_M or more, follows it.

@@ -312,7 +312,9 @@ def add_calibrate(sub) -> None:
         action="store_true",
         help="place a radar even where the pose shifted by one person's spacing explains "
         "the walk nearly as well (people walking in file or abreast; by default such a "
-        "pose places a radar only where another radar confirms it)",
+        "pose places a radar only where another radar confirms it, or where the other "
+        "radar sees nobody where the shifted pose puts people, and a pose that its shift "
+        "explains with fewer such misses is refused)",
     )
     _add_tracker_options(s)
     s.set_defaults(func=cmd_calibrate)
