@@ -1129,7 +1129,8 @@ def test_negative_information_tells_a_file_from_its_shift_by_one_person(rng, peo
     nobody. The calibrator confirms the pose: placed, not ambiguous (without the rule,
     ambiguous). (2) Radar b sees only the person nearest to it: the others stand in that
     person's shadow, and at the true pose next to none of a's samples is contradicted;
-    without the shadow a third or more would be, and the pose is still confirmed."""
+    without the shadow a third or more would be, and the pose is still confirmed; with
+    ``max_unseen`` below what the pose leaves unseen, the pair is refused."""
     from oracle_radar.calibration import scene as S
 
     t = np.arange(0, 40, 1 / RATE)
@@ -1162,9 +1163,16 @@ def test_negative_information_tells_a_file_from_its_shift_by_one_person(rng, peo
         return np.full(len(tt), name == "a") | (np.argmin(dist, axis=0) == k)
 
     part = _trajs(poses, walks, t, 0.03, rng, nearest)
-    assert SceneMatch(part, 1 / RATE).contradicted("a", "b", Z.R, Z.t).share < 0.02
+    unseen = SceneMatch(part, 1 / RATE).contradicted("a", "b", Z.R, Z.t).share
+    assert 0 < unseen < 0.02  # a few samples at the edges of b's view
     (pair,) = Calibrator(reference="a", config=cfg).fit(part).pairs_
     assert pair.ok and "confirmed" in pair.info and np.hypot(*(pair.pose.t - Z.t)) < 0.1
+    assert abs(pair.info["contradicted"] - unseen) < 0.01  # the fitted pose, not Z itself
+    # max_unseen: a pose that leaves more unseen than the cap is refused, naming the share
+    (pair,) = (
+        Calibrator(reference="a", config=replace(cfg, max_unseen=unseen / 3)).fit(part).pairs_
+    )
+    assert not pair.ok and "unseen (at most" in pair.reason
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(S, "SHADOW_HALF_WIDTH_M", 0.0)
         assert SceneMatch(part, 1 / RATE).contradicted("a", "b", Z.R, Z.t).share > 0.3

@@ -131,6 +131,11 @@ class CalibrationConfig:
         pose left with at most ``max_contradicted`` and at most ``contradiction_confirms``
         times its look-alike's is confirmed, and is no longer ambiguous. None: no such
         rule.
+    max_unseen (0.35): consensus: a pose (or runner-up) that leaves more than this share
+        of what each radar should see of the other's tracks unseen
+        (:meth:`SceneMatch.contradicted`) puts the radars' views on top of each other
+        while their tracks disagree, and is refused. True poses on *tune* leave at most
+        0.29 in 99 % of edges (docs/methodology.md). None: no such check.
     systematic_std_m (0.05), systematic_std_deg (0.7): errors that more trajectory samples
         do not average out (the range bias's uncertainty, the body-surface model, a clock
         offset left in, people's lanes mixed up by a few centimetres), added to every
@@ -169,6 +174,7 @@ class CalibrationConfig:
     contradiction_confirms: float | None = 0.35
     max_contradicted: float = 0.2
     contradiction_refutes: float | None = 0.7
+    max_unseen: float | None = 0.35
     systematic_std_m: float = 0.05
     systematic_std_deg: float = 0.7
 
@@ -453,6 +459,35 @@ def calibrate_pair(
                 # tail and turns: the walk does tell which pose is true
                 res.info["confirmed"] = res.info.pop("ambiguous")
                 ambiguity = consensus_ambiguity
+    if res.ok and cfg.method == "consensus" and cfg.max_unseen is not None and cfg.check_sufficiency:
+        # the two radars' views overlap under the pose, and what one sees the other does not
+        own = res.info.get("contradicted")
+        if own is None:
+            own = res.info["contradicted"] = match.contradicted(
+                reference, other, res.pose.R, res.pose.t
+            ).share
+        if own > cfg.max_unseen:
+            return replace(
+                res,
+                status="insufficient",
+                pose=None,
+                cov=None,
+                alternatives=(),
+                reason=(
+                    f"the pose leaves {100 * own:.0f} % of what each radar should see of the "
+                    f"other's tracks unseen (at most {100 * cfg.max_unseen:.0f} %): it puts "
+                    "their views on top of each other where their tracks disagree"
+                ),
+            )
+        res = replace(
+            res,
+            alternatives=tuple(
+                x
+                for x in res.alternatives
+                if match.contradicted(reference, other, x.pose.R, x.pose.t).share
+                <= cfg.max_unseen
+            ),
+        )
     if res.ok and res.alternatives and cfg.contradiction_refutes is not None:
         # a runner-up is held to the same test: one that its own look-alike refutes is
         # dropped (the network solve would otherwise take it, unchecked, where the best
