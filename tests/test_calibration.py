@@ -1169,9 +1169,7 @@ def test_negative_information_tells_a_file_from_its_shift_by_one_person(rng, peo
     assert pair.ok and "confirmed" in pair.info and np.hypot(*(pair.pose.t - Z.t)) < 0.1
     assert abs(pair.info["contradicted"] - unseen) < 0.01  # the fitted pose, not Z itself
     # max_unseen: a pose that leaves more unseen than the cap is refused, naming the share
-    (pair,) = (
-        Calibrator(reference="a", config=replace(cfg, max_unseen=unseen / 3)).fit(part).pairs_
-    )
+    (pair,) = Calibrator(reference="a", config=replace(cfg, max_unseen=unseen / 3)).fit(part).pairs_
     assert not pair.ok and "unseen (at most" in pair.reason
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(S, "SHADOW_HALF_WIDTH_M", 0.0)

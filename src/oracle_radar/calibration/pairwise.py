@@ -421,9 +421,7 @@ def calibrate_pair(
                 "tell which pose is true"
             )
             if cfg.lookalike_refuses:
-                return replace(
-                    res, status="insufficient", pose=None, cov=None, alternatives=(), reason=why
-                )
+                return _refused(res, why)
             ambiguity = 1.0
             res.info["ambiguous"] = why
         if "ambiguous" in res.info and ratio > 0:
@@ -436,18 +434,12 @@ def calibrate_pair(
         if best is not None:
             res.info["lookalike_contradicted"] = best
             if cfg.contradiction_refutes is not None and best < cfg.contradiction_refutes * own:
-                return replace(
+                return _refused(
                     res,
-                    status="insufficient",
-                    pose=None,
-                    cov=None,
-                    alternatives=(),
-                    reason=(
-                        f"the pose leaves {100 * own:.0f} % of what each radar should "
-                        f"see of the other's tracks unseen, and the pose shifted by "
-                        f"({shifted[0]:+.1f}, {shifted[1]:+.1f}) m only {100 * best:.0f} %: "
-                        "the pose is a look-alike of people walking in file or abreast"
-                    ),
+                    f"the pose leaves {100 * own:.0f} % of what each radar should see of the "
+                    f"other's tracks unseen, and the pose shifted by ({shifted[0]:+.1f}, "
+                    f"{shifted[1]:+.1f}) m only {100 * best:.0f} %: the pose is a look-alike "
+                    "of people walking in file or abreast",
                 )
             if (
                 cfg.contradiction_confirms is not None
@@ -459,7 +451,12 @@ def calibrate_pair(
                 # tail and turns: the walk does tell which pose is true
                 res.info["confirmed"] = res.info.pop("ambiguous")
                 ambiguity = consensus_ambiguity
-    if res.ok and cfg.method == "consensus" and cfg.max_unseen is not None and cfg.check_sufficiency:
+    if (
+        res.ok
+        and cfg.method == "consensus"
+        and cfg.max_unseen is not None
+        and cfg.check_sufficiency
+    ):
         # the two radars' views overlap under the pose, and what one sees the other does not
         own = res.info.get("contradicted")
         if own is None:
@@ -467,25 +464,18 @@ def calibrate_pair(
                 reference, other, res.pose.R, res.pose.t
             ).share
         if own > cfg.max_unseen:
-            return replace(
+            return _refused(
                 res,
-                status="insufficient",
-                pose=None,
-                cov=None,
-                alternatives=(),
-                reason=(
-                    f"the pose leaves {100 * own:.0f} % of what each radar should see of the "
-                    f"other's tracks unseen (at most {100 * cfg.max_unseen:.0f} %): it puts "
-                    "their views on top of each other where their tracks disagree"
-                ),
+                f"the pose leaves {100 * own:.0f} % of what each radar should see of the "
+                f"other's tracks unseen (at most {100 * cfg.max_unseen:.0f} %): it puts their "
+                "views on top of each other where their tracks disagree",
             )
         res = replace(
             res,
             alternatives=tuple(
                 x
                 for x in res.alternatives
-                if match.contradicted(reference, other, x.pose.R, x.pose.t).share
-                <= cfg.max_unseen
+                if match.contradicted(reference, other, x.pose.R, x.pose.t).share <= cfg.max_unseen
             ),
         )
     if res.ok and res.alternatives and cfg.contradiction_refutes is not None:
@@ -513,6 +503,11 @@ def calibrate_pair(
 #: not: on *tune* the poses it would confirm there are as often blends of two associations,
 #: turned by 5-10 deg, as true (docs/methodology.md).
 CONFIRMABLE_SHIFT_M = 0.9
+
+
+def _refused(res: PairResult, why: str) -> PairResult:
+    """``res`` refused: no pose, no runner-ups, the reason ``why``."""
+    return replace(res, status="insufficient", pose=None, cov=None, alternatives=(), reason=why)
 
 
 def _contradictions(
