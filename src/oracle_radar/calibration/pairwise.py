@@ -470,27 +470,8 @@ def calibrate_pair(
                 f"other's tracks unseen (at most {100 * cfg.max_unseen:.0f} %): it puts their "
                 "views on top of each other where their tracks disagree",
             )
-        res = replace(
-            res,
-            alternatives=tuple(
-                x
-                for x in res.alternatives
-                if match.contradicted(reference, other, x.pose.R, x.pose.t).share <= cfg.max_unseen
-            ),
-        )
-    if res.ok and res.alternatives and cfg.contradiction_refutes is not None:
-        # a runner-up is held to the same test: one that its own look-alike refutes is
-        # dropped (the network solve would otherwise take it, unchecked, where the best
-        # is inconsistent with the other radars)
-        keep = []
-        for x in res.alternatives:
-            ratio, d, _ = match.lookalike(reference, other, x.pose.R, x.pose.t)
-            if cfg.max_lookalike is not None and ratio >= cfg.max_lookalike:
-                own, best = _contradictions(match, reference, other, x.pose, d)
-                if best is not None and best < cfg.contradiction_refutes * own:
-                    continue
-            keep.append(x)
-        res = replace(res, alternatives=tuple(keep))
+    if res.ok and res.alternatives:
+        res = replace(res, alternatives=_checked_runner_ups(res, match, cfg))
     res.info["ambiguity"] = ambiguity
     if scores:
         res.info["matched_samples"] = scores[0]
@@ -521,6 +502,28 @@ def _contradictions(
     alts = [match.contradicted(a, b, R, t + k * shift) for k in (1.0, -1.0)]
     alts = [c.share for c in alts if c.expected >= 0.5 * own.expected]
     return own.share, (min(alts) if alts else None)
+
+
+def _checked_runner_ups(
+    res: PairResult, match: SceneMatch, cfg: CalibrationConfig
+) -> tuple[PairResult, ...]:
+    """The runner-ups of ``res`` held to the tests its best pose passed (the network solve
+    would otherwise take one, unchecked, where the best is inconsistent with the other
+    radars): at most ``max_unseen`` left unseen, and not refuted by their own look-alike."""
+    a, b = res.reference, res.other
+    capped = cfg.method == "consensus" and cfg.max_unseen is not None and cfg.check_sufficiency
+    keep = []
+    for x in res.alternatives:
+        if capped and match.contradicted(a, b, x.pose.R, x.pose.t).share > cfg.max_unseen:
+            continue
+        if cfg.contradiction_refutes is not None and cfg.max_lookalike is not None:
+            ratio, d, _ = match.lookalike(a, b, x.pose.R, x.pose.t)
+            if ratio >= cfg.max_lookalike:
+                own, best = _contradictions(match, a, b, x.pose, d)
+                if best is not None and best < cfg.contradiction_refutes * own:
+                    continue
+        keep.append(x)
+    return tuple(keep)
 
 
 def _indistinct(a: PairResult, b: PairResult) -> bool:
