@@ -15,6 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from oracle_radar.calibration.trajectories import Trajectory
+from oracle_radar.models.pose import wrap_angle
 
 
 class Lookalike(NamedTuple):
@@ -55,6 +56,7 @@ class SceneMatch:
         self._cache: dict[str, tuple] = {}
         self._followers: dict[str, set[str]] = {}
         self._views: dict[str, tuple[float, float, float]] = {}
+        self._times: dict[str, cKDTree] = {}
 
     def _radar(self, name: str) -> tuple[np.ndarray, cKDTree | None]:
         if name not in self._cache:
@@ -101,8 +103,8 @@ class SceneMatch:
         none = Lookalike(0.0, np.zeros(2), 0.0)
         if not (len(ta) and len(tb)):
             return none
-        pairs = cKDTree(ta[:, 2:3]).sparse_distance_matrix(
-            cKDTree(tb[:, 2:3]), 0.75 * self.slot_s, p=np.inf, output_type="ndarray"
+        pairs = self._time_tree(a).sparse_distance_matrix(
+            self._time_tree(b), 0.75 * self.slot_s, p=np.inf, output_type="ndarray"
         )
         if not len(pairs):
             return none
@@ -118,6 +120,12 @@ class SceneMatch:
         k = int(np.argmax(counts))
         moments = len(np.unique(np.round(ta[i[near], 2] / self.slot_s)))
         return Lookalike(float(counts[k] / at0), far[k], 1.0 - moments / at0)
+
+    def _time_tree(self, name: str) -> cKDTree:
+        """A search tree on radar ``name``'s sample times (its samples must exist)."""
+        if name not in self._times:
+            self._times[name] = cKDTree(self._radar(name)[0][:, 2:3])
+        return self._times[name]
 
     def _view(self, name: str) -> tuple[float, float, float]:
         """Where radar ``name`` sees people, from its own samples: the azimuths (deg, from
@@ -160,13 +168,14 @@ class SceneMatch:
         # in the shadow: a sample of ``into`` at the same time, nearer to it, that covers
         # the direction of the missed sample with a body's width
         pairs = cKDTree(miss[:, 2:3]).sparse_distance_matrix(
-            cKDTree(own[:, 2:3]), 0.75 * self.slot_s, p=np.inf, output_type="ndarray"
+            self._time_tree(into), 0.75 * self.slot_s, p=np.inf, output_type="ndarray"
         )
         i, j = pairs["i"], pairs["j"]
         r_miss = np.hypot(miss[i, 0], miss[i, 1])
         r_own = np.hypot(own[j, 0], own[j, 1])
-        da = np.arctan2(miss[i, 0], miss[i, 1]) - np.arctan2(own[j, 0], own[j, 1])
-        da = np.abs((da + np.pi) % (2 * np.pi) - np.pi)
+        da = np.abs(
+            wrap_angle(np.arctan2(miss[i, 0], miss[i, 1]) - np.arctan2(own[j, 0], own[j, 1]))
+        )
         covers = (r_own < r_miss - SHADOW_DEPTH_M) & (da < np.arctan2(SHADOW_HALF_WIDTH_M, r_own))
         shadowed = int((np.bincount(i[covers], minlength=len(miss)) > 0).sum())
         return len(miss) - shadowed, int(inside.sum()) - shadowed
