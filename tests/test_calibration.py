@@ -848,6 +848,44 @@ def test_a_runner_up_taken_to_close_a_cycle_confirms_no_ambiguous_edge() -> None
         assert np.hypot(poses[r].x_m - X[r].x_m, poses[r].y_m - X[r].y_m) == pytest.approx(2.2)
 
 
+def test_a_cycle_of_edges_ambiguous_along_one_file_confirms_none_of_them() -> None:
+    """Setup 3's in-line walk (sequence 101330 of the tune split): r1 and r3 hang side by
+    side on one wall, r2 faces them across the room, and three people walk in file between
+    the walls. r1 and r3 see the file's near end, r2 its far end, so r1-r2 and r3-r2 are
+    both shifted 1.1 m along the file, each ambiguous with that shift as its look-alike,
+    and with the firm r1-r3 they close a cycle that holds under either pose. A cycle whose
+    other edges are ambiguous by the same shift confirms nothing: r2 is not placed, and says
+    why. Where r3-r2's look-alike lies across the file (people abreast, another ambiguity),
+    the cycle does confirm r1-r2."""
+    from oracle_radar.calibration.network import solve_network
+
+    X = {"r1": Pose2D(), "r3": Pose2D(-1.4, 0.0, 0.0), "r2": Pose2D(0.0, 6.9, np.pi)}
+    near = Pose2D(0.0, 5.8, np.pi)  # r2 where the file's two ends are taken for one person
+
+    def edge(a, b, where, shift, support):
+        e = _edge(a, b, X[a].inverse().compose(where), overlap_s=support * 0.08)
+        if shift is not None:
+            e.info["ambiguity"] = 1.0
+            e.info["ambiguous"] = "people walk in file"
+            e.info["lookalike_shift"] = shift
+        return e
+
+    firm = edge("r1", "r3", X["r3"], None, 600)
+    edges = [edge("r1", "r2", near, (0.0, 1.1), 500), edge("r3", "r2", near, (0.0, -1.1), 450)]
+    poses, _covs, unreachable, _dropped, _used = solve_network(
+        list(X), "r1", [firm, *edges], max_ambiguity=0.8
+    )
+    assert set(poses) == {"r1", "r3"}
+    assert "people walk in file" in unreachable["r2"]
+    # r3-r2's look-alike across the file: two ambiguities, and the cycle tells the pose
+    edges = [edge("r1", "r2", X["r2"], (0.0, 1.1), 500), edge("r3", "r2", X["r2"], (0.7, 0.0), 450)]
+    poses, _covs, unreachable, _dropped, _used = solve_network(
+        list(X), "r1", [firm, *edges], max_ambiguity=0.8
+    )
+    assert not unreachable
+    assert np.hypot(poses["r2"].x_m - 0.0, poses["r2"].y_m - 6.9) < 0.02
+
+
 def test_an_edge_that_disagreed_only_with_a_refused_ambiguous_edge_gets_another_chance() -> None:
     """b-c is the strongest edge but ambiguous (runner-up 0.97 of its best) and wrong; a-c
     is right and unambiguous, but weaker, so the consensus, taking b-c first, rejects it as

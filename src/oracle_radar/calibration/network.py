@@ -74,7 +74,10 @@ def solve_network(
     not placed. An edge solved by one of its runner-up poses confirms none: that pose was
     taken because it agrees with the others (three people in file, sequence 100130 of the
     tune split: r1-r3 shifted by two people along the file and r1-r2's runner-up the same
-    shift closed a cycle with r2-r3)."""
+    shift closed a cycle with r2-r3). Nor does a cycle through other edges ambiguous by
+    the same shift along the file between radars that face each other (:func:`_same_shift`):
+    the look-alike moves every radar beyond them alike (setup 3's in-line walk, sequence
+    101330 of the tune split: r1-r2 and r3-r2 both 1.1 m off, closing a cycle with r1-r3)."""
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
     if robust:
@@ -106,7 +109,21 @@ def solve_network(
         # a runner-up pose is taken because it agrees with the others: it confirms none
         primaries = {id(e) for e in edges}
         firm = [x for x in ok if id(x) in primaries]
-        weak = [e for e in ok if _ambiguous(e, max_ambiguity) and _is_bridge(e, firm)]
+        # nor does a cycle through edges ambiguous by the same shift: the look-alike moves
+        # every radar beyond them alike, and the cycle closes under either pose
+        weak = [
+            e
+            for e in ok
+            if _ambiguous(e, max_ambiguity)
+            and _is_bridge(
+                e,
+                [
+                    f
+                    for f in firm
+                    if f is e or not (_ambiguous(f, max_ambiguity) and _same_shift(e, f, X))
+                ],
+            )
+        ]
         if weak:
             # solved again without them: an edge that disagreed with one of them gets
             # another chance
@@ -137,6 +154,32 @@ def _ambiguous(e: PairResult, max_ambiguity: float | None) -> bool:
     """Whether ``e``'s runner-up pose scored at least ``max_ambiguity`` of its best (None:
     no edge is)."""
     return max_ambiguity is not None and e.info.get("ambiguity", 0.0) >= max_ambiguity
+
+
+def _same_shift(e: PairResult, f: PairResult, X: dict[str, Pose2D]) -> bool:
+    """Whether the look-alike shifts of edges ``e`` and ``f`` (``info["lookalike_shift"]``,
+    each in its reference radar's frame) lie along one line of the solution ``X``'s frame
+    within :data:`SAME_SHIFT_DEG`: people walking in file along it, seen by both."""
+    de, df = e.info.get("lookalike_shift"), f.info.get("lookalike_shift")
+    if de is None or df is None or e.reference not in X or f.reference not in X:
+        return False
+    if not (_along_line(e) and _along_line(f)):
+        return False
+    we, wf = X[e.reference].R @ np.asarray(de), X[f.reference].R @ np.asarray(df)
+    n = float(np.hypot(*we) * np.hypot(*wf))
+    return n > 0 and abs(float(we @ wf)) >= np.cos(np.radians(SAME_SHIFT_DEG)) * n
+
+
+def _along_line(e: PairResult) -> bool:
+    """Whether ``e``'s look-alike shift lies within :data:`SAME_SHIFT_DEG` of the line
+    between its two radars (a file walked from one of them towards the other)."""
+    d, t = np.asarray(e.info["lookalike_shift"]), e.pose.t
+    n = float(np.hypot(*d) * np.hypot(*t))
+    return n > 0 and abs(float(d @ t)) >= np.cos(np.radians(SAME_SHIFT_DEG)) * n
+
+
+#: two look-alike shifts within this angle (deg) of one line are one ambiguity
+SAME_SHIFT_DEG = 20.0
 
 
 def _is_bridge(e: PairResult, edges: Sequence[PairResult]) -> bool:

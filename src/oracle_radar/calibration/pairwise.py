@@ -426,6 +426,8 @@ def calibrate_pair(
             res.info["ambiguous"] = why
         if "ambiguous" in res.info and ratio > 0:
             shifted = d
+            # in ``reference``'s frame: the network tells whose ambiguities are one
+            res.info["lookalike_shift"] = (float(d[0]), float(d[1]))
     if shifted is not None and cfg.check_sufficiency:
         # negative information: what each radar should have seen under the pose and under
         # its look-alike (the shift either way), and did not
