@@ -1612,3 +1612,63 @@ def test_bench_view_probes_a_page_that_keeps_up() -> None:
     last = points[-1]
     assert last.published - 5 <= last.drawn <= last.published and last.heap_mb > 0
     assert "| behind |" in format_view(points)
+
+
+def test_the_recording_keeps_each_payload_as_it_came_and_reads_back_the_same_messages(
+    tmp_path,
+) -> None:
+    """A payload that holds exactly its message (any layout of the JSON: blanks, field
+    order, numbers written as the node wrote them) is recorded as it came with the arrival
+    time added; one that holds more, or less, than the message the service took (a bad
+    track dropped, a field kept aside, its own ``rx``, a line break) is recorded anew.
+    Either way the recording reads back as the messages the service fused, to the bit, one
+    line each."""
+    from oracle_radar.models.pose import Pose2D
+
+    now = [100.0]
+    rec = tmp_path / "rec.jsonl"
+    svc = FusionService({"r1": Pose2D()}, FusionConfig(slot_s=0.1), clock=lambda: now[0],
+                        record=rec)  # fmt: skip
+    cov = [[0.1, 0, 0, 0], [0, 0.1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    bad = [[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]  # not PSD
+    track = {"id": 3, "state": [1.5, 2.25, 0.1, -0.2], "cov": cov}
+    payloads = [
+        b' { "t" : 1.0e0, "radar":"r1", "tracks": [{"id":3,"state":[15e-1, 2.25, 0.1, -2E-1],'
+        b'"cov":[[0.1,0,0,0],[0,0.1,0,0],[0,0,1,0],[0,0,0,1]]}] }  ',
+        json.dumps(
+            {
+                "radar": "r1",
+                "t": 1.1,
+                "frame": 7,
+                "tracks": [track],
+                "points": [[1.0, 2.0], [1.5, 2.5]],
+            }
+        ).encode(),
+        json.dumps(
+            {"radar": "r1", "t": 1.2, "tracks": [track, {**track, "id": 4, "cov": bad}]}
+        ).encode(),
+        json.dumps({"radar": "r1", "t": 1.3, "tracks": [track], "source": "a"}).encode(),
+        json.dumps({"radar": "r1", "t": 1.4, "tracks": [track], "rx": 5.0}).encode(),
+        json.dumps({"radar": "r1", "t": 1.5, "tracks": [track]}, indent=1).encode(),
+    ]
+    took = []
+    svc.on_message = took.append
+    for p in payloads:
+        now[0] += 0.1
+        svc.receive(p, RADAR_TOPIC + "r1")
+    svc.close()
+    assert len(took) == len(payloads) and svc.stats.malformed == 0
+    lines = rec.read_text(encoding="utf-8").splitlines()
+    assert len(lines) == len(payloads)
+    assert lines[0] == payloads[0].decode().strip()[:-1] + f',"rx":{took[0].rx!r}}}'
+    assert lines[1].startswith(payloads[1].decode()[:-1] + ',"rx":')
+    for k in (2, 3, 4, 5):  # a track dropped, a field kept aside, an rx of its own, a line
+        assert not lines[k].startswith(payloads[k].decode()[:-1]), k
+    assert '"id":4' not in lines[2] and json.loads(lines[4])["rx"] == took[4].rx
+    back = read_recording(rec)
+    assert len(back) == len(took)
+    for a, b in zip(back, took, strict=True):
+        assert (a.radar, a.t, a.frame, a.rx) == (b.radar, b.t, b.frame, b.rx)
+        for f in ("track_ids", "states", "covs", "points"):
+            x, y = getattr(a, f), getattr(b, f)
+            assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), f

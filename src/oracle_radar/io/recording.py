@@ -131,6 +131,13 @@ class RadarMessage:
             **kw,
         )
 
+    def stamped(self, rx: float | None) -> RadarMessage:
+        """The message with arrival time ``rx`` (the same arrays: no shape to check again,
+        a tenth of :meth:`replace`'s time)."""
+        msg = object.__new__(type(self))
+        msg.__dict__.update(self.__dict__, rx=rx)
+        return msg
+
     def replace(self, **changes: Any) -> RadarMessage:
         from dataclasses import replace
 

@@ -12,6 +12,7 @@ and last clock (``oracle serve`` prints them) gives the service's output exactly
 
 from __future__ import annotations
 
+import bisect
 import json
 import threading
 import time
@@ -70,8 +71,9 @@ def _too_large(payload: bytes, stats) -> bool:
     return False
 
 
-def _parsed(payload: bytes, rx: float, source: str, stats) -> RadarMessage | None:
-    """A radar message stamped ``rx``, or None (counted in ``stats``: malformed, or too
+def _parsed(payload: bytes, rx: float, source: str, stats) -> tuple[RadarMessage, bool] | None:
+    """A radar message stamped ``rx``, and whether the payload holds exactly that message
+    but its ``rx`` (:func:`_record_line`); or None (counted in ``stats``: malformed, or too
     large, :data:`MAX_MESSAGE_BYTES`, :data:`MAX_TRACKS`, :data:`MAX_POINTS`)."""
     if _too_large(payload, stats):
         return None
@@ -86,7 +88,29 @@ def _parsed(payload: bytes, rx: float, source: str, stats) -> RadarMessage | Non
         stats.messages += 1
         stats.too_large += 1
         return None
-    return msg.replace(rx=rx)
+    # nothing dropped or kept aside, no rx of its own, one line
+    whole = msg.rx is None and not msg.extra and not any(c in payload for c in _NOT_AS_IS)
+    return msg.stamped(rx), whole
+
+
+#: a payload holding one of these is recorded re-encoded, not as it came
+_NOT_AS_IS = (b"\n", b"\r", b'"rx"')
+
+
+def _record_line(payload: bytes, msg: RadarMessage, whole: bool) -> str:
+    """The recording's line of ``msg`` (stamped): where the payload holds exactly the
+    message but its ``rx`` (``whole``), the payload as it came with ``rx`` added, which
+    reads back as the same message (the same numbers from the same text); else the
+    message encoded anew."""
+    if whole:
+        body = payload.strip()
+        if body.endswith(b"}"):
+            try:
+                return (body[:-1] + b',"rx":' + _ENCODE(msg.rx) + b"}").decode("utf-8")
+            except UnicodeDecodeError:
+                pass
+    # (msgspec's encoder: about a tenth of json.dumps's time, the same numbers to the bit)
+    return _ENCODE(message_to_dict(msg)).decode()
 
 
 class RadarStatus:
@@ -183,21 +207,27 @@ class Admission:
         if recent is None:
             if self.radars is None and len(self._recent) >= MAX_RADARS:
                 return "unknown_radar"
-            recent = self._recent[msg.radar] = deque()
-        if any(0 < abs(msg.t - t) < self.min_interval_s * (1 - 1e-9) for t in recent):
+            recent = self._recent[msg.radar] = []
+        # (sorted: the sets nearest in time before and after, other than one at the same
+        # time, are the only ones that can be too near)
+        t, gap = msg.t, self.min_interval_s * (1 - 1e-9)
+        lo, hi = bisect.bisect_left(recent, t), bisect.bisect_right(recent, t)
+        if (lo and t - recent[lo - 1] < gap) or (hi < len(recent) and recent[hi] - t < gap):
             return "too_frequent"
-        recent.append(msg.t)
-        while len(recent) > 1 and recent[0] < msg.t - self.keep_s:
-            recent.popleft()
-        if len(recent) > 4 * self.keep_s / self.min_interval_s:  # (bounded whatever comes)
-            recent.popleft()
+        recent.insert(hi, t)
+        old = bisect.bisect_left(recent, t - self.keep_s, hi=len(recent) - 1)
+        # (bounded whatever comes)
+        old = max(old, len(recent) - int(4 * self.keep_s / self.min_interval_s))
+        if old > 0:
+            del recent[:old]
         return None
 
 
 def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
     """A message's arrival at a service (under its lock): stamped, counted, let in or
     dropped (:class:`Admission`), recorded."""
-    msg = _parsed(payload, svc.clock(), source, stats)
+    got = _parsed(payload, svc.clock(), source, stats)
+    msg, whole = got if got is not None else (None, False)
     svc.received += 1
     svc.last_rx = svc.clock() if msg is None else msg.rx
     if msg is not None:
@@ -211,8 +241,7 @@ def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
         if svc.on_message is not None:
             svc.on_message(msg)
     if msg is not None and svc._record is not None:
-        # (msgspec's encoder: about a tenth of json.dumps's time, the same numbers to the bit)
-        svc._record.write(_ENCODE(message_to_dict(msg)).decode())
+        svc._record.write(_record_line(payload, msg, whole))
     return msg
 
 
