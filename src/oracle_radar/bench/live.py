@@ -1,20 +1,22 @@
 """Latency and accuracy of the live deployment: the lab's four radars replayed in real time
-through a local MQTT broker into the fusion service, in one process (a node's client, the
-broker process, the service's client).
+through a local MQTT broker into the fusion service: the node in a process of its own (as
+a deployment runs it, beside the radar), the broker in its own, the service in this one.
 
 Measured: each message's transit from the node's publish to the service's receive (the
 node sends a message when the recording says it arrived, stamped with the time it was
 recorded; the service stamps ``rx`` on the same clock; the recording's own network delay
 is taken off); how late each fused slot comes out after its deadline ``tau_m +
-max_latency_s``; the service's busy time (inside ``receive`` and ``tick``) against the
-offline fusion of the recording it made, timed in the same process (the baseline), whose
-output must equal the live output; the live output's MOTA against the truth, beside the
-offline fusion of the simulated recording with true poses; with ``calibrate_s``, the
-errors of the poses the service found itself.
+max_latency_s``; the service's busy time (inside ``receive`` and ``tick``) and its
+process's CPU time over the run (every thread: the MQTT client's network loop, the
+ticks) against the offline fusion of the recording it made, timed in the same process
+(the baseline), whose output must equal the live output; the live output's MOTA against
+the truth, beside the offline fusion of the simulated recording with true poses; with
+``calibrate_s``, the errors of the poses the service found itself.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import tempfile
 import threading
 import time
@@ -24,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from oracle_radar.bench.speed import score_in_world
-from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+from oracle_radar.fusion import FusionConfig, fuse_messages, kernels, slots_to_table
 from oracle_radar.io.recording import read_recording
 from oracle_radar.service.broker import LocalBroker
 from oracle_radar.service.bus import RADAR_TOPIC, MqttBus, parse_address
@@ -49,6 +51,7 @@ class LiveLatency:
     slot_delay_p50_ms: float
     slot_delay_p99_ms: float
     busy_s: float  # the service's time in receive() and tick()
+    cpu_s: float  # the service process's CPU time from the first publish to the last slot
     offline_s: float  # fuse_messages of the service's recording, same process
     same_output: bool
     mota: float = float("nan")  # of the live output against the truth
@@ -130,17 +133,14 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
         busy[0] += time.perf_counter() - t
 
     host, port = parse_address(broker.address)
+    ctx = multiprocessing.get_context("spawn")
+    ready, go, sent = ctx.Event(), ctx.Event(), ctx.Queue()
+    node = ctx.Process(
+        target=_node, args=(scenario, host, port, {r: auth.get(r) for r in poses}, ready, go, sent)
+    )
+    node.start()
     sub = MqttBus(host, port, auth=auth.get(fusion))
     sub.subscribe(RADAR_TOPIC + "#", lambda topic, p: timed(service.receive, p, topic))
-    if auth:  # one client per radar, each of its own account
-        pubs = {r: MqttBus(host, port, auth=auth[r]) for r in poses}
-    else:
-        one = MqttBus(host, port)
-        pubs = dict.fromkeys(poses, one)
-
-    def publish(topic: str, payload: bytes) -> None:
-        pubs[topic[len(RADAR_TOPIC) :]].publish(topic, payload)
-
     done = threading.Event()
 
     def ticker() -> None:
@@ -149,15 +149,20 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
 
     th = threading.Thread(target=ticker, daemon=True)
     th.start()
-    n = run_node(paced(msgs), publish)
-    for p in set(pubs.values()):
-        p.close()
+    if not ready.wait(120):
+        node.kill()
+        raise RuntimeError("the node process did not connect to the broker")
+    cpu0 = time.process_time()
+    go.set()
+    n = sent.get(timeout=scenario.duration_s + 120)
+    node.join()
     deadline = time.time() + 10
     while service.received < n and time.time() < deadline:
         time.sleep(0.01)
     time.sleep(3 * cfg.max_latency_s + T)  # the last slots fall due
     done.set()
     th.join()
+    cpu_s = time.process_time() - cpu0
     sub.close()
     until = service.until
     service.close()
@@ -216,10 +221,33 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
         float(np.percentile(delay, 50)),
         float(np.percentile(delay, 99)),
         busy[0],
+        cpu_s,
         offline_s,
         same,
         **extra,
     )
+
+
+def _node(scenario, host, port, auth, ready, go, sent) -> None:
+    """The radar node of the run, in a process of its own: the scenario's track sets
+    published at their recorded pace, each radar by its own client where ``auth`` gives
+    each an account (else one client for all); how many it published goes to ``sent``."""
+    msgs = [m for m in cached_simulate(scenario).messages if m.has_tracks]
+    if any(auth.values()):
+        pubs = {r: MqttBus(host, port, auth=a) for r, a in auth.items()}
+    else:
+        pubs = dict.fromkeys(auth, MqttBus(host, port))
+
+    def publish(topic: str, payload: bytes) -> None:
+        pubs[topic[len(RADAR_TOPIC) :]].publish(topic, payload)
+
+    kernels.warm_up()
+    ready.set()
+    go.wait()
+    n = run_node(paced(msgs), publish)
+    for p in set(pubs.values()):
+        p.close()
+    sent.put(n)
 
 
 def format_live(r: LiveLatency) -> str:
@@ -233,12 +261,14 @@ def format_live(r: LiveLatency) -> str:
         f"through {r.broker} on loopback, the service {how}:",
         "",
         "| messages | late | slots | transit p50 ms | transit p99 ms | slot out p50 ms "
-        "| slot out p99 ms | service busy s | offline fusion s | busy / offline "
-        "| live = offline | MOTA % live | MOTA % offline, true poses |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| slot out p99 ms | service busy s | service process CPU s | offline fusion s "
+        "| busy / offline | CPU / offline | live = offline | MOTA % live "
+        "| MOTA % offline, true poses |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         f"| {r.messages} | {r.late} | {r.slots} | {r.transit_p50_ms:.2f} | "
         f"{r.transit_p99_ms:.2f} | {r.slot_delay_p50_ms:.1f} | {r.slot_delay_p99_ms:.1f} | "
-        f"{r.busy_s:.3f} | {r.offline_s:.3f} | {r.busy_s / r.offline_s:.2f} | "
+        f"{r.busy_s:.3f} | {r.cpu_s:.3f} | {r.offline_s:.3f} | {r.busy_s / r.offline_s:.2f} | "
+        f"{r.cpu_s / r.offline_s:.2f} | "
         f"{'yes' if r.same_output else 'NO'} | {100 * r.mota:.1f} | {100 * r.offline_mota:.1f} |",
     ]
     if r.calibrate_s is not None:
