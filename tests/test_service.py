@@ -1672,3 +1672,28 @@ def test_the_recording_keeps_each_payload_as_it_came_and_reads_back_the_same_mes
         for f in ("track_ids", "states", "covs", "points"):
             x, y = getattr(a, f), getattr(b, f)
             assert (x is None) == (y is None) and (x is None or np.array_equal(x, y)), f
+
+
+def test_the_services_timer_wakes_when_the_next_slot_falls_due() -> None:
+    """``next_wait``: before any message the timer sleeps its longest; after one, until the
+    next slot's deadline (its end plus ``max_latency_s``) and a millisecond, and the tick
+    then puts that slot out; never longer than the longest sleep."""
+    from oracle_radar.models.pose import Pose2D
+    from oracle_radar.service.fusion import next_wait
+
+    now = [100.0]
+    cfg = FusionConfig(slot_s=0.1, max_latency_s=0.1)
+    svc = FusionService({"r1": Pose2D()}, cfg, clock=lambda: now[0])
+    assert svc.next_due is None and next_wait(svc, 0.25) == 0.25
+    svc.receive(_set("r1", 100.0), RADAR_TOPIC + "r1")
+    for _ in range(3):
+        due = svc.next_due
+        assert due == pytest.approx(svc.center.tau(svc.center.m) + 0.1)
+        wait = next_wait(svc, 0.25)
+        assert wait == pytest.approx(max(due - now[0], 0.0) + 1e-3) and wait < 0.25
+        assert next_wait(svc, 1e-4) == 1e-4
+        slots = svc.n_slots
+        now[0] += wait
+        svc.tick()
+        assert svc.n_slots == slots + 1 and svc.next_due == pytest.approx(due + 0.1)
+        assert svc.next_due > now[0]

@@ -31,7 +31,7 @@ from oracle_radar.io.recording import read_recording
 from oracle_radar.service.broker import LocalBroker
 from oracle_radar.service.bus import RADAR_TOPIC, MqttBus, parse_address
 from oracle_radar.service.calibrating import CalibratingService
-from oracle_radar.service.fusion import FusionService
+from oracle_radar.service.fusion import TICK_S, FusionService, next_wait
 from oracle_radar.service.node import paced, run_node
 from oracle_radar.sim.cache import cached_simulate
 from oracle_radar.sim.simulate import Scenario
@@ -143,8 +143,8 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
     sub.subscribe(RADAR_TOPIC + "#", lambda topic, p: timed(service.receive, p, topic))
     done = threading.Event()
 
-    def ticker() -> None:
-        while not done.wait(T / 4):
+    def ticker() -> None:  # as oracle serve's timer
+        while not done.wait(next_wait(service, TICK_S)):
             timed(service.tick)
 
     th = threading.Thread(target=ticker, daemon=True)

@@ -122,6 +122,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
     bus = _live()
     from oracle_radar.fusion import FusionConfig
     from oracle_radar.io.poses import PoseSet, read_poses
+    from oracle_radar.service.fusion import TICK_S
     from oracle_radar.service.serve import Serve, ServeSettings
 
     if (a.poses is None) == (a.calibrate is None):
@@ -233,7 +234,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.append(True))
     print(f"{serve.what} from {host}:{port}, slots of {a.slot:g} s", flush=True)
     serve.run(
-        tick_s=min(a.slot / 2, 0.05),
+        tick_s=TICK_S,
         duration_s=a.duration,
         idle_exit_s=a.idle_exit,
         stop=lambda: bool(stop),

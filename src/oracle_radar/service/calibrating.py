@@ -207,6 +207,10 @@ class CalibratingService:
         return self.fusion.t0 if self.fusion is not None else None
 
     @property
+    def next_due(self) -> float | None:
+        return self.fusion.next_due if self.fusion is not None else None
+
+    @property
     def stats(self):
         return self.fusion.center.stats if self.fusion is not None else self._stats
 

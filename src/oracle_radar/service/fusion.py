@@ -347,6 +347,13 @@ class FusionService:
         return self.center.t0
 
     @property
+    def next_due(self) -> float | None:
+        """When the next slot falls due on the service's clock (its end plus
+        ``max_latency_s``), or None before the first message."""
+        c = self.center
+        return None if c.t0 is None else c.tau(c.m) + c.config.max_latency_s
+
+    @property
     def stats(self):
         """The fusion center's counters."""
         return self.center.stats
@@ -362,6 +369,22 @@ class FusionService:
         return self.center.waits
 
 
+#: ``oracle serve``'s timer wakes at least this often (s): for the files' flushes, the pose
+#: watch and its exits, besides each slot's deadline (:func:`next_wait`)
+TICK_S = 0.25
+
+
+def next_wait(service: FusionService | CalibratingService, tick_s: float) -> float:
+    """How long a service's timer sleeps before its next tick: until its next slot falls
+    due (:attr:`FusionService.next_due`, plus a millisecond), at most ``tick_s``: a slot
+    comes out at its deadline, not up to a tick later, and the timer wakes for little
+    else."""
+    due = service.next_due
+    if due is None:
+        return tick_s
+    return min(tick_s, max(due - service.clock(), 0.0) + 1e-3)
+
+
 def run_service(
     service: FusionService | CalibratingService,
     *,
@@ -371,13 +394,14 @@ def run_service(
     stop: Callable[[], bool] = lambda: False,
     on_tick: Callable[[float], object] | None = None,
 ) -> None:
-    """Tick the service every ``tick_s`` until ``stop()``, ``duration_s`` has passed, or
+    """Tick the service when its next slot falls due, and at least every ``tick_s``
+    (:func:`next_wait`), until ``stop()``, ``duration_s`` has passed, or
     (with ``idle_exit_s``) that long after the last message (once one came); ``on_tick``
     hears the clock after each tick (e.g. :meth:`PoseWatch.poll
     <oracle_radar.service.watch.PoseWatch.poll>`)."""
     start = time.time()
     while not stop():
-        time.sleep(tick_s)
+        time.sleep(next_wait(service, tick_s))
         service.tick()
         if on_tick is not None:
             on_tick(time.time())
