@@ -14,6 +14,7 @@ import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import urllib.request
@@ -1697,3 +1698,59 @@ def test_the_services_timer_wakes_when_the_next_slot_falls_due() -> None:
         svc.tick()
         assert svc.n_slots == slots + 1 and svc.next_due == pytest.approx(due + 0.1)
         assert svc.next_due > now[0]
+
+
+def test_posted_messages_fused_at_the_ticks_give_what_receiving_each_gives() -> None:
+    """``post`` leaves each message, stamped as it came, for the next tick, which fuses
+    them as one batch: the slots, the counters and the recording are those of ``receive``
+    one message at a time, malformed, oversized, duplicate and misaddressed ones among
+    them."""
+    from oracle_radar.service.fusion import MAX_MESSAGE_BYTES
+    from oracle_radar.service.node import encode
+    from oracle_radar.sim.simulate import Scenario, simulate
+
+    sim = simulate(Scenario(setup=1, trajectory="free", n_people=2, duration_s=8, seed=3))
+    poses = sim.poses.relative_to("r1").poses
+    sets = [m for m in sim.messages if m.has_tracks]
+    arrivals = []
+    for k, m in enumerate(sets):
+        p = encode(m.replace(rx=None))
+        arrivals.append((m.rx, RADAR_TOPIC + m.radar, p))
+        if k % 17 == 0:
+            arrivals.append((m.rx + 1e-4, RADAR_TOPIC + m.radar, p))  # a duplicate
+        if k % 23 == 0:
+            arrivals.append((m.rx + 2e-4, RADAR_TOPIC + m.radar, b'{"radar": "r1", "t": '))
+        if k % 29 == 0:
+            arrivals.append((m.rx + 3e-4, RADAR_TOPIC + "r9", p))  # another radar's set
+        if k % 31 == 0:
+            arrivals.append((m.rx + 4e-4, RADAR_TOPIC + m.radar, b" " * (MAX_MESSAGE_BYTES + 1)))
+
+    def run(tmp: Path, post: bool):
+        now = [arrivals[0][0]]
+        svc = FusionService(poses, FusionConfig(slot_s=1 / 15), clock=lambda: now[0],
+                            record=tmp / f"{post}.jsonl")  # fmt: skip
+        tick = arrivals[0][0]
+        for rx, topic, p in arrivals:
+            while tick + 0.03 < rx:
+                tick += 0.03
+                now[0] = tick
+                svc.tick()
+            now[0] = rx
+            if post:
+                svc.post(p, topic)
+            else:
+                svc.receive(p, topic)
+        now[0] += 1.0
+        svc.tick()
+        svc.close()
+        return svc
+
+    with tempfile.TemporaryDirectory() as tmp:
+        a, b = run(Path(tmp), False), run(Path(tmp), True)
+        assert (Path(tmp) / "False.jsonl").read_bytes() == (Path(tmp) / "True.jsonl").read_bytes()
+    assert a.stats == b.stats and a.received == b.received == len(arrivals)
+    assert a.stats.malformed > 0 and a.stats.duplicate > 0 and a.stats.too_large > 0
+    assert a.stats.wrong_topic > 0
+    assert len(a.slots) == len(b.slots) > 100
+    for x, y in zip(a.slots, b.slots, strict=True):
+        assert x.t == y.t and np.array_equal(x.ids, y.ids) and np.array_equal(x.states, y.states)

@@ -140,7 +140,7 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
     )
     node.start()
     sub = MqttBus(host, port, auth=auth.get(fusion))
-    sub.subscribe(RADAR_TOPIC + "#", lambda topic, p: timed(service.receive, p, topic))
+    sub.subscribe(RADAR_TOPIC + "#", lambda topic, p: timed(service.post, p, topic))
     done = threading.Event()
 
     def ticker() -> None:  # as oracle serve's timer

@@ -164,9 +164,11 @@ def decode_batch(
         except _FAST_ERRORS:
             out[i] = _slow(raw, source, lines[i], drop_bad_tracks)
     tracks = [tr for _, m in fast if m.tracks is not _UNSET for tr in m.tracks]
+    bad_before = None  # (None: every track passed)
     if tracks:
         id_list, ids, states, covs, good = _track_arrays(tracks)
-        bad_before = np.concatenate([[0], np.cumsum(~good)]).tolist()
+        if not good.all():
+            bad_before = np.concatenate([[0], np.cumsum(~good)]).tolist()
     k = 0
     for i, m in fast:
         ok = bool(m.radar) and math.isfinite(m.t) and (m.rx is None or math.isfinite(m.rx))
@@ -176,7 +178,7 @@ def decode_batch(
             if j > k:
                 ok = (
                     ok
-                    and bad_before[j] == bad_before[k]
+                    and (bad_before is None or bad_before[j] == bad_before[k])
                     and (j - k == 1 or len(set(id_list[k:j])) == j - k)
                 )
                 if ok:

@@ -106,6 +106,10 @@ class CalibratingService:
                 self._calibrate()
             return True
 
+    def post(self, payload: bytes, source: str = "mqtt") -> None:
+        """:meth:`FusionService.post`'s counterpart: here, :meth:`receive` at once."""
+        self.receive(payload, source)
+
     def _calibrate(self) -> None:
         """Start a calibration of the messages kept so far, on a thread of its own: messages
         go on being kept (stamped as they arrive) while it runs."""

@@ -26,7 +26,7 @@ import msgspec
 import numpy as np
 
 from oracle_radar.fusion import FusionCenter, FusionConfig, SlotOutput
-from oracle_radar.io.decode import decode_message
+from oracle_radar.io.decode import decode_batch, decode_message
 from oracle_radar.io.durable import FusedWriter, LineWriter
 from oracle_radar.io.errors import FormatError
 from oracle_radar.io.poses import PoseChange
@@ -71,30 +71,40 @@ def _too_large(payload: bytes, stats) -> bool:
     return False
 
 
-def _parsed(payload: bytes, rx: float, source: str, stats) -> tuple[RadarMessage, bool] | None:
+def _parsed(
+    payload: bytes, rx: float, source: str, stats, decoded=None
+) -> tuple[RadarMessage, bool] | None:
     """A radar message stamped ``rx``, and whether the payload holds exactly that message
     but its ``rx`` (:func:`_record_line`); or None (counted in ``stats``: malformed, or too
-    large, :data:`MAX_MESSAGE_BYTES`, :data:`MAX_TRACKS`, :data:`MAX_POINTS`)."""
+    large, :data:`MAX_MESSAGE_BYTES`, :data:`MAX_TRACKS`, :data:`MAX_POINTS`).
+    ``decoded``: what :func:`~oracle_radar.io.decode.decode_batch` made of the payload,
+    where it was decoded with others."""
     if _too_large(payload, stats):
         return None
-    try:
-        msg = decode_message(payload, source=source, drop_bad_tracks=True)
-    except FormatError:
+    if decoded is None:
+        try:
+            decoded = decode_message(payload, source=source, drop_bad_tracks=True)
+        except FormatError as err:
+            decoded = err
+    if isinstance(decoded, FormatError):
         stats.messages += 1
         stats.malformed += 1
         return None
+    msg = decoded
     tracks = msg.n_tracks + int(msg.extra.get("dropped_tracks", 0))
     if tracks > MAX_TRACKS or (msg.points is not None and len(msg.points) > MAX_POINTS):
         stats.messages += 1
         stats.too_large += 1
         return None
     # nothing dropped or kept aside, no rx of its own, one line
-    whole = msg.rx is None and not msg.extra and not any(c in payload for c in _NOT_AS_IS)
+    whole = (
+        msg.rx is None
+        and not msg.extra
+        and b"\n" not in payload
+        and b"\r" not in payload
+        and b'"rx"' not in payload
+    )
     return msg.stamped(rx), whole
-
-
-#: a payload holding one of these is recorded re-encoded, not as it came
-_NOT_AS_IS = (b"\n", b"\r", b'"rx"')
 
 
 def _record_line(payload: bytes, msg: RadarMessage, whole: bool) -> str:
@@ -155,6 +165,9 @@ class RadarStatus:
                 }
         return out
 
+
+#: :meth:`FusionService.post` fuses its messages at once when this many wait for a tick
+MAX_INBOX = 1024
 
 #: A radar sends at most this many track sets per second (TI radars run at up to 30 frames
 #: per second, HLK-LD2450s at 10): sets closer in time than its inverse are a flood.
@@ -223,13 +236,17 @@ class Admission:
         return None
 
 
-def _arrive(svc, payload: bytes, source: str, stats) -> RadarMessage | None:
-    """A message's arrival at a service (under its lock): stamped, counted, let in or
-    dropped (:class:`Admission`), recorded."""
-    got = _parsed(payload, svc.clock(), source, stats)
+def _arrive(
+    svc, payload: bytes, source: str, stats, rx: float | None = None, decoded=None
+) -> RadarMessage | None:
+    """A message's arrival at a service (under its lock): stamped (now, or ``rx`` where it
+    was stamped as it came and fused later), counted, let in or dropped
+    (:class:`Admission`), recorded. ``decoded``: as :func:`_parsed`'s."""
+    rx = svc.clock() if rx is None else rx
+    got = _parsed(payload, rx, source, stats, decoded)
     msg, whole = got if got is not None else (None, False)
     svc.received += 1
-    svc.last_rx = svc.clock() if msg is None else msg.rx
+    svc.last_rx = rx
     if msg is not None:
         why = svc.admission.reason(msg, source)
         if why is not None:
@@ -279,6 +296,8 @@ class FusionService:
         self.last_rx: float | None = None
         self.radar_status = RadarStatus()
         self._lock = threading.Lock()
+        self._inbox: list[tuple[bytes, str, float]] = []  # posted, not yet fused
+        self._inbox_lock = threading.Lock()
         self._record = LineWriter(record) if record else None
         self._output = FusedWriter(output) if output else None
         self._pose_log = None if pose_log is None else open(pose_log, "w", encoding="utf-8")
@@ -309,11 +328,43 @@ class FusionService:
                 self.on_slot(s)
 
     def receive(self, payload: bytes, source: str = "mqtt") -> bool:
-        """One message off the bus; whether the center accepted it (every rejection is
-        counted in ``center.stats``)."""
+        """One message off the bus, fused now (after those :meth:`post` left for the next
+        tick); whether the center accepted it (every rejection is counted in
+        ``center.stats``)."""
         with self._lock:
+            self._drain()
             msg = _arrive(self, payload, source, self.center.stats)
             return msg is not None and self._feed(msg)
+
+    def post(self, payload: bytes, source: str = "mqtt") -> None:
+        """One message off the bus, stamped now and fused at the next :meth:`tick` with
+        the others that came since, in the order they came (decoded as one batch: a
+        fraction of the time each). The fusion is the same as with :meth:`receive` one
+        at a time: a slot is fused only at a tick or a message's arrival, and a tick first
+        fuses every message stamped before its clock."""
+        with self._inbox_lock:
+            self._inbox.append((payload, source, self.clock()))
+            full = len(self._inbox) >= MAX_INBOX
+        if full:
+            with self._lock:
+                self._drain()
+
+    def _drain(self) -> float:
+        """Fuse the messages :meth:`post` left (under the service's lock), and return the
+        clock read when they were taken: every message stamped before it was among them."""
+        with self._inbox_lock:
+            now = self.clock()
+            inbox, self._inbox = self._inbox, []
+        if not inbox:
+            return now
+        small = [k for k, (p, _, _) in enumerate(inbox) if len(p) <= MAX_MESSAGE_BYTES]
+        got = decode_batch([inbox[k][0] for k in small], drop_bad_tracks=True)
+        decoded = dict(zip(small, got, strict=True))
+        for k, (payload, source, rx) in enumerate(inbox):
+            msg = _arrive(self, payload, source, self.center.stats, rx, decoded.get(k))
+            if msg is not None:
+                self._feed(msg)
+        return now
 
     def _feed(self, msg: RadarMessage) -> bool:
         """Slots due by the message's arrival first, then the message (as offline)."""
@@ -321,9 +372,10 @@ class FusionService:
         return self.center.push(msg)
 
     def tick(self) -> None:
-        """Process every slot whose deadline has passed on the service's clock."""
+        """Fuse the messages posted since the last tick, then process every slot whose
+        deadline has passed on the service's clock."""
         with self._lock:
-            self._emit(self.center.step(self.clock()))
+            self._emit(self.center.step(self._drain()))
             for f in (self._record, self._output):
                 if f is not None:
                     f.tick()
@@ -332,6 +384,7 @@ class FusionService:
         """The end of the run: process the slots still buffered, close the recording and
         the output."""
         with self._lock:
+            self._drain()
             self._emit(self.center.flush())
             for f in (self._record, self._output):
                 if f is not None:

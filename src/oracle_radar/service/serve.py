@@ -115,7 +115,7 @@ class Serve:
         if self.area is not None:  # one area of a building: the map publishes the zones
             for r in self.area.radars:
                 self.client.subscribe(
-                    bus.RADAR_TOPIC + r, lambda topic, payload: self.service.receive(payload, topic)
+                    bus.RADAR_TOPIC + r, lambda topic, payload: self.service.post(payload, topic)
                 )
             return
         if self.site is not None:
@@ -126,7 +126,7 @@ class Serve:
                 self.client.publish(zm.zone_topic(self.site.name, zone), body, retain=True)
             self.client.publish(zm.status_topic(self.site.name), b"online", retain=True)
         self.client.subscribe(
-            bus.RADAR_TOPIC + "#", lambda topic, payload: self.service.receive(payload, topic)
+            bus.RADAR_TOPIC + "#", lambda topic, payload: self.service.post(payload, topic)
         )
 
     def run(self, *, tick_s: float, duration_s=None, idle_exit_s=None, stop=lambda: False):
