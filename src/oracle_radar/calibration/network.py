@@ -75,9 +75,9 @@ def solve_network(
     taken because it agrees with the others (three people in file, sequence 100130 of the
     tune split: r1-r3 shifted by two people along the file and r1-r2's runner-up the same
     shift closed a cycle with r2-r3). Nor does a cycle through other edges ambiguous by
-    the same shift along the file between radars that face each other (:func:`_same_shift`):
-    the look-alike moves every radar beyond them alike (setup 3's in-line walk, sequence
-    101330 of the tune split: r1-r2 and r3-r2 both 1.1 m off, closing a cycle with r1-r3)."""
+    the same shift, each along the line between its own radars (:func:`_same_shift`): the
+    look-alike moves every radar beyond them alike (setup 3's in-line walk, sequence 101330
+    of the tune split: r1-r2 and r3-r2 both 1.1 m off, closing a cycle with r1-r3)."""
     ok = [e for e in edges if e.ok and e.pose is not None and e.cov is not None]
     dropped: list[PairResult] = []
     if robust:
