@@ -163,19 +163,17 @@ def _same_shift(e: PairResult, f: PairResult, X: dict[str, Pose2D]) -> bool:
     de, df = e.info.get("lookalike_shift"), f.info.get("lookalike_shift")
     if de is None or df is None or e.reference not in X or f.reference not in X:
         return False
-    if not (_along_line(e) and _along_line(f)):
+    # each along the line between its own radars: a file walked from one towards the other
+    if not (_parallel(np.asarray(de), e.pose.t) and _parallel(np.asarray(df), f.pose.t)):
         return False
-    we, wf = X[e.reference].R @ np.asarray(de), X[f.reference].R @ np.asarray(df)
-    n = float(np.hypot(*we) * np.hypot(*wf))
-    return n > 0 and abs(float(we @ wf)) >= np.cos(np.radians(SAME_SHIFT_DEG)) * n
+    return _parallel(X[e.reference].R @ np.asarray(de), X[f.reference].R @ np.asarray(df))
 
 
-def _along_line(e: PairResult) -> bool:
-    """Whether ``e``'s look-alike shift lies within :data:`SAME_SHIFT_DEG` of the line
-    between its two radars (a file walked from one of them towards the other)."""
-    d, t = np.asarray(e.info["lookalike_shift"]), e.pose.t
-    n = float(np.hypot(*d) * np.hypot(*t))
-    return n > 0 and abs(float(d @ t)) >= np.cos(np.radians(SAME_SHIFT_DEG)) * n
+def _parallel(u: np.ndarray, v: np.ndarray) -> bool:
+    """Whether the 2-D vectors ``u`` and ``v`` lie along one line within
+    :data:`SAME_SHIFT_DEG` (either way; False for a zero vector)."""
+    n = float(np.hypot(*u) * np.hypot(*v))
+    return n > 0 and abs(float(u @ v)) >= np.cos(np.radians(SAME_SHIFT_DEG)) * n
 
 
 #: two look-alike shifts within this angle (deg) of one line are one ambiguity
