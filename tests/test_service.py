@@ -1599,6 +1599,9 @@ def test_bench_live_through_a_broker_with_accounts_acl_and_tls() -> None:
     r = live_latency(lab_scenario(4.0), secure=True)
     assert "accounts, an ACL and TLS" in r.broker
     assert r.same_output and r.messages > 200 and r.slots > 40
+    # the same messages replayed in process gave the same slots (else it raises), and
+    # the service's own CPU time is part of its process's
+    assert 0 < r.busy_cpu_s < r.cpu_s and r.paced_cpu_s > 0 and r.burst_cpu_s > 0
 
 
 def test_bench_view_probes_a_page_that_keeps_up() -> None:

@@ -6,10 +6,13 @@ Measured: each message's transit from the node's publish to the service's receiv
 node sends a message when the recording says it arrived, stamped with the time it was
 recorded; the service stamps ``rx`` on the same clock; the recording's own network delay
 is taken off); how late each fused slot comes out after its deadline ``tau_m +
-max_latency_s``; the service's busy time (inside ``receive`` and ``tick``) and its
-process's CPU time over the run (every thread: the MQTT client's network loop, the
-ticks) against the offline fusion of the recording it made, timed in the same process
-(the baseline), whose output must equal the live output; the live output's MOTA against
+max_latency_s``; the service's busy time (inside ``post`` and ``tick``, wall and its
+threads' CPU time) and its process's CPU time over the run (every thread: the MQTT
+client's network loop, the ticks) against the offline fusion of the recording it made,
+timed in the same process (the baseline), whose output must equal the live output; the
+same messages posted and ticked in one thread without the broker, at the live pace and
+back to back (what the broker and threads cost, and what doing the work in bursts of a
+millisecond costs against doing it at once); the live output's MOTA against
 the truth, beside the offline fusion of the simulated recording with true poses; with
 ``calibrate_s``, the errors of the poses the service found itself.
 """
@@ -54,6 +57,12 @@ class LiveLatency:
     cpu_s: float  # the service process's CPU time from the first publish to the last slot
     offline_s: float  # fuse_messages of the service's recording, same process
     same_output: bool
+    # the service's own CPU time in post() and tick() (its threads' time, not waits)
+    busy_cpu_s: float = float("nan")
+    # the recording posted and ticked in this thread, no broker: at the live pace (each
+    # message at its arrival, each tick when due) and back to back (``_in_process``)
+    paced_cpu_s: float = float("nan")
+    burst_cpu_s: float = float("nan")
     mota: float = float("nan")  # of the live output against the truth
     offline_mota: float = float("nan")  # of oracle fuse of the recording, true poses
     calibrate_s: float | None = None  # the service calibrated itself from this much
@@ -101,7 +110,7 @@ def live_latency(
     T = 1.0 / scenario.radar.frame_rate_hz
     cfg = FusionConfig(slot_s=T)
     emitted: list[tuple[float, float]] = []  # (slot time, wall time when it came out)
-    busy = [0.0]
+    busy = [0.0, 0.0]  # wall and thread CPU time in post() and tick()
     names = [site.name for site in sim.sites]
     with tempfile.TemporaryDirectory() as tmp:
         if secure:
@@ -128,9 +137,10 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
         )
 
     def timed(f, *args):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         f(*args)
         busy[0] += time.perf_counter() - t
+        busy[1] += time.thread_time() - c
 
     host, port = parse_address(broker.address)
     ctx = multiprocessing.get_context("spawn")
@@ -173,10 +183,7 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
         [m for m in got if m.radar in used], used, cfg, t0=service.t0, until=until
     )
     offline_s = time.perf_counter() - t
-    same = len(offline) == len(service.slots) and all(
-        a.t == b.t and np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
-        for a, b in zip(offline, service.slots, strict=True)
-    )
+    same = _same_slots(offline, service.slots)
     # the replay keeps the recording's own network delay (rx - t, simulated): take it off
     sim_delay = {(m.radar, m.frame): m.rx - m.t for m in msgs}
     transit = np.array([m.rx - m.t - sim_delay[(m.radar, m.frame)] for m in got]) * 1e3
@@ -192,7 +199,10 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
     mota = score_in_world(sim, tab, ref).mota
     base, _ = fuse_messages(msgs, poses, cfg)
     offline_mota = score_in_world(sim, slots_to_table(base), ref).mota
-    extra = {"mota": mota, "offline_mota": offline_mota}
+    extra = {"mota": mota, "offline_mota": offline_mota, "busy_cpu_s": busy[1]}
+    if calibrate_s is None:  # the same work without the broker, paced and in a burst
+        extra["paced_cpu_s"] = _in_process(got, poses, cfg, tmp, service, paced=True)
+        extra["burst_cpu_s"] = _in_process(got, poses, cfg, tmp, service, paced=False)
     if calibrate_s is not None:
         found = service.poses_.poses
         err = [
@@ -225,6 +235,56 @@ def _run(scenario, sim, msgs, poses, truth_poses, cfg, T, calibrate_s, ref, tmp,
         offline_s,
         same,
         **extra,
+    )
+
+
+def _in_process(got, poses, cfg, tmp: Path, live, *, paced: bool) -> float:
+    """The thread CPU time a :class:`FusionService` spends in ``post`` and ``tick`` on the
+    messages of its live run ``got``, posted in this thread on a clock of their arrival
+    times with no broker: each message at its arrival, each tick when the live timer would
+    wake (:func:`next_wait`). ``paced`` sleeps between them as the live run did; else they
+    run back to back. The difference is what work in bursts of a millisecond every
+    slot costs against the same work done at once (caches and a CPU gone cold between).
+    It runs to the live service ``live``'s last clock, and raises where its slots are not
+    the live run's: then it did other work."""
+    from oracle_radar.service.node import encode
+
+    todo = sorted(((m.rx, RADAR_TOPIC + m.radar, encode(m.replace(rx=None))) for m in got),
+                  key=lambda p: p[0])  # fmt: skip
+    now = [todo[0][0]]
+    svc = FusionService(poses, cfg, clock=lambda: now[0], record=tmp / f"replay-{paced}.jsonl")
+    start_wall, start = time.perf_counter(), now[0]
+    cpu = 0.0
+
+    def at(when: float, f, *args) -> None:
+        nonlocal cpu
+        now[0] = when
+        if paced and (d := start_wall + (when - start) - time.perf_counter()) > 0:
+            time.sleep(d)
+        c = time.thread_time()
+        f(*args)
+        cpu += time.thread_time() - c
+
+    tick_at = now[0] + next_wait(svc, TICK_S)
+    for when, topic, payload in todo:
+        while tick_at <= when:
+            at(tick_at, svc.tick)
+            tick_at = now[0] + next_wait(svc, TICK_S)
+        at(when, svc.post, payload, topic)
+    while tick_at < live.until:
+        at(tick_at, svc.tick)
+        tick_at = now[0] + next_wait(svc, TICK_S)
+    at(live.until, svc.tick)
+    svc.close()
+    if not _same_slots(svc.slots, live.slots):
+        raise RuntimeError("the in-process replay did not give the live run's slots")
+    return cpu
+
+
+def _same_slots(a, b) -> bool:
+    return len(a) == len(b) and all(
+        x.t == y.t and np.array_equal(x.ids, y.ids) and np.array_equal(x.states, y.states)
+        for x, y in zip(a, b, strict=True)
     )
 
 
@@ -271,6 +331,22 @@ def format_live(r: LiveLatency) -> str:
         f"{r.cpu_s / r.offline_s:.2f} | "
         f"{'yes' if r.same_output else 'NO'} | {100 * r.mota:.1f} | {100 * r.offline_mota:.1f} |",
     ]
+    if r.paced_cpu_s == r.paced_cpu_s:  # not NaN: the in-process replays ran
+        off = r.offline_s
+        lines += [
+            "",
+            "The service's CPU time in post() and tick() (its threads' own time, not "
+            "waits), against the same messages posted and ticked in one thread with no "
+            "broker, at the live pace and back to back, and against the offline fusion "
+            "(x: its multiple):",
+            "",
+            "| live, through the broker | no broker, live pace | no broker, back to back "
+            "| offline fusion |",
+            "|---|---|---|---|",
+            f"| {r.busy_cpu_s:.3f} s ({r.busy_cpu_s / off:.1f}x) | {r.paced_cpu_s:.3f} s "
+            f"({r.paced_cpu_s / off:.1f}x) | {r.burst_cpu_s:.3f} s ({r.burst_cpu_s / off:.1f}x) "
+            f"| {off:.3f} s (1x) |",
+        ]
     if r.calibrate_s is not None:
         lines += [
             "",
