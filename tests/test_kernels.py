@@ -712,3 +712,50 @@ def test_warm_up_compiles_every_kernel_for_the_types_a_fusion_run_uses() -> None
     assert after == compiled, {
         k: (compiled[k], after[k]) for k in compiled if after[k] != compiled[k]
     }
+
+
+def test_kernels_compiled_in_another_process_load_from_the_cache_here(tmp_path) -> None:
+    """compile_in_background on an empty cache: its process leaves a group's kernels in
+    Numba's disk cache, and a process of its own then loads every one of them from there
+    (cache hits, no compiling), and finds none of them uncached."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    start = (
+        "from oracle_radar.fusion import kernels\n"
+        "assert kernels.uncached()\n"
+        "assert kernels.compile_in_background(workers=1, groups=[0])\n"
+        "assert not kernels.compile_in_background()  # begun already\n"
+        "assert kernels._compiling[0].wait() == 0\n"
+    )
+    subprocess.run([sys.executable, "-c", start], env=env, check=True, timeout=300)
+    check = (
+        "from oracle_radar.fusion import kernels\n"
+        "from numba.core.registry import CPUDispatcher\n"
+        "kernels._warm_covariances()\n"
+        "used = [f for f in kernels._kernels() if f.signatures]\n"
+        "assert len(used) >= 8, len(used)\n"
+        "missed = {f.py_func.__qualname__ for f in used if f.stats.cache_misses}\n"
+        "assert not missed, missed\n"
+        "assert all(f.stats.cache_hits for f in used)\n"
+        "names = {f.py_func.__qualname__ for f in used}\n"
+        "assert not names & set(kernels.uncached()), names & set(kernels.uncached())\n"
+    )
+    subprocess.run([sys.executable, "-c", check], env=env, check=True, timeout=300)
+
+
+def test_warm_up_compiles_here_and_warns_where_a_compiling_process_failed() -> None:
+    """A compiling process that fails leaves its kernels uncached: warm_up says so and
+    compiles (here: loads) them itself, and every kernel works after it."""
+    import subprocess
+    import sys
+
+    fusion_kernels._compiling.append(
+        subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
+    )
+    with pytest.warns(RuntimeWarning, match="failed; compiling them here"):
+        fusion_kernels.warm_up.__wrapped__()
+    assert not fusion_kernels._compiling
+    assert fusion_kernels.inv_sym(np.eye(4)[None])[0, 0, 0] == 1.0

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from oracle_radar.calibration import Calibrator
-from oracle_radar.fusion import fuse_messages, slots_to_table
+from oracle_radar.fusion import fuse_messages, kernels, slots_to_table
 from oracle_radar.io.tables import TrackTable
 from oracle_radar.metrics.calibration import pose_errors
 from oracle_radar.metrics.clear import clear_mot, evaluate_tables, frames_from_messages
@@ -56,6 +56,9 @@ def run_demo(
     ``summary.json`` into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    # on the first run in an environment the fusion's kernels compile in other processes
+    # while this one simulates, tracks and calibrates
+    kernels.compile_in_background()
     sim = simulate(
         Scenario(setup=1, trajectory="free", n_people=n_people, duration_s=duration_s, seed=seed)
     )

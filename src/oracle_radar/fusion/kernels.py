@@ -7,7 +7,12 @@ arithmetic in its order (``tests/test_kernels.py``, ``oracle bench digest``)."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import warnings
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -290,15 +295,15 @@ def manage_tracks(hits, hit, age, confirmed, confirm_m, confirm_n, keep_m, keep_
     return h, a, newly, dead
 
 
-@cache
-def warm_up() -> None:
-    """Compile (in a fresh environment) or load from the disk cache every kernel now, once
-    per process, so that the first fusion slot does not pay for it (a live service would
-    otherwise be late with its first slots)."""
+def _samples():
+    """Small inputs of the kernels' dtypes and layouts, as a fusion run passes them."""
     C = np.tile(np.eye(4), (2, 1, 1))
-    x = np.zeros((2, 4))
-    dt = np.ones(2)
     which = np.zeros(2, dtype=np.int64)
+    return C, np.zeros((2, 4)), np.ones(2), which, np.zeros(2, dtype=np.int64), which >= 0
+
+
+def _warm_covariances() -> None:
+    C, x, dt, which, tid, _ = _samples()
     inv_sym(C)
     needs_repair(C, 50.0, True, 1e-9)
     needs_repair(C, -1.0, False, 1e-9)
@@ -310,35 +315,45 @@ def warm_up() -> None:
     to_frame_and_predict(x, C, C[:1].copy(), x[:1].copy(), which, dt, 0.5)
     scatter_add(C.copy(), x.copy(), which, C, x)
     matvec(C, x)
+    sensor_tracks(
+        x, C, tid, which, dt, tid + 1, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
+    )
+
+
+def _warm_fusion() -> None:
+    C, x, dt, which, tid, f2 = _samples()
     same = np.ones(2, dtype=np.bool_)
     fuse_information(x, C, x, C, which, x, C, same, x, C, which, 50.0, True, 1e-9)
     fuse_information(x, C, x[:0], C[:0], which, x, C, same, x, C, which, -1.0, False, 1e-9)
-    tid = np.zeros(2, dtype=np.int64)
-    f2 = which >= 0
     for ax, c_max in ((x, 50.0), (x[:0], -1.0)):  # with and without association filters
         m = (x.copy(), C.copy(), dt.copy(), tid.copy(), dt.copy(), dt.copy(), tid.copy())
         fuse_and_remember(
             x, C, ax, C[: len(ax)], tid, which, which, x, C, dt, tid, which, f2, f2, *m,
             0.5, c_max, c_max > 0, 1e-9,
         )  # fmt: skip
-    sensor_tracks(
-        x, C, tid, which, dt, tid + 1, C[:1].copy(), x[:1].copy(), 0.5, 1e4, 1e-9, 50.0, True, 1e-9
-    )
+    mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
+    previous_associations(which, which, which, dt, which, 0.5, 0.1)
+    predict_tracks(x, C, x, C, x, C, dt, 0.1, 0.5, 0.5)
+    manage_tracks(np.zeros(2, dtype=np.uint64), which >= 0, which, which >= 0, 1, 1, 1, 10)
+
+
+def _warm_association() -> None:
+    C, x, _, which, tid, _ = _samples()
     close_pairs(x[:, :2].copy(), tid.reshape(2, 1).copy(), 0, 0.35)
     D = gated_costs(x, C, x, C, 80.0)
     gated_assign(D, 80.0)
     assign_per_radar(D, np.zeros((2, 1), dtype=np.bool_), which, 80.0)
+    gnn_assign(x, C, x, C, which, 1, 80.0)
+
+
+def _warm_report() -> None:
+    C, x, dt, which, tid, _ = _samples()
     sh = shared_cells(
         x[:, :2].copy(), which >= 0, tid.reshape(2, 1).copy(), 0, True, 0.25, x[:0, :3].copy()
     )
     outside_by(np.ones((3, 3)), sh[2])
     convex_hull(np.eye(3)[:, :2].copy())
     cells_outside(x[:, :2].copy(), 0.25, x[:0, :3].copy())
-    mn_decide(np.zeros(2, dtype=np.uint64), which, which >= 0, 2, 3, 1, 10)
-    previous_associations(which, which, which, dt, which, 0.5, 0.1)
-    gnn_assign(x, C, x, C, which, 1, 80.0)
-    predict_tracks(x, C, x, C, x, C, dt, 0.1, 0.5, 0.5)
-    manage_tracks(np.zeros(2, dtype=np.uint64), which >= 0, which, which >= 0, 1, 1, 1, 10)
     report_mask(
         which >= 0, tid.reshape(2, 1).copy(), which, x[:, :2].copy(), 3, 0.1, 1.0, 0, 0.35, True
     )
@@ -346,3 +361,105 @@ def warm_up() -> None:
     nearest_in_time(dt, dt, 0.1)
     mirror_pairs(x, C, which, which, np.ones((2, 1), dtype=np.bool_), x[:1, :2].copy(),
                  0.6, 6.0, 0.4, 15.0, 9.21)  # fmt: skip
+
+
+#: Every kernel a fusion run calls, in groups compiled by parallel processes on the first
+#: run in an environment, and how long each takes to compile alone (s, with an empty cache
+#: on the 2-core machine of docs/results.md): the processes take them longest first, each
+#: the next one into the process with the least so far.
+_GROUPS = (_warm_covariances, _warm_fusion, _warm_association, _warm_report)
+_COMPILE_S = (9.7, 15.0, 11.6, 16.1)
+
+#: The processes compiling groups into the disk cache (:func:`compile_in_background`).
+_compiling: list[subprocess.Popen] = []
+
+
+def _compile_groups(groups: list[int]) -> None:
+    """What a compiling process runs: its groups, which Numba writes to its disk cache."""
+    for g in groups:
+        _GROUPS[g]()
+
+
+def _kernels():
+    """Every compiled function of the modules whose kernels :data:`_GROUPS` call."""
+    from numba.core.registry import CPUDispatcher
+
+    from oracle_radar.association import kernels as association
+    from oracle_radar.calibration import kernels as calibration
+    from oracle_radar.filters import linalg
+    from oracle_radar.fusion import report_kernels
+
+    for mod in (linalg, association, calibration, report_kernels, sys.modules[__name__]):
+        yield from (f for f in vars(mod).values() if isinstance(f, CPUDispatcher))
+
+
+def uncached() -> list[str]:
+    """The kernels that have no index in Numba's disk cache yet: every one on the first run
+    in an environment (none once they are cached; one whose source changed since still has
+    its old index, and is compiled where it is called)."""
+    out = []
+    for f in _kernels():
+        index = getattr(
+            getattr(getattr(f, "_cache", None), "_cache_file", None), "_index_path", None
+        )
+        if index is None:  # a Numba whose cache keeps its index elsewhere: say nothing
+            return []
+        if not os.path.exists(index):
+            out.append(f.py_func.__qualname__)
+    return out
+
+
+def compile_in_background(workers: int | None = None, groups: list[int] | None = None) -> bool:
+    """On the first run in an environment (:func:`uncached`), start compiling the kernels
+    into Numba's disk cache in ``workers`` other processes (by default one per core, at most
+    one per group of :data:`_GROUPS`) and return True: the caller goes on with other work
+    (``oracle demo`` simulates meanwhile), and :func:`warm_up` waits for them, then loads
+    every kernel from the cache. Returns False, starting nothing, where every kernel is
+    cached already, compiling has begun, or this process has warmed up. ``groups``: only
+    these of :data:`_GROUPS` (all by default)."""
+    if _compiling or warm_up.cache_info().currsize or not uncached():
+        return False
+    todo = list(range(len(_GROUPS))) if groups is None else list(groups)
+    n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    # where this process's oracle_radar lies, for a process that would not find it (an
+    # interpreter started without this one's path); last, so as to shadow nothing
+    src = str(Path(__file__).resolve().parents[2])
+    shares: list[list[int]] = [[] for _ in range(n)]
+    for g in sorted(todo, key=lambda g: -_COMPILE_S[g]):
+        min(shares, key=lambda share: sum(_COMPILE_S[i] for i in share)).append(g)
+    for share in shares:
+        code = (
+            f"import sys; sys.path.append({src!r}); "
+            f"from oracle_radar.fusion import kernels; kernels._compile_groups({share})"
+        )
+        _compiling.append(
+            subprocess.Popen(
+                [sys.executable, "-c", code],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+    return True
+
+
+@cache
+def warm_up() -> None:
+    """Compile (in a fresh environment) or load from the disk cache every kernel now, once
+    per process, so that the first fusion slot does not pay for it (a live service would
+    otherwise be late with its first slots). On the first run in an environment the
+    groups compile in parallel processes (:func:`compile_in_background`), and this one
+    waits for them; what they did not leave in the cache (a process that failed) is
+    compiled here, with a warning."""
+    compile_in_background()
+    failed = [p.args for p in _compiling if p.wait() != 0]
+    _compiling.clear()
+    if failed:
+        warnings.warn(
+            f"compiling the kernels in {len(failed)} other process(es) failed; compiling "
+            "them here instead",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    for group in _GROUPS:
+        group()
