@@ -381,22 +381,18 @@ def _compile_groups(groups: list[int]) -> None:
 
 
 def _kernels():
-    """Every compiled function of the modules whose kernels :data:`_GROUPS` call."""
+    """The compiled functions that the groups of :data:`_GROUPS` call (those they call in
+    turn are compiled with them)."""
     from numba.core.registry import CPUDispatcher
 
-    from oracle_radar.association import kernels as association
-    from oracle_radar.calibration import kernels as calibration
-    from oracle_radar.filters import linalg
-    from oracle_radar.fusion import report_kernels
-
-    for mod in (linalg, association, calibration, report_kernels, sys.modules[__name__]):
-        yield from (f for f in vars(mod).values() if isinstance(f, CPUDispatcher))
+    names = dict.fromkeys(n for group in _GROUPS for n in group.__code__.co_names)
+    return [f for n in names if isinstance(f := globals().get(n), CPUDispatcher)]
 
 
 def uncached() -> list[str]:
-    """The kernels that have no index in Numba's disk cache yet: every one on the first run
-    in an environment (none once they are cached; one whose source changed since still has
-    its old index, and is compiled where it is called)."""
+    """The kernels the groups call that have no index in Numba's disk cache yet: every one
+    on the first run in an environment (none once they are cached; one whose source changed
+    since still has its old index, and is compiled where it is called)."""
     out = []
     for f in _kernels():
         index = getattr(
