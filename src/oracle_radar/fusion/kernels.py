@@ -448,11 +448,11 @@ def warm_up() -> None:
     waits for them; what they did not leave in the cache (a process that failed) is
     compiled here, with a warning."""
     compile_in_background()
-    failed = [p.args for p in _compiling if p.wait() != 0]
+    failed = sum(p.wait() != 0 for p in _compiling)
     _compiling.clear()
     if failed:
         warnings.warn(
-            f"compiling the kernels in {len(failed)} other process(es) failed; compiling "
+            f"compiling the kernels in {failed} other process(es) failed; compiling "
             "them here instead",
             RuntimeWarning,
             stacklevel=2,
