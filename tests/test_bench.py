@@ -522,7 +522,7 @@ def test_misses_by_what_the_slot_held_near_the_person() -> None:
         assert np.array_equal(a.ids, b.ids) and np.array_equal(a.states, b.states)
         _, _, fate = center.slots[a.t]
         ids = center.ids[a.t]
-        assert set(ids[[f == "" for f in fate]].tolist()) == set(a.ids.tolist())
+        assert set(ids[[f == "" for f in fate]].tolist()) == set(center.reported_ids[a.t].tolist())
         held.update(fate)
     assert held == {"", "Unfed", "Newcomers", "MirrorImages", "SharedArea"}
     causes = _misses_one(sc)

@@ -1273,3 +1273,81 @@ def _lane_errors_x(slots, lanes) -> np.ndarray:
             for s in slots
         ]
     )
+
+
+def _reported_ids(msgs, **cfg):
+    poses = {m.radar: Pose2D() for m in msgs}
+    slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **cfg))
+    return [s.ids.tolist() for s in slots], center
+
+
+def test_a_person_whose_track_ended_is_reported_again_under_their_id() -> None:
+    """Radar a loses its person for 24 frames (1.6 s, longer than the 0.7 s after which the
+    center ends a track no radar feeds) and finds them again as a new track where they have
+    walked to (1.3 m on). The center starts a second central track; it is reported under
+    the first one's id (``stitch_s``), and under its own without the rule. A new track 5 m
+    to the side, further than the person could have walked (1 m + 1.5 m/s), keeps its own."""
+    back = _walkers({"a": [(1, 0.0, 0, 20), (2, 0.0, 45, 79)]}, n_slots=80)
+    ids, center = _reported_ids(back)
+    shown = {i for s in ids for i in s}
+    assert center.stats.started == 2 and center.stats.stitched == 1
+    assert len(shown) == 1 and ids[50] == ids[5]
+    ids, center = _reported_ids(back, stitch_s=None)
+    assert center.stats.started == 2 and center.stats.stitched == 0
+    assert len({i for s in ids for i in s}) == 2
+    far = _walkers({"a": [(1, 0.0, 0, 20), (2, 5.0, 45, 79)]}, n_slots=80)
+    ids, center = _reported_ids(far)
+    assert center.stats.stitched == 0 and len({i for s in ids for i in s}) == 2
+    # longer gone than stitch_s: a new id
+    ids, center = _reported_ids(back, stitch_s=1.0)
+    assert center.stats.stitched == 0 and len({i for s in ids for i in s}) == 2
+
+
+def test_two_people_lost_at_once_take_their_own_ids_back_nearest_first() -> None:
+    """Two people 2 m apart, both lost by radar a for 1.6 s and found again as new tracks:
+    each new track is reported under the id of the person nearest to it, not crossed."""
+    msgs = _walkers(
+        {"a": [(1, 0.0, 0, 20), (2, 2.0, 0, 20), (8, 2.0, 45, 79), (9, 0.0, 45, 79)]},
+        n_slots=80,
+    )
+    slots, center = fuse_messages(msgs, {"a": Pose2D()}, FusionConfig(slot_s=T))
+    assert center.stats.started == 4 and center.stats.stitched == 2
+
+    def by_y(slot):
+        return dict(zip(np.round(slot.states[:, 1]).tolist(), slot.ids.tolist(), strict=True))
+
+    assert by_y(slots[5]) == by_y(slots[60]) and len(by_y(slots[60])) == 2
+
+
+def test_a_track_held_back_keeps_its_id_unless_stitch_hidden_gives_it_away() -> None:
+    """The ids rule alone (:class:`Stitch`) on four slots: track 1 is reported, then held
+    back by a filter (still tracked), while track 2 is first reported 0.3 m away; then both
+    are reported. By default a held-back track's id is not given away: 2 keeps its own and
+    1 takes its own back. With ``deleted_only`` off, 2 takes up 1's id, and 1 comes back
+    under a new one (an unused central id, counted as renamed): never two tracks under one
+    id."""
+    from types import SimpleNamespace
+
+    from oracle_radar.fusion.report import Stitch
+    from oracle_radar.fusion.slot import FusionStats
+
+    def run(deleted_only):
+        fc = SimpleNamespace(next_id=3, stats=FusionStats(), tracks=SimpleNamespace())
+        fc.tracks.id = np.array([1, 2])
+        stitch = Stitch(5.0, 1.0, 1.5, deleted_only)
+        x = np.array([[0.0, 0, 0, 0], [0.3, 0, 0, 0]])
+        out = [
+            stitch(fc, 0.0, np.array([1]), x[:1]).tolist(),
+            stitch(fc, 0.1, np.zeros(0, dtype=np.int64), x[:0]).tolist(),
+            stitch(fc, 0.2, np.array([2]), x[1:]).tolist(),
+            stitch(fc, 0.3, np.array([1, 2]), x).tolist(),
+            stitch(fc, 0.4, np.array([1, 2]), x).tolist(),
+        ]
+        return out, fc
+
+    out, fc = run(True)
+    assert out == [[1], [], [2], [1, 2], [1, 2]]
+    assert fc.stats.stitched == 0 and fc.stats.stitch_renamed == 0 and fc.next_id == 3
+    out, fc = run(False)
+    assert out == [[1], [], [1], [3, 1], [3, 1]]
+    assert fc.stats.stitched == 1 and fc.stats.stitch_renamed == 1 and fc.next_id == 4

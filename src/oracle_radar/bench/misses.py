@@ -44,6 +44,7 @@ class _Recorded(FusionCenter):
         super().__init__(*args, **kwargs)
         self.slots: dict[float, tuple[np.ndarray, np.ndarray, list[str]]] = {}
         self.ids: dict[float, np.ndarray] = {}  # each slot's central track ids, as slots
+        self.reported_ids: dict[float, np.ndarray] = {}  # the central ids it reported
         self._sensor_xy = np.zeros((0, 2))
         self._fate: np.ndarray | None = None
         self.report = [self._recording(f) for f in self.report]
@@ -73,6 +74,7 @@ class _Recorded(FusionCenter):
         fate = self._fate if self._fate is not None else np.full(len(tr), "", dtype=object)
         self.slots[out.t] = (self._sensor_xy, tr.x[:, :2].copy(), list(fate))
         self.ids[out.t] = tr.id.copy()
+        self.reported_ids[out.t] = self.reported
         return out
 
 

@@ -74,6 +74,18 @@ FUSION_VARIANTS = {
     "GNN, newcomers held on no witness": lambda T, room: FusionConfig(
         slot_s=T, newcomer_witnesses=0
     ),
+    "GNN, ids not stitched": lambda T, room: FusionConfig(slot_s=T, stitch_s=None),
+    "GNN, ids stitched within 2 s": lambda T, room: FusionConfig(slot_s=T, stitch_s=2.0),
+    "GNN, ids stitched within 10 s": lambda T, room: FusionConfig(slot_s=T, stitch_s=10.0),
+    "GNN, ids stitched from held-back tracks too": lambda T, room: FusionConfig(
+        slot_s=T, stitch_hidden=True
+    ),
+    "GNN, ids stitched within 0.5 m + 1 m/s": lambda T, room: FusionConfig(
+        slot_s=T, stitch_m=0.5, stitch_walk_m_s=1.0
+    ),
+    "GNN, ids stitched within 1.5 m + 2 m/s": lambda T, room: FusionConfig(
+        slot_s=T, stitch_m=1.5, stitch_walk_m_s=2.0
+    ),
     "GNN, covariance intersection": lambda T, room: FusionConfig(slot_s=T, rule="ci"),
     "GNN, the room's walls as boundary": lambda T, room: FusionConfig(slot_s=T, boundary=room),
 }
@@ -190,7 +202,9 @@ class _FeedsKept(FusionCenter):
         tr = self.tracks
         row = {int(i): k for k, i in enumerate(tr.id)}
         now = tr.fed == m
-        self.feeds[out.t] = {int(i): now[row[int(i)]] for i in out.ids}
+        self.feeds[out.t] = {
+            int(i): now[row[int(c)]] for i, c in zip(out.ids, self.reported, strict=True)
+        }
         return out
 
 

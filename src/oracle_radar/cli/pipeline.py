@@ -183,6 +183,8 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             kw["unfed_report_s"] = None
         if a.fixed_gates:
             kw["gate_slot_s"] = None
+        if a.stitch is not None:
+            kw["stitch_s"] = None if a.stitch == 0 else a.stitch
         cfg = make(
             slot_s=a.slot,
             rule=a.fusion,
@@ -249,6 +251,11 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         + (
             f"; one radar's newcomers held back {st.newcomers}"
             if cfg.newcomer_s is not None
+            else ""
+        )
+        + (
+            f"; new tracks reported under an ended track's id {st.stitched}"
+            if cfg.stitch_s is not None
             else ""
         )
     )
@@ -431,6 +438,14 @@ def add_fuse(sub) -> None:
         action="store_true",
         help="also report central tracks no radar has fed for over 0.3 s (their bare "
         "predictions; by default they are kept but not reported: FusionConfig.unfed_report_s)",
+    )
+    s.add_argument(
+        "--stitch",
+        type=float,
+        metavar="S",
+        help="report a new track under the id of one ended at most S seconds before where "
+        "that person could have walked to (default 5; 0: every track under its own id; "
+        "FusionConfig.stitch_s)",
     )
     s.add_argument(
         "--fixed-gates",

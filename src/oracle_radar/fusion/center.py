@@ -61,7 +61,14 @@ from oracle_radar.fusion.consistency import ConsistencyCheck
 from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.initiate import Absorb, start_tracks
 from oracle_radar.fusion.manage import TrackManagement
-from oracle_radar.fusion.report import Boundary, MirrorImages, Newcomers, SharedArea, Unfed
+from oracle_radar.fusion.report import (
+    Boundary,
+    MirrorImages,
+    Newcomers,
+    SharedArea,
+    Stitch,
+    Unfed,
+)
 from oracle_radar.fusion.rules import safe
 from oracle_radar.fusion.slot import FusionStats, Pairs, SlotOutput, SlotTracks
 from oracle_radar.fusion.store import Memory, Tracks
@@ -146,6 +153,9 @@ class FusionCenter:
         self.stats = FusionStats()
         self.repairs = CovarianceRepairs()
         self.next_id = 1
+        # the central ids of the tracks the last slot reported, in its order (it reports
+        # them under other ids where Stitch gave a track a lost one's)
+        self.reported = np.zeros(0, dtype=np.int64)
         self.tracks = Tracks(len(self.poses), association_filters=c.association == "gnn")
         self.memory = Memory()
         # the slot's parts
@@ -183,6 +193,11 @@ class FusionCenter:
             self.report.append(self.shared_area)
         if polygons:
             self.report.append(Boundary(polygons))
+        self.stitch = (
+            None
+            if c.stitch_s is None
+            else Stitch(c.stitch_s, c.stitch_m, c.stitch_walk_m_s, not c.stitch_hidden)
+        )
 
     # ------------------------------------------------------------------ input
     def slot_of(self, t: float) -> int:
@@ -436,7 +451,10 @@ class FusionCenter:
         for f in self.report[1:]:
             if c.any():
                 c = f(self, m, c)
-        return SlotOutput(tau, tr.id[c], tr.x[c], tr.C[c])  # (copies: c is a mask)
+        x = tr.x[c]  # (copies: c is a mask)
+        self.reported = tr.id[c]
+        ids = self.reported if self.stitch is None else self.stitch(self, tau, self.reported, x)
+        return SlotOutput(tau, ids, x, tr.C[c])
 
     def _predict(self, tau: float) -> None:
         """Predict the central tracks (and their association filters) and the sensor-track

@@ -44,6 +44,7 @@ PAPER_SETTINGS = {
     "gate_slot_s": None,
     "shared_margin_m": None,
     "mirror_s": None,
+    "stitch_s": None,
 }
 
 
@@ -124,6 +125,13 @@ class FusionConfig:
             (:class:`~oracle_radar.fusion.ghosts.MirrorWatch`).
         shared_margin_m (0.6; paper None): a track only one radar ever fed is not reported
             further than this outside the area the radars share (learned as the run goes).
+        stitch_s (5.0; paper None), stitch_m (1.0), stitch_walk_m_s (1.5), stitch_hidden
+            (False): a track reported for the first time is reported under the id of a
+            track the center ended at most stitch_s before, where that one could have
+            walked to since (stitch_m plus stitch_walk_m_s per second); with stitch_hidden
+            also of one a report filter holds back
+            (:class:`~oracle_radar.fusion.report.Stitch`). None: every track under its own
+            id.
         boundary (None): a polygon ``((x, y), ...)`` in the central frame, or several
             (a floor plan's rooms): tracks outside every one are not reported.
     """
@@ -164,6 +172,10 @@ class FusionConfig:
     shared_margin_m: float | None = 0.6
     unfed_report_s: float | None = 0.3
     mirror_s: float | None = 0.5
+    stitch_s: float | None = 5.0
+    stitch_m: float = 1.0
+    stitch_walk_m_s: float = 1.5
+    stitch_hidden: bool = False
 
     @classmethod
     def paper(cls, **overrides: Any) -> FusionConfig:
@@ -196,6 +208,10 @@ class FusionConfig:
             raise ValueError("newcomer_distance_m must be > 0")
         if not (isinstance(self.newcomer_witnesses, int) and self.newcomer_witnesses >= 0):
             raise ValueError("newcomer_witnesses must be a whole number of radars >= 0")
+        if self.stitch_s is not None and not self.stitch_s >= 0:
+            raise ValueError("stitch_s must be >= 0 seconds (None: off)")
+        if not (self.stitch_m >= 0 and self.stitch_walk_m_s >= 0):
+            raise ValueError("stitch_m and stitch_walk_m_s must be >= 0")
         if self.boundary is not None:
             object.__setattr__(self, "boundary", _boundary(self.boundary))
 

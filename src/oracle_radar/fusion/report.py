@@ -12,6 +12,10 @@ its id and is reported again once they let it through). In order:
 4. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
    outside the area the radars share (learned as the run goes);
 5. :class:`Boundary`: a track outside the room's walls or the floor plan's rooms.
+
+Then :class:`Stitch` gives the reported tracks their ids: a track's own, or that of a
+reported track lost a moment before where it could have walked to (one person whose track
+the center ended and started again).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from oracle_radar.association.assignment import assign
 from oracle_radar.fusion import report_kernels
 from oracle_radar.fusion.ghosts import MirrorWatch
 from oracle_radar.fusion.region import inside
@@ -219,3 +224,93 @@ class Boundary:
         c = c.copy()  # c may be the tracks' own conf column
         c[out] = False
         return c
+
+
+class Stitch:
+    """The ids a slot reports. A central track keeps the id it was first reported under. A
+    track reported for the first time takes up the id of a track that stopped being
+    reported at most ``stitch_s`` before, where that track could have walked to since
+    (``max_m`` plus ``walk_m_s`` per second from where it was last reported; nearest first,
+    one Hungarian on distance over reach); with ``deleted_only`` only the ids of tracks the
+    center has ended (not of those a report filter holds back). Otherwise it is reported
+    under its own central id. A track reported again after a pause takes its id back, or a
+    new one (an unused central id) if another track has taken it up meanwhile.
+
+    The center ends a track whose person no radar has fed for ``keep_s`` and starts another
+    when they are seen again; people do not appear from nowhere in the middle of a room, so
+    a new track where a lost one could be is far more often that person than somebody else.
+    The same rule links a building's areas across a blind stretch
+    (:class:`~oracle_radar.fusion.building.BuildingMap`)."""
+
+    def __init__(
+        self, stitch_s: float, max_m: float, walk_m_s: float, deleted_only: bool = True
+    ) -> None:
+        self.stitch_s, self.max_m, self.walk_m_s = float(stitch_s), float(max_m), float(walk_m_s)
+        self.deleted_only = bool(deleted_only)
+        self.label: dict[int, int] = {}  # central id -> the id it was last reported under
+        self.lost: dict[int, tuple[float, np.ndarray, int]] = {}  # id -> (t, state, holder)
+        self._ids = np.zeros(0, dtype=np.int64)  # the central ids reported in the last slot
+        self._out = np.zeros(0, dtype=np.int64)  # ... and the ids they were reported under
+        self._x = np.zeros((0, 4))
+        self._t = -np.inf
+
+    def __call__(self, fc: FusionCenter, t: float, ids: np.ndarray, x: np.ndarray) -> np.ndarray:
+        if np.array_equal(ids, self._ids):  # most slots: the same tracks as before
+            self._x, self._t = x, t
+            return self._out.copy()
+        before = dict(zip(self._ids.tolist(), range(len(self._ids)), strict=True))
+        now = ids.tolist()
+        shown = set(now)
+        for cid, k in before.items():
+            if cid not in shown:
+                self.lost[int(self._out[k])] = (self._t, self._x[k], cid)
+        self.lost = {k: v for k, v in self.lost.items() if t - v[0] <= self.stitch_s}
+        out = np.zeros(len(ids), dtype=np.int64)
+        in_use = set()
+        for j, cid in enumerate(now):
+            if cid in before:
+                out[j] = self._out[before[cid]]
+                in_use.add(int(out[j]))
+        for j, cid in enumerate(now):
+            if cid in before or cid not in self.label:
+                continue
+            lab = self.label[cid]
+            if lab in in_use:  # taken up by another track while this one was not reported
+                lab = fc.next_id
+                fc.next_id += 1
+                fc.stats.stitch_renamed += 1
+            self.lost.pop(lab, None)
+            out[j] = lab
+            in_use.add(lab)
+        born = [j for j, cid in enumerate(now) if cid not in self.label]
+        if born and self.lost:
+            self._take_up(fc, t, born, ids, x, out)
+        for j in born:
+            if not out[j]:
+                out[j] = ids[j]
+        for j, cid in enumerate(now):
+            self.label[cid] = int(out[j])
+        if len(self.label) > 4 * len(fc.tracks.id) + 64:  # forget ended tracks now and then
+            alive = set(fc.tracks.id.tolist())
+            self.label = {k: v for k, v in self.label.items() if k in alive}
+        self._ids, self._out, self._x, self._t = ids, out, x, t
+        return out.copy()
+
+    def _take_up(self, fc: FusionCenter, t, born, ids, x, out) -> None:
+        labs = list(self.lost)
+        if self.deleted_only:
+            alive = set(fc.tracks.id.tolist())
+            labs = [lab for lab in labs if self.lost[lab][2] not in alive]
+            if not labs:
+                return
+        D = np.full((len(born), len(labs)), np.inf)
+        for w, lab in enumerate(labs):
+            tl, xl, _ = self.lost[lab]
+            reach = self.max_m + self.walk_m_s * (t - tl)
+            d = np.hypot(*(x[born, :2] - xl[:2]).T)
+            D[:, w] = np.where(d <= reach, d / reach, np.inf)
+        r, c = assign(D, 1.0)
+        for u, w in zip(r, c, strict=True):
+            out[born[u]] = labs[w]
+            del self.lost[labs[w]]
+            fc.stats.stitched += 1

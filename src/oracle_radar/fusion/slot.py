@@ -112,6 +112,8 @@ class FusionStats:
     outside: int = 0  # track-slots not reported (outside the boundary)
     outside_shared: int = 0  # track-slots not reported (one radar, outside the shared area)
     unfed: int = 0  # track-slots not reported (no radar fed the track for unfed_report_s)
+    stitched: int = 0  # new tracks reported under a lost track's id (stitch_s)
+    stitch_renamed: int = 0  # tracks reported again under a new id (theirs taken up)
     mirrored: int = 0  # track-slots not reported (a mirror image of another track: mirror_s)
     newcomers: int = 0  # track-slots not reported (a young one-radar track: newcomer_s)
     decorrelated_fusions: int = 0
