@@ -543,6 +543,12 @@ def test_cli_fuse_then_evaluate(tmp_path) -> None:
     st = center.stats
     assert f"wall images not reported {st.mirrored}" in p.stdout
     assert f"one radar's newcomers held back {st.newcomers}" in p.stdout
+    assert f"new tracks reported under an ended track's id {st.stitched}" in p.stdout
+    p = run(*args, "-o", str(d / "own-ids.csv"), "--stitch", "0")
+    assert p.returncode == 0, p.stderr
+    assert "ended track's id" not in p.stdout
+    p = run(*args, "-o", str(d / "bad-stitch.csv"), "--stitch", "-1")
+    assert p.returncode != 0 and "stitch_s" in p.stderr
     p = run(*args, "-o", str(d / "checked.csv"), "--consistency-check")
     assert p.returncode == 0, p.stderr
     assert "taken off by the consistency check" in p.stdout
