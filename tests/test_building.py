@@ -184,9 +184,53 @@ def test_one_area_of_every_radar_fuses_as_the_fusion_center_alone(simulated) -> 
     assert n > 100 and fused.map.stats.handovers == 0 and set(fused.cpu_s) == {"all"}
 
 
+def test_several_areas_report_their_own_ids_to_the_map() -> None:
+    """Radar a loses its person for 1.6 s and finds them again as a new track where they
+    have walked to. Fused alone (one area, as `oracle fuse` does) the new track is reported
+    under the first one's id. As one of two areas, the area reports it under its own id:
+    the map's links are by area id, and an id taken up by whoever walks in next at an
+    area's edge would carry the last person's building id."""
+    from dataclasses import replace
+
+    from oracle_radar.fusion import FusionConfig
+    from oracle_radar.fusion.building import area_config
+    from oracle_radar.io.recording import RadarMessage
+    from oracle_radar.models.pose import Pose2D
+
+    T = 1 / 15
+    cfg = FusionConfig(slot_s=T)
+    assert area_config(cfg) == replace(cfg, stitch_s=None)
+    C = np.diag([0.05**2, 0.05**2, 0.2**2, 0.2**2])
+    msgs = []
+    for k in range(80):
+        t = (k + 0.3) * T
+        ida = [1] if k <= 20 else [2] if k >= 45 else []
+        msgs.append(
+            RadarMessage.with_tracks(
+                "a",
+                t,
+                ida,
+                np.array([[t, 0.0, 1.0, 0.0]] * len(ida)).reshape(-1, 4),
+                np.repeat(C[None], len(ida), 0),
+            )
+        )
+        msgs.append(
+            RadarMessage.with_tracks("b", t + 0.2 * T, [7], np.array([[t, 9.0, 1.0, 0.0]]), C[None])
+        )
+    poses = {"a": Pose2D(), "b": Pose2D()}
+
+    def ids(fused, area):
+        return {i for s in fused.per_area[area] for i in s.ids.tolist()}
+
+    assert len(ids(fuse_areas(msgs, poses, {"west": ("a",)}, cfg), "west")) == 1
+    both = fuse_areas(msgs, poses, {"west": ("a",), "east": ("b",)}, cfg)
+    assert len(ids(both, "west")) == 2 and len(ids(both, "east")) == 1
+
+
 def test_fuse_a_site_with_areas_and_one_area_alone(simulated, tmp_path) -> None:
     """``oracle fuse --site`` of a site with areas fuses area by area and joins them;
-    ``--area`` fuses that area's radars alone (the same as restricting to them)."""
+    ``--area`` fuses that area's radars alone (the same as restricting to them), reporting
+    its tracks under their own ids (``--stitch 0``), for the map."""
     poses = simulated / "poses.json"
     names = read_poses(poses).names
     west, east = names[:2], names[2:]
@@ -206,7 +250,7 @@ def test_fuse_a_site_with_areas_and_one_area_alone(simulated, tmp_path) -> None:
                    "-o", str(one))  # fmt: skip
     assert p.returncode == 0, p.stderr
     p = run_oracle("fuse", rec, "--poses", str(poses), "--site", str(plain), "--radars",
-                   ",".join(west), "-o", str(ref))  # fmt: skip
+                   ",".join(west), "--stitch", "0", "-o", str(ref))  # fmt: skip
     assert p.returncode == 0, p.stderr
     a, b = read_fused(one), read_fused(ref)
     assert len(a) == len(b) and np.array_equal(a.ids, b.ids)

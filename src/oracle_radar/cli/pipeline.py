@@ -197,6 +197,10 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         raise CliError(f"fusion settings: {exc}") from None
     if site is not None and site.areas and area is None:
         return _fuse_building(a, site, msgs, poses, names, cfg)
+    if area is not None and len(site.areas) > 1:  # as its own process: its ids, for the map
+        from oracle_radar.fusion.building import area_config
+
+        cfg = area_config(cfg)
     slots, center = fuse_messages(
         msgs,
         {r: poses.poses[r] for r in names},
@@ -445,7 +449,8 @@ def add_fuse(sub) -> None:
         metavar="S",
         help="report a new track under the id of one ended at most S seconds before where "
         "that person could have walked to (default 5; 0: every track under its own id; "
-        "FusionConfig.stitch_s)",
+        "FusionConfig.stitch_s). An area of a site reports its own ids; the building map "
+        "joins them",
     )
     s.add_argument(
         "--fixed-gates",

@@ -327,6 +327,18 @@ def _fuse_area(job) -> list[tuple[list[SlotOutput], float]]:
     return [(slots, time.process_time() - t)]
 
 
+def area_config(config):
+    """The fusion settings of one of several areas: ``config`` with its own tracks' ids
+    reported as they are (``stitch_s`` None). The map keeps each area id's link to a
+    building id, so an area that gave an ended person's id to whoever walks in next at its
+    edge, from the next area, would hand that person's building id on (on the grid hall's
+    4 and 16 areas IDF1 fell 45.0 -> 36.6 and 42.6 -> 27.6 % with it); the map joins the
+    gaps itself (``stitch_s``), with every area's tracks in view."""
+    from dataclasses import replace
+
+    return config if config.stitch_s is None else replace(config, stitch_s=None)
+
+
 def fuse_areas(
     messages,
     poses,
@@ -338,8 +350,9 @@ def fuse_areas(
 ) -> FusedAreas:
     """Offline: each area fused by its own fusion center from its radars' messages alone
     (poses in one frame, the floor's), all on one slot grid, then the building map over
-    their slots. ``runner(fn, jobs)`` runs the areas' fusions (default: one after another
-    in this process; a process pool runs them as separate processes would)."""
+    their slots (with several areas, each with :func:`area_config`). ``runner(fn, jobs)``
+    runs the areas' fusions (default: one after another in this process; a process pool
+    runs them as separate processes would)."""
     from oracle_radar.fusion.config import FusionConfig
     from oracle_radar.io.recording import median_frame_period
 
@@ -347,6 +360,8 @@ def fuse_areas(
     if not msgs:
         raise ValueError("no track sets to fuse")
     cfg = config or FusionConfig()
+    if len(areas) > 1:
+        cfg = area_config(cfg)
     if cfg.slot_s is None:
         cfg = FusionConfig(**{**cfg.__dict__, "slot_s": median_frame_period(msgs)})
     poses = dict(getattr(poses, "poses", poses))
