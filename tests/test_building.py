@@ -199,7 +199,7 @@ def test_several_areas_report_their_own_ids_to_the_map() -> None:
 
     T = 1 / 15
     cfg = FusionConfig(slot_s=T)
-    assert area_config(cfg) == replace(cfg, stitch_s=None)
+    assert area_config(cfg, 2) == replace(cfg, stitch_s=None) and area_config(cfg, 1) is cfg
     C = np.diag([0.05**2, 0.05**2, 0.2**2, 0.2**2])
     msgs = []
     for k in range(80):

@@ -197,10 +197,10 @@ def cmd_fuse(a: argparse.Namespace) -> int:
         raise CliError(f"fusion settings: {exc}") from None
     if site is not None and site.areas and area is None:
         return _fuse_building(a, site, msgs, poses, names, cfg)
-    if area is not None and len(site.areas) > 1:  # as its own process: its ids, for the map
+    if area is not None:  # as the area's own process fuses it
         from oracle_radar.fusion.building import area_config
 
-        cfg = area_config(cfg)
+        cfg = area_config(cfg, len(site.areas))
     slots, center = fuse_messages(
         msgs,
         {r: poses.poses[r] for r in names},

@@ -40,6 +40,7 @@ import numpy as np
 
 from oracle_radar.association.assignment import assign
 from oracle_radar.fusion.region import inside
+from oracle_radar.fusion.report import reach_costs
 from oracle_radar.fusion.rules import fuse_ci
 from oracle_radar.fusion.slot import SlotOutput
 
@@ -175,14 +176,13 @@ class BuildingMap:
                 if b not in now and 0 < t - tl <= self.stitch_s
             ]
             if ks and lost:
-                D = np.full((len(ks), len(lost)), np.inf)
-                for u, k in enumerate(ks):
-                    for w, b in enumerate(lost):
-                        tl, x = self.last[b]
-                        reach = self.max_m + self.walk_m_s * (t - tl)
-                        d = float(np.linalg.norm(rows[k][2][:2] - x[:2]))
-                        if d <= reach:
-                            D[u, w] = d / reach
+                D = reach_costs(
+                    np.array([rows[k][2][:2] for k in ks]),
+                    np.array([self.last[b][1][:2] for b in lost]),
+                    t - np.array([self.last[b][0] for b in lost]),
+                    self.max_m,
+                    self.walk_m_s,
+                )
                 r, c = assign(D, 1.0)
                 for u, w in zip(r, c, strict=True):
                     bids[ks[u]] = lost[w]
@@ -327,16 +327,19 @@ def _fuse_area(job) -> list[tuple[list[SlotOutput], float]]:
     return [(slots, time.process_time() - t)]
 
 
-def area_config(config):
-    """The fusion settings of one of several areas: ``config`` with its own tracks' ids
-    reported as they are (``stitch_s`` None). The map keeps each area id's link to a
-    building id, so an area that gave an ended person's id to whoever walks in next at its
-    edge, from the next area, would hand that person's building id on (on the grid hall's
-    4 and 16 areas IDF1 fell 45.0 -> 36.6 and 42.6 -> 27.6 % with it); the map joins the
-    gaps itself (``stitch_s``), with every area's tracks in view."""
+def area_config(config, n_areas: int):
+    """The fusion settings of one of ``n_areas`` areas: ``config`` itself for one, else
+    with the area's own tracks' ids reported as they are (``stitch_s`` None). The map keeps
+    each area id's link to a building id, so an area that gave an ended person's id to
+    whoever walks in next at its edge, from the next area, would hand that person's
+    building id on (on the grid hall's 4 and 16 areas IDF1 fell 45.0 -> 36.6 and
+    42.6 -> 27.6 % with it); the map joins the gaps itself (``stitch_s``), with every
+    area's tracks in view."""
     from dataclasses import replace
 
-    return config if config.stitch_s is None else replace(config, stitch_s=None)
+    if n_areas <= 1 or config.stitch_s is None:
+        return config
+    return replace(config, stitch_s=None)
 
 
 def fuse_areas(
@@ -350,7 +353,7 @@ def fuse_areas(
 ) -> FusedAreas:
     """Offline: each area fused by its own fusion center from its radars' messages alone
     (poses in one frame, the floor's), all on one slot grid, then the building map over
-    their slots (with several areas, each with :func:`area_config`). ``runner(fn, jobs)``
+    their slots (each area with :func:`area_config`). ``runner(fn, jobs)``
     runs the areas' fusions (default: one after another in this process; a process pool
     runs them as separate processes would)."""
     from oracle_radar.fusion.config import FusionConfig
@@ -359,9 +362,7 @@ def fuse_areas(
     msgs = [m for m in messages if m.has_tracks]
     if not msgs:
         raise ValueError("no track sets to fuse")
-    cfg = config or FusionConfig()
-    if len(areas) > 1:
-        cfg = area_config(cfg)
+    cfg = area_config(config or FusionConfig(), len(areas))
     if cfg.slot_s is None:
         cfg = FusionConfig(**{**cfg.__dict__, "slot_s": median_frame_period(msgs)})
     poses = dict(getattr(poses, "poses", poses))

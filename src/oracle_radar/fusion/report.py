@@ -226,6 +226,16 @@ class Boundary:
         return c
 
 
+def reach_costs(xy, lost_xy, gone_s, max_m: float, walk_m_s: float) -> np.ndarray:
+    """(len(xy), len(lost_xy)): how far each new position ``xy`` lies from each lost one
+    ``lost_xy`` (gone for ``gone_s`` each), over the reach of someone who walked off from
+    there (``max_m`` plus ``walk_m_s`` per second); ``inf`` beyond it. The gap rule of
+    :class:`Stitch` and of the building map."""
+    reach = max_m + walk_m_s * np.asarray(gone_s, dtype=float)
+    d = np.linalg.norm(np.asarray(xy)[:, None, :2] - np.asarray(lost_xy)[None, :, :2], axis=2)
+    return np.where(d <= reach[None, :], d / reach[None, :], np.inf)
+
+
 class Stitch:
     """The ids a slot reports. A central track keeps the id it was first reported under. A
     track reported for the first time takes up the id of a track that stopped being
@@ -303,12 +313,13 @@ class Stitch:
             labs = [lab for lab in labs if self.lost[lab][2] not in alive]
             if not labs:
                 return
-        D = np.full((len(born), len(labs)), np.inf)
-        for w, lab in enumerate(labs):
-            tl, xl, _ = self.lost[lab]
-            reach = self.max_m + self.walk_m_s * (t - tl)
-            d = np.hypot(*(x[born, :2] - xl[:2]).T)
-            D[:, w] = np.where(d <= reach, d / reach, np.inf)
+        D = reach_costs(
+            x[born, :2],
+            np.array([self.lost[lab][1][:2] for lab in labs]),
+            t - np.array([self.lost[lab][0] for lab in labs]),
+            self.max_m,
+            self.walk_m_s,
+        )
         r, c = assign(D, 1.0)
         for u, w in zip(r, c, strict=True):
             out[born[u]] = labs[w]

@@ -63,10 +63,10 @@ class Serve:
         self.client, self.cfg, self.poses, self.settings = client, cfg, poses, settings
         self.site, self.zones, self.say, self.warn = site, zones, say, warn
         self.area = area  # an Area of the site: this service fuses it for the building map
-        if area is not None and (site is None or len(site.areas) > 1):
+        if area is not None:
             from oracle_radar.fusion.building import area_config
 
-            cfg = self.cfg = area_config(cfg)
+            cfg = self.cfg = area_config(cfg, 2 if site is None else len(site.areas))
         self.view = None
         self.watching: list = []  # the pose watch, once there are poses to watch
         s = settings
