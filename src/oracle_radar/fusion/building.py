@@ -40,7 +40,7 @@ import numpy as np
 
 from oracle_radar.association.assignment import assign
 from oracle_radar.fusion.region import inside
-from oracle_radar.fusion.report import reach_costs
+from oracle_radar.fusion.report import gap_links
 from oracle_radar.fusion.rules import fuse_ci
 from oracle_radar.fusion.slot import SlotOutput
 
@@ -176,14 +176,8 @@ class BuildingMap:
                 if b not in now and 0 < t - tl <= self.stitch_s
             ]
             if ks and lost:
-                D = reach_costs(
-                    np.array([rows[k][2][:2] for k in ks]),
-                    np.array([self.last[b][1][:2] for b in lost]),
-                    t - np.array([self.last[b][0] for b in lost]),
-                    self.max_m,
-                    self.walk_m_s,
-                )
-                r, c = assign(D, 1.0)
+                xy = np.array([rows[k][2][:2] for k in ks])
+                r, c = gap_links(xy, [self.last[b] for b in lost], t, self.max_m, self.walk_m_s)
                 for u, w in zip(r, c, strict=True):
                     bids[ks[u]] = lost[w]
                     self.stats.gap_links += 1

@@ -226,14 +226,17 @@ class Boundary:
         return c
 
 
-def reach_costs(xy, lost_xy, gone_s, max_m: float, walk_m_s: float) -> np.ndarray:
-    """(len(xy), len(lost_xy)): how far each new position ``xy`` lies from each lost one
-    ``lost_xy`` (gone for ``gone_s`` each), over the reach of someone who walked off from
-    there (``max_m`` plus ``walk_m_s`` per second); ``inf`` beyond it. The gap rule of
-    :class:`Stitch` and of the building map."""
-    reach = max_m + walk_m_s * np.asarray(gone_s, dtype=float)
-    d = np.linalg.norm(np.asarray(xy)[:, None, :2] - np.asarray(lost_xy)[None, :, :2], axis=2)
-    return np.where(d <= reach[None, :], d / reach[None, :], np.inf)
+def gap_links(xy, lost, t: float, max_m: float, walk_m_s: float):
+    """Which lost track each new position ``xy`` (n, 2+) takes up: ``lost`` is a list of
+    ``(t_lost, state)``; a pair is possible where the new position lies within the reach of
+    someone who walked off from the lost one (``max_m`` plus ``walk_m_s`` per second since
+    ``t_lost``), and the pairs are the one assignment nearest first (distance over reach).
+    Returns ``(rows into xy, indices into lost)``. The gap rule of :class:`Stitch` and of
+    the building map."""
+    lost_xy = np.array([x[:2] for _, x in lost])
+    reach = max_m + walk_m_s * (t - np.array([tl for tl, _ in lost], dtype=float))
+    d = np.linalg.norm(np.asarray(xy)[:, None, :2] - lost_xy[None, :, :], axis=2)
+    return assign(np.where(d <= reach[None, :], d / reach[None, :], np.inf), 1.0)
 
 
 class Stitch:
@@ -313,14 +316,8 @@ class Stitch:
             labs = [lab for lab in labs if self.lost[lab][2] not in alive]
             if not labs:
                 return
-        D = reach_costs(
-            x[born, :2],
-            np.array([self.lost[lab][1][:2] for lab in labs]),
-            t - np.array([self.lost[lab][0] for lab in labs]),
-            self.max_m,
-            self.walk_m_s,
-        )
-        r, c = assign(D, 1.0)
+        lost = [self.lost[lab][:2] for lab in labs]
+        r, c = gap_links(x[born], lost, t, self.max_m, self.walk_m_s)
         for u, w in zip(r, c, strict=True):
             out[born[u]] = labs[w]
             del self.lost[labs[w]]
