@@ -147,6 +147,41 @@ def test_areas_that_disagree_split_and_two_ids_of_one_person_merge() -> None:
     assert bmap.stats.merged == 1 and out.ids.tolist() == [1]
 
 
+def test_the_track_that_followed_the_person_keeps_the_building_id() -> None:
+    """A and B both follow a walker under building id 1, A's link made first. A's track
+    goes unreported for 1 s and comes back 2 m off the walk (it followed someone else):
+    the two drift apart, and the one nearer where id 1 would be now keeps it, B's, however
+    late its link was made."""
+    bmap = BuildingMap(slot_s=T)
+    for k in range(40):
+        t = x = k * T  # 1 m/s along y = 2
+        a = [(1, x, 2.0)] if k < 10 else [(1, x, 4.0)] if k >= 20 else []
+        b = [(2, x + 0.05, 2.02)] if k >= 3 else []
+        out = bmap.step(t, {"A": _out(t, a), "B": _out(t, b)})
+    walker = out.ids[np.argmin(np.abs(out.states[:, 1] - 2.0))]
+    assert walker == 1 and bmap.stats.split == 1 and len(out.ids) == 2
+
+
+def test_a_track_beyond_its_floor_neither_takes_up_an_id_nor_starts_one() -> None:
+    """A walker on A's floor is lost for 1 s. Meanwhile A reports a track beyond its floor
+    near where they were (an edge radar's stray): it is not reported, takes up nobody's id
+    and starts none. When A finds the walker again on its floor, the new track takes up
+    their id across the gap."""
+    west = np.array([[0, 0], [5, 0], [5, 4], [0, 4]], dtype=float)
+    bmap = BuildingMap(slot_s=T, floors={"A": west}, floor_margin_m=0.25)
+    ids = set()
+    for k in range(60):
+        t = k * T
+        x = 3.5 + 0.02 * k  # slowly towards the floor's edge at x = 5
+        a = [(1, x, 2.0)] if k < 20 else [(3, x, 2.0)] if k >= 30 else []
+        a += [(2, 5.6, 2.2)] if 20 <= k < 28 else []  # beyond the floor, in reach
+        out = bmap.step(t, {"A": _out(t, a)})
+        assert not (out.states[:, 0] > 5.25).any()
+        ids.update(out.ids.tolist())
+    assert ids == {1} and bmap.stats.started == 1 and bmap.stats.gap_links == 1
+    assert bmap.stats.outside_floor == 8
+
+
 def test_an_area_answers_on_its_own_floor_only() -> None:
     """A track that area A sees beyond its floor (where only its edge radars see) is not
     reported unless an area whose floor holds it reports it too."""

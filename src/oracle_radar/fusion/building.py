@@ -10,15 +10,23 @@ coordinates) and gives every person one building-wide id:
    reports in the same slot, within ``gate`` (squared Mahalanobis on the positions) and
    ``max_m``: the same person, seen by the next area before the last one lets go. One
    Hungarian per area, and a building track takes one track of each area at most.
-3. **Gaps.** Left over, it takes up a building track that no area has reported for at most
-   ``stitch_s``, where that track could have walked to (``max_m`` plus ``walk_m_s`` per
-   second since): a person crossing a blind stretch between two areas.
-4. **Otherwise** it starts a new building id.
+3. **Gaps.** Left over, and on its area's floor, it takes up a building track that no area
+   has reported for at most ``stitch_s``, where that track could have walked to (``max_m``
+   plus ``walk_m_s`` per second from where the map last reported it): a person crossing a
+   blind stretch between two areas, or an area's track of them that ended and started again
+   (areas report their tracks' own ids, :func:`area_config`). The areas themselves are
+   not asked to stitch, because the map sees every area's tracks at once.
+4. **Otherwise** it starts a new building id; beyond its area's floor it stays unlinked
+   (it is not reported there anyway, item 7), so an edge radar's stray track never takes
+   up somebody's id nor makes up a new person.
 5. **Duplicates.** Two building tracks that no area reports both of, within the hand-over's
    gate for ``merge_s``: one person whom two areas started apart (someone standing in the
    overlap from the start); the younger id folds into the older.
 6. **Splits.** A building track whose areas' tracks drift further apart than ``split_m``
-   is two people: the track linked last leaves it (and links again as above).
+   (or that holds two tracks of one area) is two people: the track nearest where the
+   building track would be now (moving on from where it was last reported) keeps it, the
+   others leave (and link again as above). An area's track that went unreported for a
+   while and comes back elsewhere is what leaves, not the one that followed the person.
 7. **Who answers where.** A building track is reported only where one of its areas'
    tracks lies on that area's floor (its polygon, grown by ``floor_margin_m``): beyond its
    floor an area sees with the few radars at its edge, and its tracks there serve the
@@ -78,7 +86,7 @@ class BuildingMap:
     slot_s: float = 1 / 15
     gate: float = 13.8  # chi-square 2 dof, 99.9 %
     max_m: float = 1.0
-    stitch_s: float = 2.0
+    stitch_s: float = 5.0  # as the fusion center's (FusionConfig.stitch_s)
     walk_m_s: float = 1.5
     merge_s: float = 0.5
     split_m: float = 1.0
@@ -104,6 +112,7 @@ class BuildingMap:
             for k, i in enumerate(out.ids.tolist())
         ]
         bids = [self._linked(t, area, i) for area, i, _, _ in rows]
+        self._own = self._owned(rows)  # each row's area answers for it there
         self._split(t, rows, bids)
         self._hand_over(t, rows, bids)
         self._merge(rows, bids)
@@ -124,15 +133,16 @@ class BuildingMap:
 
     def _split(self, t: float, rows, bids) -> None:
         """One area's two tracks on one id, or areas' tracks of one id too far apart: the
-        link made last leaves."""
+        track nearest where the building track would be now keeps it (of two as near, the
+        link made first), the others leave."""
         by_bid: dict[int, list[int]] = {}
         for k, b in enumerate(bids):
             if b is not None:
                 by_bid.setdefault(b, []).append(k)
-        for ks in by_bid.values():
+        for b, ks in by_bid.items():
             if len(ks) < 2:
                 continue
-            ks = sorted(ks, key=lambda k: self.links[rows[k][:2]].since)
+            ks = sorted(ks, key=lambda k: (self._off(t, b, rows[k]), self.links[rows[k][:2]].since))
             keep = [ks[0]]
             for k in ks[1:]:
                 same_area = any(rows[j][0] == rows[k][0] for j in keep)
@@ -146,10 +156,20 @@ class BuildingMap:
                 else:
                     keep.append(k)
 
+    def _off(self, t: float, bid: int, row) -> float:
+        """How far ``row`` lies from where building track ``bid`` would be now, moving on
+        from where it was last reported at its velocity (0 if it has not been reported)."""
+        last = self.last.get(bid)
+        if last is None:
+            return 0.0
+        tl, x = last
+        return float(np.hypot(*(row[2][:2] - x[:2] - x[2:4] * (t - tl))))
+
     def _hand_over(self, t: float, rows, bids) -> None:
-        """Links for the rows not linked yet, area after area: to a building track another
-        area reports now (those an earlier area started in this slot included), else to
-        one lost within ``stitch_s``, else a new id."""
+        """Links for the rows not linked yet, area after area, first the rows on their
+        area's floor: to a building track another area reports now (those linked earlier
+        in this slot included), else to one lost within ``stitch_s``, else a new id; then
+        the rows beyond their floor, to a building track reported now or to nothing."""
         todo = [k for k, b in enumerate(bids) if b is None]
         if not todo:
             return
@@ -159,8 +179,11 @@ class BuildingMap:
             if b is not None:
                 areas_of.setdefault(b, set()).add(rows[k][0])
                 at.setdefault(b, k)
-        for area in sorted({rows[k][0] for k in todo}):
-            ks = [k for k in todo if rows[k][0] == area]
+        names = sorted({rows[k][0] for k in todo})
+        for own, area in [(True, a) for a in names] + [(False, a) for a in names]:
+            ks = [k for k in todo if rows[k][0] == area and bool(self._own[k]) == own]
+            if not ks:
+                continue
             cand = [b for b in at if area not in areas_of[b]]
             if cand:
                 D = self._costs([rows[k] for k in ks], [rows[at[b]] for b in cand])
@@ -168,29 +191,30 @@ class BuildingMap:
                 for u, w in zip(r, c, strict=True):
                     bids[ks[u]] = cand[w]
                     self.stats.handovers += 1
-            ks = [k for k in ks if bids[k] is None]
+            left = [k for k in ks if bids[k] is None] if own else []
             now = set(bids)
             lost = [
                 b
                 for b, (tl, _) in self.last.items()
                 if b not in now and 0 < t - tl <= self.stitch_s
             ]
-            if ks and lost:
-                xy = np.array([rows[k][2][:2] for k in ks])
+            if left and lost:
+                xy = np.array([rows[k][2][:2] for k in left])
                 r, c = gap_links(xy, [self.last[b] for b in lost], t, self.max_m, self.walk_m_s)
                 for u, w in zip(r, c, strict=True):
-                    bids[ks[u]] = lost[w]
+                    bids[left[u]] = lost[w]
                     self.stats.gap_links += 1
-            for k in ks:
+            for k in left:
                 if bids[k] is None:
                     bids[k] = self.next_id
                     self.born[self.next_id] = t
                     self.next_id += 1
                     self.stats.started += 1
-            for k in [k for k in todo if rows[k][0] == area]:
-                self._link(t, area, rows[k][1], bids[k])
-                areas_of.setdefault(bids[k], set()).add(area)
-                at.setdefault(bids[k], k)
+            for k in ks:
+                if bids[k] is not None:
+                    self._link(t, area, rows[k][1], bids[k])
+                    areas_of.setdefault(bids[k], set()).add(area)
+                    at.setdefault(bids[k], k)
 
     def _costs(self, ra: list, rb: list) -> np.ndarray:
         """The (len(ra), len(rb)) squared Mahalanobis distances of the rows' positions
@@ -208,7 +232,8 @@ class BuildingMap:
         slots: the younger folds into the older."""
         by_bid: dict[int, list[int]] = {}
         for k, b in enumerate(bids):
-            by_bid.setdefault(b, []).append(k)
+            if b is not None:
+                by_bid.setdefault(b, []).append(k)
         ids = sorted(by_bid, key=lambda b: (self.born.get(b, 0.0), b))
         close: dict[tuple[int, int], int] = {}
         if len(ids) >= 2:
@@ -238,13 +263,14 @@ class BuildingMap:
     def _report(self, t: float, rows, bids) -> SlotOutput:
         groups: dict[int, list[int]] = {}
         for k, b in enumerate(bids):
-            groups.setdefault(b, []).append(k)
+            if b is not None:
+                groups.setdefault(b, []).append(k)
         ids = np.array(sorted(groups), dtype=np.int64)
         x = np.zeros((len(ids), 4))
         C = np.zeros((len(ids), 4, 4))
         shown = np.ones(len(ids), dtype=bool)
         members = [groups[b] for b in ids.tolist()]
-        owned = self._owned(rows)
+        owned = self._own
         for n, ks in enumerate(members):
             shown[n] = owned[ks].any()
             x[n], C[n] = rows[ks[0]][2], rows[ks[0]][3]
@@ -256,13 +282,14 @@ class BuildingMap:
             x[sel], C[sel] = fuse_ci(x[sel], C[sel], xb, Cb)
         self.stats.reported_once += sum(1 for ks in members if len(ks) > 1)
         for n, b in enumerate(ids.tolist()):
-            self.last[b] = (t, x[n].copy())
+            if shown[n]:
+                self.last[b] = (t, x[n].copy())
         # forget what has been gone for long
         old = t - self.memory_s
         self.links = {k: v for k, v in self.links.items() if v.seen >= old}
         self.last = {b: v for b, v in self.last.items() if v[0] >= t - self.stitch_s}
-        if not shown.all():
-            self.stats.outside_floor += int((~shown).sum())
+        # beyond every floor: groups no area answers for, and rows linked to nobody
+        self.stats.outside_floor += int((~shown).sum()) + sum(b is None for b in bids)
         return SlotOutput(t, ids[shown], x[shown], C[shown])
 
     def _owned(self, rows) -> np.ndarray:
