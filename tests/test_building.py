@@ -710,8 +710,8 @@ def test_the_clients_sockets_send_small_messages_at_once(broker) -> None:
 
 @pytest.mark.skipif(not shutil.which("mosquitto"), reason="the bridged brokers are mosquitto")
 def test_bench_building_live_runs_a_small_floor_as_processes_through_bridges() -> None:
-    """``oracle bench building --live`` on a small floor: every building slot between the
-    first and the last heard, each after the areas' own wait for late messages (0.1 s),
+    """``oracle bench building --live`` on a small floor: a building slot for every slot
+    an area published, each after the areas' own wait for late messages (0.1 s),
     the live tracks scoring as the offline fusion of the same track sets (the areas' slots
     on one grid)."""
     p = run_oracle("bench", "building", "--live", "--radars", "4", "--people", "3",

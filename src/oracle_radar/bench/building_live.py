@@ -48,7 +48,7 @@ class LiveBuilding:
     published: int
     area_slots: int
     building_slots: int
-    missing_slots: int  # building slots not heard, between the first and the last heard
+    missing_slots: int  # slots an area published that the building never did
     area_p50_ms: float
     area_p99_ms: float
     building_p50_ms: float
@@ -214,7 +214,7 @@ def live_building(
             for b in {*brokers.values(), centre}:
                 b.close()
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
-    area_ms, building_ms, building_t = [], [], []
+    area_ms, building_ms, building_t, area_t = [], [], [], []
     rows: list[tuple[float, int, float, float]] = []
     for topic, got in heard.items():
         for at, s in got:
@@ -225,6 +225,7 @@ def live_building(
                 rows += [(s["t"] - shift[0], tr["id"], tr["x"], tr["y"]) for tr in s["tracks"]]
             else:
                 area_ms.append(ms)
+                area_t.append(s["t"])
     rows.sort()
     arr = np.array(rows, dtype=float).reshape(-1, 4)
     tab = TrackTable(arr[:, 0], arr[:, 1].astype(int), arr[:, 2:4])
@@ -235,8 +236,10 @@ def live_building(
         FusionConfig(slot_s=T), building=BuildingMap(floors=floors),
     )  # fmt: skip
     off = clear_mot(frames_from_tables(sim.truth, slots_to_table(offline.slots)), 0.5)
-    ks = np.unique(np.round(np.array(building_t) / T).astype(np.int64))
-    missing = int(ks[-1] - ks[0] + 1 - len(ks)) if len(ks) else 0
+    def slots_of(ts) -> set[int]:
+        return set(np.round(np.array(ts, dtype=float) / T).astype(np.int64).tolist())
+
+    missing = len(slots_of(area_t) - slots_of(building_t))
     a50, a99, _ = _percentiles(area_ms)
     b50, b99, bmax = _percentiles(building_ms)
     summary = outs[-1][0].strip().splitlines()[-1] if outs[-1][0].strip() else ""

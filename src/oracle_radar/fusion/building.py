@@ -192,13 +192,8 @@ class BuildingMap:
                     bids[ks[u]] = cand[w]
                     self.stats.handovers += 1
             left = [k for k in ks if bids[k] is None] if own else []
-            now = set(bids)
-            lost = [
-                b
-                for b, (tl, _) in self.last.items()
-                if b not in now and 0 < t - tl <= self.stitch_s
-            ]
-            if left and lost:
+            lost = self._lost(t, bids) if left else []
+            if lost:
                 xy = np.array([rows[k][2][:2] for k in left])
                 r, c = gap_links(xy, [self.last[b] for b in lost], t, self.max_m, self.walk_m_s)
                 for u, w in zip(r, c, strict=True):
@@ -215,6 +210,13 @@ class BuildingMap:
                     self._link(t, area, rows[k][1], bids[k])
                     areas_of.setdefault(bids[k], set()).add(area)
                     at.setdefault(bids[k], k)
+
+    def _lost(self, t: float, bids) -> list[int]:
+        """The building ids reported within ``stitch_s`` that no row holds now."""
+        now = set(bids)
+        return [
+            b for b, (tl, _) in self.last.items() if b not in now and 0 < t - tl <= self.stitch_s
+        ]
 
     def _costs(self, ra: list, rb: list) -> np.ndarray:
         """The (len(ra), len(rb)) squared Mahalanobis distances of the rows' positions
