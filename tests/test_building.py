@@ -710,17 +710,18 @@ def test_the_clients_sockets_send_small_messages_at_once(broker) -> None:
 
 @pytest.mark.skipif(not shutil.which("mosquitto"), reason="the bridged brokers are mosquitto")
 def test_bench_building_live_runs_a_small_floor_as_processes_through_bridges() -> None:
-    """``oracle bench building --live`` on a small floor: a building slot for every slot
-    an area published, each after the areas' own wait for late messages (0.1 s),
-    the live tracks scoring as the offline fusion of the same track sets (the areas' slots
-    on one grid)."""
+    """``oracle bench building --live`` on a small floor: a building slot for (nearly)
+    every slot an area published (one whose every area message reaches the map after it
+    stepped the next is lost, counted late), each after the areas' own wait for late
+    messages (0.1 s), the live tracks scoring as the offline fusion of the same track sets
+    (the areas' slots on one grid)."""
     p = run_oracle("bench", "building", "--live", "--radars", "4", "--people", "3",
                    "--duration", "8")  # fmt: skip
     assert p.returncode == 0, p.stderr
     row = next(line for line in p.stdout.splitlines() if re.match(r"\| \d", line))
     cells = [c.strip() for c in row.strip("|").split("|")]
     heard, missing = re.match(r"(\d+) \((\d+)\)", cells[2]).groups()
-    assert int(heard) >= 8 * 15 * 0.9 and int(missing) == 0, row
+    assert int(heard) >= 8 * 15 * 0.9 and int(missing) <= 2, row
     p50, p99, _ = (float(v) for v in cells[4].split(" / "))
     assert 100 <= p50 <= p99 < 2000, row
     live, offline = (float(v) for v in re.match(r"([\d.]+) \(([\d.]+)\)", cells[5]).groups())

@@ -63,7 +63,7 @@ class LiveBuilding:
     killed: str | None = None  # an area whose process was killed mid-run and started again
     killed_at_s: float = float("nan")  # into the data
     restart_s: float = float("nan")  # from the kill to the new process ready
-    dark_s: float = float("nan")  # from the kill to that area's next slot at the centre
+    dark_s: float = float("nan")  # from the kill to the new process's first slot at the centre
     waited: int = 0  # building slots the map stepped without an area that had spoken lately
 
 
@@ -236,6 +236,7 @@ def live_building(
         FusionConfig(slot_s=T), building=BuildingMap(floors=floors),
     )  # fmt: skip
     off = clear_mot(frames_from_tables(sim.truth, slots_to_table(offline.slots)), 0.5)
+
     def slots_of(ts) -> set[int]:
         return set(np.round(np.array(ts, dtype=float) / T).astype(np.int64).tolist())
 
@@ -246,8 +247,9 @@ def live_building(
     waited = re.search(r"\((\d+) stepped without", summary)
     extra = {"waited": int(waited.group(1)) if waited else 0}
     if kill:
+        # the new process's slots (not one the old had in flight when it was killed)
         back = [at for at, _ in heard.get(f"oracle/{site_name}/areas/{victim}/fused", [])
-                if at > kill["t"]]  # fmt: skip
+                if at > kill.get("ready", kill["t"])]  # fmt: skip
         extra.update(
             killed=victim,
             killed_at_s=float(kill_at_s),

@@ -355,9 +355,10 @@ def area_config(config, n_areas: int):
     with the area's own tracks' ids reported as they are (``stitch_s`` None). The map keeps
     each area id's link to a building id, so an area that gave an ended person's id to
     whoever walks in next at its edge, from the next area, would hand that person's
-    building id on (on the grid hall's 4 and 16 areas IDF1 fell 45.0 -> 36.6 and
-    42.6 -> 27.6 % with it); the map joins the gaps itself (``stitch_s``), with every
-    area's tracks in view."""
+    building id on; the map joins the gaps itself (``stitch_s``), with every area's tracks
+    in view. On the grid hall (``oracle bench building``, IDF1 with stitching inside the
+    areas against without) the large floor's 4 / 16 areas lose 0.7 / 0.4 points (seed 0)
+    and 1.1 / 2.1 (seed 1), the small floor's 4 areas gain 2.6 and 3.2."""
     from dataclasses import replace
 
     if n_areas <= 1 or config.stitch_s is None:
