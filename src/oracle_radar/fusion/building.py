@@ -39,6 +39,7 @@ their errors are correlated by an amount nobody knows, which is what CI is consi
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -47,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from oracle_radar.association.assignment import assign
-from oracle_radar.fusion.region import inside
+from oracle_radar.fusion.region import Polygon
 from oracle_radar.fusion.report import gap_links
 from oracle_radar.fusion.rules import fuse_ci
 from oracle_radar.fusion.slot import SlotOutput
@@ -100,6 +101,7 @@ class BuildingMap:
         self.born: dict[int, float] = {}  # building id -> when it started
         self.last: dict[int, tuple[float, np.ndarray]] = {}  # id -> (t, state) last reported
         self.together: dict[tuple[int, int], int] = {}  # (older, younger) -> slots close
+        self._floors: dict[str, Polygon] = {}
         self.next_id = 1
 
     def step(self, t: float, outputs: Mapping[str, SlotOutput]) -> SlotOutput:
@@ -140,7 +142,7 @@ class BuildingMap:
             if b is not None:
                 by_bid.setdefault(b, []).append(k)
         for b, ks in by_bid.items():
-            if len(ks) < 2:
+            if len(ks) < 2 or self._agree(rows, ks):
                 continue
             ks = sorted(ks, key=lambda k: (self._off(t, b, rows[k]), self.links[rows[k][:2]].since))
             keep = [ks[0]]
@@ -155,6 +157,18 @@ class BuildingMap:
                     self.stats.split += 1
                 else:
                     keep.append(k)
+
+    def _agree(self, rows, ks) -> bool:
+        """Whether the rows ``ks`` of one building id come from distinct areas and lie
+        within ``split_m`` of each other (nothing to split, whatever the order)."""
+        if len({rows[k][0] for k in ks}) < len(ks):
+            return False
+        xy = [(float(rows[k][2][0]), float(rows[k][2][1])) for k in ks]
+        return all(
+            math.hypot(a[0] - b[0], a[1] - b[1]) <= self.split_m
+            for n, a in enumerate(xy)
+            for b in xy[n + 1 :]
+        )
 
     def _off(self, t: float, bid: int, row) -> float:
         """How far ``row`` lies from where building track ``bid`` would be now, moving on
@@ -298,12 +312,19 @@ class BuildingMap:
         """Whether each row's area answers for it: the row lies on the area's floor (grown
         by ``floor_margin_m``), or the area has no floor."""
         out = np.ones(len(rows), dtype=bool)
-        for area in {r[0] for r in rows} & set(self.floors):
-            ks = [k for k, r in enumerate(rows) if r[0] == area]
-            poly = np.asarray(self.floors[area], dtype=float)
+        if not self.floors:
+            return out
+        by_area: dict[str, list[int]] = {}
+        for k, r in enumerate(rows):
+            by_area.setdefault(r[0], []).append(k)
+        for area, ks in by_area.items():
+            if area not in self.floors:
+                continue
+            floor = self._floors.get(area)
+            if floor is None:  # its edges, once
+                floor = self._floors[area] = Polygon(self.floors[area])
             xy = np.array([rows[k][2][:2] for k in ks])
-            ok = inside(xy, poly) | (_distance_to_polygon(xy, poly) <= self.floor_margin_m)
-            out[ks] = ok
+            out[ks] = floor.inside(xy) | (floor.distance(xy) <= self.floor_margin_m)
         return out
 
 
@@ -320,15 +341,6 @@ def _mahalanobis(xa, Ca, xb, Cb, max_m: float) -> np.ndarray:
         m = num / det
     bad = (det <= 0) | ~np.isfinite(m) | (dx * dx + dy * dy > max_m * max_m)
     return np.where(bad, np.inf, m)
-
-
-def _distance_to_polygon(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """The distance from each point ``p`` (n, 2) to the nearest edge of ``poly``."""
-    a = np.asarray(poly, dtype=float)
-    ab = np.roll(a, -1, axis=0) - a
-    ap = p[:, None, :] - a[None]  # (n, edges, 2)
-    u = np.clip(np.einsum("nek,ek->ne", ap, ab) / np.einsum("ek,ek->e", ab, ab), 0.0, 1.0)
-    return np.linalg.norm(ap - u[..., None] * ab[None], axis=2).min(axis=1)
 
 
 class FusedAreas(NamedTuple):

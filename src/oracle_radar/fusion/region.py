@@ -33,11 +33,31 @@ def as_polygon(vertices: Sequence[Sequence[float]]) -> np.ndarray:
 def inside(xy: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """Whether each point of ``xy`` ``(n, 2)`` lies inside ``polygon`` ``(k, 2)`` (even-odd
     rule: a ray from the point crosses the polygon's edges an odd number of times)."""
-    xy = np.atleast_2d(np.asarray(xy, dtype=float))
-    px, py = xy[:, 0:1], xy[:, 1:2]  # (n, 1)
-    x0, y0 = polygon[:, 0], polygon[:, 1]  # (k,)
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    straddles = (y0 > py) != (y1 > py)  # (n, k)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
-    return (straddles & (px < x_cross)).sum(axis=1) % 2 == 1
+    return Polygon(polygon).inside(xy)
+
+
+class Polygon:
+    """A polygon ``(k, 2)`` with its edges worked out once, for tests of many point sets."""
+
+    def __init__(self, polygon: np.ndarray) -> None:
+        a = np.asarray(polygon, dtype=float)
+        self.vertices = a
+        self.x0, self.y0 = a[:, 0], a[:, 1]
+        self.x1, self.y1 = np.roll(self.x0, -1), np.roll(self.y0, -1)
+        self.ab = np.roll(a, -1, axis=0) - a  # each edge, from its first vertex
+        self.abab = np.einsum("ek,ek->e", self.ab, self.ab)
+
+    def inside(self, xy: np.ndarray) -> np.ndarray:
+        """Whether each point ``(n, 2)`` lies inside (the even-odd rule)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        px, py = xy[:, 0:1], xy[:, 1:2]  # (n, 1)
+        straddles = (self.y0 > py) != (self.y1 > py)  # (n, k)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = self.x0 + (py - self.y0) * (self.x1 - self.x0) / (self.y1 - self.y0)
+        return (straddles & (px < x_cross)).sum(axis=1) % 2 == 1
+
+    def distance(self, xy: np.ndarray) -> np.ndarray:
+        """The distance from each point ``(n, 2)`` to the nearest edge."""
+        ap = xy[:, None, :] - self.vertices[None]  # (n, edges, 2)
+        u = np.clip(np.einsum("nek,ek->ne", ap, self.ab) / self.abab, 0.0, 1.0)
+        return np.linalg.norm(ap - u[..., None] * self.ab[None], axis=2).min(axis=1)
