@@ -114,11 +114,11 @@ class BuildingMap:
             for k, i in enumerate(out.ids.tolist())
         ]
         bids = [self._linked(t, area, i) for area, i, _, _ in rows]
-        self._own = self._owned(rows)  # each row's area answers for it there
+        own = self._owned(rows)  # each row's area answers for it there
         self._split(t, rows, bids)
-        self._hand_over(t, rows, bids)
+        self._hand_over(t, rows, bids, own)
         self._merge(rows, bids)
-        out = self._report(t, rows, bids)
+        out = self._report(t, rows, bids, own)
         self.stats.seconds += time.perf_counter() - t_start
         return out
 
@@ -179,7 +179,7 @@ class BuildingMap:
         tl, x = last
         return float(np.hypot(*(row[2][:2] - x[:2] - x[2:4] * (t - tl))))
 
-    def _hand_over(self, t: float, rows, bids) -> None:
+    def _hand_over(self, t: float, rows, bids, own: np.ndarray) -> None:
         """Links for the rows not linked yet, area after area, first the rows on their
         area's floor: to a building track another area reports now (those linked earlier
         in this slot included), else to one lost within ``stitch_s``, else a new id; then
@@ -194,8 +194,8 @@ class BuildingMap:
                 areas_of.setdefault(b, set()).add(rows[k][0])
                 at.setdefault(b, k)
         names = sorted({rows[k][0] for k in todo})
-        for own, area in [(True, a) for a in names] + [(False, a) for a in names]:
-            ks = [k for k in todo if rows[k][0] == area and bool(self._own[k]) == own]
+        for on_floor, area in [(True, a) for a in names] + [(False, a) for a in names]:
+            ks = [k for k in todo if rows[k][0] == area and bool(own[k]) == on_floor]
             if not ks:
                 continue
             cand = [b for b in at if area not in areas_of[b]]
@@ -205,7 +205,7 @@ class BuildingMap:
                 for u, w in zip(r, c, strict=True):
                     bids[ks[u]] = cand[w]
                     self.stats.handovers += 1
-            left = [k for k in ks if bids[k] is None] if own else []
+            left = [k for k in ks if bids[k] is None] if on_floor else []
             lost = self._lost(t, bids) if left else []
             if lost:
                 xy = np.array([rows[k][2][:2] for k in left])
@@ -276,7 +276,7 @@ class BuildingMap:
             self.stats.merged += 1
 
     # ------------------------------------------------------------------ output
-    def _report(self, t: float, rows, bids) -> SlotOutput:
+    def _report(self, t: float, rows, bids, own: np.ndarray) -> SlotOutput:
         groups: dict[int, list[int]] = {}
         for k, b in enumerate(bids):
             if b is not None:
@@ -286,9 +286,8 @@ class BuildingMap:
         C = np.zeros((len(ids), 4, 4))
         shown = np.ones(len(ids), dtype=bool)
         members = [groups[b] for b in ids.tolist()]
-        owned = self._own
         for n, ks in enumerate(members):
-            shown[n] = owned[ks].any()
+            shown[n] = own[ks].any()
             x[n], C[n] = rows[ks[0]][2], rows[ks[0]][3]
         # covariance intersection, batched: every group's next track, round after round
         for r in range(1, max((len(ks) for ks in members), default=0)):
