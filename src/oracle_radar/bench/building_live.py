@@ -143,14 +143,16 @@ def live_building(
                 raise RuntimeError(f"the listener did not start: {line}{listener.stderr.read()}")
             common = ("--site", str(site), "--slot", f"{T:.6f}", "--session", "none")
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            # each process ends once its input has been quiet for a while: long enough
+            # that a loaded machine's stall of a few seconds does not end a run early
             area_args = {
                 n: ("serve", "--poses", str(tmp / "poses.json"), "--area", n, "--broker",
-                    brokers[n].address, "--idle-exit", "2", "--max-latency",
+                    brokers[n].address, "--idle-exit", "4", "--max-latency",
                     f"{max_latency_s:g}", *common)
                 for n in areas
             }  # fmt: skip
             procs += [_cli(*args) for args in area_args.values()]
-            procs.append(_cli("map", "--broker", centre.address, "--idle-exit", "3", *common))
+            procs.append(_cli("map", "--broker", centre.address, "--idle-exit", "6", *common))
             for p in procs[:-1]:
                 line = p.stdout.readline()
                 if "fusing radars" not in line:
