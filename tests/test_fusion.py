@@ -932,6 +932,24 @@ def test_inside_polygon_matches_matplotlib(rng) -> None:
             FusionConfig(boundary=bad)
 
 
+def test_distance_to_a_polygon_is_the_nearest_point_of_its_edges(rng) -> None:
+    """Polygon.distance against the nearest of 2000 points spaced along each edge (a
+    brute-force oracle, within the spacing), and 0 on a vertex."""
+    from oracle_radar.fusion.region import Polygon
+
+    for _ in range(10):
+        k = int(rng.integers(3, 9))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        poly = rng.uniform(0.5, 3.0, (k, 1)) * np.column_stack([np.cos(ang), np.sin(ang)])
+        s = np.linspace(0.0, 1.0, 2000)[:, None, None]
+        dense = (poly + s * (np.roll(poly, -1, axis=0) - poly)).reshape(-1, 2)
+        pts = rng.uniform(-3.5, 3.5, (200, 2))
+        brute = np.linalg.norm(pts[:, None] - dense[None], axis=2).min(axis=1)
+        got = Polygon(poly).distance(pts)
+        assert np.all(got <= brute + 1e-12) and np.all(brute - got <= 6.0 / 2000)
+        assert Polygon(poly).distance(poly[:1]) == pytest.approx([0.0], abs=1e-12)
+
+
 def _lane_errors(slots, lanes) -> np.ndarray:
     """For each lane (y), the distance to the nearest reported track, per slot."""
     return np.array(
