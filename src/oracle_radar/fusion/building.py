@@ -48,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from oracle_radar.association.assignment import assign
+from oracle_radar.fusion.config import FusionConfig
 from oracle_radar.fusion.region import Polygon
 from oracle_radar.fusion.report import gap_links
 from oracle_radar.fusion.rules import fuse_ci
@@ -87,7 +88,7 @@ class BuildingMap:
     slot_s: float = 1 / 15
     gate: float = 13.8  # chi-square 2 dof, 99.9 %
     max_m: float = 1.0
-    stitch_s: float = 5.0  # as the fusion center's (FusionConfig.stitch_s)
+    stitch_s: float = FusionConfig.stitch_s  # the fusion center's gap, for the map's
     walk_m_s: float = 1.5
     merge_s: float = 0.5
     split_m: float = 1.0
@@ -391,7 +392,6 @@ def fuse_areas(
     their slots (each area with :func:`area_config`). ``runner(fn, jobs)``
     runs the areas' fusions (default: one after another in this process; a process pool
     runs them as separate processes would)."""
-    from oracle_radar.fusion.config import FusionConfig
     from oracle_radar.io.recording import median_frame_period
 
     msgs = [m for m in messages if m.has_tracks]

@@ -66,7 +66,7 @@ class Serve:
         if area is not None:
             from oracle_radar.fusion.building import area_config
 
-            cfg = self.cfg = area_config(cfg, 2 if site is None else len(site.areas))
+            cfg = self.cfg = area_config(cfg, len(site.areas))  # (an area is a site's)
         self.view = None
         self.watching: list = []  # the pose watch, once there are poses to watch
         s = settings
