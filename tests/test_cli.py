@@ -184,6 +184,7 @@ def test_demo_writes_picture_and_summary(tmp_path) -> None:
     png = (tmp_path / "demo" / "scene.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     assert "MOTA" in p.stdout and "r4" in p.stdout
+    assert summary["kernels"] in ("compiled", "python")  # python: the first run here
 
 
 def test_help_lists_the_contract_commands() -> None:

@@ -756,6 +756,39 @@ def test_warm_up_compiles_here_and_warns_where_a_compiling_process_failed() -> N
         subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
     )
     with pytest.warns(RuntimeWarning, match="failed; compiling them here"):
-        fusion_kernels.warm_up.__wrapped__()
+        fusion_kernels._warm_up.__wrapped__()
     assert not fusion_kernels._compiling
     assert fusion_kernels.inv_sym(np.eye(4)[None])[0, 0, 0] == 1.0
+
+
+def test_kernels_run_as_python_fuse_as_the_compiled_ones_and_are_kernels_again_after() -> None:
+    """interpreted(): every module's name for a kernel is its Python function inside the
+    block (nothing compiles, warm_up waits for nothing), the fused slots are the compiled
+    run's, and after the block the names are the compiled kernels again."""
+    from dataclasses import replace
+
+    from numba.core.registry import CPUDispatcher
+
+    from oracle_radar.bench.splits import variant
+    from oracle_radar.calibration import align
+    from oracle_radar.calibration.calibrator import median_frame_period
+    from oracle_radar.fusion import FusionConfig, fuse_messages, slots_to_table
+    from oracle_radar.sim.simulate import simulate
+
+    sim = simulate(replace(variant("ghosts"), n_people=3, duration_s=6.0, seed=17))
+    ref = sim.poses.relative_to("r1").poses
+    msgs = [m for m in sim.messages if m.has_tracks]
+    cfg = FusionConfig(slot_s=median_frame_period(msgs))
+    compiled = slots_to_table(fuse_messages(msgs, ref, cfg)[0])
+    with fusion_kernels.interpreted():
+        assert not isinstance(linalg.inv_sym, CPUDispatcher)
+        assert fusion_kernels.inv_sym is linalg.inv_sym  # the other modules' names too
+        assert align.nearest_in_time is calibration_kernels.nearest_in_time
+        fusion_kernels.warm_up()
+        python = slots_to_table(fuse_messages(msgs, ref, cfg)[0])
+    for f in (linalg.inv_sym, fusion_kernels.inv_sym, align.nearest_in_time):
+        assert isinstance(f, CPUDispatcher)
+    assert len(compiled) > 100
+    np.testing.assert_array_equal(python.t, compiled.t)
+    np.testing.assert_array_equal(python.ids, compiled.ids)
+    np.testing.assert_array_equal(python.xy, compiled.xy)

@@ -5,6 +5,8 @@ no broker, no radar, no network."""
 from __future__ import annotations
 
 import json
+import os
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,14 +53,33 @@ def run_demo(
     seed: int = 7,
     duration_s: float = 40.0,
     n_people: int = 3,
+    kernels_as: str = "auto",
 ) -> DemoResult:
     """Simulate, track per radar, self-calibrate, fuse, score, and write ``scene.png`` and
-    ``summary.json`` into ``out_dir``."""
-    out = Path(out_dir)
+    ``summary.json`` into ``out_dir``.
+
+    kernels_as : ``"compiled"`` (wait for the compiled kernels, compiling them first in an
+        environment where they are not in Numba's disk cache yet), ``"python"`` (run them as
+        the Python they are compiled from: :func:`~oracle_radar.fusion.kernels.interpreted`),
+        or ``"auto"``: compiled where every kernel is in the cache; else as Python, while
+        they compile into the cache for the next runs in other processes (one per core but
+        this one's), which go on after this run returns. On this machine's 2 cores the
+        first demo takes about 12 s so, and about 38 s waiting for them.
+    """
+    if kernels_as not in ("auto", "compiled", "python"):
+        raise ValueError(f"kernels_as must be auto, compiled or python, not {kernels_as!r}")
+    if kernels_as == "auto":
+        if kernels.uncached():
+            kernels.compile_in_background(workers=max(1, (os.cpu_count() or 1) - 1))
+            kernels_as = "python"
+        else:
+            kernels_as = "compiled"
+    with kernels.interpreted() if kernels_as == "python" else nullcontext():
+        return _run(Path(out_dir), seed, duration_s, n_people, kernels_as)
+
+
+def _run(out: Path, seed: int, duration_s: float, n_people: int, kernels_as: str) -> DemoResult:
     out.mkdir(parents=True, exist_ok=True)
-    # on the first run in an environment the fusion's kernels compile in other processes
-    # while this one simulates, tracks and calibrates
-    kernels.compile_in_background()
     sim = simulate(
         Scenario(setup=1, trajectory="free", n_people=n_people, duration_s=duration_s, seed=seed)
     )
@@ -133,6 +154,7 @@ def run_demo(
             "covariance_repairs": center.repairs.as_dict(),
         },
         "picture": picture.name,
+        "kernels": kernels_as,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return DemoResult(out, summary, "\n".join(lines))

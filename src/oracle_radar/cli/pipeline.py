@@ -273,9 +273,14 @@ def cmd_fuse(a: argparse.Namespace) -> int:
 def cmd_demo(a: argparse.Namespace) -> int:
     from oracle_radar.demo import run_demo
 
-    res = run_demo(a.output, seed=a.seed, duration_s=a.duration)
+    res = run_demo(a.output, seed=a.seed, duration_s=a.duration, kernels_as=a.kernels)
     print(res.table)
     print(f"\nwrote {res.out_dir / 'scene.png'} and {res.out_dir / 'summary.json'}")
+    if a.kernels == "auto" and res.summary["kernels"] == "python":
+        print(
+            "(the first run in this environment: the kernels ran as Python while they compile "
+            "in the background, for the next runs)"
+        )
     return 0
 
 
@@ -468,6 +473,14 @@ def add_demo(sub) -> None:
     s.add_argument("-o", "--output", default="oracle-demo", help="output folder (oracle-demo)")
     s.add_argument("--seed", type=int, default=7)
     s.add_argument("--duration", type=float, default=40.0)
+    s.add_argument(
+        "--kernels",
+        choices=("auto", "compiled", "python"),
+        default="auto",
+        help="auto (default): the compiled kernels where they are in the disk cache, else "
+        "their Python while they compile in the background for the next runs; compiled: "
+        "wait for them; python: always their Python",
+    )
     s.set_defaults(func=cmd_demo)
 
 

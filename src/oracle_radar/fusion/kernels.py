@@ -11,6 +11,8 @@ import os
 import subprocess
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
@@ -413,7 +415,7 @@ def compile_in_background(workers: int | None = None, groups: list[int] | None =
     every kernel from the cache. Returns False, starting nothing, where every kernel is
     cached already, compiling has begun, or this process has warmed up. ``groups``: only
     these of :data:`_GROUPS` (all by default)."""
-    if _compiling or warm_up.cache_info().currsize or not uncached():
+    if _compiling or _warm_up.cache_info().currsize or not uncached():
         return False
     todo = list(range(len(_GROUPS))) if groups is None else list(groups)
     n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
@@ -439,14 +441,62 @@ def compile_in_background(workers: int | None = None, groups: list[int] | None =
     return True
 
 
-@cache
+#: How many :func:`interpreted` blocks are open in this process.
+_python = 0
+
+
+@contextmanager
+def interpreted() -> Iterator[None]:
+    """Run every compiled function of this package as the Python function it is compiled
+    from, for as long as the block lasts, and nothing compiles or waits for compiling:
+    for a short run on the first use of an environment, where compiling every kernel
+    takes longer than the run itself (``oracle demo``, :func:`oracle_radar.demo.run_demo`).
+    The same code does the same arithmetic, only slower (``tests/test_kernels.py``
+    compares the fused slots both ways). Each module's name for a kernel (its own, and
+    the names other modules imported, before the block or inside it) is the Python
+    function inside and the kernel again after it."""
+    from numba.core.registry import CPUDispatcher
+
+    global _python
+
+    def ours():
+        return [
+            vars(m)
+            for name, m in list(sys.modules.items())
+            if m is not None and name.partition(".")[0] == "oracle_radar"
+        ]
+
+    kernel_of = {}
+    for names in ours():
+        for k, v in list(names.items()):
+            if isinstance(v, CPUDispatcher):
+                kernel_of[id(v.py_func)] = v
+                names[k] = v.py_func
+    _python += 1
+    try:
+        yield
+    finally:
+        _python -= 1
+        if not _python:
+            for names in ours():
+                for k, v in list(names.items()):
+                    if callable(v) and id(v) in kernel_of and kernel_of[id(v)].py_func is v:
+                        names[k] = kernel_of[id(v)]
+
+
 def warm_up() -> None:
     """Compile (in a fresh environment) or load from the disk cache every kernel now, once
     per process, so that the first fusion slot does not pay for it (a live service would
     otherwise be late with its first slots). On the first run in an environment the
     groups compile in parallel processes (:func:`compile_in_background`), and this one
     waits for them; what they did not leave in the cache (a process that failed) is
-    compiled here, with a warning."""
+    compiled here, with a warning. Inside :func:`interpreted`, nothing."""
+    if not _python:
+        _warm_up()
+
+
+@cache
+def _warm_up() -> None:
     compile_in_background()
     failed = sum(p.wait() != 0 for p in _compiling)
     _compiling.clear()
