@@ -524,7 +524,7 @@ def test_misses_by_what_the_slot_held_near_the_person() -> None:
         ids = center.ids[a.t]
         assert set(ids[[f == "" for f in fate]].tolist()) == set(center.reported_ids[a.t].tolist())
         held.update(fate)
-    assert held == {"", "Unfed", "Newcomers", "MirrorImages", "SharedArea"}
+    assert held == {"", "Unfed", "Newcomers", "MirrorImages", "PairBounces", "SharedArea"}
     causes = _misses_one(sc)
     assert all(0 <= k < len(CAUSES) for k in causes)
 

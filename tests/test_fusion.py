@@ -1375,3 +1375,49 @@ def test_a_track_held_back_keeps_its_id_unless_stitch_hidden_gives_it_away() -> 
     out, fc = run(False)
     assert out == [[1], [], [1], [3, 1], [3, 1]]
     assert fc.stats.stitched == 1 and fc.stats.stitch_renamed == 1 and fc.next_id == 4
+
+
+def _standing(tracks_by_radar, n_slots=45):
+    """Messages of radars at the central frame's origin tracking people who stand still:
+    ``{radar: [(track id, (x, y), first slot, last slot), ...]}``."""
+    C = np.diag([0.05**2, 0.05**2, 0.1**2, 0.1**2])
+    msgs = []
+    for k in range(n_slots):
+        for r, (name, tracks) in enumerate(sorted(tracks_by_radar.items())):
+            t = (k + 0.3 + 0.2 * r) * T
+            live = [(i, p) for i, p, a, b in tracks if a <= k <= b]
+            states = np.array([[*p, 0.0, 0.0] for _i, p in live]).reshape(-1, 4)
+            msgs.append(
+                RadarMessage.with_tracks(
+                    name, t, [i for i, _ in live], states, np.repeat(C[None], len(live), 0)
+                )
+            )
+    return msgs
+
+
+def test_a_bounce_between_two_people_that_one_radar_tracks_is_not_reported() -> None:
+    """Two people 0.8 m apart, 3 m in front of radars a and b. From slot 10 radar a also
+    tracks the bounce between them: half the path a -> P -> Q -> a away (3.43 m), between
+    their directions. Held from ``bounce_s`` (0.1 s: 2 slots) on, it is never reported
+    after its second slot; with ``bounce_s`` None it is reported throughout. A person a
+    alone sees in front of the two (0.6 m nearer), or one both radars see where the bounce
+    would be, is reported."""
+    P, Q = (-0.4, 3.0), (0.4, 3.0)
+    R = (2 * np.hypot(0.4, 3.0) + 0.8) / 2
+    people = [(1, P, 0, 99), (2, Q, 0, 99)]
+
+    def counts(third, both=False, **cfg):
+        a = [*people, (9, third, 10, 99)]
+        msgs = _standing({"a": a, "b": a if both else people})
+        poses = {"a": Pose2D(), "b": Pose2D()}
+        slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **cfg))
+        return [len(s.ids) for s in slots], center
+
+    ghost, center = counts((0.0, R))
+    # (slot k of the messages is output k + 1)
+    assert ghost[12:] == [2] * len(ghost[12:]) and max(ghost) <= 3
+    assert center.stats.bounces >= len(ghost) - 13
+    assert counts((0.0, R), bounce_s=None)[0][12:] == [3] * len(ghost[12:])
+    front, center = counts((0.0, 2.4))
+    assert front[12:] == [3] * len(front[12:]) and center.stats.bounces == 0
+    assert counts((0.0, R), both=True)[0][12:] == [3] * len(ghost[12:])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -792,3 +794,67 @@ def test_kernels_run_as_python_fuse_as_the_compiled_ones_and_are_kernels_again_a
     np.testing.assert_array_equal(python.t, compiled.t)
     np.testing.assert_array_equal(python.ids, compiled.ids)
     np.testing.assert_array_equal(python.xy, compiled.xy)
+
+
+def _bounce_images_reference(xy, age, feeds, radar_xy, pair_max, tol):
+    """Pair-bounce images by the definition, track by track and pair by pair in NumPy."""
+    out = np.zeros(len(xy), dtype=bool)
+    for k in range(len(xy)):
+        if feeds[k].sum() != 1:
+            continue
+        A = radar_xy[np.flatnonzero(feeds[k])[0]]
+        r = np.flatnonzero(feeds[k])[0]
+        y = xy[k] - A
+        ry = np.linalg.norm(y)
+        margin = np.arctan2(tol, ry)
+        pair = [
+            i
+            for i in range(len(xy))
+            if i != k
+            and feeds[i, r]
+            and age[i] > age[k]
+            and np.linalg.norm(xy[i] - xy[k]) < pair_max + tol
+            and np.linalg.norm(xy[i] - A) < ry + tol
+        ]
+        for i, j in itertools.combinations(pair, 2):
+            d = np.linalg.norm(xy[i] - xy[j])
+            ri, rj = np.linalg.norm(xy[i] - A), np.linalg.norm(xy[j] - A)
+            if d >= pair_max or abs(ry - (ri + d + rj) / 2) > tol:
+                continue
+            # the directions of i and j as angles from y's (complex division)
+            ai = np.angle(complex(*(xy[i] - A)) / complex(*y))
+            aj = np.angle(complex(*(xy[j] - A)) / complex(*y))
+            if min(ai, aj) - margin <= 0 <= max(ai, aj) + margin:
+                out[k] = True
+                break
+    return out
+
+
+def test_bounce_images_match_the_definition(rng) -> None:
+    """Tracks placed where pairs of people bounce to their one radar, tracks jittered
+    around such places, and random ones: the kernel finds what the definition does."""
+    R = 3
+    radar_xy = np.array([[0.0, 0.0], [7.0, 0.0], [3.5, 4.0]])
+    xy, age, feeds = [], [], []
+    for _ in range(30):
+        r = rng.integers(R)
+        A = radar_xy[r]
+        a = rng.uniform(0.5, 6.5, 2) * [1, 0.6]
+        b = a + rng.normal(0, 0.6, 2)
+        d = np.linalg.norm(a - b)
+        ra, rb = np.linalg.norm(a - A), np.linalg.norm(b - A)
+        u = (a - A) / ra + (b - A) / rb
+        g = A + (ra + d + rb) / 2 * u / np.linalg.norm(u) + rng.normal(0, 0.25, 2)
+        f = np.zeros(R, dtype=bool)
+        f[r] = True
+        both = f | (rng.random(R) < 0.5)
+        lone = f if rng.random() < 0.8 else f | (rng.random(R) < 0.7)
+        xy += [a, b, g]
+        age += [rng.integers(30, 60), rng.integers(30, 60), rng.integers(0, 40)]
+        feeds += [both, both, lone]
+    xy, age, feeds = np.array(xy), np.array(age, dtype=np.int64), np.array(feeds)
+    args = (xy, age, feeds, radar_xy, 1.5, 0.4)
+    got = report_kernels.bounce_images(*args)
+    want = _bounce_images_reference(*args)
+    assert 5 <= want.sum() < len(want) // 3  # images found, and most tracks rejected
+    np.testing.assert_array_equal(got, want)

@@ -30,6 +30,7 @@ CASES: dict[str, dict] = {
     "ci": {"rule": "ci"},
     "unfiltered": {
         "mirror_s": None,
+        "bounce_s": None,
         "shared_margin_m": None,
         "unfed_report_s": None,
         "suppress_distance_m": None,

@@ -29,10 +29,11 @@ CAUSES = (
     "a central track within 0.5 m held back: outside the shared area (SharedArea)",
     "a central track within 0.5 m held back: not confirmed",
     "a radar's track within 0.5 m, no central track within 0.5 m",
+    "a central track within 0.5 m held back: a bounce between two people (PairBounces)",
 )
 
 #: The report filters by class name, as :data:`CAUSES` names them (index into CAUSES).
-_FILTER_CAUSE = {"Unfed": 2, "Newcomers": 3, "MirrorImages": 4, "SharedArea": 5}
+_FILTER_CAUSE = {"Unfed": 2, "Newcomers": 3, "MirrorImages": 4, "SharedArea": 5, "PairBounces": 8}
 
 
 class _Recorded(FusionCenter):

@@ -30,10 +30,11 @@ from oracle_radar.bench.parallel import flat_map
 from oracle_radar.bench.splits import variant_of
 from oracle_radar.sim.simulate import Scenario
 
-#: Our fusion center without its reporting filters (mirror images, the shared area, tracks
+#: Our fusion center without its reporting filters (mirror images, bounces, the shared area, tracks
 #: no radar feeds, duplicates), to set beside peers that have none.
 NO_FILTERS = {
     "mirror_s": None,
+    "bounce_s": None,
     "shared_margin_m": None,
     "unfed_report_s": None,
     "suppress_distance_m": None,

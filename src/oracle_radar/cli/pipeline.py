@@ -252,6 +252,7 @@ def cmd_fuse(a: argparse.Namespace) -> int:
             else ""
         )
         + (f"; wall images not reported {st.mirrored}" if cfg.mirror_s is not None else "")
+        + (f"; bounces not reported {st.bounces}" if cfg.bounce_s is not None else "")
         + (
             f"; one radar's newcomers held back {st.newcomers}"
             if cfg.newcomer_s is not None

@@ -65,6 +65,7 @@ from oracle_radar.fusion.report import (
     Boundary,
     MirrorImages,
     Newcomers,
+    PairBounces,
     SharedArea,
     Stitch,
     Unfed,
@@ -189,6 +190,8 @@ class FusionCenter:
             self.report.append(Newcomers(c.newcomer_s, c.newcomer_distance_m, c.newcomer_witnesses))
         if self.mirror is not None:
             self.report.append(MirrorImages(self.mirror))
+        if c.bounce_s is not None:
+            self.report.append(PairBounces(c.bounce_s, self.T))
         if self.shared_area is not None:
             self.report.append(self.shared_area)
         if polygons:

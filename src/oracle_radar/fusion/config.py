@@ -44,6 +44,7 @@ PAPER_SETTINGS = {
     "gate_slot_s": None,
     "shared_margin_m": None,
     "mirror_s": None,
+    "bounce_s": None,
     "stitch_s": None,
 }
 
@@ -123,6 +124,11 @@ class FusionConfig:
         mirror_s (0.5; paper None): not reported once it has been a wall reflection's
             mirror image of an older track for this long
             (:class:`~oracle_radar.fusion.ghosts.MirrorWatch`).
+        bounce_s (0.1; paper None): not reported once one radar alone has fed it for
+            this long where a bounce between two people it also tracks returns from
+            (beyond both, between their directions, at half the path's length; it is
+            younger than both; :class:`~oracle_radar.fusion.report.PairBounces`). Chosen on
+            *tune* and confirmed on *validate* (docs/methodology.md).
         shared_margin_m (0.6; paper None): a track only one radar ever fed is not reported
             further than this outside the area the radars share (learned as the run goes).
         stitch_s (5.0; paper None), stitch_m (1.0), stitch_walk_m_s (1.5), stitch_hidden
@@ -172,6 +178,7 @@ class FusionConfig:
     shared_margin_m: float | None = 0.6
     unfed_report_s: float | None = 0.3
     mirror_s: float | None = 0.5
+    bounce_s: float | None = 0.1
     stitch_s: float | None = 5.0
     stitch_m: float = 1.0
     stitch_walk_m_s: float = 1.5
@@ -208,6 +215,8 @@ class FusionConfig:
             raise ValueError("newcomer_distance_m must be > 0")
         if not (isinstance(self.newcomer_witnesses, int) and self.newcomer_witnesses >= 0):
             raise ValueError("newcomer_witnesses must be a whole number of radars >= 0")
+        if self.bounce_s is not None and not self.bounce_s >= 0:
+            raise ValueError("bounce_s must be >= 0 seconds (None: off)")
         if self.stitch_s is not None and not self.stitch_s >= 0:
             raise ValueError("stitch_s must be >= 0 seconds (None: off)")
         if not (self.stitch_m >= 0 and self.stitch_walk_m_s >= 0):

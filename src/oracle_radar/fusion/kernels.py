@@ -36,6 +36,7 @@ from oracle_radar.filters.linalg import (
     valid_tracks,
 )
 from oracle_radar.fusion.report_kernels import (
+    bounce_images,
     cells_outside,
     close_pairs,
     convex_hull,
@@ -363,6 +364,8 @@ def _warm_report() -> None:
     nearest_in_time(dt, dt, 0.1)
     mirror_pairs(x, C, which, which, np.ones((2, 1), dtype=np.bool_), x[:1, :2].copy(),
                  0.6, 6.0, 0.4, 15.0, 9.21)  # fmt: skip
+    bounce_images(x[:, :2].copy(), which, np.ones((2, 1), dtype=np.bool_), x[:1, :2].copy(),
+                  1.5, 0.4)  # fmt: skip
 
 
 #: Every kernel a fusion run calls, in groups compiled by parallel processes on the first

@@ -9,9 +9,11 @@ its id and is reported again once they let it through). In order:
    within ``newcomer_distance_m`` of an older reported track that two other radars feed
    without it (one radar's second track of a person);
 3. :class:`MirrorImages`: a wall reflection's ghost, told by geometry (``mirror_s``);
-4. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
+4. :class:`PairBounces`: a bounce between two people that one radar tracks, told by
+   geometry (``bounce_s``);
+5. :class:`SharedArea`: a track only one radar ever fed, further than ``shared_margin_m``
    outside the area the radars share (learned as the run goes);
-5. :class:`Boundary`: a track outside the room's walls or the floor plan's rooms.
+6. :class:`Boundary`: a track outside the room's walls or the floor plan's rooms.
 
 Then :class:`Stitch` gives the reported tracks their ids: a track's own, or that of a
 reported track lost a moment before where it could have walked to (one person whose track
@@ -20,6 +22,7 @@ the center ended and started again).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -110,6 +113,61 @@ class Newcomers:
         c = c.copy()  # c may be the tracks' own conf column
         c[held] = False
         return c
+
+
+class PairBounces:
+    """Tracks that one radar alone feeds where a bounce between two people would show them
+    to it: the path radar -> one person -> the other -> radar returns from half its length,
+    beyond both, between their directions, for as long as the two stay close. Such a track
+    held that place for ``bounce_s`` (younger than both people's tracks, which that radar
+    also feeds) is a ghost while it goes on, and for half a second after."""
+
+    #: Two people further apart than this (m) give no bounce strong enough to track.
+    PAIR_MAX_M = 1.5
+    #: How far off the bounce's range and direction a ghost's track may lie (m): a body's
+    #: depth and a track's error.
+    TOLERANCE_M = 0.4
+    HOLD_S = 0.5
+    GAP_S = 0.3
+
+    def __init__(self, bounce_s: float, slot_s: float) -> None:
+        self.need = max(1, math.ceil(bounce_s / slot_s - 1e-9))
+        self.hold = max(1, math.ceil(self.HOLD_S / slot_s - 1e-9))
+        self.gap = max(1, math.ceil(self.GAP_S / slot_s - 1e-9))
+        self.held_: dict[int, list[int]] = {}  # id -> [slots held, last slot]
+        self.until_: dict[int, int] = {}  # ghost id -> last slot it is one
+
+    def __call__(self, fc: FusionCenter, m: int, c: np.ndarray) -> np.ndarray:
+        tr = fc.tracks
+        conf = np.flatnonzero(tr.conf)
+        if len(conf) >= 3:
+            # the types warm_up compiled it for
+            hit = report_kernels.bounce_images(
+                np.ascontiguousarray(tr.x[conf, :2], np.float64),
+                np.ascontiguousarray(tr.age[conf], np.int64),
+                np.ascontiguousarray(tr.fed[conf] >= max(0, fc.m - fc.keep_n), np.bool_),
+                np.ascontiguousarray(fc._tb[:, :2], np.float64),
+                self.PAIR_MAX_M,
+                self.TOLERANCE_M,
+            )
+            for tid in tr.id[conf[hit]].tolist():
+                st = self.held_.get(tid)
+                if st is not None and m - st[1] <= self.gap:
+                    st[0] += m - st[1]
+                    st[1] = m
+                else:
+                    st = self.held_[tid] = [1, m]
+                if st[0] >= self.need:
+                    self.until_[tid] = m + self.hold
+        if self.held_:
+            self.held_ = {k: v for k, v in self.held_.items() if m - v[1] <= self.gap}
+        if self.until_:
+            self.until_ = {k: u for k, u in self.until_.items() if u >= m}
+        if not self.until_:
+            return c
+        ghost = np.isin(tr.id, np.fromiter(self.until_, dtype=np.int64))
+        fc.stats.bounces += int((ghost & c).sum())
+        return c & ~ghost
 
 
 class MirrorImages:

@@ -288,3 +288,70 @@ def mirror_pairs(x, P, age, idx, feeds, radar_xy, d_min, d_max, side_m, younger,
             st[k] = np.sqrt(max(vt, 0.0)) / dist
             k += 1
     return po[:k], go[:k], no[:k], co[:k], sc[:k], st[:k]
+
+
+@njit(cache=True)
+def bounce_images(xy, age, feeds, radar_xy, pair_max, tol):
+    """The fusion center's pair-bounce candidates (:class:`~oracle_radar.fusion.report.
+    PairBounces`) among tracks at ``xy`` (n, 2) with ages in slots, ``feeds`` (n, R) which
+    radars fed each lately, radars at ``radar_xy`` (R, 2): each track that exactly one
+    radar feeds and that lies, within ``tol`` m, where the path from that radar to one of
+    two older tracks it also feeds, on to the other (closer than ``pair_max``) and back
+    returns from: at half the path's length from the radar, between the two's directions.
+    Returns which tracks (n,) do."""
+    n = xy.shape[0]
+    R = radar_xy.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    reach = pair_max + tol
+    for k in range(n):
+        r = -1
+        for q in range(R):
+            if feeds[k, q]:
+                if r >= 0:
+                    r = -2
+                    break
+                r = q
+        if r < 0:
+            continue
+        ax, ay = radar_xy[r, 0], radar_xy[r, 1]
+        yx, yy = xy[k, 0] - ax, xy[k, 1] - ay
+        ry = np.hypot(yx, yy)
+        if ry <= 1e-9:
+            continue
+        ux, uy = yx / ry, yy / ry
+        margin = np.arctan2(tol, ry)
+        # the pair's candidates: fed by radar r, older, within reach, nearer to the radar
+        cand = np.empty(n, dtype=np.int64)
+        nc = 0
+        for i in range(n):
+            if i == k or not feeds[i, r] or age[i] <= age[k]:
+                continue
+            dx, dy = xy[i, 0] - xy[k, 0], xy[i, 1] - xy[k, 1]
+            if dx * dx + dy * dy >= reach * reach:
+                continue
+            if np.hypot(xy[i, 0] - ax, xy[i, 1] - ay) >= ry + tol:
+                continue
+            cand[nc] = i
+            nc += 1
+        for a in range(nc):
+            i = cand[a]
+            vx, vy = xy[i, 0] - ax, xy[i, 1] - ay
+            ri = np.hypot(vx, vy)
+            # signed angle from the track's direction to i's
+            ai = np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy)
+            for b in range(a + 1, nc):
+                j = cand[b]
+                d = np.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1])
+                if d >= pair_max:
+                    continue
+                wx, wy = xy[j, 0] - ax, xy[j, 1] - ay
+                rj = np.hypot(wx, wy)
+                if abs(ry - (ri + d + rj) / 2) > tol:
+                    continue
+                aj = np.arctan2(ux * wy - uy * wx, ux * wx + uy * wy)
+                if min(ai, aj) - margin <= 0.0 <= max(ai, aj) + margin:
+                    out[k] = True
+                    break
+            if out[k]:
+                break
+    return out

@@ -115,6 +115,7 @@ class FusionStats:
     stitched: int = 0  # new tracks reported under a lost track's id (stitch_s)
     stitch_renamed: int = 0  # tracks reported again under a new id (theirs taken up)
     mirrored: int = 0  # track-slots not reported (a mirror image of another track: mirror_s)
+    bounces: int = 0  # track-slots not reported (a bounce between two people: bounce_s)
     newcomers: int = 0  # track-slots not reported (a young one-radar track: newcomer_s)
     decorrelated_fusions: int = 0
     independent_fusions: int = 0
