@@ -678,15 +678,16 @@ def test_a_radar_that_stops_does_not_disturb_the_others() -> None:
 
 
 def _walkers(offsets_by_radar, n_slots=45, v=(1.0, 0.0)):
-    """Messages of radars (same pose) tracking people at y offsets (metres) walking at
-    ``v``: ``{radar: [(track id, y offset, first slot, last slot), ...]}``."""
+    """Messages of radars (same pose) tracking people at y offsets (metres), or ``(x, y)``
+    offsets, walking at ``v``: ``{radar: [(track id, offset, first slot, last slot), ...]}``."""
     C = np.diag([0.05**2, 0.05**2, 0.2**2, 0.2**2])
     msgs = []
     for k in range(n_slots):
         for r, (name, tracks) in enumerate(sorted(offsets_by_radar.items())):
             t = (k + 0.3 + 0.2 * r) * T
-            live = [(i, y) for i, y, a, b in tracks if a <= k <= b]
-            states = np.array([[v[0] * t, y, v[0], v[1]] for _i, y in live]).reshape(-1, 4)
+            live = [(i, p) for i, p, a, b in tracks if a <= k <= b]
+            xy = [(0.0, p) if np.ndim(p) == 0 else p for _i, p in live]
+            states = np.array([[x + v[0] * t, y, v[0], v[1]] for x, y in xy]).reshape(-1, 4)
             msgs.append(
                 RadarMessage.with_tracks(
                     name, t, [i for i, _ in live], states, np.repeat(C[None], len(live), 0)
@@ -1377,24 +1378,6 @@ def test_a_track_held_back_keeps_its_id_unless_stitch_hidden_gives_it_away() -> 
     assert fc.stats.stitched == 1 and fc.stats.stitch_renamed == 1 and fc.next_id == 4
 
 
-def _standing(tracks_by_radar, n_slots=45):
-    """Messages of radars at the central frame's origin tracking people who stand still:
-    ``{radar: [(track id, (x, y), first slot, last slot), ...]}``."""
-    C = np.diag([0.05**2, 0.05**2, 0.1**2, 0.1**2])
-    msgs = []
-    for k in range(n_slots):
-        for r, (name, tracks) in enumerate(sorted(tracks_by_radar.items())):
-            t = (k + 0.3 + 0.2 * r) * T
-            live = [(i, p) for i, p, a, b in tracks if a <= k <= b]
-            states = np.array([[*p, 0.0, 0.0] for _i, p in live]).reshape(-1, 4)
-            msgs.append(
-                RadarMessage.with_tracks(
-                    name, t, [i for i, _ in live], states, np.repeat(C[None], len(live), 0)
-                )
-            )
-    return msgs
-
-
 def test_a_bounce_between_two_people_that_one_radar_tracks_is_not_reported() -> None:
     """Two people 0.8 m apart, 3 m in front of radars a and b. From slot 10 radar a also
     tracks the bounce between them: half the path a -> P -> Q -> a away (3.43 m), between
@@ -1408,7 +1391,7 @@ def test_a_bounce_between_two_people_that_one_radar_tracks_is_not_reported() -> 
 
     def counts(third, both=False, **cfg):
         a = [*people, (9, third, 10, 99)]
-        msgs = _standing({"a": a, "b": a if both else people})
+        msgs = _walkers({"a": a, "b": a if both else people}, v=(0.0, 0.0))
         poses = {"a": Pose2D(), "b": Pose2D()}
         slots, center = fuse_messages(msgs, poses, FusionConfig(slot_s=T, **cfg))
         return [len(s.ids) for s in slots], center

@@ -178,9 +178,7 @@ class FusionCenter:
             c.confirm_m, c.confirm_n, c.keep_m, self.keep_n, c.merge_distance_m, c.merge_veto
         )
         # wall reflections' ghosts, told by geometry (mirror_s)
-        self.mirror = (
-            None if c.mirror_s is None else MirrorWatch(self._tb[:, :2], self.T, c.mirror_s)
-        )
+        self.mirror = None if c.mirror_s is None else MirrorWatch(self.radar_xy, self.T, c.mirror_s)
         self.shared_area = (
             None if c.shared_margin_m is None else SharedArea(c.shared_margin_m, self.mirror)
         )
@@ -206,6 +204,11 @@ class FusionCenter:
     def slot_of(self, t: float) -> int:
         """Index m of the slot ``(tau_{m-1}, tau_m]`` that contains radar time ``t``."""
         return math.ceil((t - self.t0) / self.T - 1e-9)
+
+    @property
+    def radar_xy(self) -> np.ndarray:
+        """The radars' positions ``(R, 2)`` in the central frame, in radar index order."""
+        return self._tb[:, :2]
 
     def tau(self, m: int) -> float:
         return self.t0 + m * self.T
@@ -320,7 +323,7 @@ class FusionCenter:
                 self._tb[r] = [pose.x_m, pose.y_m, 0.0, 0.0]
                 self.memory.forget(r)
                 if self.mirror is not None:
-                    self.mirror.set_radars(self._tb[:, :2])
+                    self.mirror.set_radars(self.radar_xy)
                 self.stats.pose_changes += 1
                 self.pose_log.append(PoseChange(self.m, radar, pose))
 

@@ -146,7 +146,7 @@ class PairBounces:
                 np.ascontiguousarray(tr.x[conf, :2], np.float64),
                 np.ascontiguousarray(tr.age[conf], np.int64),
                 np.ascontiguousarray(tr.fed[conf] >= max(0, fc.m - fc.keep_n), np.bool_),
-                np.ascontiguousarray(fc._tb[:, :2], np.float64),
+                np.ascontiguousarray(fc.radar_xy, np.float64),
                 self.PAIR_MAX_M,
                 self.TOLERANCE_M,
             )

@@ -303,6 +303,7 @@ def bounce_images(xy, age, feeds, radar_xy, pair_max, tol):
     R = radar_xy.shape[0]
     out = np.zeros(n, dtype=np.bool_)
     reach = pair_max + tol
+    cand = np.empty(n, dtype=np.int64)
     for k in range(n):
         r = -1
         for q in range(R):
@@ -321,7 +322,6 @@ def bounce_images(xy, age, feeds, radar_xy, pair_max, tol):
         ux, uy = yx / ry, yy / ry
         margin = np.arctan2(tol, ry)
         # the pair's candidates: fed by radar r, older, within reach, nearer to the radar
-        cand = np.empty(n, dtype=np.int64)
         nc = 0
         for i in range(n):
             if i == k or not feeds[i, r] or age[i] <= age[k]:
