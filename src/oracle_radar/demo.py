@@ -63,8 +63,8 @@ def run_demo(
         the Python they are compiled from: :func:`~oracle_radar.fusion.kernels.interpreted`),
         or ``"auto"``: compiled where every kernel is in the cache; else as Python, while
         they compile into the cache for the next runs in other processes (one per core but
-        this one's), which go on after this run returns. On this machine's 2 cores the
-        first demo takes about 12 s so, and about 38 s waiting for them.
+        this one's), which go on after this run returns (both ways timed in
+        docs/results.md#speed).
     """
     if kernels_as not in ("auto", "compiled", "python"):
         raise ValueError(f"kernels_as must be auto, compiled or python, not {kernels_as!r}")
